@@ -1,0 +1,68 @@
+"""The robot's camera: a pinhole looking down at the floor, rendered by ray casting.
+
+On a flat floor a rigidly mounted camera always sees the same floor points in the robot's frame,
+so each pixel's ray is intersected with the floor once, at construction; rendering N robots is
+then a rotation, a translation and a texture lookup per pixel. A pixel whose ray leaves the clip
+range before it reaches the floor sees "nothing" (grey 178, as the Gazebo camera did).
+
+Pixel column 0 is the robot's **left**, as in the original ``/camera/image_raw``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .config import CameraConfig
+from .track import BEYOND_ROAD, Floor
+
+
+class Camera:
+    def __init__(self, cfg: CameraConfig):
+        if cfg.width < 1 or cfg.height < 1:
+            raise ValueError("camera width and height must be at least 1 pixel")
+        self.cfg = cfg
+        f = (cfg.width / 2) / math.tan(cfg.hfov / 2)           # focal length in pixels
+        u = (np.arange(cfg.width) + 0.5 - cfg.width / 2) / f     # right of the optical axis
+        v = (cfg.height / 2 - np.arange(cfg.height) - 0.5) / f   # above the optical axis
+        uu, vv = np.meshgrid(u, v)
+        cp, sp = math.cos(cfg.pitch), math.sin(cfg.pitch)
+        # Ray in the robot frame (x forward, y left, z up): axis + u * right + v * up.
+        rx = cp + vv * sp
+        ry = -uu
+        rz = -sp + vv * cp
+        t = np.where(rz < 0, cfg.height_above_ground / np.maximum(-rz, 1e-12), np.inf)
+        rng = t * np.sqrt(rx * rx + ry * ry + rz * rz)  # distance along the ray
+        self.hits = (rng >= cfg.clip_near) & (rng <= cfg.clip_far)
+        self.ground_x = np.where(self.hits, cfg.forward_of_axle + t * rx, 0.0).ravel()
+        self.ground_y = np.where(self.hits, t * ry, 0.0).ravel()
+        self._hits_flat = self.hits.ravel()
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.cfg.height, self.cfg.width
+
+    def footprint(self) -> dict[str, float]:
+        """Where the middle row meets the floor, in the robot frame (metres)."""
+        row = self.cfg.height // 2
+        gx = self.ground_x.reshape(self.shape)[row]
+        gy = self.ground_y.reshape(self.shape)[row]
+        per_pixel = float(gy[0] - gy[-1]) / max(self.cfg.width - 1, 1)
+        return {"ahead_of_axle": float(gx.mean()), "width": per_pixel * self.cfg.width,
+                "metres_per_pixel": per_pixel}
+
+    def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """Grey images (N, height, width) uint8 of robots at poses (N,)."""
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        wx = x[:, None] + c * self.ground_x - s * self.ground_y
+        wy = y[:, None] + s * self.ground_x + c * self.ground_y
+        grey = floor.sample(wx, wy)
+        if not self._hits_flat.all():
+            grey = np.where(self._hits_flat, grey, np.uint8(BEYOND_ROAD))
+        return grey.reshape(len(x), *self.shape)
+
+
+def to_rgb(grey: np.ndarray) -> np.ndarray:
+    """(…, H, W) grey to (…, H, W, 3) RGB, as the original R8G8B8 camera delivers."""
+    return np.repeat(grey[..., None], 3, axis=-1)

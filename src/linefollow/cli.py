@@ -1,0 +1,363 @@
+"""The ``linefollow`` command line.
+
+Each sub-command is a module with ``add_parser(subparsers)`` and ``run(args) -> int``; the core
+ones live here, the others (ROS, benchmarks, ...) are listed in ``_EXTRA`` and imported only
+when used, so ``linefollow train`` never imports torch or rospy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import importlib
+import json
+import sys
+from pathlib import Path
+
+from . import __version__
+from .config import ActionConfig, CameraConfig, QLearningConfig, SimConfig
+from .errors import LinefollowError
+
+# name -> (module, one-line help): sub-commands implemented elsewhere, imported lazily.
+_EXTRA: dict[str, tuple[str, str]] = {}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option as one line (no usage dump) and exits 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# -- config <-> options ------------------------------------------------------------------------
+
+
+def add_config_options(parser: argparse.ArgumentParser, cls, prefix: str = "",
+                       skip: tuple[str, ...] = ()) -> None:
+    """One option per field of a config dataclass, with its help text and default."""
+    group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.splitlines()[0]})")
+    for f in dataclasses.fields(cls):
+        if f.name in skip or not f.metadata.get("help"):
+            continue
+        opt = "--" + prefix + f.name.replace("_", "-")
+        dest = prefix.replace("-", "_") + f.name
+        default = f.default
+        if isinstance(default, bool):
+            group.add_argument(opt, dest=dest, action=argparse.BooleanOptionalAction, default=None,
+                               help=f"{f.metadata['help']} (default: {default})")
+        else:
+            group.add_argument(opt, dest=dest, type=type(default), default=None, metavar="X",
+                               help=f"{f.metadata['help']} (default: {default:g})"
+                               if isinstance(default, float) else f"{f.metadata['help']} (default: {default})")
+
+
+def config_from_options(args: argparse.Namespace, cls, prefix: str = "", base=None):
+    """The config of ``cls`` with every option the user gave applied over ``base``."""
+    base = base if base is not None else cls()
+    changes = {}
+    for f in dataclasses.fields(cls):
+        v = getattr(args, prefix.replace("-", "_") + f.name, None)
+        if v is not None:
+            changes[f.name] = v
+    return dataclasses.replace(base, **changes)
+
+
+def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:
+    base = base or SimConfig()
+    return dataclasses.replace(
+        base,
+        camera=config_from_options(args, CameraConfig, "camera-", base.camera),
+        actions=config_from_options(args, ActionConfig, "", base.actions),
+    )
+
+
+def add_sim_options(parser) -> None:
+    add_config_options(parser, ActionConfig)
+    add_config_options(parser, CameraConfig, prefix="camera-")
+
+
+def add_track_options(parser, default: str | None = "race_city") -> None:
+    parser.add_argument("--track", default=default, metavar="T",
+                        help="race_city, race_city_inner, random:SEED or a PNG drawing "
+                             f"(default: {default or 'the one the table was trained on, else race_city'})")
+    parser.add_argument("--scale", type=float, default=None, metavar="M",
+                        help="metres per pixel of a PNG drawing given as --track")
+
+
+def load_track_from(args, fallback: str = "race_city"):
+    from .track import load_track
+
+    return load_track(args.track or fallback, args.scale)
+
+
+# -- train ---------------------------------------------------------------------------------------
+
+
+def _add_train(sub) -> None:
+    p = sub.add_parser("train", help="learn to follow the line (Q-learning by default)",
+                       description="Learn on the embedded simulator; writes a run folder.")
+    add_track_options(p)
+    p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
+                   help="learning algorithm (default: qlearning, the original's)")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="run folder (default: runs/<algo>-<track>-seed<S>)")
+    p.add_argument("--num-envs", type=int, default=1, metavar="N",
+                   help="robots learning in parallel on one table (default: 1, the original)")
+    p.add_argument("--backend", choices=["numba", "numpy"], default=None,
+                   help="simulator implementation (default: numba when installed)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_config_options(p, QLearningConfig)
+    add_sim_options(p)
+    p.set_defaults(run=_run_train)
+
+
+def _run_train(args) -> int:
+    if args.algo != "qlearning":
+        mod = importlib.import_module(".dqn", __package__)
+        return mod.run_train(args)
+    from .progress import Progress
+    from .rundir import RunFolder
+    from .training import train_qlearning
+
+    if args.num_envs < 1:
+        raise LinefollowError("--num-envs must be at least 1")
+    cfg = config_from_options(args, QLearningConfig)
+    sim_cfg = sim_config_from_options(args)
+    track = load_track_from(args)
+    out = args.out or Path("runs") / f"qlearning-{_safe(track.name)}-seed{args.seed}"
+    bar = None if args.quiet else Progress(cfg.episodes, "train")
+    recent: list[int] = []
+
+    def on_episode(ep, res):
+        recent.append(ep.steps)
+        del recent[:-100]
+        if bar is not None:
+            bar.update(len(res.episodes),
+                       f"eps {ep.epsilon:.3f} steps/ep {sum(recent) / len(recent):.0f} "
+                       f"laps {ep.laps} | {res.steps / max(1e-9, bar_time(bar)):.0f} steps/s")
+
+    with RunFolder(out) as run:
+        result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
+                                 on_episode=on_episode, backend=args.backend)
+        if bar is not None:
+            bar.close()
+        result.table.save(run.path("q_table.npy"))
+        run.write_text("q_table.txt", result.table.to_text())
+        run.write_text("episodes.csv", result.episodes_csv())
+        records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
+                   "num_envs": args.num_envs, **result.records()}
+        run.write_json("records.json", records)
+        run.write_json("config.json", {
+            "algo": "qlearning", "track": args.track, "scale": args.scale, "seed": args.seed,
+            "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+            "sim": dataclasses.asdict(sim_cfg), "version": __version__})
+    note = " (interrupted: saved what was learned)" if result.interrupted else ""
+    r = result.records()
+    print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
+          f"simulated) in {r['learning_time_s']:.2f} s{note}")
+    print(result.table.to_text(), end="")
+    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    return 130 if result.interrupted else 0
+
+
+def bar_time(bar) -> float:
+    import time
+
+    return time.perf_counter() - bar.t0
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in name)
+
+
+# -- drive ---------------------------------------------------------------------------------------
+
+
+def _add_drive(sub) -> None:
+    p = sub.add_parser("drive", help="drive the track with a learned or hand-written policy")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy from train")
+    src.add_argument("--model", type=Path, metavar="FILE", help="a model.pt from train --algo dqn")
+    src.add_argument("--policy", choices=["hand"], help="a built-in controller")
+    p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
+                   help="hand controller wheel speeds biggest..smallest in rad/s "
+                        "(default: the fastest recorded set)")
+    add_track_options(p, default=None)
+    p.add_argument("--laps", type=int, default=3, help="laps to drive (default: 3)")
+    p.add_argument("--max-time", type=float, default=None, metavar="S",
+                   help="simulated seconds allowed (default: each lap at half the base speed)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="also write drive.json and trajectory.csv into this folder")
+    add_sim_options(p)
+    p.set_defaults(run=_run_drive)
+
+
+def _trained_config(path: Path | None) -> dict:
+    """The config.json that train wrote beside a Q-table or model, if any."""
+    if path is None:
+        return {}
+    cfg = path.parent / "config.json"
+    try:
+        return json.loads(cfg.read_text()) if cfg.is_file() else {}
+    except (OSError, ValueError):
+        return {}
+
+
+def _run_drive(args) -> int:
+    from .agents.hand import HandController, HandSpeeds
+    from .agents.qlearning import QTable
+    from .driving import HandPolicy, QTablePolicy, drive
+
+    if args.laps < 1:
+        raise LinefollowError("--laps must be at least 1")
+    trained = _trained_config(args.q_table or args.model)
+    base = SimConfig()
+    if "sim" in trained:  # drive at the speed and camera the policy was trained with
+        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
+                         actions=ActionConfig(**trained["sim"]["actions"]))
+    sim_cfg = sim_config_from_options(args, base)
+    if args.track is None and trained.get("track"):
+        args.track, args.scale = trained["track"], args.scale or trained.get("scale")
+    track = load_track_from(args)
+    if args.q_table is not None:
+        policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
+    elif args.model is not None:
+        mod = importlib.import_module(".dqn", __package__)
+        policy = mod.load_policy(args.model, sim_cfg)
+    else:
+        policy = HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
+    traj: list = []
+    rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
+                trajectory=traj)
+    if args.out is not None:
+        from .rundir import RunFolder
+
+        with RunFolder(args.out) as run:
+            run.write_json("drive.json", rep.to_dict())
+            lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
+                                           for t, x, y, yaw, s in traj]
+            run.write_text("trajectory.csv", "\n".join(lines) + "\n")
+            run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
+                                                 "sim": dataclasses.asdict(sim_cfg)})
+    if args.json:
+        print(json.dumps(rep.to_dict(), indent=2))
+    else:
+        print(rep.summary())
+    return 0 if rep.laps_completed >= args.laps else 1
+
+
+# -- perceive ------------------------------------------------------------------------------------
+
+
+def _add_perceive(sub) -> None:
+    p = sub.add_parser("perceive", help="print the line state of camera images (PNG/JPEG)")
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE")
+    p.add_argument("--json", action="store_true", help="one JSON list of results")
+    p.set_defaults(run=_run_perceive)
+
+
+def _run_perceive(args) -> int:
+    from . import perception
+    from .imageio import read_image
+
+    results, failed = [], 0
+    for f in args.files:
+        try:
+            img = read_image(f)
+            row = perception.middle_row(img)
+            mask = perception.segment(row, channel_axis=row.ndim == 2)
+            left, right = perception.edges(mask)
+            state = int(perception.states_from_mask(mask))
+        except LinefollowError as exc:
+            print(f"linefollow perceive: error: {exc}", file=sys.stderr)
+            failed += 1
+            continue
+        res = {"file": str(f), "state": state, "name": perception.STATE_NAMES[state],
+               "left": int(left), "right": int(right), "width": int(mask.shape[-1]),
+               "height": int(img.shape[0]) if img.ndim > 1 else 1}
+        results.append(res)
+        if not args.json:
+            print(f"{f}: {state} {res['name']} (left {res['left']}, right {res['right']}, "
+                  f"width {res['width']})")
+    if args.json:
+        print(json.dumps(results, indent=2))
+    return 1 if failed else 0
+
+
+# -- plot, tracks ----------------------------------------------------------------------------------
+
+
+def _add_plot(sub) -> None:
+    p = sub.add_parser("plot", help="write PNG plots of a run folder")
+    p.add_argument("run_dir", type=Path, metavar="DIR")
+    p.set_defaults(run=_run_plot)
+
+
+def _run_plot(args) -> int:
+    from .plotting import plot_run
+
+    for path in plot_run(args.run_dir):
+        print(f"wrote {path}")
+    return 0
+
+
+def _add_tracks(sub) -> None:
+    p = sub.add_parser("tracks", help="list the built-in tracks, or draw one as PNG")
+    p.add_argument("--png", type=Path, default=None, metavar="FILE",
+                   help="write the floor texture of --track to this PNG")
+    add_track_options(p)
+    p.set_defaults(run=_run_tracks)
+
+
+def _run_tracks(args) -> int:
+    from .track import BUILTIN, load_track, track_names
+
+    if args.png is not None:
+        from .imageio import write_png
+
+        track = load_track_from(args)
+        write_png(args.png, track.floor.image)
+        print(f"wrote {args.png} ({track.describe()})")
+        return 0
+    for name in BUILTIN:
+        print(load_track(name).describe())
+    print("also: " + ", ".join(track_names()[len(BUILTIN):]))
+    return 0
+
+
+# -- entry point ---------------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="linefollow", description="A 3pi robot learns to follow a line.")
+    parser.add_argument("--version", action="version", version=f"linefollow {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND",
+                                parser_class=_Parser)
+    for add in (_add_train, _add_drive, _add_perceive, _add_plot, _add_tracks):
+        add(sub)
+    for name, (module, help_text) in _EXTRA.items():
+        mod = importlib.import_module(module, __package__)
+        mod.add_parser(sub, name, help_text)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except LinefollowError as exc:
+        print(f"linefollow {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"linefollow {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except OSError as exc:
+        print(f"linefollow {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

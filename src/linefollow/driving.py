@@ -1,0 +1,153 @@
+"""Driving a track with a fixed policy and measuring it: laps, lap times, cross-track error.
+
+When the line is lost the robot is stopped and reset to the start pose, as the original did
+after learning; the loss is counted and lap timing starts again from the start pose.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Protocol
+
+import numpy as np
+
+from .actions import wheel_table
+from .agents.qlearning import QTable
+from .config import SimConfig
+from .sim import Frame, Simulator
+from .track import Pose, Track
+
+
+class Policy(Protocol):
+    name: str
+
+    def wheels(self, frame: Frame) -> np.ndarray:
+        """(N, 2) wheel speeds (right, left) in rad/s for what the N robots see."""
+
+
+class QTablePolicy:
+    """Greedy driving from a Q-table: the best action of the current line state."""
+
+    name = "q-table"
+
+    def __init__(self, table: QTable, sim_cfg: SimConfig | None = None):
+        self.table = table
+        self.table_wheels = wheel_table((sim_cfg or SimConfig()).actions)
+
+    def actions(self, states: np.ndarray) -> np.ndarray:
+        return self.table.greedy(states)
+
+    def wheels(self, frame: Frame) -> np.ndarray:
+        return self.table_wheels[self.actions(frame.state)]
+
+
+class HandPolicy:
+    """The original's hand-written ladder controller on the camera row."""
+
+    name = "hand"
+
+    def __init__(self, controller):
+        self.controller = controller
+
+    def wheels(self, frame: Frame) -> np.ndarray:
+        img = frame.image
+        return self.controller.wheels(img[:, img.shape[1] // 2, :])
+
+
+@dataclass
+class DriveReport:
+    track: str
+    policy: str
+    laps_requested: int
+    laps_completed: int = 0
+    lap_times_s: list[float] = field(default_factory=list)
+    rms_cross_track_mm: float = 0.0
+    line_lost: int = 0
+    steps: int = 0
+    simulated_time_s: float = 0.0
+    distance_m: float = 0.0
+    mean_speed_m_per_s: float = 0.0
+    steering_smoothness: float = 0.0   # mean |change of turn rate| per step [rad/s]
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["lap_times_s"] = [round(t, 3) for t in self.lap_times_s]
+        for k in ("rms_cross_track_mm", "simulated_time_s", "distance_m", "mean_speed_m_per_s",
+                  "steering_smoothness"):
+            d[k] = round(d[k], 4)
+        return d
+
+    def summary(self) -> str:
+        laps = ", ".join(f"{t:.2f} s" for t in self.lap_times_s) or "none"
+        return (f"{self.policy} on {self.track}: {self.laps_completed}/{self.laps_requested} laps "
+                f"(lap times {laps}), RMS cross-track {self.rms_cross_track_mm:.1f} mm, "
+                f"line lost {self.line_lost}x, {self.distance_m:.1f} m in {self.simulated_time_s:.1f} s "
+                f"({self.mean_speed_m_per_s:.3f} m/s)")
+
+
+def default_budget_s(track: Track, laps: int, sim_cfg: SimConfig) -> float:
+    """Simulated seconds allowed: each lap at half the base speed, at least 60 s."""
+    a = sim_cfg.actions
+    v = sim_cfg.robot.wheel_radius * max(a.speed, 1e-6)
+    return max(60.0, laps * track.length / (0.5 * v))
+
+
+def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
+          max_time_s: float | None = None, start: Pose | None = None,
+          trajectory: list | None = None) -> DriveReport:
+    """Drive until ``laps`` laps are completed or the simulated time budget is used up.
+
+    ``trajectory``, when a list, receives (t, x, y, yaw, state) of every frame.
+    """
+    if laps < 1:
+        raise ValueError("laps must be at least 1")
+    sim_cfg = sim_cfg or SimConfig()
+    sim = Simulator(track, 1, sim_cfg, max_steps=None)
+    budget = max_time_s if max_time_s is not None else default_budget_s(track, laps, sim_cfg)
+    max_steps = int(math.ceil(budget / sim.dt))
+    poses = [start] if start is not None else None
+    frame = sim.reset(poses=poses)
+    rep = DriveReport(track.name, policy.name, laps)
+    sq_sum = 0.0
+    lap_start_t = 0.0
+    laps_since_reset = 0
+    prev_omega = None
+    turn_changes = 0.0
+    r, b = sim_cfg.robot.wheel_radius, sim_cfg.robot.wheel_separation
+    t = 0.0
+    if trajectory is not None:
+        trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
+    for _ in range(max_steps):
+        cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
+        omega = r * (cmd[0, 0] - cmd[0, 1]) / b
+        if prev_omega is not None:
+            turn_changes += abs(omega - prev_omega)
+        prev_omega = omega
+        frame = sim.step_wheels(cmd)
+        t += sim.dt
+        rep.steps += 1
+        sq_sum += float(sim.cross_track[0]) ** 2
+        if trajectory is not None:
+            trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
+        now_laps = int(sim.laps[0])
+        if now_laps > laps_since_reset:
+            laps_since_reset = now_laps
+            rep.lap_times_s.append(t - lap_start_t)
+            lap_start_t = t
+            rep.laps_completed += 1
+            if rep.laps_completed >= laps:
+                break
+        if frame.lost[0]:
+            rep.line_lost += 1
+            rep.distance_m += float(sim.odometer[0])
+            frame = sim.reset(poses=poses)
+            laps_since_reset = 0
+            lap_start_t = t
+            prev_omega = None
+    rep.distance_m += float(sim.odometer[0])
+    rep.simulated_time_s = t
+    rep.rms_cross_track_mm = 1000.0 * math.sqrt(sq_sum / max(rep.steps, 1))
+    rep.mean_speed_m_per_s = rep.distance_m / t if t else 0.0
+    rep.steering_smoothness = turn_changes / max(rep.steps - 1, 1)
+    return rep

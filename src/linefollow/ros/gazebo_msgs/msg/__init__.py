@@ -1,0 +1,1 @@
+from ._ModelState import *

@@ -1,0 +1,187 @@
+"""Q-learning on the embedded simulator: the original's loop, with N robots learning in parallel.
+
+One step per camera frame: choose an action epsilon-greedily from the current line state, drive
+for one frame, read the new state and its reward, update the table. An episode ends when the
+line is lost (the robot is stopped and reset to the start pose) or at the step limit. Epsilon is
+fixed per episode: ``0.01 + 0.99 exp(-0.001 episode)``.
+
+With ``num_robots = 1`` this is exactly the sequential algorithm. With N robots each runs its own
+episodes on the shared table; episode numbers (and so epsilon) are handed out in order as
+episodes start, and the N updates of a step are applied in robot order.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from .actions import NUM_ACTIONS, REWARDS, STOP
+from .agents.qlearning import QTable
+from .config import QLearningConfig, SimConfig
+from .sim import Simulator
+from .track import Track
+
+
+@dataclass
+class Episode:
+    episode: int
+    epsilon: float
+    steps: int
+    ret: float
+    progress_m: float
+    laps: int
+    end: str                 # "lost" or "truncated"
+
+
+@dataclass
+class TrainResult:
+    table: QTable
+    episodes: list[Episode] = field(default_factory=list)
+    steps: int = 0
+    wall_time_s: float = 0.0
+    sim_time_s: float = 0.0
+    distance_m: float = 0.0
+    interrupted: bool = False
+
+    def records(self) -> dict:
+        """Figures of the run in physical units (the original's 'distance' and 'm/s' were not)."""
+        return {
+            "learning_time_s": round(self.wall_time_s, 3),
+            "episodes": len(self.episodes),
+            "steps": self.steps,
+            "simulated_time_s": round(self.sim_time_s, 3),
+            "distance_m": round(self.distance_m, 3),
+            "mean_speed_m_per_s": round(self.distance_m / self.sim_time_s, 4) if self.sim_time_s else 0.0,
+            "steps_per_second": round(self.steps / self.wall_time_s) if self.wall_time_s else 0,
+            "interrupted": self.interrupted,
+        }
+
+    def episodes_csv(self) -> str:
+        cols = list(Episode.__dataclass_fields__)
+        rows = [",".join(cols)]
+        for e in self.episodes:
+            d = asdict(e)
+            d["epsilon"] = f"{e.epsilon:.6f}"
+            d["ret"] = f"{e.ret:.1f}"
+            d["progress_m"] = f"{e.progress_m:.3f}"
+            rows.append(",".join(str(d[c]) for c in cols))
+        return "\n".join(rows) + "\n"
+
+
+# Exploration draws come in chunks per episode so that the compiled path and this reference loop
+# consume one random stream identically: per step t, u[t] < epsilon explores with action k[t].
+DRAW_CHUNK = 4096
+
+
+def _draw(rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
+    return rng.random(count), rng.integers(0, NUM_ACTIONS, size=count)
+
+
+def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
+                    sim_cfg: SimConfig | None = None, seed: int = 0, num_robots: int = 1,
+                    on_episode=None, backend: str | None = None) -> TrainResult:
+    """Learn a Q-table; Ctrl-C ends learning early and returns what was learned so far.
+
+    ``on_episode(episode, result)`` is called after every finished episode (progress display).
+    """
+    if cfg.episodes < 1:
+        raise ValueError("episodes must be at least 1")
+    if cfg.max_steps < 1:
+        raise ValueError("max_steps must be at least 1")
+    sim = Simulator(track, num_robots, sim_cfg, max_steps=cfg.max_steps, backend=backend)
+    table = QTable(alpha=cfg.alpha, gamma=cfg.gamma)
+    result = TrainResult(table)
+    rng = np.random.default_rng(seed)                       # exploration
+    start_rng = np.random.default_rng([seed, 1])            # start poses, independent stream
+    run = _run_compiled if sim.backend == "numba" and sim.n == 1 else _run_reference
+    t0 = time.perf_counter()
+    try:
+        run(sim, table, cfg, rng, start_rng, result, on_episode)
+    except KeyboardInterrupt:
+        result.interrupted = True
+    result.wall_time_s = time.perf_counter() - t0
+    return result
+
+
+def _start_poses(sim: Simulator, cfg: QLearningConfig, start_rng, count: int):
+    return sim.random_start_poses(start_rng, count) if cfg.random_start else None
+
+
+def _finish(sim: Simulator, i: int, episode: int, epsilon: float, ret: float, lost: bool,
+            result: TrainResult, on_episode) -> None:
+    ep = Episode(episode, epsilon, int(sim.steps[i]), ret, float(sim.progress[i]),
+                 int(sim.laps[i]), "lost" if lost else "truncated")
+    result.episodes.append(ep)
+    result.steps += ep.steps
+    result.sim_time_s += float(sim.sim_time[i])
+    result.distance_m += float(sim.odometer[i])
+    if on_episode is not None:
+        on_episode(ep, result)
+
+
+def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
+    """The algorithm over N robots in numpy, the reference for the compiled path."""
+    n = sim.n
+    frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, n))
+    state = frame.state.copy()
+    episode = np.arange(n)                                   # episode each robot is running
+    epsilon = np.array([cfg.epsilon(int(e)) for e in episode])
+    ret = np.zeros(n)
+    u = np.zeros((n, DRAW_CHUNK))
+    k = np.zeros((n, DRAW_CHUNK), dtype=np.int64)
+    pos = np.zeros(n, dtype=np.int64)
+    avail = np.zeros(n, dtype=np.int64)
+    rows = np.arange(n)
+    next_episode = n
+    while len(result.episodes) < cfg.episodes:
+        active = episode < cfg.episodes
+        for i in np.flatnonzero(active & (pos >= avail)):
+            count = min(cfg.max_steps - int(sim.steps[i]), DRAW_CHUNK)
+            u[i, :count], k[i, :count] = _draw(rng, count)
+            pos[i], avail[i] = 0, count
+        explore = u[rows, pos] < epsilon
+        action = np.where(explore, k[rows, pos], table.greedy(state))
+        action = np.where(active, action, STOP)
+        pos += 1
+        frame = sim.step(action)
+        table.update(state[active], action[active], frame.reward[active],
+                     frame.state[active], frame.lost[active])
+        ret += frame.reward
+        state = frame.state.copy()
+        done = (frame.lost | frame.truncated) & active
+        if done.any():
+            idx = np.flatnonzero(done)
+            for i in idx:
+                _finish(sim, int(i), int(episode[i]), float(epsilon[i]), float(ret[i]),
+                        bool(frame.lost[i]), result, on_episode)
+                episode[i] = next_episode
+                epsilon[i] = cfg.epsilon(next_episode)
+                next_episode += 1
+            ret[idx] = 0.0
+            pos[idx] = avail[idx] = 0
+            frame = sim.reset(idx, _start_poses(sim, cfg, start_rng, len(idx)))
+            state[idx] = frame.state[idx]
+
+
+def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
+    """One robot, each episode run inside the compiled kernel: same draws, same numbers."""
+    from . import _kernels
+
+    dt, wr, ws, robots, camera, floor, line = sim._kargs
+    image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
+    for episode in range(cfg.episodes):
+        epsilon = cfg.epsilon(episode)
+        frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, 1))
+        state = int(frame.state[0])
+        ret = 0.0
+        end = 0
+        while end == 0:
+            count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
+            u, k = _draw(rng, count)
+            _, end, r, state = _kernels.qlearning_run(
+                table.q, table.alpha, table.gamma, epsilon, u, k, sim.wheels, REWARDS,
+                cfg.max_steps, state, dt, wr, ws, robots, camera, floor, line, image)
+            ret += r
+        _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

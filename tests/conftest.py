@@ -1,0 +1,41 @@
+import os
+from pathlib import Path
+
+import pytest
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+FRAMES = SHARED / "data" / "gazebo-camera-frames"
+MAP_PNG = SHARED / "reference" / "race_city_map_1cm.png"
+
+
+def need_shared(path: Path) -> Path:
+    """Skip (not fail) when ../shared, which is not part of the repository, is absent."""
+    if not path.exists():
+        pytest.skip(f"{path} is not here (../shared is not part of the repository)")
+    return path
+
+
+@pytest.fixture(scope="session")
+def race_city():
+    from linefollow.track import race_city
+
+    return race_city()
+
+
+@pytest.fixture(scope="session")
+def trained_q(race_city):
+    """The documented 2000-episode Q-learning on race_city, seed 0 (about 1 s with numba)."""
+    from linefollow.training import train_qlearning
+
+    return train_qlearning(race_city, seed=0)
+
+
+@pytest.fixture(autouse=True)
+def _headless(monkeypatch):
+    monkeypatch.setenv("MPLBACKEND", "Agg")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")
+    yield
+
+
+os.environ.setdefault("MPLBACKEND", "Agg")

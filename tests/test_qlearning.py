@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+
+from linefollow.actions import REWARDS, STOP, wheel_table
+from linefollow.agents.qlearning import QTable, QTableError
+from linefollow.config import ActionConfig, QLearningConfig
+
+
+def test_wheel_table_is_the_originals():
+    t = wheel_table(ActionConfig())
+    assert t[0] == pytest.approx((15 + 15 / 7, 15 - 15 / 7))
+    assert t[1] == pytest.approx((15 + 15 / 8.5, 15 - 15 / 8.5))
+    assert t[2] == pytest.approx((15 + 1.5, 15 - 1.5))
+    assert t[3] == pytest.approx((15, 15))
+    assert t[6] == pytest.approx((15 - 15 / 7, 15 + 15 / 7))
+    assert t[STOP] == pytest.approx((0, 0))
+    assert list(REWARDS) == [-3, -2, -1, 0, -1, -2, -3, -1000]
+
+
+def test_epsilon_schedule_is_per_episode_and_documented():
+    cfg = QLearningConfig()
+    assert cfg.epsilon(0) == pytest.approx(1.0)
+    assert cfg.epsilon(500) == pytest.approx(0.61, abs=0.005)
+    assert cfg.epsilon(1000) == pytest.approx(0.374, abs=0.005)
+    assert cfg.epsilon(2000) == pytest.approx(0.144, abs=0.005)
+
+
+def test_update_is_the_bellman_rule_and_the_lost_state_is_terminal():
+    t = QTable()
+    t.q[4] = [0, 0, 0, 0, 0, 0, -10]
+    t.update(np.array([3]), np.array([2]), np.array([-1.0]), np.array([4]), np.array([False]))
+    assert t.q[3, 2] == pytest.approx(0.8 * (-1 + 0.95 * 0))
+    t.q[7] = 50.0  # must never be bootstrapped from
+    t.update(np.array([5]), np.array([6]), np.array([-1000.0]), np.array([7]), np.array([True]))
+    assert t.q[5, 6] == pytest.approx(-800.0)
+
+
+def test_greedy_stops_when_lost_and_explores_uniformly():
+    t = QTable()
+    t.q[3, 4] = 1.0
+    assert list(t.greedy(np.array([3, 7]))) == [4, STOP]
+    rng = np.random.default_rng(0)
+    acts = t.act(np.full(7000, 3), 1.0, rng)
+    counts = np.bincount(acts, minlength=7)
+    assert counts.min() > 850 and acts.max() < 7
+
+
+def test_save_load_round_trip_and_bad_files(tmp_path):
+    t = QTable()
+    t.q[:] = np.arange(56).reshape(8, 7)
+    p = tmp_path / "q.npy"
+    t.save(p)
+    assert np.array_equal(QTable.load(p).q, t.q)
+    with pytest.raises(QTableError, match="no such"):
+        QTable.load(tmp_path / "missing.npy")
+    (tmp_path / "corrupt.npy").write_bytes(b"\x93NUMPY garbage")
+    with pytest.raises(QTableError, match="not a readable"):
+        QTable.load(tmp_path / "corrupt.npy")
+    np.save(tmp_path / "shape.npy", np.zeros((7, 8)))
+    with pytest.raises(QTableError, match="shape"):
+        QTable.load(tmp_path / "shape.npy")
+    np.save(tmp_path / "nan.npy", np.full((8, 7), np.nan))
+    with pytest.raises(QTableError, match="finite"):
+        QTable.load(tmp_path / "nan.npy")
+    np.save(tmp_path / "obj.npy", np.array([{"a": 1}], dtype=object))
+    with pytest.raises(QTableError):
+        QTable.load(tmp_path / "obj.npy")
+
+
+def test_text_form_names_states_and_marks_the_best_action():
+    t = QTable()
+    t.q[3, 3] = 5.0
+    text = t.to_text()
+    assert "3 middle" in text and "5.000*" in text and "sharp right" in text

@@ -35,10 +35,15 @@ PARALLEL_FROM = 256  # robots; below this the serial loop beats thread start-up 
 
 def _robot_step(i, right, left, dt, wheel_radius, wheel_separation, robots, line, move):
     """Drive robot i for dt at wheel speeds (right, left), then re-project it onto the line."""
-    x, y, yaw, seg, s_near, progress, cross, odometer, steps = robots
-    pts, seg_dir, seg_len, seg_s, length, window = line
     if not move:
         return
+    _drive(i, right, left, dt, wheel_radius, wheel_separation, robots)
+    _project(i, robots, line)
+
+
+def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
+    """robot.body_velocity + robot.integrate for robot i."""
+    x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
     v = wheel_radius * (right + left) / 2.0
     omega = wheel_radius * (right - left) / wheel_separation
     turn = omega * dt
@@ -55,6 +60,15 @@ def _robot_step(i, right, left, dt, wheel_radius, wheel_separation, robots, line
     yaw[i] = (th1 + np.pi) % (2 * np.pi) - np.pi
     odometer[i] += abs(v) * dt
     steps[i] += 1
+
+
+def _project(i, robots, line):
+    """Centreline.project with a hint window, and the progress update of robot i."""
+    x, y, seg, s_near, progress, cross = (robots[0], robots[1], robots[3], robots[4], robots[5],
+                                          robots[6])
+    pts, seg_dir, seg_len, seg_s, length, window = line
+    nx = x[i]
+    ny = y[i]
     m = pts.shape[0]
     best = np.inf
     best_seg = 0
@@ -184,6 +198,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
 
 if AVAILABLE:
     _opts = dict(cache=True, nogil=True)
+    _drive = numba.njit(inline="always", **_opts)(_drive)
+    _project = numba.njit(inline="always", **_opts)(_project)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
     _look = numba.njit(inline="always", **_opts)(_look)
     # prange is a plain range in the serial build.

@@ -18,8 +18,15 @@ from . import __version__
 from .config import ActionConfig, CameraConfig, QLearningConfig, SimConfig
 from .errors import LinefollowError
 
-# name -> (module, one-line help): sub-commands implemented elsewhere, imported lazily.
-_EXTRA: dict[str, tuple[str, str]] = {}
+# name -> (module, one-line help): sub-commands implemented in their own modules. Each module
+# must import nothing heavy at import time (torch, rospy): it is imported to build --help.
+_EXTRA: dict[str, tuple[str, str]] = {
+    "ros": (".ros.cli", "run the agent or the simulator as ROS 1 nodes"),
+    "replay": (".ros.replay", "feed a bag's camera frames through perception and a policy"),
+    "calibrate": (".calibrate", "fit the simulator's physical parameters to the Gazebo lap times"),
+    "compare": (".compare", "every driver on the same tracks, in one table"),
+    "bench": (".bench", "benchmarks: steps per second, reset time, training wall time, memory"),
+}
 
 
 class _Parser(argparse.ArgumentParser):
@@ -338,7 +345,12 @@ def build_parser() -> argparse.ArgumentParser:
     for add in (_add_train, _add_drive, _add_perceive, _add_plot, _add_tracks):
         add(sub)
     for name, (module, help_text) in _EXTRA.items():
-        mod = importlib.import_module(module, __package__)
+        try:
+            mod = importlib.import_module(module, __package__)
+        except ModuleNotFoundError as exc:  # not written yet in this checkout
+            if exc.name == __package__ + module:
+                continue
+            raise
         mod.add_parser(sub, name, help_text)
     return parser
 

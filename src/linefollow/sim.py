@@ -110,11 +110,19 @@ class Simulator:
             raise ValueError(f"expected wheel speeds of shape ({self.n}, 2), got {wheels.shape}")
         if self.backend == "numba":
             return self._observe(step_taken=True, move=True, wheels=wheels)
+        self._drive(wheels)
+        self._project()
+        return self._observe(step_taken=True)
+
+    def _drive(self, wheels: np.ndarray) -> None:
         v, omega = robot.body_velocity(self.cfg.robot, wheels[:, 0], wheels[:, 1])
         self.x[:], self.y[:], self.yaw[:] = robot.integrate(self.x, self.y, self.yaw, v, omega,
                                                             self.dt)
         self.odometer += np.abs(v) * self.dt
         self.steps += 1
+
+    def _project(self) -> None:
+        """Where each robot is along the line: progress, cross-track, and the next search hint."""
         line = self.track.line
         s, d, seg = line.project(np.stack([self.x, self.y], axis=1), hint=self._seg,
                                  window=self._window)
@@ -122,7 +130,6 @@ class Simulator:
         ds -= line.length * np.round(ds / line.length)   # across the start of the loop
         self.progress += ds
         self._s[:], self.cross_track[:], self._seg[:] = s, d, seg
-        return self._observe(step_taken=True)
 
     def _observe(self, step_taken: bool, move: bool = False, wheels=None) -> Frame:
         if self.backend == "numba":

@@ -134,15 +134,17 @@ def _run_train(args) -> int:
     track = load_track_from(args)
     out = args.out or Path("runs") / f"qlearning-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.episodes, "train")
-    recent: list[int] = []
+    recent: list = []
 
     def on_episode(ep, res):
-        recent.append(ep.steps)
+        recent.append(ep)
         del recent[:-100]
         if bar is not None:
+            steps = sum(e.steps for e in recent) / len(recent)
+            laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
-                       f"eps {ep.epsilon:.3f} steps/ep {sum(recent) / len(recent):.0f} "
-                       f"laps {ep.laps} | {res.steps / max(1e-9, bar_time(bar)):.0f} steps/s")
+                       f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
+                       f" | {res.steps / max(1e-9, bar_time(bar)):.0f} steps/s")
 
     with RunFolder(out) as run:
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,

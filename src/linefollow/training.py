@@ -96,6 +96,8 @@ def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
     rng = np.random.default_rng(seed)                       # exploration
     start_rng = np.random.default_rng([seed, 1])            # start poses, independent stream
     run = _run_compiled if sim.backend == "numba" and sim.n == 1 else _run_reference
+    if run is _run_compiled:
+        _compile_kernels(sim, table)   # the first call compiles: keep it out of the timing
     t0 = time.perf_counter()
     try:
         run(sim, table, cfg, rng, start_rng, result, on_episode)
@@ -163,6 +165,16 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
             pos[idx] = avail[idx] = 0
             frame = sim.reset(idx, _start_poses(sim, cfg, start_rng, len(idx)))
             state[idx] = frame.state[idx]
+
+
+def _compile_kernels(sim, table) -> None:
+    from . import _kernels
+
+    nothing = np.zeros(0)
+    image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
+    _kernels.qlearning_run(table.q, table.alpha, table.gamma, 1.0, nothing,
+                           np.zeros(0, dtype=np.int64), sim.wheels, REWARDS, 1, 3,
+                           *sim._kargs, image)
 
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:

@@ -40,7 +40,8 @@ def test_train_writes_the_run_folder(run_dir):
         assert (run_dir / name).is_file(), name
     rec = json.loads((run_dir / "records.json").read_text())
     assert rec["episodes"] == 2000 and rec["steps"] > 100000
-    assert rec["mean_speed_m_per_s"] == pytest.approx(0.6, abs=0.01)
+    from linefollow.config import PhysicsConfig  # 0.6 m/s at the wheels, less the calibrated slip
+    assert rec["mean_speed_m_per_s"] == pytest.approx(0.6 * (1 - PhysicsConfig().wheel_slip), abs=0.01)
     assert rec["distance_m"] > 1000 and rec["simulated_time_s"] > 1000
     assert "middle" in (run_dir / "q_table.txt").read_text()
     assert len((run_dir / "episodes.csv").read_text().splitlines()) == 2001

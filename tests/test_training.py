@@ -22,7 +22,10 @@ def test_learned_table_drives_three_laps_without_losing_the_line(race_city, trai
 def test_learning_episodes_get_longer(trained_q):
     steps = np.array([e.steps for e in trained_q.episodes])
     assert steps[-200:].mean() > 5 * steps[:200].mean()
-    assert trained_q.records()["mean_speed_m_per_s"] == pytest.approx(0.6, abs=0.01)
+    # 15 rad/s = 0.6 m/s at the wheels, less the calibrated slip on the ground
+    from linefollow.config import PhysicsConfig
+    v = 0.6 * (1 - PhysicsConfig().wheel_slip)
+    assert trained_q.records()["mean_speed_m_per_s"] == pytest.approx(v, abs=0.01)
 
 
 def test_same_seed_gives_the_same_table_and_another_seed_does_not(race_city):

@@ -10,9 +10,10 @@ and at large N (``make bench`` shows both).
 Arguments travel in tuples, built once by ``Simulator._kernel_args``:
 
 * ``robots``: x, y, yaw, seg, s_near, progress, cross, odometer, steps (arrays over robots)
-* ``camera``: ground_x, ground_y, hits, row_start, width, bounds, line_max, lost, beyond
+* ``camera``: ground_x, ground_y, hits, row_start, width, bounds, line_max, lost, beyond,
+  scratch (THREADS rows of one int64 per pixel; ``_look`` uses row 0)
 * ``floor``: image, x_min, y_max, texel
-* ``line``: points, seg_dir, seg_len, seg_s, length, window
+* ``line``: points, seg_dir, seg_len, seg_s, length, max_walk (bound of the projection walk)
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ except ImportError:  # numba is optional: the numpy path is complete without it
     numba = None
 
 AVAILABLE = numba is not None
-PARALLEL_FROM = 256  # robots; below this the serial loop beats thread start-up on 2 cores
+PARALLEL_FROM = 64  # robots per thread at least: ``Simulator`` splits a step over up to THREADS
+THREADS = max(1, numba.config.NUMBA_NUM_THREADS if numba is not None else 1)
 
 
 def _robot_step(i, right, left, dt, wheel_radius, wheel_separation, robots, line, move):
@@ -42,8 +44,16 @@ def _robot_step(i, right, left, dt, wheel_radius, wheel_separation, robots, line
 
 
 def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
-    """robot.body_velocity + robot.integrate for robot i."""
+    """robot.body_velocity + robot.integrate for robot i, or robot.Drivetrain.step when dynamic.
+
+    ``robots[9]`` holds the drivetrain's parameters (``Drivetrain.params``), ``robots[10:14]`` its
+    state: queued commands, received command, applied command, wheel speeds.
+    """
     x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
+    if robots[9][0] != 0:
+        _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots)
+        steps[i] += 1
+        return
     v = wheel_radius * (right + left) / 2.0
     omega = wheel_radius * (right - left) / wheel_separation
     turn = omega * dt
@@ -62,79 +72,157 @@ def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
     steps[i] += 1
 
 
+def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
+    """robot.Drivetrain.step for robot i, operation for operation (steps not incremented)."""
+    x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
+    _, k, h, d, rr, nbuf, p, alpha, max_dw, ground, lat, gain_r, gain_l = robots[9]
+    buf, recv, applied, w = robots[10], robots[11], robots[12], robots[13]
+    m = steps[i]
+    buf[i, m % nbuf, 0] = gain_r * right
+    buf[i, m % nbuf, 1] = gain_l * left
+    for j in range(k):
+        if j == rr and m >= d:
+            slot = (m - d) % nbuf
+            recv[i, 0] = buf[i, slot, 0]
+            recv[i, 1] = buf[i, slot, 1]
+        if (m * k + j) % p == 0:
+            applied[i, 0] = recv[i, 0]
+            applied[i, 1] = recv[i, 1]
+        for c in range(2):
+            dw = (applied[i, c] - w[i, c]) * alpha
+            if dw < -max_dw:
+                dw = -max_dw
+            if dw > max_dw:
+                dw = max_dw
+            w[i, c] = w[i, c] + dw
+        v = ground * (wheel_radius * (w[i, 0] + w[i, 1]) / 2.0)
+        omega = ground * (wheel_radius * (w[i, 0] - w[i, 1]) / wheel_separation)
+        if abs(v * omega) > lat:
+            omega = math.copysign(lat / abs(v), omega)
+        turn = omega * h
+        th = yaw[i]
+        th1 = th + turn
+        if abs(turn) < 1e-9:
+            nx = x[i] + v * h * math.cos(th)
+            ny = y[i] + v * h * math.sin(th)
+        else:
+            nx = x[i] + v / omega * (math.sin(th1) - math.sin(th))
+            ny = y[i] - v / omega * (math.cos(th1) - math.cos(th))
+        x[i] = nx
+        y[i] = ny
+        yaw[i] = (th1 + np.pi) % (2 * np.pi) - np.pi
+        odometer[i] += abs(v) * h
+
+
+def _seg_d2(j, nx, ny, pts, seg_dir, seg_len):
+    """Squared distance from (nx, ny) to segment j, and the clamped position t along it."""
+    rx = nx - pts[j, 0]
+    ry = ny - pts[j, 1]
+    # min/max, not if/elif: numba's branches made this 10x slower (35 ns instead of 3 ns).
+    t = min(max(rx * seg_dir[j, 0] + ry * seg_dir[j, 1], 0.0), seg_len[j])
+    ex = nx - (pts[j, 0] + t * seg_dir[j, 0])
+    ey = ny - (pts[j, 1] + t * seg_dir[j, 1])
+    return ex * ex + ey * ey, t
+
+
 def _project(i, robots, line):
-    """Centreline.project with a hint window, and the progress update of robot i."""
+    """Centreline.project's walk from the hint segment, and the progress update of robot i.
+
+    From the previous segment, step to the neighbouring segment (forward first, else backward)
+    while it is strictly closer: the nearest point of the line near the hint. ``line[5]`` bounds
+    the steps walked.
+    """
     x, y, seg, s_near, progress, cross = (robots[0], robots[1], robots[3], robots[4], robots[5],
                                           robots[6])
-    pts, seg_dir, seg_len, seg_s, length, window = line
+    pts, seg_dir, seg_len, seg_s, length, max_walk = line
     nx = x[i]
     ny = y[i]
     m = pts.shape[0]
-    best = np.inf
-    best_seg = 0
-    best_t = 0.0
-    best_rx = 0.0
-    best_ry = 0.0
-    for k in range(-window, window + 1):
-        j = (seg[i] + k) % m
-        rx = nx - pts[j, 0]
-        ry = ny - pts[j, 1]
-        t = rx * seg_dir[j, 0] + ry * seg_dir[j, 1]
-        if t < 0.0:
-            t = 0.0
-        elif t > seg_len[j]:
-            t = seg_len[j]
-        ex = nx - (pts[j, 0] + t * seg_dir[j, 0])
-        ey = ny - (pts[j, 1] + t * seg_dir[j, 1])
-        d2 = ex * ex + ey * ey
-        if d2 < best:
-            best = d2
-            best_seg = j
-            best_t = t
-            best_rx = rx
-            best_ry = ry
-    s = seg_s[best_seg] + best_t
-    c = seg_dir[best_seg, 0] * best_ry - seg_dir[best_seg, 1] * best_rx
-    dist = math.sqrt(best)
+    j = seg[i]
+    if j < 0 or j >= m:
+        j %= m
+    # Neighbours by comparison, not %: integer division is the slowest operation here.
+    d, t = _seg_d2(j, nx, ny, pts, seg_dir, seg_len)
+    jn = j + 1 if j + 1 < m else 0
+    dn, tn = _seg_d2(jn, nx, ny, pts, seg_dir, seg_len)
+    step = 0
+    if dn < d:
+        j, d, t, step = jn, dn, tn, 1
+    else:
+        jp = j - 1 if j > 0 else m - 1
+        dp, tp = _seg_d2(jp, nx, ny, pts, seg_dir, seg_len)
+        if dp < d:
+            j, d, t, step = jp, dp, tp, -1
+    if step != 0:
+        for _ in range(max_walk):
+            jc = j + step
+            if jc == m:
+                jc = 0
+            elif jc < 0:
+                jc = m - 1
+            dc, tc = _seg_d2(jc, nx, ny, pts, seg_dir, seg_len)
+            if dc < d:
+                j, d, t = jc, dc, tc
+            else:
+                break
+    rx = nx - pts[j, 0]
+    ry = ny - pts[j, 1]
+    s = seg_s[j] + t
+    c = seg_dir[j, 0] * ry - seg_dir[j, 1] * rx
+    dist = math.sqrt(d)
     cross[i] = dist if c >= 0 else -dist
     ds = s - s_near[i]
-    ds -= length * np.round(ds / length)
+    if abs(ds) >= 0.5 * length:  # else round(ds / length) is 0 (half to even): ds unchanged
+        ds -= length * np.round(ds / length)
     progress[i] += ds
     s_near[i] = s
-    seg[i] = best_seg
+    seg[i] = j
 
 
 def _look(i, robots, camera, floor, image):
-    """Render robot i's camera into image[i] and return its line state."""
+    """Render robot i's camera into image[i] and return its line state (single-threaded use)."""
+    return _look_into(i, robots, camera, floor, image, camera[9][0])
+
+
+def _look_into(i, robots, camera, floor, image, scratch):
+    """``_look`` with a scratch row of one int64 per pixel (one per thread).
+
+    Two passes so that the first (pose -> texel index, the arithmetic of ``Floor.sample``) is
+    branch-free and vectorises; the second gathers the texels; the third reads the line state
+    as ``perception.states_from_mask`` does.
+    """
     x, y, yaw = robots[0], robots[1], robots[2]
-    ground_x, ground_y, hits, row_start, width, bounds, line_max, lost, beyond = camera
+    ground_x, ground_y, hits, row_start, width = camera[0], camera[1], camera[2], camera[3], camera[4]
+    bounds, line_max, lost, beyond = camera[5], camera[6], camera[7], camera[8]
     tex, x_min, y_max, texel = floor
     fh, fw = tex.shape
+    fhf = float(fh)
+    fwf = float(fw)
     cy = math.cos(yaw[i])
     sy = math.sin(yaw[i])
-    for p in range(ground_x.shape[0]):
-        val = beyond
-        if hits[p]:
-            wx = x[i] + cy * ground_x[p] - sy * ground_y[p]
-            wy = y[i] + sy * ground_x[p] + cy * ground_y[p]
-            col = math.floor((wx - x_min) / texel)
-            row = math.floor((y_max - wy) / texel)
-            if col >= 0 and col < fw and row >= 0 and row < fh:
-                val = tex[row, col]
-        image[i, p] = val
-    first = -1
+    xi = x[i]
+    yi = y[i]
+    npix = ground_x.shape[0]
+    for p in range(npix):
+        wx = xi + cy * ground_x[p] - sy * ground_y[p]
+        wy = yi + sy * ground_x[p] + cy * ground_y[p]
+        fc = np.floor((wx - x_min) / texel)
+        fr = np.floor((y_max - wy) / texel)
+        # In float: NaN and far-off positions fail the test, as in Floor.sample.
+        inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[p]
+        scratch[p] = np.int64(fr) * fw + np.int64(fc) if inside else -1
+    flat = tex.reshape(fh * fw)
+    for p in range(npix):
+        k = scratch[p]
+        image[i, p] = flat[k] if k >= 0 else beyond
+    first = width
     last = -1
-    for p in range(width):
-        if image[i, row_start + p] <= line_max:
-            if first < 0:
-                first = p
-            last = p
-    if first < 0:
-        lft = width
-        rgt = width
-    else:
-        lft = first
-        rgt = width - 1 - last
+    for p in range(width):  # branch-free
+        on = image[i, row_start + p] <= line_max
+        first = min(first, p if on else width)
+        last = p if on else last
+    lft = first
+    rgt = width - 1 - last          # width when there is no line pixel
     middle = (lft + (width - rgt)) / 2.0
     st = 0
     while st < bounds.shape[0] and middle > bounds[st]:
@@ -144,13 +232,54 @@ def _look(i, robots, camera, floor, image):
     return st
 
 
-def _step(wheels, dt, wheel_radius, wheel_separation, robots, camera, floor, line, move,
-          image, state):
-    """One frame for every robot: drive (when ``move``), render, perceive."""
-    for i in numba.prange(wheels.shape[0]):
-        _robot_step(i, wheels[i, 0], wheels[i, 1], dt, wheel_radius, wheel_separation,
-                    robots, line, move)
-        state[i] = _look(i, robots, camera, floor, image)
+def _step(lo, hi, wheels, dt, wheel_radius, wheel_separation, robots, camera, floor, line,
+          move, image, state, scratch, rewards, max_steps, reward, lost, truncated):
+    """One frame for robots lo..hi-1: drive (when ``move``), render, perceive, and the frame's
+    reward, lost and truncated flags (truncated: ``steps >= max_steps`` after a move, not lost).
+
+    ``scratch`` is this call's row of int64 per pixel: calls on disjoint ranges with their own
+    scratch run concurrently on several threads (the kernels release the GIL).
+    """
+    steps = robots[8]
+    lost_state = camera[7]
+    if move:  # two loops: the look loop alone vectorises better
+        for i in range(lo, hi):
+            _robot_step(i, wheels[i, 0], wheels[i, 1], dt, wheel_radius, wheel_separation,
+                        robots, line, move)
+    for i in range(lo, hi):
+        st = _look_into(i, robots, camera, floor, image, scratch)
+        state[i] = st
+        reward[i] = rewards[st]
+        gone = st == lost_state
+        lost[i] = gone
+        truncated[i] = move and steps[i] >= max_steps and not gone
+
+
+def _step_threads(parts, wheels, dt, wheel_radius, wheel_separation, robots, camera, floor, line,
+                  move, image, state, scratch, rewards, max_steps, reward, lost, truncated):
+    """``_step`` over ``parts`` equal ranges of robots in parallel (numba's threads).
+
+    numba's parallel loop cannot take a tuple nested in a tuple (the drivetrain's parameters,
+    ``robots[9]``), so the robots tuple is taken apart outside the loop and put together inside.
+    ``Simulator`` uses this only when ``robots`` has that layout.
+    """
+    n = wheels.shape[0]
+    head = robots[:9]
+    params = robots[9]
+    tail = robots[10:]
+    for k in numba.prange(parts):
+        rob = head + (params,) + tail
+        step(n * k // parts, n * (k + 1) // parts, wheels, dt, wheel_radius, wheel_separation,
+             rob, camera, floor, line, move, image, state, scratch[k], rewards, max_steps,
+             reward, lost, truncated)
+
+
+def _look_some(idx, robots, camera, floor, image, state):
+    """Render and perceive only robots ``idx`` (after a reset of some robots)."""
+    row = camera[9][0]
+    for k in range(idx.shape[0]):
+        i = idx[k]
+        state[i] = _look_into(i, robots, camera, floor, image, row)
 
 
 def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels, rewards,
@@ -197,14 +326,19 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
 
 
 if AVAILABLE:
-    _opts = dict(cache=True, nogil=True)
+    # _nrt=False: no reference counting of arrays. The kernels allocate nothing, and numba's
+    # atomic incref/decref of the arrays used in branches made a segment test 35 ns, not 3 ns.
+    _opts = dict(cache=True, nogil=True, _nrt=False)
+    _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
+    _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
     _project = numba.njit(inline="always", **_opts)(_project)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
+    _look_into = numba.njit(inline="always", **_opts)(_look_into)
     _look = numba.njit(inline="always", **_opts)(_look)
-    # prange is a plain range in the serial build.
-    step_serial = numba.njit(**_opts)(_step)
-    step_parallel = numba.njit(parallel=True, **_opts)(_step)
+    step = numba.njit(**_opts)(_step)
+    step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
+    look_some = numba.njit(**_opts)(_look_some)
 else:
-    step_serial = step_parallel = qlearning_run = None
+    step = step_threads = qlearning_run = look_some = None

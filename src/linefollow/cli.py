@@ -15,7 +15,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .config import ActionConfig, CameraConfig, QLearningConfig, SimConfig
+from .config import ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, SimConfig
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -71,16 +71,22 @@ def config_from_options(args: argparse.Namespace, cls, prefix: str = "", base=No
 
 def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:
     base = base or SimConfig()
+    physics = PhysicsConfig.ideal() if getattr(args, "ideal", False) else base.physics
     return dataclasses.replace(
         base,
         camera=config_from_options(args, CameraConfig, "camera-", base.camera),
         actions=config_from_options(args, ActionConfig, "", base.actions),
+        physics=config_from_options(args, PhysicsConfig, "", physics),
     )
 
 
 def add_sim_options(parser) -> None:
     add_config_options(parser, ActionConfig)
     add_config_options(parser, CameraConfig, prefix="camera-")
+    parser.add_argument("--ideal", action="store_true",
+                        help="purely kinematic simulator: every PhysicsConfig effect off "
+                             "(options below still apply on top)")
+    add_config_options(parser, PhysicsConfig)
 
 
 def add_track_options(parser, default: str | None = "race_city") -> None:
@@ -107,6 +113,12 @@ def _add_train(sub) -> None:
     p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
                    help="learning algorithm (default: qlearning, the original's)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seeds", default=None, metavar="1..K",
+                   help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
+                        "runs DIR/seed<S>/ and DIR/summary.json, DIR from --out "
+                        "(default: runs/<algo>-<track>-seeds)")
+    p.add_argument("--jobs", type=int, default=None, metavar="J",
+                   help="with --seeds: processes training at the same time (default: CPUs)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run folder (default: runs/<algo>-<track>-seed<S>)")
     p.add_argument("--num-envs", type=int, default=1, metavar="N",
@@ -115,11 +127,22 @@ def _add_train(sub) -> None:
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_config_options(p, QLearningConfig)
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="dqn: learning budget in environment steps (default: 200000)")
+    p.add_argument("--obs", choices=["rows", "row", "state"], default=None,
+                   help="dqn: network input, the last k camera rows, one row, or the line state "
+                        "(default: rows)")
+    from .config import DQNConfig
+
+    add_config_options(p, DQNConfig, prefix="dqn-",
+                       skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
     add_sim_options(p)
     p.set_defaults(run=_run_train)
 
 
 def _run_train(args) -> int:
+    if getattr(args, "seeds", None) is not None:
+        return _run_seeds(args)
     if args.algo != "qlearning":
         mod = importlib.import_module(".dqn", __package__)
         return mod.run_train(args)
@@ -178,6 +201,96 @@ def bar_time(bar) -> float:
 
 def _safe(name: str) -> str:
     return "".join(c if c.isalnum() or c in "-_." else "-" for c in name)
+
+
+# -- train --seeds -------------------------------------------------------------------------------
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"1..4"`` -> [1, 2, 3, 4]; ``"1,2,5"``; both mixed (``"1..3,7"``)."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        part = part.strip()
+        try:
+            if ".." in part:
+                lo, hi = (int(v) for v in part.split(".."))
+                if hi < lo:
+                    raise ValueError
+                seeds.extend(range(lo, hi + 1))
+            elif part:
+                seeds.append(int(part))
+        except ValueError:
+            raise LinefollowError(f"--seeds: {part!r} is not a seed or a range A..B") from None
+    if not seeds or min(seeds) < 0:
+        raise LinefollowError("--seeds needs at least one seed, each 0 or more")
+    if len(set(seeds)) != len(seeds):
+        raise LinefollowError("--seeds lists a seed twice")
+    return seeds
+
+
+def _train_one(args) -> tuple[int, int, str]:
+    """One seed of ``train --seeds`` (in a worker process): (seed, exit code, its output)."""
+    import contextlib
+    import io
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        try:
+            rc = _run_train(args)
+        except LinefollowError as exc:
+            print(f"error: {exc}")
+            rc = 2
+    return args.seed, int(rc or 0), buf.getvalue()
+
+
+def _run_seeds(args) -> int:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+    import os
+    import time
+
+    seeds = parse_seeds(args.seeds)
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if jobs < 1:
+        raise LinefollowError("--jobs must be at least 1")
+    jobs = min(jobs, len(seeds))
+    track = load_track_from(args)  # fail early on a bad track, before any process starts
+    base = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seeds"
+    runs = []
+    for seed in seeds:
+        one = argparse.Namespace(**vars(args))
+        one.seeds, one.seed, one.quiet, one.out = None, seed, True, base / f"seed{seed}"
+        runs.append(one)
+    t0 = time.perf_counter()
+    results: dict[int, tuple[int, str]] = {}
+    if jobs == 1:
+        for one in runs:
+            seed, rc, text = _train_one(one)
+            results[seed] = (rc, text)
+            print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
+    else:
+        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+        with cf.ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
+            futures = [pool.submit(_train_one, one) for one in runs]
+            for fut in cf.as_completed(futures):
+                seed, rc, text = fut.result()
+                results[seed] = (rc, text)
+                print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
+    wall = time.perf_counter() - t0
+    summary = {"algo": args.algo, "track": track.name, "seeds": seeds, "jobs": jobs,
+               "wall_time_s": round(wall, 3), "runs": []}
+    for seed in seeds:
+        rc, _ = results[seed]
+        rec_path = base / f"seed{seed}" / "records.json"
+        rec = json.loads(rec_path.read_text()) if rc in (0, 130) and rec_path.is_file() else {}
+        summary["runs"].append({"seed": seed, "exit": rc, "dir": str(base / f"seed{seed}"),
+                                "records": rec})
+    base.mkdir(parents=True, exist_ok=True)
+    (base / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    ok = sum(results[s][0] == 0 for s in seeds)
+    print(f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes); "
+          f"saved {base}/seed<S>/ and {base}/summary.json")
+    return 0 if ok == len(seeds) else max(results[s][0] for s in seeds)
 
 
 # -- drive ---------------------------------------------------------------------------------------

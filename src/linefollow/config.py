@@ -100,6 +100,7 @@ class SimConfig(_Checked):
     robot: RobotConfig = field(default_factory=RobotConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     actions: ActionConfig = field(default_factory=ActionConfig)
+    physics: "PhysicsConfig" = field(default_factory=lambda: PhysicsConfig())
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -117,3 +118,121 @@ def replace(cfg: Any, **changes: Any) -> Any:
     if unknown:
         raise ValueError(f"unknown {type(cfg).__name__} field(s) {unknown}; valid: {sorted(names)}")
     return dataclasses.replace(cfg, **changes)
+
+
+@dataclass(frozen=True)
+class PhysicsConfig(_Checked):
+    """What Gazebo adds to the kinematics: motor response, latency, slip, noise.
+
+    The defaults are fitted by ``linefollow calibrate`` to the original's recorded Gazebo lap
+    times of its hand controller (docs/fidelity.md); ``PhysicsConfig.ideal()`` (``--ideal``)
+    switches every effect off, which gives the purely kinematic simulator bit for bit.
+    """
+
+    # -- calibrated to Gazebo (``linefollow calibrate``, docs/fidelity.md) ---------------------
+    # latency, wheel_slip, lateral_friction: fitted; plugin_rate, motor_torque, mass: the
+    # original's plugin and URDF; motor_time_constant 0: ODE's joint motor reaches the target
+    # speed within one physics step whenever the torque limit allows (it is the binding limit).
+    latency: float = _f(0.0, "delay from a camera frame to its wheel command reaching the motor "
+                        "plugin [s] (image transport, perception, ROS messages)", 0.0, 1.0)
+    plugin_rate: float = _f(30.0, "rate at which the motor plugin re-applies the latest command "
+                            "[Hz] (the original's plugin: <= 30 Hz); 0 = continuously", 0.0, 10000.0)
+    motor_time_constant: float = _f(0.0, "first-order time constant of the wheel-speed response to "
+                                    "the applied command [s] (joint velocity controller)", 0.0, 10.0)
+    motor_torque: float = _f(6.0, "max wheel torque [N m] (limits wheel acceleration); 0 = unlimited",
+                             0.0, 1e6)
+    mass: float = _f(10.0, "robot mass [kg] (each wheel accelerates half of it)", 0.01, 1e6)
+    wheel_slip: float = _f(0.075, "fraction of the wheels' surface speed lost to slip and tyre "
+                           "compression (ground speed = (1 - slip) r w)", 0.0, 0.9)
+    lateral_friction: float = _f(0.08, "friction coefficient limiting centripetal acceleration to "
+                                 "mu g (the path curvature saturates); 0 = unlimited", 0.0, 100.0)
+    substep_rate: float = _f(210.0, "integration sub-steps per second (within each camera frame)",
+                             1.0, 100000.0)
+    # -- robustness settings for evaluation (neutral by default) ------------------------------
+    sensor_noise: float = _f(0.0, "std of Gaussian grey-level noise added to every camera pixel", 0.0,
+                             255.0)
+    motor_gain: float = _f(1.0, "factor on both commanded wheel speeds (weak or strong motors)", 0.0,
+                           10.0)
+    motor_imbalance: float = _f(0.0, "right wheel speed x (1 + this), left x (1 - this)", -0.5, 0.5)
+    noise_seed: int = _f(0, "seed of the simulator's sensor-noise generator", 0, 2**63 - 1)
+
+    @classmethod
+    def ideal(cls) -> "PhysicsConfig":
+        """Every effect off: the purely kinematic simulator."""
+        return cls(latency=0.0, plugin_rate=0.0, motor_time_constant=0.0, motor_torque=0.0,
+                   wheel_slip=0.0, lateral_friction=0.0, sensor_noise=0.0, motor_gain=1.0,
+                   motor_imbalance=0.0)
+
+    @property
+    def dynamic(self) -> bool:
+        """Whether any effect on the motion is on (else the exact kinematic step is used)."""
+        return bool(self.latency > 0 or self.plugin_rate > 0 or self.motor_time_constant > 0
+                    or self.motor_torque > 0 or self.wheel_slip > 0 or self.lateral_friction > 0
+                    or self.motor_gain != 1.0 or self.motor_imbalance != 0.0)
+
+
+
+@dataclass(frozen=True)
+class DQNConfig(_Checked):
+    """Deep Q-learning from camera rows (DQN / Double DQN, PyTorch; the [dqn] extra)."""
+
+    steps: int = _f(200_000, "learning budget in environment steps (summed over all robots)", 1,
+                    10**10)
+    obs: str = _f("rows", "network input: rows (last k camera rows), row (one row) or state "
+                  "(one-hot line state)")
+    k: int = _f(4, "camera rows stacked in the input (obs rows)", 1, 64)
+    num_envs: int = _f(1, "robots collecting experience in one batched simulator", 1, 4096)
+    max_steps: int = _f(3500, "steps after which an episode is truncated (not terminal: bootstrapped)",
+                        1, 10**9)
+    random_start: bool = _f(False, "start each episode at a random one of the track's start poses")
+    start_lateral: float = _f(0.03, "start up to this far left or right of the start pose [m]", 0.0,
+                              1.0)
+    start_yaw: float = _f(0.1, "start turned by up to this angle [rad]", 0.0, math.pi)
+    double: bool = _f(True, "Double DQN: the online net picks the next action, the target net "
+                      "scores it (set by --algo)")
+    hidden: str = _f("64,64", "hidden layer sizes of the Q-network MLP, comma-separated")
+    learning_rate: float = _f(5e-4, "Adam learning rate", 0.0, 1.0)
+    buffer_size: int = _f(100_000, "replay memory size [transitions]", 1, 10**8)
+    batch_size: int = _f(128, "transitions per gradient step", 1, 65536)
+    gamma: float = _f(0.98, "discount factor", 0.0, 1.0)
+    reward_scale: float = _f(0.01, "factor on the rewards the network learns (-1000 lost -> -10)",
+                             1e-9, 1e9)
+    learning_starts: int = _f(2_000, "environment steps of experience before learning starts", 0,
+                              10**10)
+    train_frequency: int = _f(4, "environment steps per gradient step", 1, 10**6)
+    target_update: int = _f(1_000, "environment steps between target network updates", 1, 10**9)
+    tau: float = _f(1.0, "target update: target = tau * online + (1 - tau) * target (1 = copy)",
+                    0.0, 1.0)
+    huber: bool = _f(True, "Huber (smooth L1) loss; --no-dqn-huber for squared error")
+    grad_clip: float = _f(10.0, "max gradient norm (0 = no clipping)", 0.0, 1e9)
+    epsilon_schedule: str = _f("linear", "exploration schedule: linear or exp")
+    epsilon_start: float = _f(1.0, "epsilon at the first step", 0.0, 1.0)
+    epsilon_end: float = _f(0.02, "final epsilon", 0.0, 1.0)
+    epsilon_fraction: float = _f(0.2, "linear: fraction of the budget over which epsilon falls "
+                                 "from start to end", 1e-9, 1.0)
+    epsilon_decay: float = _f(1e-4, "exp: epsilon = end + (start - end) exp(-decay * step)", 0.0, 1.0)
+    threads: int = _f(1, "torch CPU threads", 1, 256)
+
+    def epsilon(self, step: int) -> float:
+        if self.epsilon_schedule == "exp":
+            return self.epsilon_end + (self.epsilon_start - self.epsilon_end) * math.exp(
+                -self.epsilon_decay * step)
+        frac = min(1.0, step / (self.epsilon_fraction * self.steps))
+        return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
+
+    def hidden_sizes(self) -> tuple[int, ...]:
+        try:
+            sizes = tuple(int(h) for h in self.hidden.split(",") if h.strip())
+        except ValueError:
+            sizes = (0,)
+        if not sizes or min(sizes) < 1:
+            raise ConfigError(f"hidden = {self.hidden!r}: give layer sizes like 64,64")
+        return sizes
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.obs not in ("rows", "row", "state"):
+            raise ConfigError(f"obs = {self.obs!r}: choose rows, row or state")
+        if self.epsilon_schedule not in ("linear", "exp"):
+            raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
+        self.hidden_sizes()

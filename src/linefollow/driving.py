@@ -108,6 +108,9 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     max_steps = int(math.ceil(budget / sim.dt))
     poses = [start] if start is not None else None
     frame = sim.reset(poses=poses)
+    policy_reset = getattr(policy, "reset", None)   # policies with a memory (stacked rows)
+    if policy_reset is not None:
+        policy_reset()
     rep = DriveReport(track.name, policy.name, laps)
     sq_sum = 0.0
     lap_start_t = 0.0
@@ -142,6 +145,8 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
             rep.line_lost += 1
             rep.distance_m += float(sim.odometer[0])
             frame = sim.reset(poses=poses)
+            if policy_reset is not None:
+                policy_reset()
             laps_since_reset = 0
             lap_start_t = t
             prev_omega = None

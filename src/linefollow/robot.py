@@ -33,3 +33,88 @@ def integrate(x, y, yaw, v, omega, dt: float):
     ny = np.where(straight, y + v * dt * np.sin(yaw), y - v / safe * (np.cos(yaw1) - np.cos(yaw)))
     yaw1 = (yaw1 + np.pi) % (2 * np.pi) - np.pi
     return nx, ny, yaw1
+
+
+# -- what Gazebo adds: the drivetrain between a command and the motion ----------------------------
+
+GRAVITY = 9.81
+
+
+class Drivetrain:
+    """Per-robot command pipeline and wheel dynamics of ``PhysicsConfig`` (arrays over N robots).
+
+    A camera frame of ``dt`` seconds is integrated in ``K`` sub-steps of ``h = dt / K``:
+
+    1. the command of frame m (times the motor gain) is queued; it reaches the motor plugin
+       ``latency`` seconds after the frame (``D = round(latency / h)`` sub-steps later);
+    2. the plugin applies the latest command it has received at its own rate (every ``P``
+       sub-steps, ``P = round(1 / (plugin_rate h))``) and holds it in between;
+    3. each wheel's speed follows the applied speed with time constant ``motor_time_constant``,
+       its change limited to ``torque / (r^2 mass / 2) * h`` per sub-step (the torque limit on a
+       wheel accelerating half the robot);
+    4. the ground moves by ``(1 - wheel_slip)`` of the wheels' surface speed, and the path's
+       curvature is limited so that ``|v omega| <= lateral_friction * g``;
+    5. the pose moves along the exact arc of each sub-step.
+
+    The numba kernel (``_kernels._drive``) repeats these steps operation for operation.
+    """
+
+    def __init__(self, robot_cfg: RobotConfig, phys, dt: float, n: int):
+        import math
+
+        self.dynamic = phys.dynamic
+        self.r, self.b = robot_cfg.wheel_radius, robot_cfg.wheel_separation
+        self.k = max(1, int(round(dt * phys.substep_rate))) if self.dynamic else 1
+        self.h = dt / self.k
+        delay = int(round(phys.latency / self.h))
+        self.d, self.rr = delay // self.k, delay % self.k         # whole frames, then sub-steps
+        self.nbuf = self.d + 1
+        self.p = max(1, int(round(1.0 / (phys.plugin_rate * self.h)))) if phys.plugin_rate > 0 else 1
+        tau = phys.motor_time_constant
+        self.alpha = 1.0 - math.exp(-self.h / tau) if tau > 0 else 1.0
+        self.max_dw = (phys.motor_torque / (self.r * self.r * phys.mass / 2.0) * self.h
+                       if phys.motor_torque > 0 else math.inf)
+        self.ground = 1.0 - phys.wheel_slip
+        self.lat = phys.lateral_friction * GRAVITY if phys.lateral_friction > 0 else math.inf
+        self.gain_r = phys.motor_gain * (1.0 + phys.motor_imbalance)
+        self.gain_l = phys.motor_gain * (1.0 - phys.motor_imbalance)
+        self.buf = np.zeros((n, self.nbuf, 2))   # commands on their way to the plugin
+        self.recv = np.zeros((n, 2))             # the latest command the plugin has received
+        self.applied = np.zeros((n, 2))          # the command the plugin applies
+        self.w = np.zeros((n, 2))                # wheel speeds (right, left) [rad/s]
+
+    def params(self) -> tuple:
+        """The kernel's view: (dynamic, K, h, d, rr, nbuf, P, alpha, max_dw, ground, lat, gains)."""
+        return (1 if self.dynamic else 0, self.k, self.h, self.d, self.rr, self.nbuf, self.p,
+                self.alpha, self.max_dw, self.ground, self.lat, self.gain_r, self.gain_l)
+
+    def reset(self, idx) -> None:
+        """Robots ``idx`` stand still with a stop command everywhere in the pipeline."""
+        self.buf[idx] = 0.0
+        self.recv[idx] = 0.0
+        self.applied[idx] = 0.0
+        self.w[idx] = 0.0
+
+    def step(self, x, y, yaw, odometer, steps, wheels) -> None:
+        """One frame for all robots at commands ``wheels`` (N, 2); updates the arrays in place."""
+        rows = np.arange(len(x))
+        m = steps
+        self.buf[rows, m % self.nbuf, 0] = self.gain_r * wheels[:, 0]
+        self.buf[rows, m % self.nbuf, 1] = self.gain_l * wheels[:, 1]
+        w = self.w
+        for j in range(self.k):
+            if j == self.rr:
+                sel = m >= self.d
+                slot = (m - self.d) % self.nbuf
+                self.recv[sel] = self.buf[rows[sel], slot[sel]]
+            tick = (m * self.k + j) % self.p == 0
+            self.applied[tick] = self.recv[tick]
+            dw = (self.applied - w) * self.alpha
+            w += np.minimum(np.maximum(dw, -self.max_dw), self.max_dw)
+            v = self.ground * (self.r * (w[:, 0] + w[:, 1]) / 2.0)
+            omega = self.ground * (self.r * (w[:, 0] - w[:, 1]) / self.b)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                omega = np.where(np.abs(v * omega) > self.lat,
+                                 np.copysign(self.lat / np.abs(v), omega), omega)
+            x[:], y[:], yaw[:] = integrate(x, y, yaw, v, omega, self.h)
+            odometer += np.abs(v) * self.h

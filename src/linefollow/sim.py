@@ -1,8 +1,11 @@
 """The embedded simulator: N robots on one track, one batched core.
 
 Every quantity is an array over the N robots; a single robot is N = 1. One call of ``step`` is one
-camera frame: the wheel command is held for ``1 / camera.rate`` seconds, then each robot's camera
-renders its row and perception reads the line state. Robots do not see each other.
+camera frame: the wheel command goes through the drivetrain for ``1 / camera.rate`` seconds
+(latency, the motor plugin's rate, wheel dynamics, slip: ``robot.Drivetrain``, configured by
+``SimConfig.physics``; with ``PhysicsConfig.ideal()`` the command is simply held), then each
+robot's camera renders its row (plus sensor noise, when set) and perception reads the line
+state. Robots do not see each other.
 
 The Gymnasium environments, the trainers, the evaluation and the ROS stand-in for Gazebo are all
 thin layers over this class.
@@ -10,6 +13,8 @@ thin layers over this class.
 
 from __future__ import annotations
 
+import threading
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -30,6 +35,12 @@ class Frame:
     reward: np.ndarray      # (N,) float64 reward of the new state
     lost: np.ndarray        # (N,) bool, line lost: the episode terminates
     truncated: np.ndarray   # (N,) bool, step limit reached (and line not lost)
+
+
+_NO_LIMIT = np.iinfo(np.int64).max
+# numba's default threading layer must not be entered by two threads at once: a step that finds
+# it busy (another thread's simulator is stepping in parallel) runs serially instead.
+_PARALLEL = threading.Lock()
 
 
 class Simulator:
@@ -65,8 +76,15 @@ class Simulator:
         self.odometer = np.zeros(n)                  # metres driven since the reset
         self._s = np.zeros(n)                        # arc length of the nearest point on the line
         self._seg = np.zeros(n, dtype=np.int64)      # its segment: the hint for the next search
-        self._window = 24                            # segments searched either side of the hint
         self._still = np.zeros((n, 2))
+        self._view: tuple[np.ndarray, np.ndarray] | None = None  # last (image, state) of all robots
+        self._start_proj: dict[tuple[float, float], tuple[float, float, int]] = {}
+        self._pace: list[float | None] = [None, None]   # seconds per step: one loop, threads
+        self._probes = 0
+        self.physics = self.cfg.physics
+        self.drivetrain = robot.Drivetrain(self.cfg.robot, self.physics, self.dt, n)
+        # Sensor noise is drawn here, in numpy, for both backends (same draws, same images).
+        self.noise_rng = np.random.default_rng(self.physics.noise_seed)
         self._kargs = self._kernel_args()
 
     # -- poses -------------------------------------------------------------------------------
@@ -75,23 +93,47 @@ class Simulator:
         """Put robots ``which`` (bool mask or indices; all when None) at ``poses``.
 
         Without poses every robot starts at the track's default start (its first start pose).
-        Returns the frame the reset robots now see (other robots' entries are their current view).
+        Returns the frame the reset robots now see. Only they are rendered: the other robots'
+        entries are copied from the last frame (so a frame's arrays must not be modified in
+        place). Start positions are projected onto the line once and cached.
         """
-        idx = np.arange(self.n) if which is None else np.flatnonzero(
-            np.asarray(which)) if np.asarray(which).dtype == bool else np.asarray(which, dtype=np.int64)
+        if which is None:
+            idx = np.arange(self.n)
+        else:
+            which = np.asarray(which)
+            idx = np.flatnonzero(which) if which.dtype == bool else which.astype(np.int64).ravel()
         if poses is None:
-            poses = [self.track.start_poses[0]] * len(idx)
-        if len(poses) != len(idx):
-            raise ValueError(f"{len(idx)} robots to reset but {len(poses)} poses")
-        self.x[idx] = [p.x for p in poses]
-        self.y[idx] = [p.y for p in poses]
-        self.yaw[idx] = [p.yaw for p in poses]
+            p = self.track.start_poses[0]
+            xs, ys, yaws = p.x, p.y, p.yaw
+        else:
+            if len(poses) != len(idx):
+                raise ValueError(f"{len(idx)} robots to reset but {len(poses)} poses")
+            xs = np.array([p.x for p in poses], dtype=np.float64)
+            ys = np.array([p.y for p in poses], dtype=np.float64)
+            yaws = np.array([p.yaw for p in poses], dtype=np.float64)
+        self.x[idx] = xs
+        self.y[idx] = ys
+        self.yaw[idx] = yaws
         self.steps[idx] = 0
         self.progress[idx] = 0.0
         self.odometer[idx] = 0.0
-        s, d, seg = self.track.line.project(np.stack([self.x[idx], self.y[idx]], axis=1))
-        self._s[idx], self.cross_track[idx], self._seg[idx] = s, d, seg
-        return self._observe(step_taken=False, move=False)
+        self.drivetrain.reset(idx)
+        self._s[idx], self.cross_track[idx], self._seg[idx] = self._locate(xs, ys, len(idx))
+        return self._observe(step_taken=False, move=False, idx=idx)
+
+    def _locate(self, xs, ys, count: int):
+        """Global projection of reset positions; start positions are projected once and cached."""
+        if np.ndim(xs) == 0:
+            key = (float(xs), float(ys))
+            if key not in self._start_proj:
+                if len(self._start_proj) > 64:
+                    self._start_proj.clear()
+                s, d, seg = self.track.line.project(np.array([key]))
+                self._start_proj[key] = (float(s[0]), float(d[0]), int(seg[0]))
+            return self._start_proj[key]
+        if count and (xs == xs[0]).all() and (ys == ys[0]).all():
+            return self._locate(xs[0], ys[0], count)
+        return self.track.line.project(np.stack([xs, ys], axis=1))
 
     def random_start_poses(self, rng: np.random.Generator, count: int) -> list[Pose]:
         poses = self.track.start_poses
@@ -115,6 +157,10 @@ class Simulator:
         return self._observe(step_taken=True)
 
     def _drive(self, wheels: np.ndarray) -> None:
+        if self.drivetrain.dynamic:
+            self.drivetrain.step(self.x, self.y, self.yaw, self.odometer, self.steps, wheels)
+            self.steps += 1
+            return
         v, omega = robot.body_velocity(self.cfg.robot, wheels[:, 0], wheels[:, 1])
         self.x[:], self.y[:], self.yaw[:] = robot.integrate(self.x, self.y, self.yaw, v, omega,
                                                             self.dt)
@@ -124,20 +170,36 @@ class Simulator:
     def _project(self) -> None:
         """Where each robot is along the line: progress, cross-track, and the next search hint."""
         line = self.track.line
-        s, d, seg = line.project(np.stack([self.x, self.y], axis=1), hint=self._seg,
-                                 window=self._window)
+        s, d, seg = line.project(np.stack([self.x, self.y], axis=1), hint=self._seg)
         ds = s - self._s
         ds -= line.length * np.round(ds / line.length)   # across the start of the loop
         self.progress += ds
         self._s[:], self.cross_track[:], self._seg[:] = s, d, seg
 
-    def _observe(self, step_taken: bool, move: bool = False, wheels=None) -> Frame:
-        if self.backend == "numba":
-            image, state = self._kernel_step(move, wheels)
+    def _observe(self, step_taken: bool, move: bool = False, wheels=None, idx=None) -> Frame:
+        """Render and perceive; after a reset (``idx``) only the reset robots are rendered."""
+        noisy = self.physics.sensor_noise > 0
+        if idx is None and self.backend == "numba" and not noisy:
+            frame = self._kernel_step(move, wheels, step_taken)
+            self._view = (frame.image, frame.state)
+            return frame
+        if idx is not None and self._view is not None and not noisy:
+            image, state = self._view[0].copy(), self._view[1].copy()
+            if len(idx):
+                if self.backend == "numba":
+                    _kernels.look_some(idx, self._kargs[3], self._kargs[4], self._kargs[5],
+                                       image.reshape(self.n, -1), state)
+                else:
+                    image[idx], state[idx] = self._render(self.x[idx], self.y[idx], self.yaw[idx])
+        elif self.backend == "numba":
+            frame = self._kernel_step(move, wheels, step_taken)
+            image, state = frame.image, frame.state
         else:
-            image = self.camera.render(self.track.floor, self.x, self.y, self.yaw)
-            row = image[:, image.shape[1] // 2, :]
-            state = perception.states_from_mask(perception.segment(row))
+            image, state = self._render(self.x, self.y, self.yaw)
+        if noisy:
+            image, state = self._add_noise(image)
+        else:
+            self._view = (image, state)
         lost = state == perception.LOST
         if step_taken and self.max_steps is not None:
             truncated = (self.steps >= self.max_steps) & ~lost
@@ -145,27 +207,90 @@ class Simulator:
             truncated = np.zeros(self.n, dtype=bool)
         return Frame(image, state, REWARDS[state], lost, truncated)
 
+    def _render(self, x, y, yaw):
+        """The numpy path: camera images and line states of robots at poses (x, y, yaw)."""
+        image = self.camera.render(self.track.floor, x, y, yaw)
+        row = image[:, image.shape[1] // 2, :]
+        return image, perception.states_from_mask(perception.segment(row))
+
+    def _add_noise(self, image: np.ndarray):
+        """Gaussian grey-level noise on every pixel (rounded, clipped), and the states it gives."""
+        noise = self.noise_rng.standard_normal(image.shape) * self.physics.sensor_noise
+        image = np.clip(np.rint(image + noise), 0, 255).astype(np.uint8)
+        row = image[:, image.shape[1] // 2, :]
+        return image, perception.states_from_mask(perception.segment(row))
+
+    @property
+    def fused_ok(self) -> bool:
+        """Whether the fused compiled trainer reproduces this simulator (no numpy-side noise)."""
+        return self.backend == "numba" and self.n == 1 and self.physics.sensor_noise == 0
+
     def _kernel_args(self):
         """The compiled kernels' view of this simulator (arrays shared, updated in place)."""
         cam, floor, line = self.camera, self.track.floor, self.track.line
         h, w = cam.shape
+        dtr = self.drivetrain
         robots = (self.x, self.y, self.yaw, self._seg, self._s, self.progress, self.cross_track,
-                  self.odometer, self.steps)
+                  self.odometer, self.steps, dtr.params(), dtr.buf, dtr.recv, dtr.applied, dtr.w)
         camera = (cam.ground_x, cam.ground_y, cam.hits.ravel(), (h // 2) * w, w,
-                  w * (perception._BOUNDS_PERCENT / 100.0), np.uint8(perception.LINE_MAX),
-                  perception.LOST, np.uint8(BEYOND_ROAD))
+                  w * (perception._BOUNDS_PERCENT / 100.0), int(perception.LINE_MAX),
+                  int(perception.LOST), int(BEYOND_ROAD),
+                  np.empty((_kernels.THREADS, h * w), np.int64))
         tex = (floor.image, floor.x_min, floor.y_max, floor.texel)
-        ln = (line.points, line.seg_dir, line.seg_len, line.s, line.length, self._window)
+        # _kernels.step_threads rebuilds the robots tuple around its one nested tuple, robots[9].
+        self._threads_ok = (len(robots) > 9 and isinstance(robots[9], tuple)
+                            and not any(isinstance(r, tuple) for k, r in enumerate(robots) if k != 9))
+        ln = (line.points, line.seg_dir, line.seg_len, line.s, line.length, len(line))
         return (self.dt, self.cfg.robot.wheel_radius, self.cfg.robot.wheel_separation,
                 robots, camera, tex, ln)
 
-    def _kernel_step(self, move: bool, wheels):
+    def _kernel_step(self, move: bool, wheels, step_taken: bool) -> Frame:
+        """The compiled step; from ``PARALLEL_FROM`` robots over numba's threads."""
         h, w = self.camera.shape
-        image = np.empty((self.n, h * w), dtype=np.uint8)
-        state = np.empty(self.n, dtype=np.int64)
-        kernel = _kernels.step_parallel if self.n >= _kernels.PARALLEL_FROM else _kernels.step_serial
-        kernel(wheels if move else self._still, *self._kargs, move, image, state)
-        return image.reshape(self.n, h, w), state
+        n = self.n
+        image = np.empty((n, h * w), dtype=np.uint8)
+        state = np.empty(n, dtype=np.int64)
+        reward = np.empty(n)
+        lost = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
+        limit = self.max_steps if step_taken and self.max_steps is not None else _NO_LIMIT
+        wheels = wheels if move else self._still
+        scratch = self._kargs[4][9]
+        parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
+        if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
+            try:
+                t0 = time.perf_counter()
+                _kernels.step_threads(parts, wheels, *self._kargs, move, image, state, scratch,
+                                      REWARDS, limit, reward, lost, truncated)
+                self._clock(1, time.perf_counter() - t0)
+            finally:
+                _PARALLEL.release()
+        else:
+            t0 = time.perf_counter()
+            _kernels.step(0, n, wheels, *self._kargs, move, image, state, scratch[0], REWARDS,
+                          limit, reward, lost, truncated)
+            if parts >= 2:
+                self._clock(0, time.perf_counter() - t0)
+        return Frame(image.reshape(n, h, w), state, reward, lost, truncated)
+
+    def _use_threads(self) -> bool:
+        """Threads or one loop, whichever the last steps found faster (same results either way).
+
+        Threads win on idle cores and lose badly when another process holds a core (each step
+        then waits for the scheduler), so both are timed and the slower is re-tried now and then.
+        """
+        serial, threads = self._pace
+        self._probes += 1
+        if threads is None or serial is None:
+            return serial is not None
+        if self._probes % 64 == 0:
+            return threads > serial      # re-try the one not in use
+        return threads <= serial
+
+    def _clock(self, k: int, dt: float) -> None:
+        old = self._pace[k]
+        favoured = old is not None and (self._probes % 64 != 0)
+        self._pace[k] = 0.7 * old + 0.3 * dt if favoured else dt
 
     # -- measurements ------------------------------------------------------------------------
 

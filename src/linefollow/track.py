@@ -75,37 +75,88 @@ class Centreline:
         yaw = np.arctan2(self.seg_dir[i, 1], self.seg_dir[i, 0])
         return xy, yaw
 
-    def project(self, xy: np.ndarray, hint: np.ndarray | None = None, window: int = 24):
+    def project(self, xy: np.ndarray, hint: np.ndarray | None = None,
+                max_walk: int | None = None):
         """Nearest point on the line of each position in ``xy`` (..., 2).
 
-        Returns (s, signed cross-track distance, left positive, segment index). With ``hint``
-        (the previous segment index of each position) only ``window`` segments either side are
-        searched, which is what a moving robot needs and much cheaper than the whole loop.
+        Returns (s, signed cross-track distance, left positive, segment index). Without ``hint``
+        every segment is searched. With ``hint`` (the previous segment index of each position)
+        the search walks from the hint to the neighbouring segment, forward first, while that is
+        strictly closer (at most ``max_walk`` steps, default the whole loop): the nearest point
+        near the hint, which is the nearest overall for a robot that moved a few centimetres
+        along a line whose radius of curvature exceeds its distance to it. This costs a few
+        segment evaluations instead of thousands; ``_kernels._project`` walks the same way with
+        the same arithmetic.
         """
         xy = np.asarray(xy, dtype=np.float64)
         flat = xy.reshape(-1, 2)
-        m = len(self)
-        if hint is None or 2 * window + 1 >= m:
-            idx = np.broadcast_to(np.arange(m), (len(flat), m))
-        else:
-            idx = (np.asarray(hint).reshape(-1, 1) + np.arange(-window, window + 1)) % m
-        p0 = self.points[idx]
-        rel = flat[:, None, :] - p0
-        d = self.seg_dir[idx]
-        # Written out (not einsum) so the compiled kernel can repeat it bit for bit.
-        t = np.clip(rel[..., 0] * d[..., 0] + rel[..., 1] * d[..., 1], 0.0, self.seg_len[idx])
-        ex = flat[:, None, 0] - (p0[..., 0] + t * d[..., 0])
-        ey = flat[:, None, 1] - (p0[..., 1] + t * d[..., 1])
-        dist2 = ex * ex + ey * ey
-        k = np.argmin(dist2, axis=1)
-        rows = np.arange(len(flat))
-        seg = idx[rows, k]
-        s = self.s[seg] + t[rows, k]
-        r = rel[rows, k]
-        cross = self.seg_dir[seg, 0] * r[:, 1] - self.seg_dir[seg, 1] * r[:, 0]
-        dist = np.sqrt(dist2[rows, k]) * np.where(cross >= 0, 1.0, -1.0)
         shape = xy.shape[:-1]
-        return s.reshape(shape), dist.reshape(shape), seg.reshape(shape)
+        if hint is None:
+            s, dist, seg = self._project_all(flat)
+            return s.reshape(shape), dist.reshape(shape), seg.reshape(shape)
+        m = len(self)
+        px, py = flat[:, 0], flat[:, 1]
+        j = np.asarray(hint, dtype=np.int64).reshape(-1) % m
+        d, t = self._seg_d2(j, px, py)
+        jn = (j + 1) % m
+        dn, tn = self._seg_d2(jn, px, py)
+        jp = (j - 1) % m
+        dp, tp = self._seg_d2(jp, px, py)
+        fwd = dn < d
+        back = ~fwd & (dp < d)
+        step = np.where(fwd, 1, np.where(back, -1, 0))
+        j = np.where(fwd, jn, np.where(back, jp, j))
+        d = np.where(fwd, dn, np.where(back, dp, d))
+        t = np.where(fwd, tn, np.where(back, tp, t))
+        active = np.flatnonzero(step)
+        for _ in range(m if max_walk is None else max_walk):
+            if not len(active):
+                break
+            jc = (j[active] + step[active]) % m
+            dc, tc = self._seg_d2(jc, px[active], py[active])
+            better = dc < d[active]
+            active = active[better]
+            j[active], d[active], t[active] = jc[better], dc[better], tc[better]
+        rx = px - self.points[j, 0]
+        ry = py - self.points[j, 1]
+        s = self.s[j] + t
+        cross = self.seg_dir[j, 0] * ry - self.seg_dir[j, 1] * rx
+        dist = np.sqrt(d) * np.where(cross >= 0, 1.0, -1.0)
+        return s.reshape(shape), dist.reshape(shape), j.reshape(shape)
+
+    def _seg_d2(self, j: np.ndarray, x: np.ndarray, y: np.ndarray):
+        """Squared distance of (x, y) to segments j and the clamped position t along them.
+
+        Written out (not einsum or clip) so that the compiled kernel repeats it bit for bit.
+        """
+        p0x, p0y = self.points[j, 0], self.points[j, 1]
+        dx, dy = self.seg_dir[j, 0], self.seg_dir[j, 1]
+        t = (x - p0x) * dx + (y - p0y) * dy
+        t = np.minimum(np.maximum(t, 0.0), self.seg_len[j])
+        ex = x - (p0x + t * dx)
+        ey = y - (p0y + t * dy)
+        return ex * ex + ey * ey, t
+
+    def _project_all(self, flat: np.ndarray, chunk: int = 64):
+        """Search of every segment (first of equally near ones), in chunks of positions."""
+        m = len(self)
+        out_s, out_d, out_seg = np.empty(len(flat)), np.empty(len(flat)), np.empty(len(flat), np.int64)
+        p0, d = self.points, self.seg_dir
+        for a in range(0, len(flat), chunk):
+            f = flat[a:a + chunk]
+            rx = f[:, None, 0] - p0[None, :, 0]
+            ry = f[:, None, 1] - p0[None, :, 1]
+            t = np.minimum(np.maximum(rx * d[:, 0] + ry * d[:, 1], 0.0), self.seg_len)
+            ex = f[:, None, 0] - (p0[:, 0] + t * d[:, 0])
+            ey = f[:, None, 1] - (p0[:, 1] + t * d[:, 1])
+            dist2 = ex * ex + ey * ey
+            seg = np.argmin(dist2, axis=1)
+            rows = np.arange(len(f))
+            cross = d[seg, 0] * ry[rows, seg] - d[seg, 1] * rx[rows, seg]
+            out_s[a:a + chunk] = self.s[seg] + t[rows, seg]
+            out_d[a:a + chunk] = np.sqrt(dist2[rows, seg]) * np.where(cross >= 0, 1.0, -1.0)
+            out_seg[a:a + chunk] = seg
+        return out_s, out_d, out_seg
 
 
 def chain_segments(start: tuple[float, float], heading: float, segments, spacing: float = 0.01):

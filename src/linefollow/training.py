@@ -95,7 +95,7 @@ def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
     result = TrainResult(table)
     rng = np.random.default_rng(seed)                       # exploration
     start_rng = np.random.default_rng([seed, 1])            # start poses, independent stream
-    run = _run_compiled if sim.backend == "numba" and sim.n == 1 else _run_reference
+    run = _run_compiled if sim.fused_ok else _run_reference
     if run is _run_compiled:
         _compile_kernels(sim, table)   # the first call compiles: keep it out of the timing
     t0 = time.perf_counter()

@@ -1,0 +1,436 @@
+"""``linefollow bench``: steps per second, reset time, training wall time and memory, side by side
+with Gymnasium's CartPole on the same machine, in one run.
+
+Every figure is the median of ``--repeats`` timed runs of at least ``--seconds`` each, after a
+warm-up (numba's compiled kernels come from its on-disk cache; a first-ever run compiles them in
+the warm-up). Actions are drawn uniformly at random beforehand, so episodes end often and resets
+(autoresets in the vector envs) are part of what is timed, as in RL training. The N = 4096 vector
+env runs in a child process whose peak resident memory (VmHWM) is reported.
+
+Nothing heavy is imported at module level: ``linefollow --help`` imports this module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import time
+
+ENV_ID = "linefollow/LineFollow-v0"
+CARTPOLE_ID = "CartPole-v1"
+DEFAULT_SIZES = (64, 1024, 4096)
+MEMORY_N = 4096
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
+    p.add_argument("--json", action="store_true", help="print the results as JSON")
+    p.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), metavar="N,N,...",
+                   help="vector env sizes (default: 64,1024,4096)")
+    p.add_argument("--seconds", type=float, default=0.5, metavar="S",
+                   help="minimum duration of one timed run (default: 0.5)")
+    p.add_argument("--repeats", type=int, default=3, metavar="K",
+                   help="timed runs per figure; the median is reported (default: 3)")
+    p.add_argument("--episodes", type=int, default=2000, metavar="E",
+                   help="Q-learning episodes on race_city for the training time (default: 2000)")
+    p.add_argument("--memory-n", type=int, default=MEMORY_N, metavar="N",
+                   help="vector env size whose peak memory is measured in a child process "
+                        "(default: 4096; 0 = skip)")
+    p.add_argument("--sync-n", type=int, default=64, metavar="N",
+                   help="size of the SyncVectorEnv comparison (default: 64; 0 = skip)")
+    p.add_argument("--no-ideal", action="store_true",
+                   help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
+    p.add_argument("--out", default=None, metavar="FILE",
+                   help="also write the JSON results to this file")
+    p.set_defaults(run=run)
+
+
+# -- timing ------------------------------------------------------------------------------------
+
+
+def _timed(fn, seconds: float, repeats: int) -> float:
+    """Median rate of ``fn()``, which does some work and returns how many steps it took."""
+    rates = []
+    for _ in range(max(1, repeats)):
+        steps = 0
+        t0 = time.perf_counter()
+        while True:
+            steps += fn()
+            dt = time.perf_counter() - t0
+            if dt >= seconds:
+                break
+        rates.append(steps / dt)
+    return statistics.median(rates)
+
+
+def _median_time(fn, count: int, repeats: int) -> float:
+    """Median over ``repeats`` of the mean duration of ``count`` calls of ``fn`` [s]."""
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        for _ in range(count):
+            fn()
+        times.append((time.perf_counter() - t0) / count)
+    return statistics.median(times)
+
+
+def _single_env_rate(env_id: str, seconds: float, repeats: int, **kwargs) -> float:
+    """Steps per second of one env through ``gymnasium.make`` (its default wrappers)."""
+    import gymnasium as gym
+    import numpy as np
+
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(0, env.action_space.n, size=4096).tolist()
+    block = 1024
+
+    def work() -> int:
+        for a in actions[:block]:
+            _, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                env.reset()
+        actions.append(actions.pop(0))  # not the same block every time
+        return block
+
+    work()
+    rate = _timed(work, seconds, repeats)
+    env.close()
+    return rate
+
+
+def _vector_env(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs):
+    import gymnasium as gym
+
+    return gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
+
+
+def _vector_env_rate(env_id: str, n: int, seconds: float, repeats: int,
+                     mode: str = "vector_entry_point", **kwargs) -> float:
+    """Env-steps per second (steps x N) of a vector env with random actions and autoreset."""
+    import numpy as np
+
+    envs = _vector_env(env_id, n, mode, **kwargs)
+    envs.reset(seed=0)
+    rng = np.random.default_rng(0)
+    batches = [rng.integers(0, envs.single_action_space.n, size=n) for _ in range(16)]
+    block = max(1, min(256, 200_000 // n))
+    k = [0]
+
+    def work() -> int:
+        for _ in range(block):
+            envs.step(batches[k[0] % len(batches)])
+            k[0] += 1
+        return block * n
+
+    work()
+    rate = _timed(work, seconds, repeats)
+    envs.close()
+    return rate
+
+
+def _sim_rate(n: int, seconds: float, repeats: int, backend: str | None = None,
+              ideal: bool = False) -> float:
+    """Robot-steps per second of the bare ``Simulator`` core, lost robots reset each step."""
+    import numpy as np
+
+    from .config import PhysicsConfig, SimConfig
+    from .sim import Simulator
+    from .track import race_city
+
+    cfg = SimConfig(physics=PhysicsConfig.ideal()) if ideal else SimConfig()
+    sim = Simulator(race_city(), n, cfg, backend=backend)
+    sim.reset()
+    rng = np.random.default_rng(0)
+    batches = [rng.integers(0, 7, size=n) for _ in range(16)]
+    block = max(1, min(256, 200_000 // n))
+    k = [0]
+
+    def work() -> int:
+        for _ in range(block):
+            f = sim.step(batches[k[0] % len(batches)])
+            k[0] += 1
+            done = f.lost | f.truncated
+            if done.any():
+                sim.reset(done)
+        return block * n
+
+    work()
+    return _timed(work, seconds, repeats)
+
+
+def _ideal_kwargs() -> dict:
+    from .config import PhysicsConfig, SimConfig
+
+    return {"sim_cfg": SimConfig(physics=PhysicsConfig.ideal())}
+
+
+# -- the child process that measures peak memory ------------------------------------------------
+
+
+def _vm_hwm_mb() -> float | None:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmHWM:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    import resource
+
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return peak / (1024.0 * 1024.0) if sys.platform == "darwin" else peak / 1024.0
+
+
+def _vm_rss_mb() -> float | None:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def _child(spec_json: str) -> None:
+    """Run one vector-env benchmark and print rate and memory as JSON (called in a subprocess)."""
+    spec = json.loads(spec_json)
+    import gymnasium  # noqa: F401  (the baseline includes the imports)
+    import numpy  # noqa: F401
+
+    if spec["env"] == ENV_ID:
+        import linefollow  # noqa: F401  (registers the env)
+        from . import sim  # noqa: F401
+    base = _vm_rss_mb()
+    kwargs = _ideal_kwargs() if spec.get("ideal") else {}
+    rate = _vector_env_rate(spec["env"], spec["n"], spec["seconds"], spec["repeats"], **kwargs)
+    print(json.dumps({"rate": rate, "peak_rss_mb": _vm_hwm_mb(), "baseline_rss_mb": base}))
+
+
+def _in_child(env_id: str, n: int, seconds: float, repeats: int, ideal: bool = False) -> dict:
+    spec = json.dumps({"env": env_id, "n": n, "seconds": seconds, "repeats": repeats,
+                       "ideal": ideal})
+    code = "import sys, linefollow.bench as b; b._child(sys.argv[1])"
+    env = dict(os.environ)
+    out = subprocess.run([sys.executable, "-c", code, spec], capture_output=True, text=True,
+                         env=env, timeout=600)
+    if out.returncode != 0:
+        raise RuntimeError(f"benchmark child failed: {out.stderr.strip().splitlines()[-1:]}")
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+# -- the run ------------------------------------------------------------------------------------
+
+
+def _versions() -> dict:
+    import gymnasium
+    import numpy
+
+    from . import __version__, _kernels
+
+    v = {"linefollow": __version__, "python": platform.python_version(),
+         "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
+    if _kernels.AVAILABLE:
+        v["numba"] = _kernels.numba.__version__
+    return v
+
+
+def _load() -> list[float]:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return []
+
+
+def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episodes: int = 2000,
+            memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64) -> dict:
+    """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
+    import gymnasium as gym
+
+    import linefollow  # noqa: F401  (registers linefollow/LineFollow-v0)
+
+    from . import _kernels
+
+    if ENV_ID not in gym.registry:
+        raise RuntimeError(f"{ENV_ID} is not registered (linefollow.env missing?)")
+    say = log or (lambda msg: None)
+    res: dict = {"command": "linefollow bench " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["bench"] else "",
+                 "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                             "processor": platform.processor() or platform.machine()},
+                 "versions": _versions(), "load_before": _load(),
+                 "backend": "numba" if _kernels.AVAILABLE else "numpy",
+                 "seconds": seconds, "repeats": repeats, "rows": []}
+    rows = res["rows"]
+
+    def row(what: str, n: int, ours: float | None, cartpole: float | None, note: str = "") -> None:
+        r = {"what": what, "n": n, "linefollow": ours, "cartpole": cartpole, "note": note}
+        r["ratio"] = (ours / cartpole) if ours and cartpole else None
+        rows.append(r)
+        say(f"  {what} N={n}: linefollow {_rate(ours)}, CartPole {_rate(cartpole)}")
+
+    say("one env through gymnasium.make ...")
+    ours = _single_env_rate(ENV_ID, seconds, repeats)
+    cp = _single_env_rate(CARTPOLE_ID, seconds, repeats)
+    row("gymnasium.make (default wrappers)", 1, ours, cp)
+    if ideal:
+        row("gymnasium.make, kinematic robot", 1,
+            _single_env_rate(ENV_ID, seconds, repeats, **_ideal_kwargs()), cp,
+            "PhysicsConfig.ideal()")
+    if sync_n:
+        say("SyncVectorEnv ...")
+        row("SyncVectorEnv", sync_n,
+            _vector_env_rate(ENV_ID, sync_n, seconds, repeats, mode="sync"),
+            _vector_env_rate(CARTPOLE_ID, sync_n, seconds, repeats, mode="sync"))
+    say("native vector envs ...")
+    mem = None
+    for n in sizes:
+        if n == memory_n:
+            child = _in_child(ENV_ID, n, seconds, repeats)
+            cp_child = _in_child(CARTPOLE_ID, n, seconds, repeats)
+            ours, cp = child["rate"], cp_child["rate"]
+            mem = {"n": n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
+                   "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
+                   "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
+                   "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
+        else:
+            ours = _vector_env_rate(ENV_ID, n, seconds, repeats)
+            cp = _vector_env_rate(CARTPOLE_ID, n, seconds, repeats)
+        row("native vector env", n, ours, cp)
+    if memory_n and mem is None:
+        child = _in_child(ENV_ID, memory_n, seconds, repeats)
+        cp_child = _in_child(CARTPOLE_ID, memory_n, seconds, repeats)
+        mem = {"n": memory_n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
+               "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
+               "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
+               "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
+    if ideal:
+        for n in sizes:
+            cp = next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
+            row("native vector env, kinematic robot", n,
+                _vector_env_rate(ENV_ID, n, seconds, repeats, **_ideal_kwargs()), cp,
+                "PhysicsConfig.ideal()")
+    say("simulator core ...")
+    for n in sizes:
+        cp = next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
+        row("Simulator core (no env layer)", n, _sim_rate(n, seconds, repeats), cp,
+            "default PhysicsConfig")
+    res["memory"] = mem
+    say("reset ...")
+    res["reset"] = _reset_times(repeats, max(sizes))
+    say(f"Q-learning, {episodes} episodes ...")
+    res["training"] = _training_time(episodes)
+    res["load_after"] = _load()
+    return res
+
+
+def _reset_times(repeats: int, n: int) -> dict:
+    import gymnasium as gym
+
+    t0 = time.perf_counter()
+    env = gym.make(ENV_ID)
+    env.reset(seed=0)
+    first = time.perf_counter() - t0
+    ours = _median_time(env.reset, 200, repeats)
+    cp_env = gym.make(CARTPOLE_ID)
+    cp_env.reset(seed=0)
+    cp = _median_time(cp_env.reset, 200, repeats)
+    envs = _vector_env(ENV_ID, n)
+    envs.reset(seed=0)
+    vec = _median_time(envs.reset, 5, repeats)
+    return {"linefollow_ms": ours * 1e3, "cartpole_ms": cp * 1e3,
+            "make_and_first_reset_ms": first * 1e3,
+            "vector_reset_all_ms": vec * 1e3, "vector_n": n}
+
+
+def _training_time(episodes: int) -> dict:
+    from .config import QLearningConfig
+    from .track import race_city
+    from .training import train_qlearning
+
+    track = race_city()
+    t0 = time.perf_counter()
+    result = train_qlearning(track, QLearningConfig(episodes=episodes), seed=0)
+    total = time.perf_counter() - t0
+    rec = result.records()
+    return {"episodes": rec["episodes"], "steps": rec["steps"],
+            "learning_time_s": result.wall_time_s, "call_time_s": total,
+            "simulated_time_s": rec["simulated_time_s"], "original_s": 71 * 60}
+
+
+# -- output -------------------------------------------------------------------------------------
+
+
+def _rate(r: float | None) -> str:
+    if r is None:
+        return "-"
+    if r >= 1e6:
+        return f"{r / 1e6:.2f} M"
+    if r >= 1e3:
+        return f"{r / 1e3:.1f} k"
+    return f"{r:.0f}"
+
+
+def table(res: dict) -> str:
+    """The results as a Markdown table plus reset, training and memory lines."""
+    lines = ["| benchmark | N | linefollow steps/s | CartPole steps/s | linefollow / CartPole |",
+             "|---|---:|---:|---:|---:|"]
+    for r in res["rows"]:
+        ratio = "-" if r["ratio"] is None else (
+            f"{r['ratio']:.2f}x" if r["ratio"] >= 1 else f"1/{1 / r['ratio']:.1f}")
+        what = r["what"] + (f" ({r['note']})" if r["note"] else "")
+        lines.append(f"| {what} | {r['n']} | {_rate(r['linefollow'])} | {_rate(r['cartpole'])} "
+                     f"| {ratio} |")
+    out = "\n".join(lines) + "\n\n"
+    rs = res.get("reset")
+    if rs:
+        out += (f"- reset (gymnasium.make env): {rs['linefollow_ms']:.3f} ms "
+                f"(CartPole {rs['cartpole_ms']:.3f} ms); make + first reset "
+                f"{rs['make_and_first_reset_ms']:.0f} ms; reset of all {rs['vector_n']} robots "
+                f"of a vector env {rs['vector_reset_all_ms']:.2f} ms\n")
+    tr = res.get("training")
+    if tr:
+        out += (f"- Q-learning on race_city, {tr['episodes']} episodes ({tr['steps']} steps, "
+                f"{tr['simulated_time_s'] / 60:.0f} min simulated): {tr['learning_time_s']:.2f} s "
+                f"learning, {tr['call_time_s']:.2f} s with setup (the original: 71 min)\n")
+    mem = res.get("memory")
+    if mem:
+        out += (f"- peak resident memory, vector env N = {mem['n']} benchmark process: "
+                f"{mem['linefollow_peak_rss_mb']:.0f} MB (after imports "
+                f"{mem['linefollow_baseline_rss_mb']:.0f} MB); CartPoleVectorEnv "
+                f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
+                f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
+    v = res["versions"]
+    out += (f"- machine: {res['machine']['cpus']} CPUs, {res['machine']['processor']}; load "
+            f"average before {res['load_before']}, after {res.get('load_after')}; backend "
+            f"{res['backend']}; " + ", ".join(f"{k} {x}" for k, x in v.items()) + "\n")
+    return out
+
+
+def run(args) -> int:
+    from .errors import LinefollowError
+
+    try:
+        sizes = tuple(int(s) for s in str(args.sizes).split(",") if s.strip())
+    except ValueError:
+        raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}")
+    if not sizes or min(sizes) < 1:
+        raise LinefollowError("--sizes needs at least one size, each at least 1")
+    if (args.seconds <= 0 or args.repeats < 1 or args.episodes < 1 or args.memory_n < 0
+            or args.sync_n < 0):
+        raise LinefollowError("--seconds must be positive; --repeats and --episodes at least 1")
+    log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
+                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n)
+    if args.out:
+        with open(args.out, "w") as fh:
+            json.dump(res, fh, indent=2)
+    if args.json:
+        print(json.dumps(res, indent=2))
+    else:
+        print(table(res), end="")
+    return 0

@@ -1,0 +1,256 @@
+"""``linefollow calibrate``: fit the simulator's physics to the original's Gazebo lap times.
+
+The only real figures of the original's Gazebo world are the lap times of its hand controller at
+four speed sets, and that it left the line at a fifth (``agents.hand.RECORDED``). Calibration
+drives the hand controller one lap of ``race_city`` from the default start at every set, for
+every candidate of a grid over the fitted parameters, and keeps the candidate with the smallest
+objective::
+
+    objective = RMS of the four relative lap-time errors [%] + 10 per wrong outcome
+
+where an outcome is wrong when a recorded lap leaves the line, or the fifth set does not. The
+parameters not fitted are taken from the facts (plugin 30 Hz, 6 N m on 10 kg) or from the base
+configuration (any PhysicsConfig option given on the command line).
+
+Fitted by default: ``wheel_slip`` (the mean speed), ``lateral_friction`` (the corner speed at
+which the robot can no longer hold the line), on a few values of ``latency`` up to half a
+frame. Longer latencies also fit the lap times, but tabular Q-learning at 15 rad/s then fails
+for some seeds while the original's learned in Gazebo, so they are not searched by default (see
+docs/fidelity.md for the measurements).
+
+The original's Q-learning worked in Gazebo, so that is a constraint too: candidates are taken
+in order of their objective, and the first whose 2000-episode Q-learning on race_city drives 3
+laps without losing the line for every seed 0 .. ``--qlearning-seeds`` - 1 wins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import json
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import PhysicsConfig, SimConfig
+
+FITTED = ("latency", "wheel_slip", "lateral_friction")
+DEFAULT_GRID = {
+    "latency": "0:0.036:0.009",
+    "wheel_slip": "0.05:0.09:0.005",
+    "lateral_friction": "0.07:0.1:0.0025",
+}
+WRONG_OUTCOME_PENALTY = 10.0
+
+
+@dataclass
+class SetResult:
+    speeds: tuple
+    recorded_s: float | None       # None: the original left the line
+    lap_s: float | None            # None: ours left the line before completing the lap
+    lost: bool
+
+    @property
+    def error_pct(self) -> float | None:
+        if self.recorded_s is None or self.lap_s is None:
+            return None
+        return 100.0 * (self.lap_s / self.recorded_s - 1.0)
+
+    @property
+    def outcome_ok(self) -> bool:
+        return (self.recorded_s is None) == self.lost
+
+
+def objective(results: list[SetResult]) -> float:
+    errs = [r.error_pct for r in results if r.error_pct is not None]
+    rms = math.sqrt(sum(e * e for e in errs) / len(errs)) if errs else 100.0
+    return rms + WRONG_OUTCOME_PENALTY * sum(not r.outcome_ok for r in results)
+
+
+def hand_sets(sim_cfg: SimConfig, max_time_s: float = 120.0, track=None) -> list[SetResult]:
+    """One lap of race_city per recorded speed set, all sets as robots of one simulator.
+
+    Robot i is driven exactly as ``driving.drive(track, HandPolicy(...), laps=1)`` would drive it
+    until its first lap or line loss (robots do not interact and each robot's arithmetic does
+    not depend on the others), so the result equals those single drives.
+    """
+    from .agents.hand import RECORDED, HandController
+    from .sim import Simulator
+    from .track import race_city
+
+    track = track or race_city()
+    n = len(RECORDED)
+    sim = Simulator(track, n, sim_cfg, max_steps=None)
+    ctrls = [HandController(sp) for sp, _ in RECORDED]
+    frame = sim.reset()
+    lap = [None] * n
+    lost = [False] * n
+    done = np.zeros(n, dtype=bool)
+    wheels = np.zeros((n, 2))
+    row = frame.image.shape[1] // 2
+    for step in range(int(math.ceil(max_time_s / sim.dt))):
+        for i, c in enumerate(ctrls):
+            wheels[i] = c.wheels(frame.image[i:i + 1, row, :])[0] if not done[i] else 0.0
+        frame = sim.step_wheels(wheels)
+        t = (step + 1) * sim.dt
+        laps = sim.laps
+        for i in range(n):
+            if done[i]:
+                continue
+            if laps[i] >= 1:
+                lap[i], done[i] = t, True
+            elif frame.lost[i]:
+                lost[i], done[i] = True, True
+        if done.all():
+            break
+    return [SetResult(tuple(dataclasses.astuple(sp)), rec, lap[i], lost[i])
+            for i, (sp, rec) in enumerate(RECORDED)]
+
+
+def parse_grid(text: str) -> list[float]:
+    """``a,b,c`` or ``start:stop:step`` (stop included)."""
+    if ":" in text:
+        a, b, s = (float(v) for v in text.split(":"))
+        count = int(math.floor((b - a) / s + 1e-9)) + 1
+        return [round(a + k * s, 10) for k in range(count)]
+    return [float(v) for v in text.split(",")]
+
+
+def fit(base: SimConfig, grid: dict[str, list[float]], on_candidate=None):
+    """The best candidate of the grid: (objective, physics, results), and all evaluated."""
+    names = list(grid)
+    best = None
+    evaluated = []
+    for values in itertools.product(*(grid[k] for k in names)):
+        phys = dataclasses.replace(base.physics, **dict(zip(names, values)))
+        res = hand_sets(dataclasses.replace(base, physics=phys))
+        obj = objective(res)
+        evaluated.append((obj, dict(zip(names, values))))
+        if on_candidate is not None:
+            on_candidate(len(evaluated), obj, phys)
+        if best is None or obj < best[0]:
+            best = (obj, phys, res)
+    return best, evaluated
+
+
+def qlearning_ok(sim_cfg: SimConfig, seeds: int) -> list[tuple[int, int, int]]:
+    """(seed, laps, line losses) of 3-lap drives after the documented Q-learning on race_city."""
+    from .driving import QTablePolicy, drive
+    from .track import race_city
+    from .training import train_qlearning
+
+    tr = race_city()
+    out = []
+    for s in range(seeds):
+        table = train_qlearning(tr, sim_cfg=sim_cfg, seed=s).table
+        rep = drive(tr, QTablePolicy(table, sim_cfg), laps=3, sim_cfg=sim_cfg)
+        out.append((s, rep.laps_completed, rep.line_lost))
+        if rep.laps_completed < 3 or rep.line_lost:
+            break
+    return out
+
+
+def table(results: list[SetResult]) -> str:
+    lines = ["| speed set (biggest/big/middle/small/smallest, rad/s) | Gazebo (recorded) | ours | error |",
+             "|---|---|---|---|"]
+    for r in results:
+        sp = "/".join(f"{v:g}" for v in r.speeds)
+        rec = f"{r.recorded_s:.2f} s" if r.recorded_s is not None else "left the line"
+        ours = f"{r.lap_s:.2f} s" if r.lap_s is not None else "left the line"
+        if r.error_pct is not None:
+            err = f"{r.error_pct:+.1f} %"
+        else:
+            err = "same outcome" if r.outcome_ok else "WRONG outcome"
+        lines.append(f"| {sp} | {rec} | {ours} | {err} |")
+    return "\n".join(lines)
+
+
+def reproduce_command(phys: PhysicsConfig, grid_args: dict[str, str]) -> str:
+    opts = " ".join(f"--grid-{k.replace('_', '-')} {v}" for k, v in grid_args.items())
+    return f"linefollow calibrate {opts}"
+
+
+# -- command line ------------------------------------------------------------------------------
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    from .cli import add_config_options
+
+    p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
+    for k in FITTED:
+        p.add_argument(f"--grid-{k.replace('_', '-')}", default=DEFAULT_GRID[k], metavar="G",
+                       help=f"values of {k} to try: a,b,c or start:stop:step "
+                            f"(default: {DEFAULT_GRID[k]}); one value fixes it")
+    p.add_argument("--qlearning-seeds", type=int, default=5, metavar="S",
+                   help="the winner's Q-learning must drive 3 laps for seeds 0..S-1 "
+                        "(default: 5; 0 = no such check)")
+    p.add_argument("--json", action="store_true", help="print the fit as JSON")
+    add_config_options(p, PhysicsConfig, skip=FITTED + ("sensor_noise", "noise_seed"))
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from .cli import config_from_options
+
+    base_phys = config_from_options(args, PhysicsConfig, "", PhysicsConfig())
+    base = SimConfig(physics=base_phys)
+    grid_args = {k: getattr(args, "grid_" + k) for k in FITTED}
+    try:
+        grid = {k: parse_grid(v) for k, v in grid_args.items()}
+    except ValueError as exc:
+        from .errors import LinefollowError
+
+        raise LinefollowError(f"bad grid: {exc}") from exc
+    total = math.prod(len(v) for v in grid.values())
+    t0 = time.perf_counter()
+    _, evaluated = fit(base, grid)
+    ranked = sorted(evaluated, key=lambda e: e[0])
+    checks = []
+    obj, values = ranked[0]
+    for obj, values in ranked:
+        if obj >= WRONG_OUTCOME_PENALTY or args.qlearning_seeds <= 0:
+            break
+        cand = dataclasses.replace(base, physics=dataclasses.replace(base.physics, **values))
+        q = qlearning_ok(cand, args.qlearning_seeds)
+        checks.append((values, q))
+        if not args.json:
+            verdict = "ok" if len(q) == args.qlearning_seeds and q[-1][1] == 3 and not q[-1][2] \
+                else f"seed {q[-1][0]}: {q[-1][1]} laps, lost {q[-1][2]}x"
+            print(f"candidate {values} (objective {obj:.3f}): Q-learning {verdict}")
+        if len(q) == args.qlearning_seeds and q[-1][1] == 3 and not q[-1][2]:
+            break
+    phys = dataclasses.replace(base.physics, **values)
+    res = hand_sets(dataclasses.replace(base, physics=phys))
+    wall = time.perf_counter() - t0
+    ideal = hand_sets(dataclasses.replace(base, physics=PhysicsConfig.ideal()))
+    fitted = {k: getattr(phys, k) for k in FITTED}
+    extra = sorted(k for k in vars(args) if k in {f.name for f in dataclasses.fields(PhysicsConfig)}
+                   and getattr(args, k) is not None)
+    cmd = reproduce_command(phys, grid_args) + f" --qlearning-seeds {args.qlearning_seeds}" + "".join(
+        f" --{k.replace('_', '-')} {getattr(args, k)}" for k in extra)
+    if args.json:
+        print(json.dumps({
+            "fitted": fitted, "objective": round(obj, 4), "candidates": total,
+            "wall_time_s": round(wall, 2), "physics": dataclasses.asdict(phys),
+            "sets": [dataclasses.asdict(r) | {"error_pct": r.error_pct} for r in res],
+            "ideal": [dataclasses.asdict(r) | {"error_pct": r.error_pct} for r in ideal],
+            "qlearning_checks": [{"candidate": v, "seeds": q} for v, q in checks],
+            "command": cmd}, indent=2))
+        return 0
+    print(f"fitted {', '.join(f'{k} = {v:g}' for k, v in fitted.items())} "
+          f"(objective {obj:.3f}: RMS lap-time error [%] + {WRONG_OUTCOME_PENALTY:g} per wrong "
+          f"outcome; best of {total} candidates whose Q-learning drives, {wall:.1f} s)")
+    print(f"fixed: plugin_rate {phys.plugin_rate:g} Hz, motor_torque {phys.motor_torque:g} N m, "
+          f"mass {phys.mass:g} kg, motor_time_constant {phys.motor_time_constant:g} s, "
+          f"substep_rate {phys.substep_rate:g} Hz")
+    print()
+    print("calibrated:")
+    print(table(res))
+    print()
+    print("kinematic (--ideal), for comparison:")
+    print(table(ideal))
+    print()
+    print(f"reproduce: {cmd}")
+    return 0

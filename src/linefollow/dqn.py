@@ -1,0 +1,471 @@
+"""Deep Q-learning (DQN and Double DQN) from stacked camera rows, in PyTorch, CleanRL style.
+
+One algorithm, top to bottom, in ``train_dqn``; every hyperparameter is a field of
+``config.DQNConfig`` (``linefollow train --help`` lists them with their help text).
+
+* Experience: N robots in one batched simulator (``env.LineFollowVectorEnv``, autoreset
+  NEXT_STEP; the step that resets a robot is not a transition and is not stored).
+* Input: the last k camera rows (grey, column 0 = the robot's left), divided by 255 into [0, 1];
+  or one row, or the line state one-hot.
+* Reward: the documented table (0 / -1 / -2 / -3, -1000 lost) times ``reward_scale`` (0.01: the
+  lost reward becomes -10, within the Huber loss's linear range of the Q-values).
+* Targets: ``r + gamma (1 - lost) Q_target(s', a')`` with a' = argmax of the **online** net for
+  Double DQN (van Hasselt et al. 2016), of the target net for DQN. Losing the line is terminal
+  (no bootstrap); the step limit is a truncation, so it *is* bootstrapped.
+* Replay memory (uniform), target network (copied every ``target_update`` steps, or Polyak with
+  ``tau`` < 1), Huber loss, Adam, gradient-norm clipping, linear or exponential epsilon.
+
+torch is optional (``pip install 'linefollow[dqn]'``): it is imported only inside functions, so
+``import linefollow.dqn`` works without it and ``run_train`` says how to install it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .actions import NUM_ACTIONS, wheel_table
+from .config import DQNConfig, SimConfig
+from .errors import LinefollowError
+from .perception import NUM_STATES
+from .track import Track
+
+INSTALL_HINT = ("DQN needs PyTorch: pip install 'linefollow[dqn]' (torch==2.13.0 on this machine: "
+                "pip install torch==2.13.0 first, it is the CPU build)")
+MODEL_FORMAT = "linefollow-dqn-1"
+
+
+def _torch():
+    try:
+        import torch
+    except ImportError:
+        raise LinefollowError(INSTALL_HINT) from None
+    return torch
+
+
+# -- network and input ---------------------------------------------------------------------------
+
+
+def input_size(obs: str, k: int, width: int) -> int:
+    return {"state": NUM_STATES, "row": width, "rows": k * width}[obs]
+
+
+def encode_env_obs(obs_mode: str, obs: np.ndarray) -> np.ndarray:
+    """Batched env observations -> (N, D) uint8 network input (grey levels; one-hot x 255)."""
+    if obs_mode == "state":
+        out = np.zeros((len(obs), NUM_STATES), np.uint8)
+        out[np.arange(len(obs)), obs] = 255
+        return out
+    return np.ascontiguousarray(obs[:, ::3])      # R of R8G8B8 (the camera is grey: R = G = B)
+
+
+def build_qnet(n_in: int, hidden: tuple[int, ...], n_out: int = NUM_ACTIONS):
+    """MLP n_in -> hidden... -> n_out, ReLU; the input is expected in [0, 1]."""
+    nn = _torch().nn
+    layers, last = [], n_in
+    for h in hidden:
+        layers += [nn.Linear(last, h), nn.ReLU()]
+        last = h
+    layers.append(nn.Linear(last, n_out))
+    return nn.Sequential(*layers)
+
+
+def td_targets(q_net, target_net, next_obs, reward, lost, gamma: float, double: bool):
+    """``r + gamma (1 - lost) Q_target(s', a')``: a' by the online net (Double DQN, van Hasselt
+    et al. 2016) or by the target net itself (DQN). Lost is terminal: no bootstrap."""
+    torch = _torch()
+    with torch.no_grad():
+        q_next_target = target_net(next_obs)
+        if double:
+            a2 = q_net(next_obs).argmax(dim=1, keepdim=True)
+            q_next = q_next_target.gather(1, a2).squeeze(1)
+        else:
+            q_next = q_next_target.max(dim=1).values
+        return reward + gamma * (1.0 - lost) * q_next
+
+
+# -- results -------------------------------------------------------------------------------------
+
+
+@dataclass
+class EpisodeLog:
+    episode: int
+    env: int
+    step: int              # environment steps learned from when the episode ended
+    steps: int
+    ret: float
+    laps: int
+    progress_m: float
+    epsilon: float
+    loss: float            # mean loss of the gradient steps during the episode (nan before any)
+    mean_max_q: float      # mean over the episode's steps of max_a Q(s, a) (scaled rewards)
+    end: str               # "lost" or "truncated"
+
+
+@dataclass
+class DQNResult:
+    model: dict                        # what model.pt holds (weights + config)
+    episodes: list[EpisodeLog] = field(default_factory=list)
+    steps: int = 0
+    gradient_steps: int = 0
+    wall_time_s: float = 0.0
+    interrupted: bool = False
+
+    def records(self) -> dict:
+        last = self.episodes[-10:]
+        return {
+            "learning_time_s": round(self.wall_time_s, 3),
+            "steps": self.steps,
+            "gradient_steps": self.gradient_steps,
+            "episodes": len(self.episodes),
+            "steps_per_second": round(self.steps / self.wall_time_s) if self.wall_time_s else 0,
+            "last10_mean_return": round(float(np.mean([e.ret for e in last])), 2) if last else None,
+            "last10_mean_laps": round(float(np.mean([e.laps for e in last])), 2) if last else None,
+            "interrupted": self.interrupted,
+        }
+
+    def episodes_csv(self) -> str:
+        cols = [f.name for f in dataclasses.fields(EpisodeLog)]
+        rows = [",".join(cols)]
+        for e in self.episodes:
+            d = asdict(e)
+            for c, fmt in (("ret", ".1f"), ("progress_m", ".3f"), ("epsilon", ".5f"),
+                           ("loss", ".6g"), ("mean_max_q", ".5g")):
+                d[c] = format(d[c], fmt)
+            rows.append(",".join(str(d[c]) for c in cols))
+        return "\n".join(rows) + "\n"
+
+
+# -- the algorithm -------------------------------------------------------------------------------
+
+
+def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | None = None,
+              seed: int = 0, on_episode=None, on_progress=None, backend: str | None = None,
+              tensorboard_dir: str | Path | None = None) -> DQNResult:
+    """Learn a Q-network; Ctrl-C (KeyboardInterrupt, also from a callback) ends learning early
+    and returns what was learned so far.
+
+    ``on_episode(log, result)`` after every finished episode; ``on_progress(step, result)``
+    about every 1000 steps.
+    """
+    torch = _torch()
+    from .env import LineFollowVectorEnv
+
+    sim_cfg = sim_cfg or SimConfig()
+    torch.set_num_threads(cfg.threads)
+    torch.manual_seed(seed)
+    rng = np.random.default_rng([seed, 1])               # exploration and replay sampling
+    n = cfg.num_envs
+    envs = LineFollowVectorEnv(n, track, obs=cfg.obs, k=cfg.k, max_steps=cfg.max_steps,
+                               random_start=cfg.random_start, start_lateral=cfg.start_lateral,
+                               start_yaw=cfg.start_yaw, sim_cfg=sim_cfg, backend=backend)
+    width = envs.sim.camera.shape[1]
+    n_in = input_size(cfg.obs, cfg.k, width)
+    hidden = cfg.hidden_sizes()
+    q_net = build_qnet(n_in, hidden)
+    target_net = build_qnet(n_in, hidden)
+    target_net.load_state_dict(q_net.state_dict())
+    optimizer = torch.optim.Adam(q_net.parameters(), lr=cfg.learning_rate)
+    loss_fn = torch.nn.functional.smooth_l1_loss if cfg.huber else torch.nn.functional.mse_loss
+    scale = 1.0 / 255.0
+
+    # replay memory: inputs as uint8 grey levels
+    cap = cfg.buffer_size
+    mem_obs = np.zeros((cap, n_in), np.uint8)
+    mem_next = np.zeros((cap, n_in), np.uint8)
+    mem_act = np.zeros(cap, np.int64)
+    mem_rew = np.zeros(cap, np.float32)
+    mem_lost = np.zeros(cap, np.float32)
+    mem_pos = mem_size = 0
+
+    writer = None
+    if tensorboard_dir is not None:
+        try:
+            from torch.utils.tensorboard import SummaryWriter
+            writer = SummaryWriter(str(tensorboard_dir))
+        except ImportError:  # tensorboard is optional; the CSV is always written
+            writer = None
+
+    result = DQNResult(model={})
+    obs, _ = envs.reset(seed=seed)
+    x = encode_env_obs(cfg.obs, obs)
+    resetting = np.zeros(n, dtype=bool)                  # this step only resets (NEXT_STEP)
+    ep_ret = np.zeros(n)
+    ep_len = np.zeros(n, dtype=np.int64)
+    ep_q = np.zeros(n)
+    ep_loss = np.zeros(n)
+    ep_loss_n = np.zeros(n, dtype=np.int64)
+    step = 0
+    updates_done = 0
+    targets_done = 0
+    next_progress = 1000
+    t0 = time.perf_counter()
+    try:
+        while step < cfg.steps:
+            # act: epsilon-greedy on the online network
+            epsilon = cfg.epsilon(step)
+            with torch.no_grad():
+                qv = q_net(torch.from_numpy(x).float().mul_(scale))
+                best_q, greedy = qv.max(dim=1)
+            explore = rng.random(n) < epsilon
+            random_a = rng.integers(0, NUM_ACTIONS, size=n)
+            actions = np.where(explore, random_a, greedy.numpy())
+            obs, reward, terminated, truncated, info = envs.step(actions)
+            x_next = encode_env_obs(cfg.obs, obs)
+
+            # remember the transitions (not the reset steps of NEXT_STEP autoreset)
+            real = ~resetting
+            m = int(real.sum())
+            pos = (mem_pos + np.arange(m)) % cap
+            mem_obs[pos] = x[real]
+            mem_next[pos] = x_next[real]
+            mem_act[pos] = actions[real]
+            mem_rew[pos] = reward[real] * cfg.reward_scale
+            mem_lost[pos] = terminated[real]             # truncation is not terminal
+            mem_pos = (mem_pos + m) % cap
+            mem_size = min(mem_size + m, cap)
+            step += m
+            ep_ret[real] += reward[real]
+            ep_len[real] += 1
+            ep_q[real] += best_q.numpy()[real]
+
+            # learn: one gradient step per train_frequency environment steps
+            due = (step - cfg.learning_starts) // cfg.train_frequency if step >= cfg.learning_starts else 0
+            while updates_done < due and mem_size >= cfg.batch_size:
+                idx = rng.integers(0, mem_size, size=cfg.batch_size)
+                o = torch.from_numpy(mem_obs[idx]).float().mul_(scale)
+                o2 = torch.from_numpy(mem_next[idx]).float().mul_(scale)
+                a = torch.from_numpy(mem_act[idx])
+                r = torch.from_numpy(mem_rew[idx])
+                lost = torch.from_numpy(mem_lost[idx])
+                y = td_targets(q_net, target_net, o2, r, lost, cfg.gamma, cfg.double)
+                q_sa = q_net(o).gather(1, a.unsqueeze(1)).squeeze(1)
+                loss = loss_fn(q_sa, y)
+                optimizer.zero_grad(set_to_none=True)
+                loss.backward()
+                if cfg.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(q_net.parameters(), cfg.grad_clip)
+                optimizer.step()
+                updates_done += 1
+                lv = loss.detach().item()
+                ep_loss += lv
+                ep_loss_n += 1
+                if writer is not None and updates_done % 100 == 0:
+                    writer.add_scalar("train/loss", lv, step)
+            result.gradient_steps = updates_done
+
+            # target network
+            if step // cfg.target_update > targets_done:
+                targets_done = step // cfg.target_update
+                with torch.no_grad():
+                    for p_t, p in zip(target_net.parameters(), q_net.parameters()):
+                        p_t.mul_(1.0 - cfg.tau).add_(p, alpha=cfg.tau)
+
+            # episodes that ended: log them
+            done = terminated | truncated
+            if done.any():
+                for i in np.flatnonzero(done):
+                    log = EpisodeLog(len(result.episodes), int(i), step, int(ep_len[i]),
+                                     float(ep_ret[i]), int(info["laps"][i]),
+                                     float(info["progress"][i]), epsilon,
+                                     float(ep_loss[i] / ep_loss_n[i]) if ep_loss_n[i] else math.nan,
+                                     float(ep_q[i] / max(ep_len[i], 1)),
+                                     "lost" if terminated[i] else "truncated")
+                    result.episodes.append(log)
+                    ep_ret[i] = ep_len[i] = ep_q[i] = ep_loss[i] = ep_loss_n[i] = 0
+                    if writer is not None:
+                        for key in ("ret", "steps", "laps", "epsilon", "loss", "mean_max_q"):
+                            writer.add_scalar(f"episode/{key}", getattr(log, key), step)
+                    result.steps = step
+                    if on_episode is not None:
+                        on_episode(log, result)
+            resetting = done
+            x = x_next
+            if step >= next_progress:
+                next_progress += 1000
+                result.steps = step
+                result.wall_time_s = time.perf_counter() - t0
+                if writer is not None:
+                    writer.add_scalar("train/steps_per_second", step / result.wall_time_s, step)
+                if on_progress is not None:
+                    on_progress(step, result)
+    except KeyboardInterrupt:
+        result.interrupted = True
+    result.steps = step
+    result.gradient_steps = updates_done
+    result.wall_time_s = time.perf_counter() - t0
+    if writer is not None:
+        writer.close()
+    envs.close()
+    result.model = {
+        "format": MODEL_FORMAT, "version": __version__,
+        "algo": "double-dqn" if cfg.double else "dqn",
+        "state_dict": {k: v.detach().clone() for k, v in q_net.state_dict().items()},
+        "n_inputs": n_in, "hidden": list(hidden), "obs": cfg.obs, "k": cfg.k, "width": width,
+        "track": track.name, "seed": seed, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
+    }
+    return result
+
+
+# -- driving a trained model ---------------------------------------------------------------------
+
+
+class DQNPolicy:
+    """Greedy driving from a Q-network; keeps its own stack of the last k camera rows.
+
+    ``reset()`` (called by ``driving.drive`` after every reset of the robot) refills the stack
+    from the next frame, as the environment does after a reset.
+    """
+
+    def __init__(self, net, obs: str, k: int, sim_cfg: SimConfig, name: str = "dqn"):
+        self.net = net.eval()
+        self.obs = obs
+        self.k = k if obs == "rows" else 1
+        self.name = name
+        self.table = wheel_table(sim_cfg.actions)
+        self._stack: np.ndarray | None = None
+
+    def reset(self) -> None:
+        self._stack = None
+
+    def inputs(self, frame) -> np.ndarray:
+        if self.obs == "state":
+            return encode_env_obs("state", frame.state)
+        row = frame.image[:, frame.image.shape[1] // 2, :]
+        if self.obs == "row":
+            return row
+        if self._stack is None or self._stack.shape[0] != len(row):
+            self._stack = np.repeat(row[:, None, :], self.k, axis=1)
+        else:
+            self._stack[:, :-1] = self._stack[:, 1:]
+            self._stack[:, -1] = row
+        return self._stack.reshape(len(row), -1)
+
+    def actions(self, frame) -> np.ndarray:
+        torch = _torch()
+        x = self.inputs(frame)
+        with torch.no_grad():
+            q = self.net(torch.from_numpy(np.ascontiguousarray(x)).float().mul_(1.0 / 255.0))
+        return q.argmax(dim=1).numpy()
+
+    def wheels(self, frame) -> np.ndarray:
+        return self.table[self.actions(frame)]
+
+
+def save_model(model: dict, path: str | Path) -> None:
+    _torch().save(model, str(path))
+
+
+def load_model(path: str | Path) -> dict:
+    torch = _torch()
+    path = Path(path)
+    if not path.is_file():
+        raise LinefollowError(f"{path}: no such model file")
+    try:
+        model = torch.load(str(path), map_location="cpu", weights_only=True)
+    except Exception as exc:  # corrupt or not a torch file
+        raise LinefollowError(f"{path}: not a readable DQN model ({type(exc).__name__})") from None
+    if not isinstance(model, dict) or model.get("format") != MODEL_FORMAT:
+        raise LinefollowError(f"{path}: not a linefollow DQN model (train one with --algo dqn)")
+    return model
+
+
+def policy_from_model(model: dict, sim_cfg: SimConfig | None = None) -> DQNPolicy:
+    sim_cfg = sim_cfg or SimConfig()
+    if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
+        raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
+                              f"not {sim_cfg.camera.width}")
+    _torch()
+    net = build_qnet(model["n_inputs"], tuple(model["hidden"]))
+    try:
+        net.load_state_dict(model["state_dict"])
+    except (RuntimeError, KeyError) as exc:
+        raise LinefollowError(f"model weights do not fit its network: {exc}") from None
+    return DQNPolicy(net, model["obs"], model["k"], sim_cfg, name=model.get("algo", "dqn"))
+
+
+def load_policy(path: str | Path, sim_cfg: SimConfig | None = None) -> DQNPolicy:
+    """The greedy policy of a ``model.pt`` written by ``linefollow train --algo dqn``."""
+    return policy_from_model(load_model(path), sim_cfg)
+
+
+# -- command line --------------------------------------------------------------------------------
+
+
+def config_from_args(args) -> DQNConfig:
+    from .cli import config_from_options
+
+    cfg = config_from_options(args, DQNConfig, "dqn-")
+    changes = {"double": args.algo == "double-dqn", "num_envs": args.num_envs}
+    for name in ("steps", "obs", "max_steps", "random_start"):
+        v = getattr(args, name, None)
+        if v is not None:
+            changes[name] = v
+    return dataclasses.replace(cfg, **changes)
+
+
+def run_train(args) -> int:
+    """``linefollow train --algo dqn|double-dqn``: learn, then write the run folder."""
+    _torch()
+    from .cli import _safe, load_track_from, sim_config_from_options
+    from .progress import Progress
+    from .rundir import RunFolder
+
+    if args.num_envs < 1:
+        raise LinefollowError("--num-envs must be at least 1")
+    cfg = config_from_args(args)
+    sim_cfg = sim_config_from_options(args)
+    track = load_track_from(args)
+    out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
+    bar = None if args.quiet else Progress(cfg.steps, f"train {args.algo}")
+    recent: list[EpisodeLog] = []
+
+    def on_episode(log, res):
+        recent.append(log)
+        del recent[:-20]
+
+    def on_progress(step, res):
+        if bar is not None and recent:
+            laps = sum(e.laps for e in recent) / len(recent)
+            steps = sum(e.steps for e in recent) / len(recent)
+            bar.update(step, f"eps {cfg.epsilon(step):.3f} steps/ep {steps:.0f} laps/ep {laps:.1f} "
+                             f"| {step / max(res.wall_time_s, 1e-9):.0f} steps/s")
+
+    tb_dir = Path(out) / "tensorboard"
+    with RunFolder(out) as run:
+        result = train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
+                           on_progress=on_progress, backend=args.backend,
+                           tensorboard_dir=tb_dir if _have_tensorboard() else None)
+        if bar is not None:
+            bar.close()
+        model = dict(result.model, track_spec=args.track, scale=args.scale)
+        save_model(model, run.path("model.pt"))
+        run.write_text("episodes.csv", result.episodes_csv())
+        records = {"track": track.name, "seed": args.seed, "algo": args.algo,
+                   "num_envs": cfg.num_envs, **result.records()}
+        run.write_json("records.json", records)
+        run.write_json("config.json", {
+            "algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
+            "num_envs": cfg.num_envs, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
+            "version": __version__})
+    note = " (interrupted: saved what was learned)" if result.interrupted else ""
+    r = result.records()
+    print(f"learned {r['steps']} steps, {r['episodes']} episodes, {r['gradient_steps']} gradient "
+          f"steps in {r['learning_time_s']:.1f} s ({r['steps_per_second']} steps/s){note}")
+    if r["episodes"]:
+        print(f"last 10 episodes: mean return {r['last10_mean_return']}, "
+              f"mean laps {r['last10_mean_laps']}")
+    print(f"saved {out}/model.pt, records.json, episodes.csv, config.json")
+    return 130 if result.interrupted else 0
+
+
+def _have_tensorboard() -> bool:
+    import importlib.util
+
+    return importlib.util.find_spec("tensorboard") is not None

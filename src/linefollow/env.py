@@ -1,0 +1,417 @@
+"""Gymnasium environments: one robot (``LineFollowEnv``) or N robots (``LineFollowVectorEnv``).
+
+Both are thin layers over one batched ``sim.Simulator`` (a single env is its N = 1 case) and
+share every rule through ``_Fleet``: start poses, observations, info. Registered on
+``import linefollow`` as ``linefollow/LineFollow-v0``::
+
+    env = gymnasium.make("linefollow/LineFollow-v0", track="race_city", obs="rows", k=4)
+    envs = gymnasium.make_vec("linefollow/LineFollow-v0", num_envs=8,
+                              vectorization_mode="vector_entry_point", obs="state")
+
+The native vector env gives exactly what ``SyncVectorEnv`` of N single envs gives with the same
+seeds (``reset(seed=s)`` seeds sub-env i with s + i), with autoreset mode NEXT_STEP.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .actions import NUM_ACTIONS, STOP
+from .config import SimConfig
+from .perception import NUM_STATES
+from .sim import Frame, Simulator
+from .track import Pose, Track, load_track
+
+OBS_MODES = ("state", "row", "rows")
+RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
+
+
+def _as_track(track: str | Track, scale: float | None) -> Track:
+    return track if isinstance(track, Track) else load_track(str(track), scale)
+
+
+def _as_pose(p: Any) -> Pose:
+    if isinstance(p, Pose):
+        return p
+    x, y, yaw = (float(v) for v in p)
+    return Pose(x, y, yaw, "given")
+
+
+class _Fleet:
+    """N robots of one Simulator seen as N episodes: start poses, observations, info, trails."""
+
+    def __init__(self, n: int, track: str | Track, obs: str, k: int, max_steps: int | None,
+                 random_start: bool, start_lateral: float, start_yaw: float,
+                 sim_cfg: SimConfig | None, scale: float | None, backend: str | None,
+                 trails: bool):
+        if obs not in OBS_MODES:
+            raise ValueError(f"obs must be one of {OBS_MODES}, not {obs!r}")
+        if int(k) < 1:
+            raise ValueError(f"k (rows stacked) must be at least 1, not {k}")
+        if max_steps is not None and max_steps < 1:
+            raise ValueError("max_steps must be at least 1 (or None for no limit)")
+        if start_lateral < 0 or start_yaw < 0:
+            raise ValueError("start_lateral and start_yaw are non-negative ranges")
+        self.track = _as_track(track, scale)
+        self.sim = Simulator(self.track, n, sim_cfg, max_steps=max_steps, backend=backend)
+        self.n = n
+        self.obs_mode = obs
+        self.k = int(k) if obs == "rows" else 1
+        self.random_start = bool(random_start)
+        self.start_lateral = float(start_lateral)
+        self.start_yaw = float(start_yaw)
+        self.length = self.track.length
+        h, w = self.sim.camera.shape
+        self.width = w
+        self.row_index = h // 2
+        if obs == "state":
+            self.space: spaces.Space = spaces.Discrete(NUM_STATES)
+        else:  # raw R8G8B8 bytes, as /camera/image_raw's data: 1-D so both checkers accept it
+            self.space = spaces.Box(0, 255, (self.k * w * 3,), np.uint8)
+        self.stack = np.zeros((n, self.k, w), np.uint8)      # last k grey rows, oldest first
+        self.trails: list[list[tuple[float, float]]] | None = [[] for _ in range(n)] if trails else None
+
+    # -- poses -------------------------------------------------------------------------------
+
+    def start_pose(self, rng: np.random.Generator, options: dict | None) -> Pose:
+        if options and options.get("pose") is not None:
+            return _as_pose(options["pose"])
+        poses = self.track.start_poses
+        p = poses[int(rng.integers(len(poses)))] if self.random_start else poses[0]
+        if self.start_lateral > 0 or self.start_yaw > 0:
+            d = rng.uniform(-self.start_lateral, self.start_lateral)
+            dyaw = rng.uniform(-self.start_yaw, self.start_yaw)
+            p = Pose(p.x - math.sin(p.yaw) * d, p.y + math.cos(p.yaw) * d, p.yaw + dyaw, p.name)
+        return p
+
+    def reset(self, idx: list[int], poses: list[Pose]) -> Frame:
+        frame = self.sim.reset(np.asarray(idx, dtype=np.int64), poses)
+        if self.obs_mode == "rows":
+            self.stack[idx] = frame.image[idx, self.row_index, None, :]
+        if self.trails is not None:
+            for i in idx:
+                self.trails[i] = [(float(self.sim.x[i]), float(self.sim.y[i]))]
+        return frame
+
+    def step(self, actions: np.ndarray) -> Frame:
+        frame = self.sim.step(actions)
+        if self.obs_mode == "rows":
+            st = self.stack
+            if self.k > 1:
+                st[:, :-1] = st[:, 1:]
+            st[:, -1] = frame.image[:, self.row_index]
+        if self.trails is not None:
+            for i in range(self.n):
+                self.trails[i].append((float(self.sim.x[i]), float(self.sim.y[i])))
+        return frame
+
+    # -- observations and info ---------------------------------------------------------------
+
+    def observations(self, frame: Frame) -> np.ndarray:
+        """Batched observations (N, ...) of every robot, fresh arrays."""
+        if self.obs_mode == "state":
+            return frame.state.copy()
+        if self.obs_mode == "row":
+            return np.repeat(frame.image[:, self.row_index], 3, axis=1)
+        return np.repeat(self.stack.reshape(self.n, -1), 3, axis=1)
+
+    def info(self, i: int) -> dict[str, Any]:
+        p = float(self.sim.progress[i])
+        return {"progress": p, "laps": math.floor(p / self.length),
+                "cross_track": float(self.sim.cross_track[i])}
+
+    def infos(self, mask: np.ndarray) -> dict[str, Any]:
+        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks."""
+        sim = self.sim
+        prog = np.where(mask, sim.progress, 0.0)
+        return {"progress": prog, "_progress": mask.copy(),
+                "laps": np.floor(prog / self.length).astype(np.int64), "_laps": mask.copy(),
+                "cross_track": np.where(mask, sim.cross_track, 0.0), "_cross_track": mask.copy()}
+
+    # -- rendering ---------------------------------------------------------------------------
+
+    def renderer(self):
+        from .render import TopDownRenderer
+
+        return TopDownRenderer(self.track, self.sim.camera)
+
+
+_ARGS_DOC = """
+    Args:
+        track: ``"race_city"`` (default), ``"race_city_inner"``, ``"random:SEED"``, a PNG drawing
+            (with ``scale``) or a ``track.Track``.
+        obs: ``"state"``, ``"row"`` or ``"rows"`` (see Observation Space).
+        k: rows stacked for ``obs="rows"`` (default 4).
+        max_steps: steps after which an episode is truncated (default 3500, about 3 laps at
+            15 rad/s); ``None`` for no limit.
+        random_start: start at a random one of the track's start poses (default: its first).
+        start_lateral: start up to this many metres left or right of the start pose (uniform,
+            default 0).
+        start_yaw: start turned by up to this many radians (uniform, default 0).
+        sim_cfg: a ``config.SimConfig`` (robot, camera, wheel speeds; default the original's).
+        scale: metres per pixel of a PNG drawing given as ``track``.
+        backend: ``"numba"`` or ``"numpy"`` simulator (default numba when installed).
+        render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (pygame window).
+"""
+
+
+class LineFollowEnv(gym.Env):
+    __doc__ = """The 3pi robot follows the black line of a race track with a one-row camera.
+
+    The robot drives at the original's base wheel speed (15 rad/s = 0.6 m/s by default); every
+    step is one camera frame (1/14 s) for which one of seven steering commands is held.
+
+    ## Action Space
+
+    ``Discrete(7)``, the original's steering actions (``linear.x`` = right wheel, ``linear.y`` =
+    left wheel, speed = base wheel speed in rad/s):
+
+    | Num | Action         | wheel speeds (right, left)           |
+    |-----|----------------|--------------------------------------|
+    | 0   | sharp left     | (speed + speed/7, speed - speed/7)   |
+    | 1   | left           | (speed + speed/8.5, speed - speed/8.5) |
+    | 2   | slightly left  | (speed + speed/10, speed - speed/10) |
+    | 3   | forward        | (speed, speed)                       |
+    | 4   | slightly right | (speed - speed/10, speed + speed/10) |
+    | 5   | right          | (speed - speed/8.5, speed + speed/8.5) |
+    | 6   | sharp right    | (speed - speed/7, speed + speed/7)   |
+
+    ## Observation Space
+
+    | ``obs``  | space                                  | what                                  |
+    |----------|----------------------------------------|---------------------------------------|
+    | "state"  | ``Discrete(8)``                        | the line state (perception.py): 0 far left ... 3 middle ... 6 far right, 7 lost |
+    | "row"    | ``Box(0, 255, (W*3,), uint8)``         | the raw camera row: W = 50 pixels x R, G, B, as the bytes of ``/camera/image_raw`` (``obs.reshape(W, 3)``); column 0 is the robot's left |
+    | "rows"   | ``Box(0, 255, (k*W*3,), uint8)``       | the last k raw rows, oldest first (``obs.reshape(k, W, 3)``); after a reset all k are the first frame |
+
+    Grey levels: line 0, road 74, nothing (beyond the road) 178. The spaces are flat (1-D) so
+    that Stable-Baselines3's checker accepts them without warnings.
+
+    ## Rewards
+
+    The reward of the new line state: 0 in the middle (3), -1 slightly off (2, 4), -2 off (1, 5),
+    -3 far off (0, 6) and -1000 when the line is lost (7).
+
+    ## Starting State
+
+    The track's first start pose (for ``race_city`` the original's reset pose on the bottom
+    straight, 2.1 m before the first hairpin), or with ``random_start`` a random one of its start
+    poses, optionally shifted sideways by up to ``start_lateral`` m and turned by up to
+    ``start_yaw`` rad (uniform). ``reset(options={"pose": (x, y, yaw)})`` starts at a given pose.
+
+    ## Episode End
+
+    * Termination: the line is lost (no line pixel in the camera row).
+    * Truncation: ``max_steps`` steps (default 3500, about three laps at 15 rad/s).
+
+    ``info`` (every step and reset): ``progress`` (metres along the line since the reset),
+    ``laps`` (whole laps driven), ``cross_track`` (signed distance to the line, m, left positive).
+    """ + _ARGS_DOC
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
+
+    def __init__(self, track: str | Track = "race_city", obs: str = "state", k: int = 4,
+                 max_steps: int | None = 3500, random_start: bool = False,
+                 start_lateral: float = 0.0, start_yaw: float = 0.0,
+                 sim_cfg: SimConfig | None = None, scale: float | None = None,
+                 backend: str | None = None, render_mode: str | None = None):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.render_mode = render_mode
+        self._fleet = _Fleet(1, track, obs, k, max_steps, random_start, start_lateral, start_yaw,
+                             sim_cfg, scale, backend, trails=render_mode is not None)
+        self.sim = self._fleet.sim
+        self.track = self._fleet.track
+        self.observation_space = self._fleet.space
+        self.action_space = spaces.Discrete(NUM_ACTIONS)
+        self._act = np.zeros(1, dtype=np.int64)
+        self._frame: Frame | None = None
+        self._renderer = None
+        self._window = None
+        self._clock = None
+        self._observe = {"state": self._obs_state, "row": self._obs_row, "rows": self._obs_rows}[obs]
+        # Without a row stack or a trail to keep, a step is the simulator's step alone.
+        plain = obs != "rows" and render_mode is None
+        self._advance = self.sim.step if plain else self._fleet.step
+
+    def _obs_state(self, frame: Frame):
+        return int(frame.state[0])
+
+    def _obs_row(self, frame: Frame):
+        return np.repeat(frame.image[0, self._fleet.row_index], 3)
+
+    def _obs_rows(self, frame: Frame):
+        return np.repeat(self._fleet.stack[0].ravel(), 3)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        pose = self._fleet.start_pose(self.np_random, options)
+        self._frame = frame = self._fleet.reset([0], [pose])
+        if self.render_mode == "human":
+            self.render()
+        return self._observe(frame), self._fleet.info(0)
+
+    def step(self, action):
+        a = self._act
+        a[0] = action
+        if not 0 <= a[0] < NUM_ACTIONS:
+            raise ValueError(f"action must be 0-{NUM_ACTIONS - 1}, not {action!r}")
+        self._frame = frame = self._advance(a)
+        sim = self.sim
+        p = float(sim.progress[0])
+        info = {"progress": p, "laps": math.floor(p / self._fleet.length),
+                "cross_track": float(sim.cross_track[0])}
+        if self.render_mode == "human":
+            self.render()
+        return (self._observe(frame), float(frame.reward[0]), bool(frame.lost[0]),
+                bool(frame.truncated[0]), info)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; "
+                            "make the env with render_mode='rgb_array' or 'human'")
+            return None
+        if self._frame is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = self._fleet.renderer()
+        sim, fl = self.sim, self._fleet
+        img = self._renderer.draw(float(sim.x[0]), float(sim.y[0]), float(sim.yaw[0]),
+                                  np.asarray(fl.trails[0]), self._frame.image[0, fl.row_index])
+        if self.render_mode == "rgb_array":
+            return img
+        from .render import show_human
+
+        self._window, self._clock = show_human(img, self._window, self._clock,
+                                               self.metadata["render_fps"])
+        return None
+
+    def close(self):
+        if self._window is not None:
+            from .render import close_human
+
+            close_human()
+            self._window = None
+        super().close()
+
+
+class LineFollowVectorEnv(VectorEnv):
+    __doc__ = """N robots on one track in one batched simulator: ``LineFollowEnv`` x N.
+
+    Spaces, rewards, start states and episode ends are those of ``LineFollowEnv`` for every
+    sub-env; results equal ``SyncVectorEnv`` of N ``LineFollowEnv`` with the same seeds
+    (``reset(seed=s)`` seeds sub-env i with s + i). Autoreset mode NEXT_STEP: the step after a
+    sub-env ended resets it (its action is ignored; reward 0, not terminated or truncated).
+    ``reset(options={"reset_mask": mask})`` resets only the masked sub-envs. ``info`` holds
+    arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks.
+
+    Args:
+        num_envs: number of robots (sub-envs).
+    """ + _ARGS_DOC.split("Args:\n", 1)[1]
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, track: str | Track = "race_city", obs: str = "state",
+                 k: int = 4, max_steps: int | None = 3500, random_start: bool = False,
+                 start_lateral: float = 0.0, start_yaw: float = 0.0,
+                 sim_cfg: SimConfig | None = None, scale: float | None = None,
+                 backend: str | None = None, render_mode: str | None = None,
+                 max_episode_steps: int | None = None):
+        if num_envs < 1:
+            raise ValueError("num_envs must be at least 1")
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        if max_episode_steps is not None:  # gymnasium.make_vec passes the spec's limit this way
+            max_steps = max_episode_steps if max_steps is None else min(max_steps, max_episode_steps)
+        self.num_envs = num_envs
+        self.render_mode = render_mode
+        self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,
+                             start_yaw, sim_cfg, scale, backend, trails=render_mode is not None)
+        self.sim = self._fleet.sim
+        self.track = self._fleet.track
+        self.single_observation_space = self._fleet.space
+        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * num_envs
+        self._autoreset = np.zeros(num_envs, dtype=bool)
+        self._frame: Frame | None = None
+        self._renderer = None
+
+    def _rng(self, i: int) -> np.random.Generator:
+        if self._rngs[i] is None:
+            self._rngs[i], _ = seeding.np_random()
+        return self._rngs[i]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds: list[int | None] = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(n)]
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
+        else:
+            seeds = list(seed)
+        if len(seeds) != n:
+            raise ValueError(f"{len(seeds)} seeds for {n} sub-envs")
+        options = dict(options) if options else {}
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) "
+                                 "with at least one True")
+        idx = [int(i) for i in np.flatnonzero(mask)]
+        for i in idx:
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+        poses = [self._fleet.start_pose(self._rng(i), options) for i in idx]
+        self._frame = frame = self._fleet.reset(idx, poses)
+        self._autoreset[mask] = False
+        return self._fleet.observations(frame), self._fleet.infos(mask)
+
+    def step(self, actions):
+        actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        if actions.min() < 0 or actions.max() >= NUM_ACTIONS:
+            raise ValueError(f"actions must be 0-{NUM_ACTIONS - 1}, got {actions}")
+        again = self._autoreset
+        if again.any():
+            actions = np.where(again, STOP, actions)   # these robots are reset below, unmoved
+        frame = self._fleet.step(actions)
+        reward = frame.reward.copy()
+        terminated = frame.lost.copy()
+        truncated = frame.truncated.copy()
+        if again.any():
+            idx = [int(i) for i in np.flatnonzero(again)]
+            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(i), None) for i in idx])
+            reward[again] = 0.0
+            terminated[again] = False
+            truncated[again] = False
+        self._frame = frame
+        self._autoreset = terminated | truncated
+        return (self._fleet.observations(frame), reward, terminated, truncated,
+                self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode")
+            return None
+        if self._frame is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = self._fleet.renderer()
+        sim, fl = self.sim, self._fleet
+        return tuple(self._renderer.draw(float(sim.x[i]), float(sim.y[i]), float(sim.yaw[i]),
+                                         np.asarray(fl.trails[i]), self._frame.image[i, fl.row_index])
+                     for i in range(self.num_envs))

@@ -1,0 +1,389 @@
+"""``linefollow ros learn|drive|sim|record``: the agent and the simulator as ROS 1 nodes.
+
+Importing this module imports neither rospy nor numpy-heavy code: only running a command does.
+Every ROS name, the model name and the Twist convention are options; an option not given is read
+from the node's private parameter of the same name (``_image_topic:=...`` on the command line,
+``<param name="image_topic" .../>`` in a launch file), else the original's default. ROS
+remappings (``/camera/image_raw:=/camera/rgb/image_raw``) are accepted at the end too.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+import time
+from pathlib import Path
+
+from ..errors import LinefollowError
+
+# option -> default (the original's): also read as private ROS parameters ~name
+AGENT_PARAMS = {
+    "image_topic": "/camera/image_raw",
+    "cmd_topic": "/cmd_vel",
+    "set_model_state": "/gazebo/set_model_state",
+    "model_name": "three_pi",
+    "reference_frame": "world",
+    "twist": "wheels",
+    "twist_scale": 1.0,
+    "reset": "service",
+    "watchdog": 0.5,
+    "settle_frames": 0,
+    "service_timeout": 10.0,
+}
+SIM_PARAMS = {
+    "image_topic": "/camera/image_raw",
+    "cmd_topic": "/cmd_vel",
+    "odom_topic": "/odom",
+    "set_model_state": "/gazebo/set_model_state",
+    "reset_world": "/gazebo/reset_world",
+    "model_name": "three_pi",
+    "encoding": "rgb8",
+    "twist": "wheels",
+    "twist_scale": 1.0,
+    "lockstep_timeout": 1.0,
+    "real_time_factor": 0.0,
+}
+
+
+def _pose(text: str) -> tuple[float, float, float]:
+    try:
+        vals = tuple(float(v) for v in text.split(","))
+    except ValueError:
+        vals = ()
+    if len(vals) not in (2, 3):
+        raise argparse.ArgumentTypeError(f"expected X,Y[,YAW] in metres and radians, got {text!r}")
+    return vals if len(vals) == 3 else (*vals, 0.0)
+
+
+def _add_ros_names(p, names: dict, extra_help: dict) -> None:
+    g = p.add_argument_group("ROS names and conventions (also private parameters ~NAME)")
+    helps = {
+        "image_topic": "camera topic, sensor_msgs/Image rgb8/bgr8/mono8 of any size",
+        "cmd_topic": "geometry_msgs/Twist command topic",
+        "odom_topic": "nav_msgs/Odometry ground-truth pose topic",
+        "set_model_state": "gazebo_msgs/SetModelState service that resets the robot",
+        "reset_world": "std_srvs/Empty service: back to the spawn pose",
+        "model_name": "Gazebo model name of the robot",
+        "reference_frame": "reference frame of the reset pose",
+        "twist": "Twist convention: 'wheels' = the original plugin's (linear.x right wheel, "
+                 "linear.y left wheel, rad/s); 'diff-drive' = linear.x m/s, angular.z rad/s",
+        "twist_scale": "diff-drive only: factor on forward speed and turn rate (e.g. 0.35 for a "
+                       "TurtleBot3's 0.22 m/s)",
+        "encoding": "image encoding published: rgb8 (the original's R8G8B8) or mono8",
+        "reset": "'service': reset through set_model_state; 'none': only stop (a real robot: "
+                 "put it back on the line, the next episode starts when it sees the line)",
+        "watchdog": "stop the robot when no valid frame came for this many wall seconds (0: off)",
+        "settle_frames": "extra frames skipped after each reset",
+        "service_timeout": "seconds to wait for the reset service and the command subscriber",
+        "lockstep_timeout": "lock-step: wall seconds to wait for the command answering a frame",
+        "real_time_factor": "with sim time: simulated seconds per wall second (0: as fast as the "
+                            "agent answers)",
+    }
+    helps.update(extra_help)
+    for name, default in names.items():
+        kw = {}
+        if name == "twist":
+            kw["choices"] = ["wheels", "diff-drive"]
+        if name == "reset":
+            kw["choices"] = ["service", "none"]
+        if name == "encoding":
+            kw["choices"] = ["rgb8", "mono8"]
+        typ = type(default) if not isinstance(default, str) else str
+        g.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, default=None,
+                       metavar=None if "choices" in kw else "X",
+                       help=f"{helps[name]} (default: {default})", **kw)
+
+
+def _common(p) -> None:
+    p.add_argument("--node-name", default=None, help="ROS node name")
+    p.add_argument("--use-sim-time", action="store_true",
+                   help="set /use_sim_time (if not set yet) before starting: follow /clock")
+    p.add_argument("--stats", type=Path, default=None, metavar="FILE",
+                   help="write the node's counters (and latencies) as JSON here at exit")
+    p.add_argument("remap", nargs="*", metavar="NAME:=VALUE",
+                   help="ROS remappings and private parameters (as rosrun/roslaunch pass them)")
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    from ..cli import _Parser, add_config_options, add_sim_options, add_track_options
+    from ..config import QLearningConfig
+
+    p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
+    rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
+                            parser_class=_Parser)
+
+    lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
+                         description="Q-learning exactly as `linefollow train`, one step per "
+                                     "camera frame of a ROS topic.")
+    lp.add_argument("--seed", type=int, default=0, help="random seed of the exploration (default: 0)")
+    lp.add_argument("--out", type=Path, default=None, metavar="DIR",
+                    help="run folder: q_table.npy/txt, records.json, episodes.csv, config.json "
+                         "(default: runs/ros-qlearning-seed<S>)")
+    lp.add_argument("--log-every", type=int, default=100, metavar="N",
+                    help="a progress line every N episodes (default: 100; 0: none)")
+    add_config_options(lp, QLearningConfig, skip=("random_start",))
+    _agent_options(lp)
+    add_sim_options(lp)
+    lp.set_defaults(run=_run_learn)
+
+    dp = rsub.add_parser("drive", help="drive greedily from a Q-table (or a model) over ROS")
+    src = dp.add_mutually_exclusive_group(required=True)
+    src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy")
+    src.add_argument("--model", type=Path, metavar="FILE", help="a model.pt from train --algo dqn")
+    _agent_options(dp)
+    add_sim_options(dp)
+    dp.set_defaults(run=_run_drive)
+
+    sp = rsub.add_parser("sim", help="the simulator as a ROS node in place of the Gazebo world")
+    add_track_options(sp)
+    sp.add_argument("--spawn", type=_pose, default=None, metavar="X,Y[,YAW]",
+                    help="spawn pose (default: the track's first start pose)")
+    sp.add_argument("--no-lockstep", dest="lockstep", action="store_false", default=None,
+                    help="do not wait for a command after each frame (default: lock-step with "
+                         "sim time, free-running in real time without)")
+    sp.add_argument("--lockstep", dest="lockstep", action="store_true",
+                    help="wait for the command answering each frame")
+    sp.add_argument("--max-frames", type=int, default=0, metavar="N",
+                    help="stop after N frames (default: 0, never)")
+    _add_ros_names(sp, SIM_PARAMS, {})
+    _common(sp)
+    add_sim_options(sp)
+    sp.set_defaults(run=_run_sim)
+
+    rp = rsub.add_parser("record", help="record camera, commands and odometry with rosbag")
+    rp.add_argument("--out", "-O", type=Path, default=Path("linefollow.bag"), metavar="BAG",
+                    help="bag file (default: linefollow.bag)")
+    rp.add_argument("--duration", type=float, default=None, metavar="S",
+                    help="stop after S seconds (default: until Ctrl-C)")
+    rp.add_argument("topics", nargs="*", default=None, metavar="TOPIC",
+                    help="topics (default: /camera/image_raw /cmd_vel /odom)")
+    rp.set_defaults(run=_run_record)
+
+
+def _agent_options(p) -> None:
+    from ..cli import add_track_options
+
+    add_track_options(p)
+    p.add_argument("--reset-pose", type=_pose, default=None, metavar="X,Y[,YAW]",
+                   help="pose the robot is reset to (default: the track's first start pose; "
+                        "race_city: -0.9032014349,-6.22487658223,0 as the original)")
+    p.add_argument("--reset-z", type=float, default=None, metavar="Z",
+                   help="reset height (default: -0.0298790967155, the original's)")
+    _add_ros_names(p, AGENT_PARAMS, {})
+    _common(p)
+
+
+# -- running -------------------------------------------------------------------------------------
+
+
+def _ros_argv(args):
+    """Remappings for rospy: those given on our command line (rospy also reads sys.argv)."""
+    bad = [a for a in (args.remap or []) if ":=" not in a]
+    if bad:
+        raise LinefollowError(f"unexpected argument(s) {bad} (remappings look like NAME:=VALUE)")
+
+
+def _convention(rospy, args, robot_cfg):
+    from .convert import TwistConvention
+    from .rosutil import param
+
+    name = param(rospy, "twist", args.twist, "wheels")
+    scale = float(param(rospy, "twist_scale", args.twist_scale, 1.0))
+    if name not in ("wheels", "diff-drive"):
+        raise LinefollowError(f"twist convention must be wheels or diff-drive, not {name!r}")
+    if scale <= 0:
+        raise LinefollowError("--twist-scale must be positive")
+    return TwistConvention(name, robot_cfg, scale)
+
+
+def _node_options(rospy, args, track, robot_cfg):
+    from .node import RESET_Z, NodeOptions
+    from .rosutil import param
+
+    start = track.start_poses[0]
+    pose = args.reset_pose or tuple(rospy.get_param("~reset_pose", (start.x, start.y, start.yaw)))
+    opts = NodeOptions(
+        image_topic=param(rospy, "image_topic", args.image_topic, AGENT_PARAMS["image_topic"]),
+        cmd_topic=param(rospy, "cmd_topic", args.cmd_topic, AGENT_PARAMS["cmd_topic"]),
+        set_model_state=param(rospy, "set_model_state", args.set_model_state,
+                              AGENT_PARAMS["set_model_state"]),
+        model_name=param(rospy, "model_name", args.model_name, AGENT_PARAMS["model_name"]),
+        reference_frame=param(rospy, "reference_frame", args.reference_frame, "world"),
+        convention=_convention(rospy, args, robot_cfg),
+        reset=param(rospy, "reset", args.reset, "service"),
+        reset_pose=tuple(float(v) for v in pose),
+        reset_z=float(param(rospy, "reset_z", args.reset_z, RESET_Z)),
+        watchdog=float(param(rospy, "watchdog", args.watchdog, 0.5)),
+        settle_frames=int(param(rospy, "settle_frames", args.settle_frames, 0)),
+        service_timeout=float(param(rospy, "service_timeout", args.service_timeout, 10.0)),
+        log_every=getattr(args, "log_every", 0) or 0,
+    )
+    if opts.reset not in ("service", "none"):
+        raise LinefollowError(f"reset must be service or none, not {opts.reset!r}")
+    return opts
+
+
+def _run_learn(args) -> int:
+    _ros_argv(args)
+    from .rosutil import init_node
+
+    rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
+    from .. import __version__
+    from ..agents.online import OnlineLearner
+    from ..cli import config_from_options, load_track_from, sim_config_from_options
+    from ..config import QLearningConfig
+    from ..rundir import RunFolder
+    from .node import AgentNode, LearnBrain, build_wheels
+
+    cfg = config_from_options(args, QLearningConfig)
+    sim_cfg = sim_config_from_options(args)
+    track = load_track_from(args)
+    opts = _node_options(rospy, args, track, sim_cfg.robot)
+    out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
+    learner = OnlineLearner(cfg, seed=args.seed)
+    node = AgentNode(rospy, opts, LearnBrain(learner, build_wheels(sim_cfg.actions)), args.stats)
+    t0 = time.perf_counter()
+    interrupted = False
+    try:
+        node.start()
+        interrupted = node.spin()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        with node.lock:
+            node.ready = False
+        wall = time.perf_counter() - t0
+        ros_t = rospy.Time.now().to_sec()
+        t_ros = (ros_t - node.t0_ros) if node.t0_ros is not None and ros_t > 0 else 0.0
+        with RunFolder(out) as run:
+            learner.table.save(run.path("q_table.npy"))
+            run.write_text("q_table.txt", learner.table.to_text())
+            rows = ["episode,epsilon,steps,ret,end"] + [
+                f"{e.episode},{e.epsilon:.6f},{e.steps},{e.ret:.1f},{e.end}" for e in learner.episodes]
+            run.write_text("episodes.csv", "\n".join(rows) + "\n")
+            records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
+                       "transport": "ros", "learning_time_s": round(wall, 3),
+                       "episodes": len(learner.episodes), "steps": learner.total_steps,
+                       "ros_time_s": round(t_ros, 3),
+                       "steps_per_second": round(learner.total_steps / wall) if wall else 0,
+                       "interrupted": bool(interrupted or not learner.done), **node.counts}
+            run.write_json("records.json", records)
+            run.write_json("config.json", {
+                "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
+                "seed": args.seed, "qlearning": dataclasses.asdict(cfg),
+                "sim": dataclasses.asdict(sim_cfg), "ros": {
+                    k: getattr(opts, k) for k in ("image_topic", "cmd_topic", "set_model_state",
+                                                  "model_name", "reset", "reset_pose")},
+                "version": __version__})
+        node.write_stats()
+        rospy.signal_shutdown("done")
+    note = " (interrupted: saved what was learned)" if records["interrupted"] else ""
+    print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
+          f"{records['learning_time_s']:.1f} s{note}")
+    print(learner.table.to_text(), end="")
+    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    return 130 if records["interrupted"] else 0
+
+
+def _run_drive(args) -> int:
+    _ros_argv(args)
+    from ..cli import _trained_config, load_track_from, sim_config_from_options
+    from ..config import ActionConfig, CameraConfig, SimConfig
+    from .rosutil import import_rospy
+
+    import_rospy()
+    trained = _trained_config(args.q_table or args.model)
+    base = SimConfig()
+    if "sim" in trained:
+        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
+                         actions=ActionConfig(**trained["sim"]["actions"]))
+    sim_cfg = sim_config_from_options(args, base)
+    if args.q_table is not None:
+        from ..agents.qlearning import QTable
+        from .node import GreedyBrain, build_wheels
+
+        brain = GreedyBrain(QTable.load(args.q_table), build_wheels(sim_cfg.actions))
+    else:
+        import importlib
+
+        from .node import PolicyBrain
+
+        try:
+            dqn = importlib.import_module("..dqn", __package__)
+        except ModuleNotFoundError as exc:
+            raise LinefollowError(f"--model needs linefollow.dqn ({exc})") from exc
+        brain = PolicyBrain(dqn.load_policy(args.model, sim_cfg))
+    track = load_track_from(args)
+    from .node import AgentNode
+    from .rosutil import init_node
+
+    rospy = init_node(args.node_name or "linefollow_driver", use_sim_time=args.use_sim_time)
+    node = AgentNode(rospy, _node_options(rospy, args, track, sim_cfg.robot), brain, args.stats)
+    try:
+        node.start()
+        interrupted = node.spin()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        node.write_stats()
+        rospy.signal_shutdown("done")
+    print(f"drove {node.counts['frames']} frames, line lost {node.counts['episodes_ended']}x, "
+          f"{node.counts['malformed']} malformed images skipped")
+    return 130 if interrupted else 0
+
+
+def _run_sim(args) -> int:
+    _ros_argv(args)
+    from ..cli import load_track_from, sim_config_from_options
+    from ..track import Pose
+    from .rosutil import init_node, param
+
+    sim_cfg = sim_config_from_options(args)
+    track = load_track_from(args)
+    rospy = init_node(args.node_name or "linefollow_sim", use_sim_time=args.use_sim_time)
+    from .simnode import SimNode, SimOptions
+
+    sim_time = bool(rospy.get_param("/use_sim_time", False))
+    lockstep = args.lockstep if args.lockstep is not None else \
+        bool(rospy.get_param("~lockstep", sim_time))
+    spawn = Pose(*args.spawn) if args.spawn else None
+    names = {k: param(rospy, k, getattr(args, k), d) for k, d in SIM_PARAMS.items()
+             if k not in ("twist", "twist_scale")}
+    opts = SimOptions(
+        image_topic=names["image_topic"], cmd_topic=names["cmd_topic"],
+        odom_topic=names["odom_topic"], set_model_state=names["set_model_state"],
+        reset_world=names["reset_world"], model_name=names["model_name"],
+        encoding=names["encoding"], convention=_convention(rospy, args, sim_cfg.robot),
+        sim_time=sim_time, real_time_factor=float(names["real_time_factor"]),
+        lockstep=lockstep, lockstep_timeout=float(names["lockstep_timeout"]),
+        max_frames=args.max_frames, spawn=spawn)
+    node = SimNode(rospy, track, sim_cfg, opts, args.stats)
+    try:
+        interrupted = node.run()
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        node.write_stats()
+        rospy.signal_shutdown("done")
+    return 130 if interrupted else 0
+
+
+def _run_record(args) -> int:
+    import shutil
+    import subprocess
+
+    rosbag = shutil.which("rosbag")
+    if rosbag is None:
+        from .rosutil import INSTALL_HINT
+
+        raise LinefollowError(INSTALL_HINT + " (rosbag not found)")
+    topics = args.topics or ["/camera/image_raw", "/cmd_vel", "/odom"]
+    cmd = [rosbag, "record", "-O", str(args.out), "--tcpnodelay"]
+    if args.duration:
+        cmd += [f"--duration={args.duration}"]
+    print("running: " + " ".join(cmd + topics), file=sys.stderr)
+    try:
+        return subprocess.call(cmd + topics)
+    except KeyboardInterrupt:
+        return 0

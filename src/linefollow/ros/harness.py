@@ -1,0 +1,128 @@
+"""A private ROS master and node processes for tests and benchmarks (no rospy in this process).
+
+``with RosMaster() as m:`` starts ``roscore`` (or ``rosmaster --core``) on a free port with its
+own ROS_HOME / ROS_LOG_DIR in a temporary folder, ``ROS_IP=127.0.0.1``; ``m.env`` is the
+environment for nodes, ``m.spawn([...])`` starts one (``linefollow ros ...`` by default) in its
+own process group, and leaving the block stops every process it started (SIGINT, then SIGKILL).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+import xmlrpc.client
+from pathlib import Path
+
+
+def ros_available() -> str | None:
+    """None when rospy and roscore are usable here, else why not."""
+    if shutil.which("roscore") is None and shutil.which("rosmaster") is None:
+        return "roscore is not installed (make ros-deps)"
+    try:
+        import importlib.util
+
+        if importlib.util.find_spec("rospy") is None:
+            return "rospy is not importable (make ros-deps)"
+    except (ImportError, ValueError):
+        return "rospy is not importable (make ros-deps)"
+    return None
+
+
+def free_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class RosMaster:
+    def __init__(self, core: str = "roscore", timeout: float = 20.0):
+        self.core = core
+        self.timeout = timeout
+        self.procs: list[subprocess.Popen] = []
+        self.tmp = Path(tempfile.mkdtemp(prefix="linefollow-ros-"))
+        self.port = free_port()
+        self.uri = f"http://127.0.0.1:{self.port}"
+        self.env = dict(os.environ, ROS_MASTER_URI=self.uri, ROS_IP="127.0.0.1",
+                        ROS_HOME=str(self.tmp), ROS_LOG_DIR=str(self.tmp / "log"),
+                        PYTHONUNBUFFERED="1")
+        self.env.pop("ROS_HOSTNAME", None)
+        self.master = None
+
+    def __enter__(self) -> "RosMaster":
+        cmd = ["roscore", "-p", str(self.port)] if self.core == "roscore" and shutil.which("roscore") \
+            else ["rosmaster", "--core", "-p", str(self.port)]
+        self.master = self._popen(cmd, self.tmp / "master.log")
+        deadline = time.monotonic() + self.timeout
+        while time.monotonic() < deadline:
+            if self.master.poll() is not None:
+                raise RuntimeError(f"{cmd[0]} exited: {(self.tmp / 'master.log').read_text()[-2000:]}")
+            try:
+                code, _, _ = xmlrpc.client.ServerProxy(self.uri).getSystemState("/probe")
+                if code == 1:
+                    return self
+            except OSError:
+                pass
+            time.sleep(0.05)
+        self.close()
+        raise RuntimeError(f"no ROS master at {self.uri} after {self.timeout} s")
+
+    def _popen(self, cmd, log: Path, **kw) -> subprocess.Popen:
+        fh = open(log, "wb")
+        p = subprocess.Popen(cmd, env=kw.pop("env", self.env), stdout=fh, stderr=subprocess.STDOUT,
+                             start_new_session=True, **kw)
+        p._log_path = log  # type: ignore[attr-defined]
+        fh.close()
+        self.procs.append(p)
+        return p
+
+    def spawn(self, args: list[str], name: str, python_module: str = "linefollow",
+              env: dict | None = None) -> subprocess.Popen:
+        """``python -m linefollow ARGS`` (or another module) as a node; output in ``log(name)``."""
+        cmd = [sys.executable, "-m", python_module, *args]
+        return self._popen(cmd, self.log(name), env=env or self.env)
+
+    def log(self, name: str) -> Path:
+        return self.tmp / f"{name}.log"
+
+    def output(self, proc) -> str:
+        try:
+            return Path(proc._log_path).read_text(errors="replace")
+        except OSError:
+            return ""
+
+    @staticmethod
+    def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                pass
+            try:
+                proc.wait(timeout)
+            except subprocess.TimeoutExpired:
+                pass
+        try:   # whatever is left of its process group
+            os.killpg(proc.pid, signal.SIGKILL)
+        except (ProcessLookupError, PermissionError):
+            pass
+        try:
+            return proc.wait(5)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def close(self) -> None:
+        for p in reversed(self.procs):
+            self.stop(p)
+        self.procs.clear()
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def cleanup(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)

@@ -1,0 +1,376 @@
+"""The agent as a ROS 1 node: ``linefollow ros learn`` and ``linefollow ros drive``.
+
+A thin adapter over the core. Per new camera frame (``sensor_msgs/Image``, subscriber callback,
+``queue_size=1``, ``tcp_nodelay``): ``convert.image_row`` + ``perception`` give the line state,
+the brain (``agents.online.OnlineLearner`` when learning, ``QTable.greedy`` or a DQN policy when
+driving) the action, ``actions.wheel_table`` its wheel speeds, and one ``geometry_msgs/Twist`` is
+published in the configured convention. Exactly one Twist answers each frame, so a lock-step
+simulator (``linefollow ros sim``) can step on it.
+
+When an episode ends (line lost, or the step limit while learning) the robot is reset through
+``/gazebo/set_model_state`` (model ``three_pi``, the start pose, z = -0.0298790967155, yaw 0) and
+*then* stopped (the zero Twist is the answer to the frame that ended the episode: no frame of the
+old pose can be in flight after it). Frames stamped no later than the reset are stale and are
+answered with a stop; the next episode starts from the first fresh frame. With ``--reset none``
+(a real robot) the robot is only stopped and the next episode starts when the line is seen again.
+
+A watchdog (wall clock) stops the robot when no valid frame has arrived for ``--watchdog``
+seconds; the node stops the robot on every exit; Ctrl-C (or SIGTERM) while learning saves the
+table learned so far.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..actions import wheel_table
+from ..perception import LOST
+from .convert import MalformedImage, TwistConvention, image_row, row_grey, row_state, \
+    yaw_to_quaternion
+
+RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
+
+
+@dataclass
+class NodeOptions:
+    image_topic: str = "/camera/image_raw"
+    cmd_topic: str = "/cmd_vel"
+    set_model_state: str = "/gazebo/set_model_state"
+    model_name: str = "three_pi"
+    reference_frame: str = "world"
+    convention: TwistConvention = field(default_factory=TwistConvention)
+    reset: str = "service"                 # "service" or "none"
+    reset_pose: tuple[float, float, float] = (-0.9032014349, -6.22487658223, 0.0)
+    reset_z: float = RESET_Z
+    watchdog: float = 0.5                  # s without a valid frame -> stop
+    settle_frames: int = 0                 # extra frames skipped after a reset
+    service_timeout: float = 10.0
+    reset_at_start: bool = True            # learning: start the first episode from the start pose
+    log_every: int = 0                     # learning: a progress line every N episodes (0: none)
+
+
+# -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------
+
+
+class LearnBrain:
+    mode = "learn"
+
+    def __init__(self, learner, wheels: np.ndarray):
+        self.learner = learner
+        self.wheels = wheels
+
+    def decide(self, state: int, row: np.ndarray):
+        d = self.learner.step(state)
+        return d.action, self.wheels[d.action], d.end, d.waiting
+
+    @property
+    def done(self) -> bool:
+        return self.learner.done
+
+
+class GreedyBrain:
+    mode = "drive"
+    done = False
+
+    def __init__(self, table, wheels: np.ndarray):
+        self.table = table
+        self.wheels = wheels
+
+    def decide(self, state: int, row: np.ndarray):
+        a = int(self.table.greedy(np.array([state]))[0])
+        return a, self.wheels[a], ("lost" if state == LOST else None), False
+
+
+class PolicyBrain:
+    """Any ``driving.Policy`` (e.g. a DQN from ``dqn.load_policy``): it sees a one-robot Frame."""
+
+    mode = "drive"
+    done = False
+
+    def __init__(self, policy):
+        self.policy = policy
+
+    def decide(self, state: int, row: np.ndarray):
+        from ..actions import REWARDS
+        from ..sim import Frame
+
+        grey = row_grey(row)
+        frame = Frame(grey[None, None, :], np.array([state]), REWARDS[[state]],
+                      np.array([state == LOST]), np.array([False]))
+        w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
+        return -1, w, ("lost" if state == LOST else None), False
+
+
+# -- the node --------------------------------------------------------------------------------------
+
+
+class AgentNode:
+    def __init__(self, rospy, opts: NodeOptions, brain, stats_path=None):
+        from geometry_msgs.msg import Twist
+        from sensor_msgs.msg import Image
+
+        self.rospy = rospy
+        self.opts = opts
+        self.brain = brain
+        self.stats_path = stats_path
+        self.Twist = Twist
+        self.lock = threading.Lock()
+        self.done = threading.Event()
+        self.ready = False
+        self.counts = {"frames": 0, "stale_skipped": 0, "malformed": 0, "resets": 0,
+                       "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0}
+        self.latency_us: list[float] = []
+        self._logged: set[str] = set()
+        self._last_valid = time.monotonic()
+        self._stopped_by_watchdog = False
+        self._need_reset = False
+        self._stale_after = None          # frames stamped <= this are stale (after a reset)
+        self._settle = 0
+        self._last_stamp = 0.0
+        self._zero_stamps = False
+        self._proxy = None
+        self.t0_wall = time.perf_counter()
+        self.t0_ros = None
+        self.pub = rospy.Publisher(opts.cmd_topic, Twist, queue_size=None, tcp_nodelay=True)
+        self.sub = rospy.Subscriber(opts.image_topic, Image, self._on_image, queue_size=1,
+                                    tcp_nodelay=True, buff_size=2 ** 24)
+
+    # -- startup -----------------------------------------------------------------------------
+
+    def start(self) -> None:
+        rospy, o = self.rospy, self.opts
+        if o.reset == "service":
+            self._connect_service(required=self.brain.mode == "learn")
+        deadline = time.monotonic() + o.service_timeout
+        while self.pub.get_num_connections() < 1 and time.monotonic() < deadline \
+                and not rospy.is_shutdown():
+            time.sleep(0.005)
+        if self.pub.get_num_connections() < 1:
+            rospy.logwarn(f"nobody subscribes to {self.pub.resolved_name} yet; publishing anyway")
+        with self.lock:
+            self._last_valid = time.monotonic()
+            if self.brain.mode == "learn" and o.reset == "service" and o.reset_at_start:
+                self._reset_robot()
+                self._publish_stop()
+            self.ready = True
+        rospy.loginfo(f"linefollow {self.brain.mode}: {self.sub.resolved_name} -> "
+                      f"{self.pub.resolved_name} ({o.convention.name} Twist), reset: {o.reset}")
+
+    def _connect_service(self, required: bool) -> None:
+        rospy, o = self.rospy, self.opts
+        from ..ros.gazebo_msgs.srv import SetModelState
+
+        try:
+            rospy.wait_for_service(o.set_model_state, timeout=o.service_timeout)
+        except rospy.ROSException:
+            msg = (f"service {o.set_model_state} is not available after {o.service_timeout:g} s "
+                   "(start the simulator, or use --reset none on a real robot)")
+            if required:
+                from ..errors import LinefollowError
+
+                raise LinefollowError(msg)
+            rospy.logwarn(msg)
+        self._proxy = rospy.ServiceProxy(o.set_model_state, SetModelState, persistent=True)
+
+    # -- per frame -----------------------------------------------------------------------------
+
+    def _log_once(self, key: str, text: str) -> None:
+        if key not in self._logged:
+            self._logged.add(key)
+            self.rospy.logwarn(text + " (logged once)")
+
+    def _on_image(self, msg) -> None:
+        t_in = time.perf_counter()
+        try:
+            row = image_row(msg)
+        except MalformedImage as exc:
+            self.counts["malformed"] += 1
+            self._log_once("malformed:" + exc.kind, f"skipping malformed image on "
+                           f"{self.opts.image_topic}: {exc}")
+            return
+        except Exception as exc:  # never let a message kill the node
+            self.counts["malformed"] += 1
+            self._log_once("error:" + type(exc).__name__, f"skipping unreadable image: {exc!r}")
+            return
+        with self.lock:
+            if not self.ready:
+                return
+            self._last_valid = time.monotonic()
+            if self._stopped_by_watchdog:
+                self._stopped_by_watchdog = False
+                self.rospy.loginfo("camera frames are back")
+            self.counts["frames"] += 1
+            stamp = msg.header.stamp.to_sec()
+            if self.t0_ros is None:
+                self.t0_ros = stamp
+            if self.done.is_set():
+                self._publish_stop()
+                return
+            if self._need_reset:
+                self._need_reset = False
+                self._end_episode_reset()
+                return
+            if self._is_stale(stamp):
+                self.counts["stale_skipped"] += 1
+                self._publish_stop()
+                return
+            self._last_stamp = max(self._last_stamp, stamp)
+            state = row_state(row)
+            action, wheels, end, waiting = self.brain.decide(state, row)
+            if end is not None or waiting:
+                if end is not None:
+                    self.counts["episodes_ended"] += 1
+                    self._after_episode()
+                if self.brain.done:
+                    self._publish_stop()
+                    self.done.set()
+                elif self.opts.reset == "service" and (end is not None or waiting):
+                    if waiting:
+                        self._log_once("waiting", "the line is not visible at the reset pose")
+                    self._end_episode_reset()
+                else:
+                    self._publish_stop()
+            else:
+                self._publish(wheels)
+            self.latency_us.append((time.perf_counter() - t_in) * 1e6)
+
+    def _is_stale(self, stamp: float) -> bool:
+        if self._stale_after is None:
+            return False
+        if stamp == 0.0:   # an unstamped camera: skip a fixed number of frames instead
+            self._zero_stamps = True
+            self._stale_after = None
+            self._settle = max(self._settle, 1)
+        elif stamp <= self._stale_after:
+            return True
+        else:
+            self._stale_after = None
+        if self._settle > 0:
+            self._settle -= 1
+            return True
+        return False
+
+    def _after_episode(self) -> None:
+        learner = getattr(self.brain, "learner", None)
+        every = self.opts.log_every
+        if learner is not None and every and len(learner.episodes) % every == 0:
+            recent = learner.episodes[-every:]
+            self.rospy.loginfo(
+                f"episode {len(learner.episodes)}/{learner.cfg.episodes}: epsilon "
+                f"{learner.episodes[-1].epsilon:.3f}, mean steps {np.mean([e.steps for e in recent]):.0f}"
+                f", {learner.total_steps} steps, {time.perf_counter() - self.t0_wall:.1f} s")
+
+    # -- reset and stop -------------------------------------------------------------------------
+
+    def _end_episode_reset(self) -> None:
+        """Reset the robot to the start pose, then stop it; later frames up to now are stale."""
+        self._reset_robot()
+        self._publish_stop()
+
+    def _reset_robot(self) -> None:
+        o, rospy = self.opts, self.rospy
+        if o.reset != "service":
+            return
+        from geometry_msgs.msg import Pose, Twist
+        from ..ros.gazebo_msgs.msg import ModelState
+
+        x, y, yaw = o.reset_pose
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = x, y, o.reset_z
+        (pose.orientation.x, pose.orientation.y, pose.orientation.z,
+         pose.orientation.w) = yaw_to_quaternion(yaw)
+        state = ModelState(model_name=o.model_name, pose=pose, twist=Twist(),
+                           reference_frame=o.reference_frame)
+        self.counts["resets"] += 1
+        try:
+            if self._proxy is None:
+                self._connect_service(required=False)
+            resp = self._proxy(state)
+            if not resp.success:
+                self.counts["reset_failures"] += 1
+                self._log_once("reset-refused", f"{o.set_model_state} refused: "
+                               f"{resp.status_message}")
+        except Exception as exc:  # service gone: keep the robot stopped, try again next time
+            self.counts["reset_failures"] += 1
+            self._log_once("reset-error", f"{o.set_model_state} failed: {exc}")
+            self._proxy = None
+        now = rospy.Time.now().to_sec()
+        # Frames stamped up to now show the old pose. A camera on another clock than ours
+        # (e.g. Gazebo's sim time while this node runs on wall time) is judged by its own stamps.
+        threshold = self._last_stamp
+        if now > 0 and abs(now - self._last_stamp) < 5.0:
+            threshold = max(threshold, now)
+        self._stale_after = threshold
+        self._settle = o.settle_frames
+
+    def _twist(self, right: float, left: float):
+        t = self.Twist()
+        t.linear.x, t.linear.y, t.angular.z = self.opts.convention.to_twist(right, left)
+        return t
+
+    def _publish(self, wheels) -> None:
+        self.pub.publish(self._twist(float(wheels[0]), float(wheels[1])))
+
+    def _publish_stop(self) -> None:
+        self.pub.publish(self.Twist())
+
+    # -- main thread -------------------------------------------------------------------------------
+
+    def spin(self) -> bool:
+        """Until learning is done or shutdown; runs the watchdog. True when interrupted (Ctrl-C)."""
+        rospy = self.rospy
+        interrupted = False
+        try:
+            while not rospy.is_shutdown() and not self.done.is_set():
+                self.done.wait(min(0.05, self.opts.watchdog / 4))
+                self._watchdog()
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            with self.lock:
+                self.ready = False
+                try:
+                    self._publish_stop()
+                except Exception:
+                    pass
+        return interrupted
+
+    def _watchdog(self) -> None:
+        if self.opts.watchdog <= 0:
+            return
+        with self.lock:
+            if self._stopped_by_watchdog or not self.ready:
+                return
+            idle = time.monotonic() - self._last_valid
+            if idle < self.opts.watchdog:
+                return
+            self._stopped_by_watchdog = True
+            self.counts["watchdog_stops"] += 1
+            self._publish_stop()
+            learner = getattr(self.brain, "learner", None)
+            if learner is not None and learner.running:
+                learner.abort("stalled")
+                self._need_reset = self.opts.reset == "service"
+            self.rospy.logwarn(f"no camera frame for {idle:.2f} s: stopped the robot")
+
+    def stats(self) -> dict:
+        lat = np.array(self.latency_us) / 1000.0
+        d = dict(self.counts)
+        if len(lat):
+            d.update(node_median_ms=float(np.median(lat)), node_p99_ms=float(np.percentile(lat, 99)),
+                     node_max_ms=float(lat.max()), node_samples=int(len(lat)))
+        return d
+
+    def write_stats(self) -> None:
+        if self.stats_path:
+            with open(self.stats_path, "w") as fh:
+                json.dump(self.stats(), fh, indent=2)
+
+
+def build_wheels(actions_cfg) -> np.ndarray:
+    return wheel_table(actions_cfg)

@@ -1,0 +1,219 @@
+"""``linefollow ros sim``: the embedded simulator as a ROS 1 node, standing in for the original
+Gazebo world.
+
+* publishes the camera on ``/camera/image_raw`` (``sensor_msgs/Image``, ``rgb8`` 50 x 1 like the
+  original's R8G8B8 camera, or ``mono8``), one frame per ``1 / camera rate`` of simulated time;
+* obeys ``/cmd_vel`` with the original motor plugin's semantics: ``linear.x`` = right wheel,
+  ``linear.y`` = left wheel, rad/s, everything else ignored, the command held until changed
+  (``--twist diff-drive``: ``linear.x`` m/s and ``angular.z`` rad/s instead);
+* offers ``/gazebo/set_model_state`` (``gazebo_msgs/SetModelState``, model ``three_pi``) and
+  ``/gazebo/reset_world`` (``std_srvs/Empty``: back to the spawn pose);
+* publishes the ground-truth pose on ``/odom`` (``nav_msgs/Odometry``, frame ``world``);
+* with ``/use_sim_time`` (``--use-sim-time``, or set by the launch file) it publishes ``/clock``
+  and runs as fast as the agent answers (``--real-time-factor 0``, the default then) or at a
+  multiple of real time. Without it, it runs in real time on the wall clock.
+
+Lock-step (the default with sim time): after publishing frame k the simulator waits for the
+``/cmd_vel`` that answers it (``--lockstep-timeout`` wall seconds at most, then it goes on with
+the held command), so learning over ROS is deterministic and as fast as the round trip.
+A reset takes effect at once; the next frame published is the view at the reset pose (the robot
+stands still for that frame), as ``Simulator.reset`` gives it to the in-process trainer.
+"""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import robot
+from ..camera import to_rgb
+from ..sim import Simulator
+from ..track import Pose, Track
+from .convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
+
+
+@dataclass
+class SimOptions:
+    image_topic: str = "/camera/image_raw"
+    cmd_topic: str = "/cmd_vel"
+    odom_topic: str = "/odom"
+    set_model_state: str = "/gazebo/set_model_state"
+    reset_world: str = "/gazebo/reset_world"
+    model_name: str = "three_pi"
+    camera_frame: str = "camera"
+    world_frame: str = "world"
+    base_frame: str = "base_link"
+    encoding: str = "rgb8"
+    convention: TwistConvention = field(default_factory=TwistConvention)
+    sim_time: bool = False
+    real_time_factor: float = 0.0          # with sim time: 0 = as fast as possible
+    lockstep: bool = True
+    lockstep_timeout: float = 1.0
+    max_frames: int = 0                    # 0 = until shut down
+    spawn: Pose | None = None
+
+
+class SimNode:
+    def __init__(self, rospy, track: Track, sim_cfg, opts: SimOptions, stats_path=None):
+        from geometry_msgs.msg import Twist
+        from nav_msgs.msg import Odometry
+        from sensor_msgs.msg import Image
+        from std_srvs.srv import Empty, EmptyResponse
+
+        from .gazebo_msgs.srv import SetModelState
+
+        if opts.encoding not in ("rgb8", "mono8"):
+            raise ValueError("encoding must be rgb8 or mono8")
+        self.rospy = rospy
+        self.opts = opts
+        self.stats_path = stats_path
+        self.sim = Simulator(track, 1, sim_cfg, max_steps=None)
+        self.robot_cfg = self.sim.cfg.robot
+        self.spawn = opts.spawn or track.start_poses[0]
+        self.lock = threading.Lock()
+        self.cond = threading.Condition(self.lock)
+        self.cmd = np.zeros((1, 2))
+        self.cmd_count = 0
+        self.reset_frame = None
+        self.counts = {"frames": 0, "commands": 0, "lockstep_timeouts": 0, "resets": 0,
+                       "refused_resets": 0}
+        self._Image, self._Odometry, self._EmptyResponse = Image, Odometry, EmptyResponse
+        self.frame = self.sim.reset(poses=[self.spawn])
+        self.clock_pub = None
+        if opts.sim_time:
+            from rosgraph_msgs.msg import Clock
+
+            self._Clock = Clock
+            self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=None, tcp_nodelay=True)
+        self.image_pub = rospy.Publisher(opts.image_topic, Image, queue_size=None, tcp_nodelay=True)
+        self.odom_pub = rospy.Publisher(opts.odom_topic, Odometry, queue_size=None, tcp_nodelay=True)
+        self.cmd_sub = rospy.Subscriber(opts.cmd_topic, Twist, self._on_cmd, tcp_nodelay=True)
+        self.srv_set = rospy.Service(opts.set_model_state, SetModelState, self._on_set_model_state)
+        self.srv_reset = rospy.Service(opts.reset_world, Empty, self._on_reset_world)
+
+    # -- callbacks --------------------------------------------------------------------------------
+
+    def _on_cmd(self, msg) -> None:
+        right, left = self.opts.convention.to_wheels(msg.linear.x, msg.linear.y, msg.angular.z)
+        with self.cond:
+            self.cmd[0, 0], self.cmd[0, 1] = right, left
+            self.cmd_count += 1
+            self.counts["commands"] += 1
+            self.cond.notify_all()
+
+    def _reset_to(self, pose: Pose) -> None:
+        with self.lock:
+            self.reset_frame = self.sim.reset(poses=[pose])
+            self.counts["resets"] += 1
+
+    def _on_set_model_state(self, req):
+        from .gazebo_msgs.srv import SetModelStateResponse
+
+        ms = req.model_state
+        if ms.model_name != self.opts.model_name:
+            self.counts["refused_resets"] += 1
+            return SetModelStateResponse(False, f"SetModelState: model [{ms.model_name}] does not exist")
+        if ms.reference_frame not in ("", "world", "map", self.opts.world_frame):
+            self.counts["refused_resets"] += 1
+            return SetModelStateResponse(False, f"SetModelState: reference frame "
+                                         f"[{ms.reference_frame}] not found")
+        q = ms.pose.orientation
+        if q.x == q.y == q.z == q.w == 0.0:
+            yaw = 0.0
+        else:
+            yaw = quaternion_to_yaw(q.x, q.y, q.z, q.w)
+        self._reset_to(Pose(float(ms.pose.position.x), float(ms.pose.position.y), yaw))
+        return SetModelStateResponse(True, "SetModelState: set model state done")
+
+    def _on_reset_world(self, req):
+        self._reset_to(self.spawn)
+        return self._EmptyResponse()
+
+    # -- messages ---------------------------------------------------------------------------------
+
+    def _image_msg(self, frame, stamp, seq: int):
+        grey = frame.image[0]
+        h, w = grey.shape
+        msg = self._Image()
+        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.opts.camera_frame
+        msg.height, msg.width = h, w
+        if self.opts.encoding == "rgb8":
+            msg.encoding, msg.step = "rgb8", 3 * w
+            msg.data = to_rgb(grey).tobytes()
+        else:
+            msg.encoding, msg.step = "mono8", w
+            msg.data = grey.tobytes()
+        return msg
+
+    def _odom_msg(self, stamp, seq: int):
+        sim = self.sim
+        msg = self._Odometry()
+        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.opts.world_frame
+        msg.child_frame_id = self.opts.base_frame
+        p = msg.pose.pose
+        p.position.x, p.position.y = float(sim.x[0]), float(sim.y[0])
+        p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = \
+            yaw_to_quaternion(float(sim.yaw[0]))
+        v, omega = robot.body_velocity(self.robot_cfg, self.cmd[0, 0], self.cmd[0, 1])
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(v), float(omega)
+        return msg
+
+    # -- the loop -----------------------------------------------------------------------------------
+
+    def run(self) -> bool:
+        """Publish, wait, step, until shutdown (or max_frames). True when interrupted (Ctrl-C)."""
+        rospy, o = self.rospy, self.opts
+        dt = self.sim.dt
+        t = 0.0
+        k = 0
+        pace = (1.0 / o.real_time_factor) if (o.sim_time and o.real_time_factor > 0) else \
+            (0.0 if o.sim_time else 1.0)
+        wall0 = time.monotonic()
+        rospy.loginfo(f"linefollow sim: {self.sim.track.name}, {1 / dt:g} frames/s of "
+                      f"{'sim' if o.sim_time else 'wall'} time, lock-step {o.lockstep}")
+        try:
+            while not rospy.is_shutdown():
+                if o.sim_time:
+                    stamp = rospy.Time.from_sec(t)
+                    self.clock_pub.publish(self._Clock(clock=stamp))
+                else:
+                    stamp = rospy.Time.now()
+                with self.lock:
+                    frame = self.frame
+                    seen = self.cmd_count
+                    odom = self._odom_msg(stamp, k)
+                self.image_pub.publish(self._image_msg(frame, stamp, k))
+                self.odom_pub.publish(odom)
+                self.counts["frames"] += 1
+                k += 1
+                if o.max_frames and k >= o.max_frames:
+                    break
+                if o.lockstep:
+                    with self.cond:
+                        if not self.cond.wait_for(lambda: self.cmd_count > seen,
+                                                  timeout=o.lockstep_timeout):
+                            self.counts["lockstep_timeouts"] += 1
+                if pace > 0:
+                    delay = wall0 + k * dt * pace - time.monotonic()
+                    if delay > 0:
+                        time.sleep(delay)
+                    elif delay < -1.0:      # far behind (e.g. paused): do not race to catch up
+                        wall0 = time.monotonic() - k * dt * pace
+                with self.lock:
+                    if self.reset_frame is not None:
+                        self.frame, self.reset_frame = self.reset_frame, None
+                    else:
+                        self.frame = self.sim.step_wheels(self.cmd.copy())
+                t += dt
+        except KeyboardInterrupt:
+            return True
+        return False
+
+    def write_stats(self) -> None:
+        if self.stats_path:
+            with open(self.stats_path, "w") as fh:
+                json.dump(self.counts, fh, indent=2)

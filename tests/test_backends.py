@@ -1,0 +1,128 @@
+"""The numba kernels and the numpy path are the same simulator, bit for bit."""
+
+import numpy as np
+import pytest
+
+from linefollow import _kernels
+from linefollow.config import PhysicsConfig, SimConfig
+from linefollow.sim import Simulator
+from linefollow.track import Pose, race_city_inner
+
+needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
+
+ROBOT_ARRAYS = ("x", "y", "yaw", "steps", "progress", "cross_track", "odometer", "_s", "_seg")
+FRAME_FIELDS = ("image", "state", "reward", "lost", "truncated")
+
+
+def _same(a: Simulator, b: Simulator, fa, fb, where: str) -> None:
+    for f in FRAME_FIELDS:
+        x, y = getattr(fa, f), getattr(fb, f)
+        assert x.dtype == y.dtype and np.array_equal(x, y), f"{where}: frame.{f} differs"
+    for f in ROBOT_ARRAYS:
+        assert np.array_equal(getattr(a, f), getattr(b, f)), f"{where}: sim.{f} differs"
+
+
+def _run_both(track, n: int, steps: int, cfg: SimConfig | None = None, seed: int = 0,
+              max_steps: int = 150, threads: bool = False):
+    """Random actions, lost and truncated robots reset (at varied poses), both backends."""
+    a = Simulator(track, n, cfg, max_steps=max_steps, backend="numpy")
+    b = Simulator(track, n, cfg, max_steps=max_steps, backend="numba")
+    if threads:  # the threaded kernel looks faster: it is used (not only when it measures so)
+        b._pace = [float("inf"), 0.0]
+    rng = np.random.default_rng(seed)
+    _same(a, b, a.reset(), b.reset(), "first reset")
+    resets = 0
+    for t in range(steps):
+        act = rng.integers(0, 8, size=n)          # 0-6 steering and 7 stop
+        fa, fb = a.step(act), b.step(act)
+        _same(a, b, fa, fb, f"step {t}")
+        done = fa.lost | fa.truncated
+        if done.any():
+            k = int(done.sum())
+            resets += k
+            if t % 2:   # default start pose (cached projection) or random poses on the line
+                poses = None
+            else:
+                s = rng.uniform(0, track.length, k)
+                xy, yaw = track.line.point_at(s)
+                off = rng.uniform(-0.03, 0.03, k)
+                poses = [Pose(float(x - np.sin(h) * o), float(y + np.cos(h) * o), float(h))
+                         for (x, y), h, o in zip(xy, yaw, off)]
+            _same(a, b, a.reset(done, poses), b.reset(done, poses), f"reset after step {t}")
+    return a, b, resets
+
+
+@needs_numba
+@pytest.mark.parametrize("physics", ["default", "ideal"])
+def test_backends_agree_step_by_step_with_resets(race_city, physics):
+    cfg = SimConfig() if physics == "default" else SimConfig(physics=PhysicsConfig.ideal())
+    a, b, resets = _run_both(race_city, 7, 400, cfg, seed=1)
+    assert resets > 10                              # the loop did exercise resets
+    assert np.abs(a.progress).max() > 0.5           # and robots did drive along the line
+
+
+@needs_numba
+def test_backends_agree_at_large_n_on_the_threaded_path(race_city):
+    n = 2 * _kernels.PARALLEL_FROM + 3              # split over threads when there are several
+    a, b, resets = _run_both(race_city, n, 40, seed=2, threads=True)
+    assert resets > 0 and b._pace[1] > 0.0         # the threaded kernel ran
+
+
+@needs_numba
+def test_backends_agree_on_another_track_and_camera(race_city):
+    from linefollow.config import CameraConfig
+
+    cfg = SimConfig(camera=CameraConfig(width=31, height=3), physics=PhysicsConfig.ideal())
+    _run_both(race_city_inner(), 5, 200, cfg, seed=3)
+
+
+def test_walk_from_the_hint_finds_the_global_nearest_point(race_city):
+    """The hinted projection (a walk) agrees with the search of every segment near the line."""
+    line = race_city.line
+    rng = np.random.default_rng(4)
+    s = rng.uniform(0, line.length, 3000)
+    xy, yaw = line.point_at(s)
+    left = np.stack([-np.sin(yaw), np.cos(yaw)], axis=1)
+    p0 = xy + rng.uniform(-0.25, 0.25, (len(s), 1)) * left
+    _, _, hint = line.project(p0)                   # where the robot was
+    heading = yaw + rng.uniform(-0.6, 0.6, len(s))
+    move = rng.uniform(0.0, 0.08, len(s))           # up to 8 cm in one frame (0.6 m/s: 4.3 cm)
+    p1 = p0 + move[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+    s1, d1, _ = line.project(p1, hint=hint)
+    s2, d2, _ = line.project(p1)
+    ds = (s1 - s2 + line.length / 2) % line.length - line.length / 2
+    assert np.abs(ds).max() < 1e-9 and np.abs(d1 - d2).max() < 1e-12
+
+
+@needs_numba
+def test_compiled_walk_is_the_numpy_walk(race_city):
+    """Kernel projection == Centreline.project(hint=...) on random far and near positions."""
+    line = race_city.line
+    rng = np.random.default_rng(5)
+    n = 500
+    sim = Simulator(race_city, n, SimConfig(physics=PhysicsConfig.ideal()), backend="numba")
+    sim.reset()
+    sim._seg[:] = rng.integers(0, len(line), n)
+    sim.x[:] = rng.uniform(-8, 8, n)
+    sim.y[:] = rng.uniform(-8, 8, n)
+    x, y = sim.x.copy(), sim.y.copy()
+    s, d, seg = line.project(np.stack([x, y], axis=1), hint=sim._seg)
+    sim.step_wheels(np.zeros((n, 2)))               # standing still: only the projection runs
+    assert np.array_equal(sim.x, x) and np.array_equal(sim.y, y)
+    assert np.array_equal(sim._seg, seg) and np.array_equal(sim._s, s)
+    assert np.array_equal(sim.cross_track, d)
+
+
+def test_reset_renders_only_the_reset_robots_but_returns_every_view(race_city):
+    for backend in ["numpy"] + (["numba"] if _kernels.AVAILABLE else []):
+        sim = Simulator(race_city, 6, backend=backend)
+        sim.reset()
+        for _ in range(5):
+            last = sim.step(np.array([0, 1, 2, 3, 4, 5]))
+        frame = sim.reset(np.array([1, 4]))
+        fresh = Simulator(race_city, 6, backend=backend).reset()
+        keep = np.array([0, 2, 3, 5])
+        assert np.array_equal(frame.image[keep], last.image[keep])
+        assert np.array_equal(frame.state[keep], last.state[keep])
+        assert np.array_equal(frame.image[[1, 4]], fresh.image[[1, 4]])
+        assert not frame.truncated.any()

@@ -1,0 +1,57 @@
+"""``linefollow bench`` runs and reports (behaviour only: no timing is asserted)."""
+
+import json
+
+import pytest
+
+from linefollow import bench, cli
+
+TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "1", "--episodes", "5",
+        "--memory-n", "4", "--sync-n", "2", "--no-ideal"]
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "bench.json"
+    assert cli.main(["bench", *TINY, "--out", str(out)]) == 0
+    return json.loads(out.read_text())
+
+
+def test_bench_measures_every_figure_side_by_side(results):
+    rows = {(r["what"], r["n"]): r for r in results["rows"]}
+    assert ("gymnasium.make (default wrappers)", 1) in rows
+    assert ("SyncVectorEnv", 2) in rows
+    for n in (2, 4):
+        assert ("native vector env", n) in rows
+        assert ("Simulator core (no env layer)", n) in rows
+    for r in results["rows"]:
+        assert r["linefollow"] > 0 and r["cartpole"] > 0
+        assert r["ratio"] == pytest.approx(r["linefollow"] / r["cartpole"])
+    assert results["reset"]["linefollow_ms"] > 0 and results["reset"]["vector_n"] == 4
+    assert results["training"]["episodes"] == 5 and results["training"]["learning_time_s"] > 0
+    mem = results["memory"]
+    assert mem["n"] == 4 and mem["linefollow_peak_rss_mb"] >= mem["linefollow_baseline_rss_mb"] > 0
+    assert results["load_before"] and results["versions"]["gymnasium"]
+
+
+def test_bench_table_has_the_ratios_and_the_other_figures(results):
+    text = bench.table(results)
+    head, rule, *lines = text.splitlines()
+    assert "linefollow / CartPole" in head and rule.startswith("|---")
+    assert sum(ln.startswith("| native vector env |") for ln in lines) == 2
+    for word in ("reset", "Q-learning", "peak resident memory", "load average"):
+        assert word in text
+
+
+def test_bench_json_goes_to_stdout(capsys, monkeypatch):
+    fake = {"rows": [], "versions": {}, "machine": {"cpus": 1, "processor": "x"},
+            "load_before": [0.0], "backend": "numpy"}
+    monkeypatch.setattr(bench, "measure", lambda *a, **k: fake)
+    assert cli.main(["bench", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == fake
+
+
+@pytest.mark.parametrize("bad", [["--sizes", "x"], ["--sizes", "0"], ["--repeats", "0"]])
+def test_bench_rejects_bad_options(bad, capsys):
+    assert cli.main(["bench", *bad]) == 2
+    assert "error" in capsys.readouterr().err

@@ -1,0 +1,478 @@
+"""The ROS 1 layer: conversions and the online learner (always), and integration tests against a
+real roscore started here (skipped when rospy / roscore are not installed)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from linefollow.ros.harness import RosMaster, ros_available
+
+from .conftest import FRAMES, need_shared
+
+REPO = Path(__file__).resolve().parents[1]
+ROS_WHY = ros_available()
+needs_ros = pytest.mark.skipif(ROS_WHY is not None, reason=ROS_WHY or "")
+LEARN_EPISODES = int(os.environ.get("LINEFOLLOW_ROS_EPISODES", "1000"))
+
+
+# -- without ROS ------------------------------------------------------------------------------------
+
+
+def test_importing_the_ros_cli_does_not_import_rospy():
+    code = ("import sys, linefollow.ros.cli, linefollow.ros.replay, linefollow.cli as c; "
+            "c.build_parser(); print('rospy' in sys.modules, 'torch' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "False"]
+
+
+def test_without_rospy_one_clear_error_line(tmp_path):
+    code = """
+import sys
+class Block:
+    def find_spec(self, name, path=None, target=None):
+        if name.split('.')[0] in ('rospy', 'rosgraph', 'geometry_msgs', 'sensor_msgs'):
+            raise ImportError('No module named ' + name)
+sys.meta_path.insert(0, Block())
+from linefollow.cli import main
+sys.exit(main(['ros', 'learn', '--episodes', '1', '--out', sys.argv[1]]))
+"""
+    out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True,
+                         text=True)
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "make ros-deps" in lines[0], out.stderr
+    assert not (tmp_path / "run").exists()
+
+
+def test_online_learner_is_the_core_algorithm(race_city):
+    from linefollow.agents.online import OnlineLearner
+    from linefollow.config import QLearningConfig
+    from linefollow.sim import Simulator
+    from linefollow.training import train_qlearning
+
+    cfg = QLearningConfig(episodes=200, max_steps=300)
+    ref = train_qlearning(race_city, cfg, seed=5)
+    sim = Simulator(race_city, 1, max_steps=None)
+    learner = OnlineLearner(cfg, seed=5)
+    frame = sim.reset()
+    while not learner.done:
+        d = learner.step(int(frame.state[0]))
+        frame = sim.reset() if d.end else sim.step(np.array([d.action]))
+    assert np.array_equal(learner.table.q, ref.table.q)
+    assert [e.steps for e in learner.episodes] == [e.steps for e in ref.episodes]
+    assert [e.end for e in learner.episodes] == [e.end for e in ref.episodes]
+
+
+def test_online_learner_rules():
+    from linefollow.actions import STOP
+    from linefollow.agents.online import OnlineLearner
+    from linefollow.config import QLearningConfig
+
+    lr = OnlineLearner(QLearningConfig(episodes=2, max_steps=3), seed=0)
+    assert lr.step(7).waiting                      # no episode starts on a lost line
+    assert not lr.table.q.any()
+    a = lr.step(3).action                          # first action: nothing updated yet
+    assert 0 <= a < 7 and not lr.table.q.any()
+    d = lr.step(7)                                 # lost: terminal, reward only
+    assert d.end == "lost" and d.action == STOP
+    assert lr.table.q[3, a] == pytest.approx(0.8 * -1000)
+    lr.step(3), lr.step(3), lr.step(3)
+    d = lr.step(3)                                 # third step: truncated
+    assert d.end == "truncated" and lr.done
+    assert [e.steps for e in lr.episodes] == [1, 3]
+
+
+def _img(encoding, data, h, w, step):
+    from types import SimpleNamespace
+
+    return SimpleNamespace(encoding=encoding, data=data, height=h, width=w, step=step)
+
+
+def test_image_conversion_and_malformed_images():
+    from linefollow.perception import line_state
+    from linefollow.ros.convert import MalformedImage, image_row, row_state
+
+    rng = np.random.default_rng(0)
+    for h, w in [(1, 50), (480, 640), (3, 7)]:
+        rgb = rng.integers(0, 256, size=(h, w, 3), dtype=np.uint8)
+        rgb[h // 2, w // 3:w // 2] = 10
+        want = line_state(rgb)
+        assert row_state(image_row(_img("rgb8", rgb.tobytes(), h, w, 3 * w))) == want
+        bgr = rgb[..., ::-1].copy()
+        assert np.array_equal(image_row(_img("bgr8", bgr.tobytes(), h, w, 3 * w)), rgb[h // 2])
+        grey = rgb.max(axis=-1)
+        padded = np.zeros((h, w + 5), np.uint8)
+        padded[:, :w] = grey
+        assert row_state(image_row(_img("mono8", padded.tobytes(), h, w, w + 5))) == line_state(grey)
+        # rosbags gives numpy arrays
+        assert row_state(image_row(_img("mono8", grey.ravel(), h, w, w))) == line_state(grey)
+    for bad, kind in [(_img("yuv422", bytes(100), 1, 50, 100), "encoding:yuv422"),
+                      (_img("rgb8", bytes(100), 1, 50, 100), "step"),
+                      (_img("mono8", bytes(60), 2, 50, 50), "data"),
+                      (_img("rgb8", b"", 0, 0, 0), "size")]:
+        with pytest.raises(MalformedImage) as exc:
+            image_row(bad)
+        assert exc.value.kind == kind
+
+
+def test_twist_conventions():
+    from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
+
+    w = TwistConvention("wheels")
+    assert w.to_twist(17.1, 12.9) == (17.1, 12.9, 0.0)
+    assert w.to_wheels(17.1, 12.9, 5.0) == (17.1, 12.9)
+    d = TwistConvention("diff-drive")
+    lx, ly, az = d.to_twist(17.0, 13.0)
+    assert lx == pytest.approx(0.04 * 15.0) and ly == 0.0 and az == pytest.approx(0.04 * 4 / 0.168)
+    assert d.to_wheels(lx, ly, az) == pytest.approx((17.0, 13.0))
+    assert TwistConvention("diff-drive", scale=0.5).to_twist(15, 15)[0] == pytest.approx(0.3)
+    for yaw in (0.0, 1.0, -2.5, 3.1):
+        assert quaternion_to_yaw(*yaw_to_quaternion(yaw)) == pytest.approx(yaw)
+
+
+def _write_bag(path: Path, rows: list[np.ndarray], encoding="rgb8"):
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Image, Header = ts.types["sensor_msgs/msg/Image"], ts.types["std_msgs/msg/Header"]
+    Time, Twist, Vector3 = (ts.types[n] for n in ("builtin_interfaces/msg/Time",
+                                                  "geometry_msgs/msg/Twist",
+                                                  "geometry_msgs/msg/Vector3"))
+    with Writer(path) as w:
+        ci = w.add_connection("/camera/image_raw", Image.__msgtype__, typestore=ts)
+        ct = w.add_connection("/cmd_vel", Twist.__msgtype__, typestore=ts)
+        for i, row in enumerate(rows):
+            t_ns = 10**9 + i * 71_428_571
+            data = np.repeat(row[..., None], 3, axis=-1) if encoding == "rgb8" else row
+            img = Image(header=Header(seq=i, stamp=Time(sec=t_ns // 10**9, nanosec=t_ns % 10**9),
+                                      frame_id="camera"), height=row.shape[0], width=row.shape[1],
+                        encoding=encoding, is_bigendian=0, step=data.strides[0],
+                        data=np.ascontiguousarray(data).ravel())
+            w.write(ci, t_ns, ts.serialize_ros1(img, Image.__msgtype__))
+            tw = Twist(linear=Vector3(x=float(i), y=0.0, z=0.0), angular=Vector3(x=0.0, y=0.0, z=0.0))
+            w.write(ct, t_ns + 1000, ts.serialize_ros1(tw, Twist.__msgtype__))
+
+
+def test_replay_a_bag(tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    from linefollow.cli import main
+    from linefollow.ros.latency import distinct_table, synthetic_images
+
+    rows = synthetic_images()
+    bag = tmp_path / "frames.bag"
+    _write_bag(bag, rows)
+    distinct_table().save(tmp_path / "q.npy")
+    assert main(["replay", str(bag), "--q-table", str(tmp_path / "q.npy"), "--json"]) == 0
+    recs = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert [r["state"] for r in recs] == list(range(8))
+    assert [r["action"] for r in recs] == [0, 1, 2, 3, 4, 5, 6, 7]
+    assert [r["recorded_cmd"][0] for r in recs] == [float(i) for i in range(8)]
+    assert main(["replay", str(bag), "--policy", "hand"]) == 0
+    assert main(["replay", str(tmp_path / "missing.bag")]) == 2
+
+
+# -- against a real roscore --------------------------------------------------------------------------
+
+
+@pytest.fixture
+def ros():
+    if ROS_WHY:
+        pytest.skip(ROS_WHY)
+    m = RosMaster()
+    with m:
+        yield m
+    m.cleanup()
+
+
+def _wait(proc, timeout, m, what):
+    try:
+        return proc.wait(timeout)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"{what} did not finish in {timeout} s:\n{m.output(proc)[-3000:]}")
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
+    """Sim node + learning node over a real roscore (sim time, lock-step): the learned table is
+    exactly what `linefollow train` learns in-process, and it drives 3 laps."""
+    from linefollow.agents.qlearning import QTable
+    from linefollow.config import QLearningConfig
+    from linefollow.driving import QTablePolicy, drive
+    from linefollow.training import train_qlearning
+
+    out = tmp_path / "run"
+    t0 = time.perf_counter()
+    sim = ros.spawn(["ros", "sim", "--use-sim-time", "--stats", str(tmp_path / "sim.json")], "sim")
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", str(LEARN_EPISODES),
+                         "--seed", "0", "--out", str(out)], "learn")
+    rc = _wait(learner, 600, ros, "ros learn")
+    wall = time.perf_counter() - t0
+    assert rc == 0, ros.output(learner)[-3000:]
+    ros.stop(sim)
+    records = json.loads((out / "records.json").read_text())
+    sim_stats = json.loads((tmp_path / "sim.json").read_text())
+    print(f"\nlearned {records['episodes']} episodes ({records['steps']} steps) over ROS in "
+          f"{records['learning_time_s']:.1f} s ({wall:.1f} s with start-up); sim {sim_stats}")
+    assert records["episodes"] == LEARN_EPISODES and not records["interrupted"]
+    assert records["malformed"] == 0 and records["reset_failures"] == 0
+    for f in ("q_table.npy", "q_table.txt", "episodes.csv", "config.json"):
+        assert (out / f).is_file()
+    table = QTable.load(out / "q_table.npy")
+    rep = drive(race_city, QTablePolicy(table), laps=3)
+    print(rep.summary())
+    assert rep.laps_completed == 3
+    if sim_stats["lockstep_timeouts"] == 0:   # every frame answered in time: deterministic
+        ref = train_qlearning(race_city, QLearningConfig(episodes=LEARN_EPISODES), seed=0)
+        assert np.array_equal(table.q, ref.table.q)
+        assert records["steps"] == ref.steps
+
+
+def _feed(ros, tmp_path, args, node_args, name, timeout=300):
+    stats = tmp_path / f"{name}-node.json"
+    node = ros.spawn(["ros", "drive", *node_args, "--reset", "none", "--stats", str(stats)],
+                     f"{name}-node")
+    out = tmp_path / f"{name}.json"
+    feeder = ros.spawn(["feed", *args, "--out", str(out)], f"{name}-feed",
+                       python_module="linefollow.ros.latency")
+    rc = _wait(feeder, timeout, ros, "feeder")
+    assert rc == 0, ros.output(feeder)[-2000:] + ros.output(node)[-2000:]
+    assert node.poll() is None, "the node died: " + ros.output(node)[-3000:]
+    ros.stop(node)
+    return json.loads(out.read_text()), json.loads(stats.read_text()), ros.output(node)
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.shared
+@pytest.mark.slow
+@pytest.mark.parametrize("subdir,encoding,stride", [("row-50x1-mono", "mono8", 1),
+                                                    ("full-round-640x480-rgb", "rgb8", 1),
+                                                    ("full-round-640x480-rgb", "bgr8", 5)])
+def test_drive_answers_every_gazebo_frame(ros, tmp_path, subdir, encoding, stride):
+    """Real Gazebo frames as sensor_msgs/Image: for every frame the Twist of the policy's action
+    for that frame's line state; malformed images are skipped; the watchdog stops the robot."""
+    from linefollow.actions import wheel_table
+    from linefollow.config import ActionConfig
+    from linefollow.ros.latency import distinct_table
+
+    frames_dir = need_shared(FRAMES / subdir)
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    res, stats, log = _feed(ros, tmp_path, ["--dir", str(frames_dir), "--stride", str(stride),
+                                            "--rate", "0", "--encoding", encoding,
+                                            "--malformed-every", "97", "--idle", "1.0"],
+                            ["--q-table", str(table), "--watchdog", "0.5"], "gazebo")
+    wheels = wheel_table(ActionConfig())
+    frames = res["frames"]
+    n = len(sorted(frames_dir.iterdir())[::stride])
+    assert len(frames) == n
+    states = np.array([f["state"] for f in frames])
+    assert len(set(states)) >= 5, np.bincount(states)           # sensible, varied states
+    for f in frames:
+        assert f["twist"] is not None, f
+        want = wheels[distinct_table().greedy(np.array([f["state"]]))[0]]
+        assert f["twist"] == pytest.approx([want[0], want[1], 0.0], abs=0), f
+    assert res["malformed_sent"] > 0 and res["malformed_answered"] == 0
+    assert stats["malformed"] == res["malformed_sent"]
+    assert stats["frames"] == n + res["warmup_answered"]           # + the feeder's warm-up
+    assert log.count("skipping malformed image") == min(4, res["malformed_sent"]), log  # once per kind
+    assert [0.0, 0.0, 0.0] in [list(t) for t in res["idle_twists"]]   # watchdog stop
+    assert stats["watchdog_stops"] >= 1
+
+
+@needs_ros
+@pytest.mark.ros
+def test_drive_diff_drive_convention_and_latency(ros, tmp_path):
+    from linefollow.ros.convert import TwistConvention
+    from linefollow.ros.latency import _expected_ok, distinct_table
+
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    res, stats, _ = _feed(ros, tmp_path, ["--synthetic", "--frames", "80", "--rate", "200"],
+                          ["--q-table", str(table), "--twist", "diff-drive"], "dd")
+    conv = TwistConvention("diff-drive")
+    for f in res["frames"]:
+        right, left = conv.to_wheels(*f["twist"])
+        assert _expected_ok(f["state"], (right, left, 0.0)), f
+    lat = [f["latency_ms"] for f in res["frames"]]
+    assert np.median(lat) < 20.0
+
+
+@needs_ros
+@pytest.mark.ros
+def test_latency_run():
+    from linefollow.ros.latency import run
+
+    r = run(frames=120, rate_hz=60)
+    print(f"\nlatency at 60 Hz: {r}")
+    assert r["answered"] == 120 and r["correct"] == 120
+    assert r["median_ms"] < 20.0
+
+
+_CLIENT = r"""
+import json, sys, time, threading
+import rospy
+from geometry_msgs.msg import Pose, Twist
+from nav_msgs.msg import Odometry
+from sensor_msgs.msg import Image
+from std_srvs.srv import Empty
+from linefollow.ros.gazebo_msgs.msg import ModelState
+from linefollow.ros.gazebo_msgs.srv import SetModelState
+rospy.init_node("client", disable_signals=True)
+odom, imgs = [], []
+rospy.Subscriber("/odom", Odometry, lambda m: odom.append(m), queue_size=None)
+rospy.Subscriber("/camera/image_raw", Image, lambda m: imgs.append(m), queue_size=None)
+pub = rospy.Publisher("/cmd_vel", Twist, queue_size=None)
+rospy.wait_for_service("/gazebo/set_model_state", 20)
+set_state = rospy.ServiceProxy("/gazebo/set_model_state", SetModelState)
+out = {}
+p = Pose(); p.position.x, p.position.y, p.position.z = 1.0, 2.0, -0.0298790967155
+p.orientation.w = 1.0
+out["wrong_model"] = set_state(ModelState(model_name="nope", pose=p, twist=Twist(), reference_frame="world")).success
+r = set_state(ModelState(model_name="three_pi", pose=p, twist=Twist(), reference_frame="world"))
+out["set"] = [r.success, r.status_message]
+time.sleep(0.5)
+out["after_set"] = [odom[-1].pose.pose.position.x, odom[-1].pose.pose.position.y]
+t = Twist(); t.linear.x, t.linear.y = 15.0, 15.0
+while pub.get_num_connections() < 1: time.sleep(0.01)
+pub.publish(t)
+time.sleep(1.0)
+out["after_drive"] = [odom[-1].pose.pose.position.x, odom[-1].pose.pose.position.y, odom[-1].twist.twist.linear.x]
+pub.publish(Twist())   # the command is held (plugin semantics): stop first
+time.sleep(0.2)
+rospy.ServiceProxy("/gazebo/reset_world", Empty)()
+time.sleep(0.5)
+out["after_reset_world"] = [odom[-1].pose.pose.position.x, odom[-1].pose.pose.position.y]
+stamps = [m.header.stamp.to_sec() for m in imgs]
+out["rate"] = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+out["image"] = [imgs[-1].encoding, imgs[-1].width, imgs[-1].height, imgs[-1].step, len(imgs[-1].data)]
+print(json.dumps(out))
+"""
+
+
+@needs_ros
+@pytest.mark.ros
+def test_sim_node_services_odometry_and_record_replay(ros, tmp_path, race_city):
+    """The sim in real time: set_model_state / reset_world / odom / camera rate; a bag recorded
+    with `linefollow ros record` replays offline."""
+    sim = ros.spawn(["ros", "sim"], "sim-rt")
+    bag = tmp_path / "run.bag"
+    rec = ros.spawn(["ros", "record", "--out", str(bag), "--duration", "4"], "record")
+    out = subprocess.run([sys.executable, "-c", _CLIENT], env=ros.env, capture_output=True,
+                         text=True, timeout=60)
+    assert out.returncode == 0, out.stderr[-3000:]
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    assert r["wrong_model"] is False
+    assert r["set"] == [True, "SetModelState: set model state done"]
+    assert r["after_set"] == pytest.approx([1.0, 2.0])
+    assert r["after_drive"][0] > 1.2 and r["after_drive"][1] == pytest.approx(2.0, abs=1e-6)
+    assert r["after_drive"][2] == pytest.approx(0.6)
+    start = race_city.start_poses[0]
+    assert r["after_reset_world"] == pytest.approx([start.x, start.y])
+    assert r["rate"] == pytest.approx(14.0, rel=0.1)
+    assert r["image"] == ["rgb8", 50, 1, 150, 150]
+    _wait(rec, 30, ros, "ros record")
+    ros.stop(sim)
+    assert bag.is_file(), ros.output(rec)
+    from linefollow.cli import main
+
+    assert main(["replay", str(bag), "--limit", "20"]) == 0
+
+
+_ECHO = r"""
+import rospy
+from geometry_msgs.msg import Twist
+rospy.init_node("echo", anonymous=True, disable_signals=True)
+def cb(m):
+    print("twist,%r,%r,%r,%r,%r,%r" % (m.linear.x, m.linear.y, m.linear.z, m.angular.x,
+                                       m.angular.y, m.angular.z), flush=True)
+rospy.Subscriber("/cmd_vel", Twist, cb, queue_size=None)
+rospy.spin()
+"""
+
+
+@needs_ros
+@pytest.mark.ros
+def test_ctrl_c_saves_and_stops(ros, tmp_path):
+    """Ctrl-C while learning: the table is saved, the robot gets a zero Twist."""
+    sim = ros.spawn(["ros", "sim", "--use-sim-time"], "sim")
+    out = tmp_path / "run"
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "100000", "--out",
+                         str(out), "--log-every", "50"], "learn")
+    deadline = time.monotonic() + 60
+    while "episode 50/" not in ros.output(learner) and time.monotonic() < deadline:
+        assert learner.poll() is None, ros.output(learner)
+        time.sleep(0.1)
+    # The echo writes to a file: a pipe read only at the end fills up (64 KiB) and blocks it.
+    echo_log = open(tmp_path / "echo.txt", "w")
+    echo = subprocess.Popen([sys.executable, "-c", _ECHO], env=ros.env,
+                            stdout=echo_log, stderr=subprocess.DEVNULL, text=True,
+                            start_new_session=True)
+    try:
+        time.sleep(1.5)
+        ros.stop(sim)          # the learner's watchdog, then its shutdown: both stop the robot
+        time.sleep(1.0)
+        rc = RosMaster.stop(learner)
+        time.sleep(0.5)
+    finally:
+        RosMaster.stop(echo)
+        echo_log.close()
+    lines = [ln for ln in (tmp_path / "echo.txt").read_text().splitlines()
+             if ln.startswith("twist,")]
+    assert rc == 130, ros.output(learner)[-3000:]
+    records = json.loads((out / "records.json").read_text())
+    assert records["interrupted"] and records["episodes"] >= 50
+    assert np.load(out / "q_table.npy").any()
+    assert "watchdog" in ros.output(learner) or records["watchdog_stops"] >= 1
+    last = [float(v) for v in lines[-1].split(",")[1:7]]
+    assert last == [0.0] * 6, (lines[-5:], len(lines), ros.output(learner)[-1500:])
+
+
+@needs_ros
+@pytest.mark.ros
+def test_roslaunch_learn(ros, tmp_path):
+    """The launch file starts the sim and the learner; roslaunch ends when the learner is done."""
+    env = dict(ros.env, ROS_PACKAGE_PATH=str(REPO / "src" / "linefollow" / "ros"),
+               LINEFOLLOW_PYTHON=sys.executable)
+    out = tmp_path / "run"
+    p = subprocess.Popen(["roslaunch", "--wait", "linefollow", "learn.launch", "episodes:=30",
+                          f"out:={out}", "output:=log"], env=env, stdout=subprocess.PIPE,
+                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    try:
+        text, _ = p.communicate(timeout=120)
+    except subprocess.TimeoutExpired:
+        RosMaster.stop(p)
+        pytest.fail("roslaunch did not end")
+    assert (out / "q_table.npy").is_file(), text[-3000:]
+    assert json.loads((out / "records.json").read_text())["episodes"] == 30
+
+
+@needs_ros
+@pytest.mark.ros
+def test_learn_against_a_free_running_world(ros, tmp_path):
+    """Like Gazebo: the world does not wait for the agent (sim time at 8x real time); resets,
+    stale frames and the step limit still work."""
+    sim = ros.spawn(["ros", "sim", "--use-sim-time", "--no-lockstep", "--real-time-factor", "8"],
+                    "sim-free")
+    out = tmp_path / "run"
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "25", "--max-steps", "40",
+                         "--out", str(out), "--settle-frames", "1"], "learn-free")
+    rc = _wait(learner, 120, ros, "ros learn")
+    ros.stop(sim)
+    assert rc == 0, ros.output(learner)[-3000:]
+    rec = json.loads((out / "records.json").read_text())
+    assert rec["episodes"] == 25 and rec["reset_failures"] == 0
+    assert rec["stale_skipped"] >= 25            # at least the settle frame after every reset
+    ends = (out / "episodes.csv").read_text()
+    assert "truncated" in ends or "lost" in ends

@@ -25,7 +25,7 @@ $(VENV)/.core: pyproject.toml | $(BIN)/python
 $(VENV)/.full: $(VENV)/.core
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,test]'
+	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,test]'
 	touch $@
 
 run: $(VENV)/.core

@@ -7,7 +7,7 @@ import pytest
 from linefollow import bench, cli
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "1", "--episodes", "5",
-        "--memory-n", "4", "--sync-n", "2", "--no-ideal"]
+        "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros"]
 
 
 @pytest.fixture(scope="module")
@@ -41,6 +41,15 @@ def test_bench_table_has_the_ratios_and_the_other_figures(results):
     assert sum(ln.startswith("| native vector env |") for ln in lines) == 2
     for word in ("reset", "Q-learning", "peak resident memory", "load average"):
         assert word in text
+
+
+def test_bench_table_reports_the_ros_latency_or_why_not(results):
+    with_ros = dict(results, ros_latency={"frames": 600, "median_ms": 0.3, "p99_ms": 1.2,
+                                          "node_median_ms": 0.2, "node_p99_ms": 0.4})
+    assert "median 0.30 ms, p99 1.20 ms" in bench.table(with_ros)
+    skipped = dict(results, ros_latency={"skipped": "ROS 1 (rospy) is not installed"})
+    assert "ROS latency: skipped (ROS 1 (rospy) is not installed)" in bench.table(skipped)
+    assert "ROS" not in bench.table(results)
 
 
 def test_bench_json_goes_to_stdout(capsys, monkeypatch):

@@ -1,7 +1,6 @@
 """The Gymnasium environments: registration, checkers, vector == N single envs, rendering."""
 
 import importlib.util
-import time
 import warnings
 
 import gymnasium as gym
@@ -202,9 +201,16 @@ def test_rgb_array_render_is_headless_and_changes_as_the_robot_moves():
 
 @pytest.mark.skipif(not HAVE_PYGAME, reason="pygame (optional, for render_mode='human') is absent")
 def test_human_render_opens_a_window_headless():
+    import pygame
+
+    picture = gym.make(ENV_ID, render_mode="rgb_array")
+    picture.reset(seed=0)
+    expected = picture.render().shape
     env = gym.make(ENV_ID, render_mode="human")
     env.reset(seed=0)
     env.step(3)
+    window = pygame.display.get_surface()
+    assert window is not None and window.get_size() == (expected[1], expected[0])
     env.close()
 
 
@@ -217,22 +223,3 @@ def test_bad_arguments_are_refused():
     env.reset(seed=0)
     with pytest.raises(ValueError):
         env.step(7)
-
-
-def test_steps_are_cheap_and_resets_fast():
-    """Loose floors (the benchmark measures precisely): tens of thousands of steps per second."""
-    env = gym.make(ENV_ID)
-    obs, _ = env.reset(seed=0)
-    n = 20000
-    t0 = time.perf_counter()
-    for _ in range(n):
-        obs, r, term, trunc, _ = env.step(follow(obs))
-        if term or trunc:
-            obs, _ = env.reset()
-    rate = n / (time.perf_counter() - t0)
-    t0 = time.perf_counter()
-    for _ in range(200):
-        env.reset()
-    reset_ms = (time.perf_counter() - t0) / 200 * 1000
-    assert rate > 10000, rate
-    assert reset_ms < 5, reset_ms

@@ -45,6 +45,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="size of the SyncVectorEnv comparison (default: 64; 0 = skip)")
     p.add_argument("--no-ideal", action="store_true",
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
+    p.add_argument("--no-ros", action="store_true",
+                   help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON results to this file")
     p.set_defaults(run=run)
@@ -248,7 +250,8 @@ def _load() -> list[float]:
 
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episodes: int = 2000,
-            memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64) -> dict:
+            memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
+            ros: bool = True) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -324,6 +327,9 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episode
     res["reset"] = _reset_times(repeats, max(sizes))
     say(f"Q-learning, {episodes} episodes ...")
     res["training"] = _training_time(episodes)
+    if ros:
+        say("ROS latency, 600 frames at 60 Hz ...")
+        res["ros_latency"] = _ros_latency()
     res["load_after"] = _load()
     return res
 
@@ -360,6 +366,18 @@ def _training_time(episodes: int) -> dict:
     return {"episodes": rec["episodes"], "steps": rec["steps"],
             "learning_time_s": result.wall_time_s, "call_time_s": total,
             "simulated_time_s": rec["simulated_time_s"], "original_s": 71 * 60}
+
+
+def _ros_latency() -> dict:
+    """Image -> Twist latency of ``linefollow ros drive`` (its own master and node processes)."""
+    from .errors import LinefollowError
+
+    try:
+        from .ros.latency import run as latency_run
+
+        return latency_run(frames=600, rate_hz=60)
+    except (LinefollowError, RuntimeError, OSError) as exc:
+        return {"skipped": str(exc).splitlines()[0]}
 
 
 # -- output -------------------------------------------------------------------------------------
@@ -404,6 +422,14 @@ def table(res: dict) -> str:
                 f"{mem['linefollow_baseline_rss_mb']:.0f} MB); CartPoleVectorEnv "
                 f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
                 f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
+    lat = res.get("ros_latency")
+    if lat and "skipped" in lat:
+        out += f"- ROS latency: skipped ({lat['skipped']})\n"
+    elif lat:
+        out += (f"- ROS 1 `linefollow ros drive`, {lat.get('frames', 600)} frames at 60 Hz: image "
+                f"publish to Twist received median {lat['median_ms']:.2f} ms, p99 "
+                f"{lat['p99_ms']:.2f} ms; inside the node (callback to publish) median "
+                f"{lat['node_median_ms']:.2f} ms, p99 {lat['node_p99_ms']:.2f} ms\n")
     v = res["versions"]
     out += (f"- machine: {res['machine']['cpus']} CPUs, {res['machine']['processor']}; load "
             f"average before {res['load_before']}, after {res.get('load_after')}; backend "
@@ -425,7 +451,7 @@ def run(args) -> int:
         raise LinefollowError("--seconds must be positive; --repeats and --episodes at least 1")
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
-                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n)
+                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

@@ -157,6 +157,13 @@ def test_vector_env_equals_sync_vector_env_of_single_envs(obs):
     assert ends[0] > 0 and ends[1] > 0            # both terminations and truncations happened
 
 
+@pytest.mark.parametrize("obs", ["state", "rows"])
+def test_vector_env_with_default_starts_equals_sync_vector_env(obs):
+    """Without random starts the autoreset takes the simulator's default start (no draws)."""
+    ends = _run_both(obs, 3, 400, seed=5, policy_seed=1, max_steps=60, k=3)
+    assert ends[0] > 0 and ends[1] > 0
+
+
 def test_vector_env_partial_reset_and_list_seeds():
     vec = gym.make_vec(ENV_ID, num_envs=2, vectorization_mode="vector_entry_point",
                        random_start=True)

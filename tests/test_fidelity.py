@@ -68,6 +68,59 @@ def test_numpy_and_numba_drivetrains_are_bit_identical(race_city, physics):
         assert u.tobytes() == v.tobytes()
 
 
+def _substep_reference(dt, x, y, yaw, odo, steps, wheels):
+    """Drivetrain.step as it was: every sub-step its own arc, the yaw wrapped each time."""
+    from linefollow import robot
+
+    rows = np.arange(len(x))
+    m = steps
+    dt.buf[rows, m % dt.nbuf, 0] = dt.gain_r * wheels[:, 0]
+    dt.buf[rows, m % dt.nbuf, 1] = dt.gain_l * wheels[:, 1]
+    for j in range(dt.k):
+        if j == dt.rr:
+            sel = m >= dt.d
+            dt.recv[sel] = dt.buf[rows[sel], ((m - dt.d) % dt.nbuf)[sel]]
+        tick = (m * dt.k + j) % dt.p == 0
+        dt.applied[tick] = dt.recv[tick]
+        dw = (dt.applied - dt.w) * dt.alpha
+        dt.w += np.minimum(np.maximum(dw, -dt.max_dw), dt.max_dw)
+        v = dt.ground * (dt.r * (dt.w[:, 0] + dt.w[:, 1]) / 2.0)
+        om = dt.ground * (dt.r * (dt.w[:, 0] - dt.w[:, 1]) / dt.b)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            om = np.where(np.abs(v * om) > dt.lat, np.copysign(dt.lat / np.abs(v), om), om)
+        x[:], y[:], yaw[:] = robot.integrate(x, y, yaw, v, om, dt.h)
+        odo += np.abs(v) * dt.h
+
+
+@pytest.mark.parametrize("physics", [
+    PhysicsConfig(),
+    PhysicsConfig(latency=0.1, motor_time_constant=0.02, wheel_slip=0.05, lateral_friction=0.1,
+                  motor_gain=0.9, motor_imbalance=0.02),
+])
+def test_merged_arcs_are_the_substep_integration(race_city, physics):
+    """Merging sub-steps of equal (v, omega) into one arc changes the motion by rounding only."""
+    n = 6
+    sim = Simulator(race_city, n, SimConfig(physics=physics), backend="numpy")
+    sim.reset()
+    ref = Simulator(race_city, n, SimConfig(physics=physics), backend="numpy")
+    ref.reset()
+    x, y, yaw, odo = ref.x.copy(), ref.y.copy(), ref.yaw.copy(), ref.odometer.copy()
+    rng = np.random.default_rng(3)
+    wheels_table = sim.wheels
+    for t in range(300):
+        wheels = wheels_table[rng.integers(0, 7, n)] * rng.uniform(0.5, 2.0)
+        sim._drive(wheels)
+        _substep_reference(ref.drivetrain, x, y, yaw, odo, ref.steps, wheels)
+        ref.steps += 1
+        dtr, dref = sim.drivetrain, ref.drivetrain
+        for a, b in ((dtr.w, dref.w), (dtr.applied, dref.applied), (dtr.recv, dref.recv)):
+            assert a.tobytes() == b.tobytes()
+        np.testing.assert_allclose(sim.x, x, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(sim.y, y, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.angle(np.exp(1j * (sim.yaw - yaw))), 0, atol=1e-9)
+        np.testing.assert_allclose(sim.odometer, odo, rtol=1e-12)
+
+
 @pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 def test_fused_trainer_matches_the_reference_with_latency(race_city):
     cfg = QLearningConfig(episodes=120, max_steps=80, random_start=True)

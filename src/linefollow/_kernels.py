@@ -73,45 +73,86 @@ def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
 
 
 def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
-    """robot.Drivetrain.step for robot i, operation for operation (steps not incremented)."""
+    """robot.Drivetrain.step for robot i, operation for operation (steps not incremented).
+
+    The pipeline's state lives in locals for the frame. Sub-steps whose wheel speeds, hence
+    (v, omega), do not change extend the pending arc; an arc is integrated only when (v, omega)
+    changes, and at the end of the frame, as ``Drivetrain.step`` does with its masks.
+    """
     x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
     _, k, h, d, rr, nbuf, p, alpha, max_dw, ground, lat, gain_r, gain_l = robots[9]
     buf, recv, applied, w = robots[10], robots[11], robots[12], robots[13]
     m = steps[i]
-    buf[i, m % nbuf, 0] = gain_r * right
-    buf[i, m % nbuf, 1] = gain_l * left
+    slot = m % nbuf
+    buf[i, slot, 0] = gain_r * right
+    buf[i, slot, 1] = gain_l * left
+    r0, r1 = recv[i, 0], recv[i, 1]
+    a0, a1 = applied[i, 0], applied[i, 1]
+    w0, w1 = w[i, 0], w[i, 1]
+    tick = (p - (m * k) % p) % p       # the first sub-step j with (m k + j) % P == 0
+    xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
+    s0 = math.sin(th)
+    c0 = math.cos(th)
+    pv = 0.0                            # the pending arc: (pv, pw) for cnt sub-steps
+    pw = 0.0
+    cnt = 0
     for j in range(k):
         if j == rr and m >= d:
-            slot = (m - d) % nbuf
-            recv[i, 0] = buf[i, slot, 0]
-            recv[i, 1] = buf[i, slot, 1]
-        if (m * k + j) % p == 0:
-            applied[i, 0] = recv[i, 0]
-            applied[i, 1] = recv[i, 1]
-        for c in range(2):
-            dw = (applied[i, c] - w[i, c]) * alpha
-            if dw < -max_dw:
-                dw = -max_dw
-            if dw > max_dw:
-                dw = max_dw
-            w[i, c] = w[i, c] + dw
-        v = ground * (wheel_radius * (w[i, 0] + w[i, 1]) / 2.0)
-        omega = ground * (wheel_radius * (w[i, 0] - w[i, 1]) / wheel_separation)
+            ds = (m - d) % nbuf
+            r0 = buf[i, ds, 0]
+            r1 = buf[i, ds, 1]
+        if j == tick:
+            a0 = r0
+            a1 = r1
+            tick += p
+        if a0 == w0 and a1 == w1 and j > 0:
+            cnt += 1                    # wheels unchanged: (v, omega) unchanged
+            continue
+        dw = (a0 - w0) * alpha
+        if dw < -max_dw:
+            dw = -max_dw
+        if dw > max_dw:
+            dw = max_dw
+        w0 = w0 + dw
+        dw = (a1 - w1) * alpha
+        if dw < -max_dw:
+            dw = -max_dw
+        if dw > max_dw:
+            dw = max_dw
+        w1 = w1 + dw
+        v = ground * (wheel_radius * (w0 + w1) / 2.0)
+        omega = ground * (wheel_radius * (w0 - w1) / wheel_separation)
         if abs(v * omega) > lat:
             omega = math.copysign(lat / abs(v), omega)
-        turn = omega * h
-        th = yaw[i]
-        th1 = th + turn
-        if abs(turn) < 1e-9:
-            nx = x[i] + v * h * math.cos(th)
-            ny = y[i] + v * h * math.sin(th)
-        else:
-            nx = x[i] + v / omega * (math.sin(th1) - math.sin(th))
-            ny = y[i] - v / omega * (math.cos(th1) - math.cos(th))
-        x[i] = nx
-        y[i] = ny
-        yaw[i] = (th1 + np.pi) % (2 * np.pi) - np.pi
-        odometer[i] += abs(v) * h
+        if j > 0 and (v != pv or omega != pw):
+            xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
+            cnt = 0
+        pv = v
+        pw = omega
+        cnt += 1
+    xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
+    x[i] = xi
+    y[i] = yi
+    yaw[i] = (th + np.pi) % (2 * np.pi) - np.pi
+    odometer[i] = odo
+    recv[i, 0], recv[i, 1] = r0, r1
+    applied[i, 0], applied[i, 1] = a0, a1
+    w[i, 0], w[i, 1] = w0, w1
+
+
+def _arc(x, y, th, s0, c0, odo, v, omega, dur):
+    """Drivetrain._arc of one robot: (v, omega) for dur seconds from heading th (sine s0, cosine c0)."""
+    turn = omega * dur
+    th1 = th + turn
+    s1 = math.sin(th1)
+    c1 = math.cos(th1)
+    if abs(turn) < 1e-9:
+        nx = x + v * dur * c0
+        ny = y + v * dur * s0
+    else:
+        nx = x + v / omega * (s1 - s0)
+        ny = y - v / omega * (c1 - c0)
+    return nx, ny, th1, s1, c1, odo + abs(v) * dur
 
 
 def _seg_d2(j, nx, ny, pts, seg_dir, seg_len):
@@ -329,6 +370,7 @@ if AVAILABLE:
     # _nrt=False: no reference counting of arrays. The kernels allocate nothing, and numba's
     # atomic incref/decref of the arrays used in branches made a segment test 35 ns, not 3 ns.
     _opts = dict(cache=True, nogil=True, _nrt=False)
+    _arc = numba.njit(inline="always", **_opts)(_arc)
     _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)

@@ -92,7 +92,14 @@ class _Fleet:
             p = Pose(p.x - math.sin(p.yaw) * d, p.y + math.cos(p.yaw) * d, p.yaw + dyaw, p.name)
         return p
 
-    def reset(self, idx: list[int], poses: list[Pose]) -> Frame:
+    @property
+    def fixed_start(self) -> bool:
+        """Whether every episode starts at the track's default start (no random draw)."""
+        return not self.random_start and self.start_lateral <= 0 and self.start_yaw <= 0
+
+    def reset(self, idx, poses: list[Pose] | None) -> Frame:
+        """Reset robots ``idx`` to ``poses`` (None: the default start, as ``start_pose`` gives
+        when ``fixed_start``; the simulator caches its projection)."""
         frame = self.sim.reset(np.asarray(idx, dtype=np.int64), poses)
         if self.obs_mode == "rows":
             self.stack[idx] = frame.image[idx, self.row_index, None, :]
@@ -393,8 +400,12 @@ class LineFollowVectorEnv(VectorEnv):
         terminated = frame.lost.copy()
         truncated = frame.truncated.copy()
         if again.any():
-            idx = [int(i) for i in np.flatnonzero(again)]
-            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(i), None) for i in idx])
+            idx = np.flatnonzero(again)
+            if self._fleet.fixed_start:    # no draw: the default start for all of them
+                frame = self._fleet.reset(idx, None)
+            else:
+                frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
+                                                for i in idx])
             reward[again] = 0.0
             terminated[again] = False
             truncated[again] = False

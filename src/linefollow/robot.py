@@ -54,9 +54,14 @@ class Drivetrain:
        wheel accelerating half the robot);
     4. the ground moves by ``(1 - wheel_slip)`` of the wheels' surface speed, and the path's
        curvature is limited so that ``|v omega| <= lateral_friction * g``;
-    5. the pose moves along the exact arc of each sub-step.
+    5. the pose moves along the exact arc of each sub-step. Consecutive sub-steps with the same
+       (v, omega) are one arc (the motion at constant v, omega for c sub-steps is the arc of
+       duration c h), so a robot integrates an arc only when its (v, omega) changes -- at a
+       plugin tick that applies a new command, and while the torque limit ramps the wheels --
+       and once at the end of the frame. The heading stays unwrapped within the frame (each
+       arc's end sine and cosine start the next arc) and is wrapped once at its end.
 
-    The numba kernel (``_kernels._drive``) repeats these steps operation for operation.
+    The numba kernel (``_kernels._drive_dynamic``) repeats these steps operation for operation.
     """
 
     def __init__(self, robot_cfg: RobotConfig, phys, dt: float, n: int):
@@ -97,17 +102,25 @@ class Drivetrain:
 
     def step(self, x, y, yaw, odometer, steps, wheels) -> None:
         """One frame for all robots at commands ``wheels`` (N, 2); updates the arrays in place."""
-        rows = np.arange(len(x))
+        n = len(x)
+        rows = np.arange(n)
         m = steps
         self.buf[rows, m % self.nbuf, 0] = self.gain_r * wheels[:, 0]
         self.buf[rows, m % self.nbuf, 1] = self.gain_l * wheels[:, 1]
         w = self.w
+        h = self.h
+        phase = (m * self.k) % self.p          # plugin ticks: sub-steps j with (phase + j) % P == 0
+        th = yaw.copy()                        # unwrapped within the frame
+        s0, c0 = np.sin(th), np.cos(th)        # sine and cosine of th
+        pv = np.zeros(n)                       # the pending arc: (v, omega) for cnt sub-steps
+        pw = np.zeros(n)
+        cnt = np.zeros(n, dtype=np.int64)
         for j in range(self.k):
             if j == self.rr:
                 sel = m >= self.d
                 slot = (m - self.d) % self.nbuf
                 self.recv[sel] = self.buf[rows[sel], slot[sel]]
-            tick = (m * self.k + j) % self.p == 0
+            tick = (phase + j) % self.p == 0
             self.applied[tick] = self.recv[tick]
             dw = (self.applied - w) * self.alpha
             w += np.minimum(np.maximum(dw, -self.max_dw), self.max_dw)
@@ -116,5 +129,31 @@ class Drivetrain:
             with np.errstate(divide="ignore", invalid="ignore"):
                 omega = np.where(np.abs(v * omega) > self.lat,
                                  np.copysign(self.lat / np.abs(v), omega), omega)
-            x[:], y[:], yaw[:] = integrate(x, y, yaw, v, omega, self.h)
-            odometer += np.abs(v) * self.h
+            if j == 0:
+                pv, pw = v, omega
+            else:
+                new = np.flatnonzero((v != pv) | (omega != pw))
+                if len(new):
+                    self._arc(new, x, y, th, s0, c0, odometer, pv, pw, cnt)
+                    pv[new] = v[new]
+                    pw[new] = omega[new]
+                    cnt[new] = 0
+            cnt += 1
+        self._arc(rows, x, y, th, s0, c0, odometer, pv, pw, cnt)
+        yaw[:] = (th + np.pi) % (2 * np.pi) - np.pi
+
+    def _arc(self, idx, x, y, th, s0, c0, odometer, pv, pw, cnt) -> None:
+        """Robots ``idx`` drive their pending arc: (pv, pw) for cnt sub-steps (in place)."""
+        v, om, t0, sn0, cs0 = pv[idx], pw[idx], th[idx], s0[idx], c0[idx]
+        dur = cnt[idx] * self.h
+        turn = om * dur
+        straight = np.abs(turn) < 1e-9
+        safe = np.where(straight, 1.0, om)
+        t1 = t0 + turn
+        sn1, cs1 = np.sin(t1), np.cos(t1)
+        x[idx] = np.where(straight, x[idx] + v * dur * cs0, x[idx] + v / safe * (sn1 - sn0))
+        y[idx] = np.where(straight, y[idx] + v * dur * sn0, y[idx] - v / safe * (cs1 - cs0))
+        th[idx] = t1
+        s0[idx] = sn1
+        c0[idx] = cs1
+        odometer[idx] += np.abs(v) * dur

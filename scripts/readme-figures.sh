@@ -1,0 +1,70 @@
+#!/usr/bin/env bash
+# Re-measures the figures quoted in README.md, each with the command that produces it.
+# Writes runs/figures/<name>.txt. About 15 minutes on 2 cores (the DQN runs are most of it).
+# Needs `make test`'s venv (torch for DQN) and, for the ROS figures, `make ros-deps`.
+set -uo pipefail
+cd "$(dirname "$0")/.."
+LF=.venv/bin/linefollow
+OUT=runs/figures
+mkdir -p "$OUT"
+say() { printf '\n== %s\n' "$*"; }
+
+say "make run"
+TIMEFORMAT="make run: %R s wall"
+{ time make run RUN=runs/figures/demo; } > "$OUT/make-run.txt" 2>&1
+tail -n 6 "$OUT/make-run.txt"
+
+say "Q-learning, 2000 episodes on race_city, then 3 laps: seeds 0-4"
+: > "$OUT/qlearning-seeds.txt"
+for s in 0 1 2 3 4; do
+  $LF train --episodes 2000 --seed "$s" --out "runs/figures/q$s" --quiet | head -n 1 >> "$OUT/qlearning-seeds.txt"
+  $LF drive --q-table "runs/figures/q$s/q_table.npy" --laps 3 >> "$OUT/qlearning-seeds.txt"
+  $LF drive --q-table "runs/figures/q$s/q_table.npy" --laps 3 --track race_city_inner >> "$OUT/qlearning-seeds.txt"
+done
+cat "$OUT/qlearning-seeds.txt"
+
+say "same seed, same bytes"
+$LF train --seed 0 --out runs/figures/q0-again --quiet > /dev/null
+cmp runs/figures/q0/q_table.npy runs/figures/q0-again/q_table.npy && echo "q_table.npy identical" | tee "$OUT/determinism.txt"
+
+say "hand controller at the fastest recorded set (Gazebo: 41.86 s)"
+{ $LF drive --policy hand --laps 1; $LF drive --policy hand --laps 1 --ideal; } | tee "$OUT/hand.txt"
+
+say "calibration against the recorded Gazebo lap times"
+$LF calibrate | tee "$OUT/calibrate.txt" | tail -n 20
+
+say "compare on race_city and on a 20-track suite"
+{ $LF compare; $LF compare --suite 20; } | tee "$OUT/compare.txt"
+
+say "Double DQN from stacked camera rows, 200k steps: seeds 0-2"
+: > "$OUT/dqn.txt"
+for s in 0 1 2; do
+  TIMEFORMAT="seed $s: %R s wall, %U s user CPU"
+  { time $LF train --algo double-dqn --obs rows --steps 200000 --seed "$s" --out "runs/figures/dqn$s" --quiet > /dev/null; } 2>> "$OUT/dqn.txt"
+  $LF drive --model "runs/figures/dqn$s/model.pt" --laps 3 >> "$OUT/dqn.txt"
+  $LF drive --model "runs/figures/dqn$s/model.pt" --laps 3 --track race_city_inner >> "$OUT/dqn.txt"
+done
+cat "$OUT/dqn.txt"
+
+say "benchmarks"
+$LF bench | tee "$OUT/bench.txt"
+
+say "learning over ROS: ros sim + ros learn, 2000 episodes (needs make ros-deps)"
+if command -v roscore > /dev/null; then
+  export ROS_HOME=$(mktemp -d) ROS_LOG_DIR=$(mktemp -d) ROS_IP=127.0.0.1
+  export ROS_MASTER_URI=http://127.0.0.1:11411
+  roscore -p 11411 > /dev/null 2>&1 & core=$!
+  sleep 2
+  $LF ros sim --use-sim-time > /dev/null 2>&1 & sim=$!
+  TIMEFORMAT="ros learn: %R s wall"
+  { time $LF ros learn --use-sim-time --episodes 2000 --seed 0 \
+      --out runs/figures/ros-learn --log-every 0 | head -n 1; } > "$OUT/ros-learn.txt" 2>&1
+  kill -INT $sim 2> /dev/null; wait $sim 2> /dev/null
+  kill -INT $core; wait $core 2> /dev/null
+  $LF drive --q-table runs/figures/ros-learn/q_table.npy --laps 3 >> "$OUT/ros-learn.txt"
+  cmp runs/figures/ros-learn/q_table.npy runs/figures/q0/q_table.npy \
+    && echo "identical to linefollow train --seed 0" >> "$OUT/ros-learn.txt"
+  cat "$OUT/ros-learn.txt"
+else
+  echo "roscore not installed: run make ros-deps" | tee "$OUT/ros-learn.txt"
+fi

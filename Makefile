@@ -5,8 +5,11 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 RUN    ?= runs/demo
 SEED   ?= 0
-# Debian's ROS 1 (rospy) is built for Debian's Python; a venv reaches it through this file.
+# Debian's ROS 1 (rospy) is built for Debian's Python; a venv reaches it through this file. It
+# is taken away during pip installs (pip would count Debian's packages as installed) and put
+# back after them whenever Debian's rospy is there (make ros-deps installs it).
 ROS_PTH = $(shell $(BIN)/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])' 2>/dev/null)/debian-ros.pth
+ROS_LINK = if [ -d /usr/lib/python3/dist-packages/rospy ]; then echo /usr/lib/python3/dist-packages > "$(ROS_PTH)"; fi
 
 .PHONY: run test bench ros-deps clean
 
@@ -18,6 +21,7 @@ $(BIN)/python:
 $(VENV)/.core: pyproject.toml | $(BIN)/python
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q -e '.[fast,plot]'
+	@$(ROS_LINK)
 	touch $@
 
 # Everything the tests use. torch==2.13.0 first: it is the CPU wheel here, and anything that
@@ -26,6 +30,7 @@ $(VENV)/.full: $(VENV)/.core
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q torch==2.13.0
 	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,test]'
+	@$(ROS_LINK)
 	touch $@
 
 run: $(VENV)/.core
@@ -34,7 +39,7 @@ run: $(VENV)/.core
 	$(BIN)/linefollow plot $(RUN)
 
 test: $(VENV)/.full
-	@if [ -d /usr/lib/python3/dist-packages/rospy ]; then echo /usr/lib/python3/dist-packages > "$(ROS_PTH)"; fi
+	@$(ROS_LINK)
 	$(BIN)/python -m pytest -q -ra
 
 bench: $(VENV)/.full

@@ -152,3 +152,15 @@ def test_tracks_lists_and_draws(tmp_path, capsys):
     assert "race_city_inner" in capsys.readouterr().out
     assert main(["tracks", "--track", "random:1", "--png", str(tmp_path / "t.png")]) == 0
     assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_a_closed_pipe_is_not_an_error(tmp_path):
+    """`linefollow train ... | head -n 1`: the run is saved and nothing is printed to stderr."""
+    out = tmp_path / "run"
+    proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--episodes", "50",
+                             "--out", str(out), "--quiet"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE)
+    proc.stdout.close()
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 0 and err == ""
+    assert (out / "q_table.npy").is_file()

@@ -78,6 +78,7 @@ class _Fleet:
             self.space = spaces.Box(0, 255, (self.k * w * 3,), np.uint8)
         self.stack = np.zeros((n, self.k, w), np.uint8)      # last k grey rows, oldest first
         self.trails: list[list[tuple[float, float]]] | None = [[] for _ in range(n)] if trails else None
+        self._renderer = None
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -145,10 +146,15 @@ class _Fleet:
 
     # -- rendering ---------------------------------------------------------------------------
 
-    def renderer(self):
-        from .render import TopDownRenderer
+    def draw(self, i: int, frame: Frame) -> np.ndarray:
+        """Top-down RGB picture of robot i: track, robot, trail, and the camera row it sees."""
+        if self._renderer is None:
+            from .render import TopDownRenderer
 
-        return TopDownRenderer(self.track, self.sim.camera)
+            self._renderer = TopDownRenderer(self.track, self.sim.camera)
+        sim = self.sim
+        return self._renderer.draw(float(sim.x[i]), float(sim.y[i]), float(sim.yaw[i]),
+                                   np.asarray(self.trails[i]), frame.image[i, self.row_index])
 
 
 _ARGS_DOC = """
@@ -241,7 +247,6 @@ class LineFollowEnv(gym.Env):
         self.action_space = spaces.Discrete(NUM_ACTIONS)
         self._act = np.zeros(1, dtype=np.int64)
         self._frame: Frame | None = None
-        self._renderer = None
         self._window = None
         self._clock = None
         self._observe = {"state": self._obs_state, "row": self._obs_row, "rows": self._obs_rows}[obs]
@@ -288,11 +293,7 @@ class LineFollowEnv(gym.Env):
             return None
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = self._fleet.renderer()
-        sim, fl = self.sim, self._fleet
-        img = self._renderer.draw(float(sim.x[0]), float(sim.y[0]), float(sim.yaw[0]),
-                                  np.asarray(fl.trails[0]), self._frame.image[0, fl.row_index])
+        img = self._fleet.draw(0, self._frame)
         if self.render_mode == "rgb_array":
             return img
         from .render import show_human
@@ -352,7 +353,6 @@ class LineFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._frame: Frame | None = None
-        self._renderer = None
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
@@ -420,9 +420,4 @@ class LineFollowVectorEnv(VectorEnv):
             return None
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = self._fleet.renderer()
-        sim, fl = self.sim, self._fleet
-        return tuple(self._renderer.draw(float(sim.x[i]), float(sim.y[i]), float(sim.yaw[i]),
-                                         np.asarray(fl.trails[i]), self._frame.image[i, fl.row_index])
-                     for i in range(self.num_envs))
+        return tuple(self._fleet.draw(i, self._frame) for i in range(self.num_envs))

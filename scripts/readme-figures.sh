@@ -58,9 +58,9 @@ if command -v roscore > /dev/null; then
   $LF ros sim --use-sim-time > /dev/null 2>&1 & sim=$!
   TIMEFORMAT="ros learn: %R s wall"
   { time $LF ros learn --use-sim-time --episodes 2000 --seed 0 \
-      --out runs/figures/ros-learn --log-every 0 | head -n 1; } > "$OUT/ros-learn.txt" 2>&1
-  kill -INT $sim 2> /dev/null; wait $sim 2> /dev/null
-  kill -INT $core; wait $core 2> /dev/null
+      --out runs/figures/ros-learn --log-every 0 | grep "^learned"; } > "$OUT/ros-learn.txt" 2>&1
+  kill -TERM $sim 2> /dev/null; wait $sim 2> /dev/null
+  kill -TERM $core; wait $core 2> /dev/null
   $LF drive --q-table runs/figures/ros-learn/q_table.npy --laps 3 >> "$OUT/ros-learn.txt"
   cmp runs/figures/ros-learn/q_table.npy runs/figures/q0/q_table.npy \
     && echo "identical to linefollow train --seed 0" >> "$OUT/ros-learn.txt"

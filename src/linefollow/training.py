@@ -168,7 +168,11 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
 
 
 def _compile_kernels(sim, table) -> None:
+    """Compile (or load from numba's cache) the kernels of the fused path: reset and episode."""
     from . import _kernels
+
+    sim.reset()
+    sim.reset()   # a later reset renders only the reset robots: another kernel
 
     nothing = np.zeros(0)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)

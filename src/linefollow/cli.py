@@ -160,6 +160,8 @@ def _run_train(args) -> int:
     bar = None if args.quiet else Progress(cfg.episodes, "train")
     recent: list = []
 
+    rate_from: list = []   # (time, steps) at the first finished episode: set-up is not counted
+
     def on_episode(ep, res):
         recent.append(ep)
         del recent[:-100]
@@ -168,7 +170,7 @@ def _run_train(args) -> int:
             laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
                        f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
-                       f" | {res.steps / max(1e-9, bar_time(bar)):.0f} steps/s")
+                       f" | {_rate(rate_from, res.steps)}")
 
     with RunFolder(out) as run:
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
@@ -194,10 +196,15 @@ def _run_train(args) -> int:
     return 130 if result.interrupted else 0
 
 
-def bar_time(bar) -> float:
+def _rate(start: list, steps: int) -> str:
+    """Steps per second since the first call (which only records its time and step count)."""
     import time
 
-    return time.perf_counter() - bar.t0
+    now = time.perf_counter()
+    if not start:
+        start.extend((now, steps))
+        return "- steps/s"
+    return f"{(steps - start[1]) / max(now - start[0], 1e-9):.0f} steps/s"
 
 
 def _safe(name: str) -> str:

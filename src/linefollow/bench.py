@@ -12,7 +12,6 @@ Nothing heavy is imported at module level: ``linefollow --help`` imports this mo
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import platform

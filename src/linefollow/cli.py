@@ -335,6 +335,15 @@ def _trained_config(path: Path | None) -> dict:
         return {}
 
 
+def trained_sim_config(args, trained: dict) -> SimConfig:
+    """The options over the speed and camera the policy was trained with (its config.json)."""
+    base = SimConfig()
+    if "sim" in trained:
+        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
+                         actions=ActionConfig(**trained["sim"]["actions"]))
+    return sim_config_from_options(args, base)
+
+
 def _run_drive(args) -> int:
     from .agents.hand import HandController, HandSpeeds
     from .agents.qlearning import QTable
@@ -343,11 +352,7 @@ def _run_drive(args) -> int:
     if args.laps < 1:
         raise LinefollowError("--laps must be at least 1")
     trained = _trained_config(args.q_table or args.model)
-    base = SimConfig()
-    if "sim" in trained:  # drive at the speed and camera the policy was trained with
-        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
-                         actions=ActionConfig(**trained["sim"]["actions"]))
-    sim_cfg = sim_config_from_options(args, base)
+    sim_cfg = trained_sim_config(args, trained)
     if args.track is None and trained.get("track"):
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
     track = load_track_from(args)

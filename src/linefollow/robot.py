@@ -108,7 +108,6 @@ class Drivetrain:
         self.buf[rows, m % self.nbuf, 0] = self.gain_r * wheels[:, 0]
         self.buf[rows, m % self.nbuf, 1] = self.gain_l * wheels[:, 1]
         w = self.w
-        h = self.h
         phase = (m * self.k) % self.p          # plugin ticks: sub-steps j with (phase + j) % P == 0
         th = yaw.copy()                        # unwrapped within the frame
         s0, c0 = np.sin(th), np.cos(th)        # sine and cosine of th

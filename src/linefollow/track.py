@@ -139,7 +139,6 @@ class Centreline:
 
     def _project_all(self, flat: np.ndarray, chunk: int = 64):
         """Search of every segment (first of equally near ones), in chunks of positions."""
-        m = len(self)
         out_s, out_d, out_seg = np.empty(len(flat)), np.empty(len(flat)), np.empty(len(flat), np.int64)
         p0, d = self.points, self.seg_dir
         for a in range(0, len(flat), chunk):

@@ -234,7 +234,8 @@ def _run_learn(args) -> int:
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
     from ..rundir import RunFolder
-    from .node import AgentNode, LearnBrain, build_wheels
+    from ..actions import wheel_table
+    from .node import AgentNode, LearnBrain
 
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
@@ -242,14 +243,11 @@ def _run_learn(args) -> int:
     opts = _node_options(rospy, args, track, sim_cfg.robot)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
     learner = OnlineLearner(cfg, seed=args.seed)
-    node = AgentNode(rospy, opts, LearnBrain(learner, build_wheels(sim_cfg.actions)), args.stats)
+    node = AgentNode(rospy, opts, LearnBrain(learner, wheel_table(sim_cfg.actions)), args.stats)
     t0 = time.perf_counter()
-    interrupted = False
+    interrupted = True   # until run() returns
     try:
-        node.start()
-        interrupted = node.spin()
-    except KeyboardInterrupt:
-        interrupted = True
+        interrupted = node.run()
     finally:
         with node.lock:
             node.ready = False
@@ -288,22 +286,17 @@ def _run_learn(args) -> int:
 
 def _run_drive(args) -> int:
     _ros_argv(args)
-    from ..cli import _trained_config, load_track_from, sim_config_from_options
-    from ..config import ActionConfig, CameraConfig, SimConfig
+    from ..cli import _trained_config, load_track_from, trained_sim_config
     from .rosutil import import_rospy
 
     import_rospy()
-    trained = _trained_config(args.q_table or args.model)
-    base = SimConfig()
-    if "sim" in trained:
-        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
-                         actions=ActionConfig(**trained["sim"]["actions"]))
-    sim_cfg = sim_config_from_options(args, base)
+    sim_cfg = trained_sim_config(args, _trained_config(args.q_table or args.model))
     if args.q_table is not None:
         from ..agents.qlearning import QTable
-        from .node import GreedyBrain, build_wheels
+        from ..actions import wheel_table
+        from .node import GreedyBrain
 
-        brain = GreedyBrain(QTable.load(args.q_table), build_wheels(sim_cfg.actions))
+        brain = GreedyBrain(QTable.load(args.q_table), wheel_table(sim_cfg.actions))
     else:
         import importlib
 
@@ -320,11 +313,9 @@ def _run_drive(args) -> int:
 
     rospy = init_node(args.node_name or "linefollow_driver", use_sim_time=args.use_sim_time)
     node = AgentNode(rospy, _node_options(rospy, args, track, sim_cfg.robot), brain, args.stats)
+    interrupted = True   # until run() returns
     try:
-        node.start()
-        interrupted = node.spin()
-    except KeyboardInterrupt:
-        interrupted = True
+        interrupted = node.run()
     finally:
         node.write_stats()
         rospy.signal_shutdown("done")

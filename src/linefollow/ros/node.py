@@ -28,7 +28,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..actions import wheel_table
 from ..perception import LOST
 from .convert import MalformedImage, TwistConvention, image_row, row_grey, row_state, \
     yaw_to_quaternion
@@ -321,6 +320,14 @@ class AgentNode:
 
     # -- main thread -------------------------------------------------------------------------------
 
+    def run(self) -> bool:
+        """start() then spin(); True when interrupted (Ctrl-C or SIGTERM), even during start()."""
+        try:
+            self.start()
+            return self.spin()
+        except KeyboardInterrupt:
+            return True
+
     def spin(self) -> bool:
         """Until learning is done or shutdown; runs the watchdog. True when interrupted (Ctrl-C)."""
         rospy = self.rospy
@@ -370,7 +377,3 @@ class AgentNode:
         if self.stats_path:
             with open(self.stats_path, "w") as fh:
                 json.dump(self.stats(), fh, indent=2)
-
-
-def build_wheels(actions_cfg) -> np.ndarray:
-    return wheel_table(actions_cfg)

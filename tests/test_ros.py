@@ -193,6 +193,14 @@ def ros():
     m.cleanup()
 
 
+def records_episodes(out: Path):
+    import csv
+    from types import SimpleNamespace
+
+    with open(out / "episodes.csv") as fh:
+        return [SimpleNamespace(steps=int(r["steps"]), ret=float(r["ret"])) for r in csv.DictReader(fh)]
+
+
 def _wait(proc, timeout, m, what):
     try:
         return proc.wait(timeout)
@@ -232,10 +240,13 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     rep = drive(race_city, QTablePolicy(table), laps=3)
     print(rep.summary())
     assert rep.laps_completed == 3
-    if sim_stats["lockstep_timeouts"] == 0:   # every frame answered in time: deterministic
-        ref = train_qlearning(race_city, QLearningConfig(episodes=LEARN_EPISODES), seed=0)
-        assert np.array_equal(table.q, ref.table.q)
-        assert records["steps"] == ref.steps
+    # Lock-step: every frame answered exactly once (the start-up too), so the run is deterministic.
+    assert sim_stats["lockstep_timeouts"] == 0
+    assert sim_stats["commands"] >= sim_stats["frames"] - 1
+    ref = train_qlearning(race_city, QLearningConfig(episodes=LEARN_EPISODES), seed=0)
+    assert [e.ret for e in records_episodes(out)] == [e.ret for e in ref.episodes]
+    assert np.array_equal(table.q, ref.table.q)
+    assert records["steps"] == ref.steps
 
 
 def _feed(ros, tmp_path, args, node_args, name, timeout=300):
@@ -285,7 +296,8 @@ def test_drive_answers_every_gazebo_frame(ros, tmp_path, subdir, encoding, strid
         assert f["twist"] == pytest.approx([want[0], want[1], 0.0], abs=0), f
     assert res["malformed_sent"] > 0 and res["malformed_answered"] == 0
     assert stats["malformed"] == res["malformed_sent"]
-    assert stats["frames"] == n + res["warmup_answered"]           # + the feeder's warm-up
+    # every frame answered once: the feeder's warm-up (some while the node was starting) + ours
+    assert stats["frames"] + stats["not_ready"] == n + res["warmup_answered"]
     assert log.count("skipping malformed image") == min(4, res["malformed_sent"]), log  # once per kind
     assert [0.0, 0.0, 0.0] in [list(t) for t in res["idle_twists"]]   # watchdog stop
     assert stats["watchdog_stops"] >= 1

@@ -237,15 +237,16 @@ def feed_main(argv=None) -> int:
                 return t0, (last["t"] - t0) * 1000.0, last["twist"]
         return t0, None, None
 
-    # Warm-up (connections, caches): not counted.
-    warm = synthetic_images(50)
+    # Warm-up (connections, caches): not counted. Rows that see the line, so that a steering
+    # Twist (not the stop a node sends while still starting) shows the node is running.
+    warm = synthetic_images(50)[:7]
     warm_answered, seq, streak = 0, 0, 0
     deadline = time.monotonic() + 30
-    while streak < args.warmup and time.monotonic() < deadline:   # until the node answers
-        ok = send(warm[seq % 8], seq)[1] is not None
+    while streak < args.warmup and time.monotonic() < deadline:
+        _, lat, tw = send(warm[seq % 7], seq)
         seq += 1
-        warm_answered += ok
-        streak = streak + 1 if ok else 0
+        warm_answered += lat is not None
+        streak = streak + 1 if tw is not None and any(tw) else 0
     period = 1.0 / args.rate if args.rate > 0 else 0.0
     bad = _malformed(Image)
     out = []

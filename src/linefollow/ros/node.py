@@ -4,10 +4,12 @@ A thin adapter over the core. Per new camera frame (``sensor_msgs/Image``, subsc
 ``queue_size=1``, ``tcp_nodelay``): ``convert.image_row`` + ``perception`` give the line state,
 the brain (``agents.online.OnlineLearner`` when learning, ``QTable.greedy`` or a DQN policy when
 driving) the action, ``actions.wheel_table`` its wheel speeds, and one ``geometry_msgs/Twist`` is
-published in the configured convention. Exactly one Twist answers each frame, so a lock-step
-simulator (``linefollow ros sim``) can step on it.
+published in the configured convention. Exactly one Twist answers each well-formed frame (a
+stop while the node is still starting or already done), so a lock-step simulator
+(``linefollow ros sim``) can step on it.
 
-When an episode ends (line lost, or the step limit while learning) the robot is reset through
+Learning starts with a reset too, as the answer to the first frame after start-up. When an
+episode ends (line lost, or the step limit while learning) the robot is reset through
 ``/gazebo/set_model_state`` (model ``three_pi``, the start pose, z = -0.0298790967155, yaw 0) and
 *then* stopped (the zero Twist is the answer to the frame that ended the episode: no frame of the
 old pose can be in flight after it). Frames stamped no later than the reset are stale and are
@@ -121,8 +123,8 @@ class AgentNode:
         self.lock = threading.Lock()
         self.done = threading.Event()
         self.ready = False
-        self.counts = {"frames": 0, "stale_skipped": 0, "malformed": 0, "resets": 0,
-                       "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0}
+        self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
+                       "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0}
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
@@ -153,9 +155,10 @@ class AgentNode:
             rospy.logwarn(f"nobody subscribes to {self.pub.resolved_name} yet; publishing anyway")
         with self.lock:
             self._last_valid = time.monotonic()
-            if self.brain.mode == "learn" and o.reset == "service" and o.reset_at_start:
-                self._reset_robot()
-                self._publish_stop()
+            # The reset is the answer to the next frame, not an extra Twist sent now: a lock-step
+            # simulator steps once per Twist, so an unasked-for one would put it a frame ahead.
+            self._need_reset = (self.brain.mode == "learn" and o.reset == "service"
+                                and o.reset_at_start)
             self.ready = True
         rospy.loginfo(f"linefollow {self.brain.mode}: {self.sub.resolved_name} -> "
                       f"{self.pub.resolved_name} ({o.convention.name} Twist), reset: {o.reset}")
@@ -197,7 +200,12 @@ class AgentNode:
             self._log_once("error:" + type(exc).__name__, f"skipping unreadable image: {exc!r}")
             return
         with self.lock:
-            if not self.ready:
+            if not self.ready:   # starting or finished: still one answer (a stop) per frame
+                self.counts["not_ready"] += 1
+                try:
+                    self._publish_stop()
+                except Exception:  # publisher already closed at shutdown
+                    pass
                 return
             self._last_valid = time.monotonic()
             if self._stopped_by_watchdog:
@@ -212,6 +220,7 @@ class AgentNode:
                 return
             if self._need_reset:
                 self._need_reset = False
+                self._last_stamp = max(self._last_stamp, stamp)   # this frame is stale too
                 self._end_episode_reset()
                 return
             if self._is_stale(stamp):

@@ -16,6 +16,7 @@ Gazebo world.
 Lock-step (the default with sim time): after publishing frame k the simulator waits for the
 ``/cmd_vel`` that answers it (``--lockstep-timeout`` wall seconds at most, then it goes on with
 the held command), so learning over ROS is deterministic and as fast as the round trip.
+The first frame waits until an agent subscribes to the camera and publishes on ``/cmd_vel``.
 A reset takes effect at once; the next frame published is the view at the reset pose (the robot
 stands still for that frame), as ``Simulator.reset`` gives it to the in-process trainer.
 """
@@ -176,6 +177,8 @@ class SimNode:
         rospy.loginfo(f"linefollow sim: {self.sim.track.name}, {1 / dt:g} frames/s of "
                       f"{'sim' if o.sim_time else 'wall'} time, lock-step {o.lockstep}")
         try:
+            if o.lockstep:
+                self._wait_for_agent()
             while not rospy.is_shutdown():
                 if o.sim_time:
                     stamp = rospy.Time.from_sec(t)
@@ -212,6 +215,18 @@ class SimNode:
         except KeyboardInterrupt:
             return True
         return False
+
+    def _wait_for_agent(self) -> None:
+        """Hold the first frame until someone subscribes to the camera and publishes commands:
+        a frame sent before that is lost, and lock-step would wait a timeout for its answer."""
+        rospy, o = self.rospy, self.opts
+        logged = False
+        while not rospy.is_shutdown() and (self.image_pub.get_num_connections() < 1
+                                           or self.cmd_sub.get_num_connections() < 1):
+            if not logged:
+                rospy.loginfo(f"lock-step: waiting for an agent on {o.image_topic} and {o.cmd_topic}")
+                logged = True
+            time.sleep(0.01)
 
     def write_stats(self) -> None:
         if self.stats_path:

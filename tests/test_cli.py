@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from linefollow.cli import main
+from linefollow.ros.harness import default_sigint   # stdlib only: no ROS needed
 
 
 def run_cli(*args, cwd=None, timeout=300):
@@ -115,7 +116,8 @@ def test_ctrl_c_saves_what_was_learned(tmp_path):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--episodes",
                              "100000000", "--out", str(out)], env=env,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
     # wait until learning has started (the first progress line), then interrupt
     deadline = time.time() + 120
     line = ""

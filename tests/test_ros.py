@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linefollow.ros.harness import RosMaster, ros_available
+from linefollow.ros.harness import RosMaster, default_sigint, ros_available
 
 from .conftest import FRAMES, need_shared
 
@@ -430,7 +430,7 @@ def test_ctrl_c_saves_and_stops(ros, tmp_path):
     echo_log = open(tmp_path / "echo.txt", "w")
     echo = subprocess.Popen([sys.executable, "-c", _ECHO], env=ros.env,
                             stdout=echo_log, stderr=subprocess.DEVNULL, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=default_sigint)
     try:
         time.sleep(1.5)
         ros.stop(sim)          # the learner's watchdog, then its shutdown: both stop the robot
@@ -460,7 +460,8 @@ def test_roslaunch_learn(ros, tmp_path):
     out = tmp_path / "run"
     p = subprocess.Popen(["roslaunch", "--wait", "linefollow", "learn.launch", "episodes:=30",
                           f"out:={out}", "output:=log"], env=env, stdout=subprocess.PIPE,
-                         stderr=subprocess.STDOUT, text=True, start_new_session=True)
+                         stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                         preexec_fn=default_sigint)
     try:
         text, _ = p.communicate(timeout=120)
     except subprocess.TimeoutExpired:

@@ -34,6 +34,12 @@ def ros_available() -> str | None:
     return None
 
 
+def default_sigint() -> None:
+    """preexec_fn for children we stop with SIGINT: a shell starts background jobs with SIGINT
+    ignored, the children would inherit that, and Python then installs no Ctrl-C handler."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -75,7 +81,7 @@ class RosMaster:
     def _popen(self, cmd, log: Path, **kw) -> subprocess.Popen:
         fh = open(log, "wb")
         p = subprocess.Popen(cmd, env=kw.pop("env", self.env), stdout=fh, stderr=subprocess.STDOUT,
-                             start_new_session=True, **kw)
+                             start_new_session=True, preexec_fn=default_sigint, **kw)
         p._log_path = log  # type: ignore[attr-defined]
         fh.close()
         self.procs.append(p)

@@ -193,14 +193,6 @@ def ros():
     m.cleanup()
 
 
-def records_episodes(out: Path):
-    import csv
-    from types import SimpleNamespace
-
-    with open(out / "episodes.csv") as fh:
-        return [SimpleNamespace(steps=int(r["steps"]), ret=float(r["ret"])) for r in csv.DictReader(fh)]
-
-
 def _wait(proc, timeout, m, what):
     try:
         return proc.wait(timeout)
@@ -217,6 +209,7 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     from linefollow.agents.qlearning import QTable
     from linefollow.config import QLearningConfig
     from linefollow.driving import QTablePolicy, drive
+    from linefollow.plotting import _read_csv
     from linefollow.training import train_qlearning
 
     out = tmp_path / "run"
@@ -244,7 +237,7 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     assert sim_stats["lockstep_timeouts"] == 0
     assert sim_stats["commands"] >= sim_stats["frames"] - 1
     ref = train_qlearning(race_city, QLearningConfig(episodes=LEARN_EPISODES), seed=0)
-    assert [e.ret for e in records_episodes(out)] == [e.ret for e in ref.episodes]
+    assert _read_csv(out / "episodes.csv")["ret"].tolist() == [e.ret for e in ref.episodes]
     assert np.array_equal(table.q, ref.table.q)
     assert records["steps"] == ref.steps
 

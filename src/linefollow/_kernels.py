@@ -108,18 +108,8 @@ def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
         if a0 == w0 and a1 == w1 and j > 0:
             cnt += 1                    # wheels unchanged: (v, omega) unchanged
             continue
-        dw = (a0 - w0) * alpha
-        if dw < -max_dw:
-            dw = -max_dw
-        if dw > max_dw:
-            dw = max_dw
-        w0 = w0 + dw
-        dw = (a1 - w1) * alpha
-        if dw < -max_dw:
-            dw = -max_dw
-        if dw > max_dw:
-            dw = max_dw
-        w1 = w1 + dw
+        w0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
+        w1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
         v = ground * (wheel_radius * (w0 + w1) / 2.0)
         omega = ground * (wheel_radius * (w0 - w1) / wheel_separation)
         if abs(v * omega) > lat:

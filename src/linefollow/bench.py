@@ -173,14 +173,22 @@ def _ideal_kwargs() -> dict:
 # -- the child process that measures peak memory ------------------------------------------------
 
 
-def _vm_hwm_mb() -> float | None:
+def _proc_status_mb(key: str) -> float | None:
+    """A memory line of /proc/self/status ("VmHWM", "VmRSS") in MB; None off Linux."""
     try:
         with open("/proc/self/status") as fh:
             for line in fh:
-                if line.startswith("VmHWM:"):
+                if line.startswith(key + ":"):
                     return int(line.split()[1]) / 1024.0
     except OSError:
         pass
+    return None
+
+
+def _vm_hwm_mb() -> float | None:
+    peak = _proc_status_mb("VmHWM")
+    if peak is not None:
+        return peak
     import resource
 
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
@@ -188,14 +196,7 @@ def _vm_hwm_mb() -> float | None:
 
 
 def _vm_rss_mb() -> float | None:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
+    return _proc_status_mb("VmRSS")
 
 
 def _child(spec_json: str) -> None:

@@ -133,7 +133,6 @@ class AgentNode:
         self._stale_after = None          # frames stamped <= this are stale (after a reset)
         self._settle = 0
         self._last_stamp = 0.0
-        self._zero_stamps = False
         self._proxy = None
         self.t0_wall = time.perf_counter()
         self.t0_ros = None
@@ -251,7 +250,6 @@ class AgentNode:
         if self._stale_after is None:
             return False
         if stamp == 0.0:   # an unstamped camera: skip a fixed number of frames instead
-            self._zero_stamps = True
             self._stale_after = None
             self._settle = max(self._settle, 1)
         elif stamp <= self._stale_after:

@@ -108,7 +108,7 @@ def test_a_failed_run_overwrites_nothing(tmp_path):
     proc = run_cli("train", "--episodes", "50", "--track", "nowhere", "--out", out)
     assert_one_line_error(proc)
     assert (out / "q_table.npy").read_bytes() == before
-    assert not list(out.glob(".partial-*"))
+    assert not list(tmp_path.glob(".partial-*")) and not list(out.glob(".partial-*"))
 
 
 def test_ctrl_c_saves_what_was_learned(tmp_path):

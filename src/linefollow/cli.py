@@ -12,6 +12,7 @@ import dataclasses
 import importlib
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -369,7 +370,7 @@ def _run_drive(args) -> int:
     if args.out is not None:
         from .rundir import RunFolder
 
-        with RunFolder(args.out) as run:
+        with RunFolder(args.out, keep_others=True) as run:
             run.write_json("drive.json", rep.to_dict())
             lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
                                            for t, x, y, yaw, s in traj]
@@ -483,23 +484,44 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Signals that end a run like Ctrl-C (what `timeout`, `kill`, `docker stop`, Slurm and a dropped
+# SSH session send): the learners catch the KeyboardInterrupt and save what they learned.
+_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _stop_like_ctrl_c(received: list) -> None:
+    def handler(signum, frame):
+        received.append(signum)
+        if len(received) == 1:   # a second one must not interrupt the saving of the first
+            raise KeyboardInterrupt
+
+    for sig in _STOP_SIGNALS:
+        if signal.getsignal(sig) is signal.SIG_DFL:   # an ignored signal (nohup) stays ignored
+            signal.signal(sig, handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    received: list = []
+    if args.command != "ros":   # the ROS nodes handle their signals themselves (ros/rosutil.py)
+        _stop_like_ctrl_c(received)
     try:
-        return int(args.run(args) or 0)
+        rc = int(args.run(args) or 0)
     except LinefollowError as exc:
         print(f"linefollow {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"linefollow {args.command}: interrupted", file=sys.stderr)
-        return 130
+        rc = 130
     except BrokenPipeError:  # the reader went away (e.g. `| head`): what was saved stays saved
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as exc:
         print(f"linefollow {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    # 128 + the signal's number, as a shell reports a process that a signal ended.
+    return 128 + received[0] if received and rc == 130 else rc
 
 
 if __name__ == "__main__":

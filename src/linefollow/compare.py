@@ -348,7 +348,7 @@ def run(args) -> int:
     if args.out is not None:
         from .rundir import RunFolder
 
-        with RunFolder(args.out) as run_dir:
+        with RunFolder(args.out, keep_others=True) as run_dir:
             run_dir.write_text("compare.md", text)
             run_dir.write_text("compare.csv", "".join(
                 to_csv(rows, {"setting": rb.label()}) if i == 0 else

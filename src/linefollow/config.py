@@ -64,6 +64,12 @@ class CameraConfig(_Checked):
     rate: float = _f(14.0, "frames per second; one control step per frame (Gazebo measured 12-14 Hz)",
                      0.1, 10000.0)
 
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.clip_near < self.clip_far:   # else every ray is clipped: the camera sees nothing
+            raise ConfigError(f"clip-near = {self.clip_near} must be less than clip-far = "
+                              f"{self.clip_far}")
+
 
 @dataclass(frozen=True)
 class ActionConfig(_Checked):

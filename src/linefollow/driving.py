@@ -14,6 +14,7 @@ import numpy as np
 
 from .actions import wheel_table
 from .agents.qlearning import QTable
+from .errors import LinefollowError
 from .config import SimConfig
 from .sim import Frame, Simulator
 from .track import Pose, Track
@@ -86,11 +87,18 @@ class DriveReport:
                 f"({self.mean_speed_m_per_s:.3f} m/s)")
 
 
+# The budget assumes at least this base wheel speed [rad/s]: a policy told to stand still
+# (--speed 0) is stopped by the budget in seconds instead of driving for ever.
+MIN_BUDGET_SPEED = 5.0
+# The longest drive [simulated s] --max-time may ask for (about 2.5 M frames at 14 frames/s).
+MAX_DRIVE_TIME_S = 2e5
+
+
 def default_budget_s(track: Track, laps: int, sim_cfg: SimConfig) -> float:
     """Simulated seconds allowed: each lap at half the base speed, at least 60 s."""
     a = sim_cfg.actions
-    v = sim_cfg.robot.wheel_radius * max(a.speed, 1e-6)
-    return max(60.0, laps * track.length / (0.5 * v))
+    v = sim_cfg.robot.wheel_radius * max(a.speed, MIN_BUDGET_SPEED)
+    return min(MAX_DRIVE_TIME_S, max(60.0, laps * track.length / (0.5 * v)))
 
 
 def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
@@ -104,6 +112,9 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
         raise ValueError("laps must be at least 1")
     sim_cfg = sim_cfg or SimConfig()
     sim = Simulator(track, 1, sim_cfg, max_steps=None)
+    if max_time_s is not None and not (0 < max_time_s <= MAX_DRIVE_TIME_S):
+        raise LinefollowError(f"--max-time {max_time_s}: give simulated seconds in "
+                              f"(0, {MAX_DRIVE_TIME_S:g}]")
     budget = max_time_s if max_time_s is not None else default_budget_s(track, laps, sim_cfg)
     max_steps = int(math.ceil(budget / sim.dt))
     poses = [start] if start is not None else None

@@ -390,13 +390,16 @@ def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Tra
     """
     from .imageio import read_grey
 
-    if not (scale > 0):
-        raise TrackError("--scale (metres per pixel of the drawing) must be positive")
+    if not (MIN_DRAWING_SCALE <= scale <= MAX_DRAWING_SCALE):
+        raise TrackError(f"--scale (metres per pixel of the drawing) must be between "
+                         f"{MIN_DRAWING_SCALE} and {MAX_DRAWING_SCALE}")
     grey = read_grey(path)
     mask = grey < dark
     if mask.sum() < 10:
         raise TrackError(f"{path}: no dark line found (no pixel darker than {dark})")
     h, w = grey.shape
+    _check_floor_size(path, w, h, scale)
+    _check_one_line(path, mask, scale)
     image = np.where(mask, LINE_BLACK, ROAD_GREY).astype(np.uint8)
     texel = scale
     if scale > 0.005:  # keep texels at 5 mm or finer
@@ -409,6 +412,48 @@ def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Tra
     xy0, yaw0 = line.point_at(0.0)
     return Track(FsPath(path).name, line, width, floor,
                  [Pose(float(xy0[0]), float(xy0[1]), float(yaw0), "start")])
+
+
+# Bounds on a drawing's scale: finer than 0.1 mm a pixel or coarser than 1 m a pixel is a slip of the
+# finger (a line of 69 mm would be 690 or 0.07 pixels wide), and the tracer's work grows as 1/scale.
+MIN_DRAWING_SCALE = 1e-4
+MAX_DRAWING_SCALE = 1.0
+# The floor texture of a drawing has texels of at most 5 mm; this many at the most (64 MB).
+MAX_FLOOR_TEXELS = 8192 * 8192
+
+
+def _check_floor_size(path, w: int, h: int, scale: float) -> None:
+    f = max(1, int(math.ceil(scale / 0.005)))
+    if (w * f) * (h * f) > MAX_FLOOR_TEXELS:
+        raise TrackError(f"{path}: at {scale} m a pixel the drawing covers {w * scale:.1f} x "
+                         f"{h * scale:.1f} m, a floor of more than {MAX_FLOOR_TEXELS:,} texels of "
+                         "5 mm; give a smaller --scale or a smaller drawing")
+
+
+def _check_one_line(path, mask: np.ndarray, scale: float) -> None:
+    """One closed line: the dark pixels, on a grid of about half a line width, are one shape."""
+    cell = max(1, int(round(0.035 / scale)))
+    h, w = mask.shape
+    pad = np.zeros((-(-h // cell) * cell, -(-w // cell) * cell), bool)
+    pad[:h, :w] = mask
+    coarse = pad.reshape(pad.shape[0] // cell, cell, pad.shape[1] // cell, cell).any(axis=(1, 3))
+    left = {(int(r), int(c)) for r, c in zip(*np.nonzero(coarse))}
+    shapes = []
+    while left:
+        todo, size = [left.pop()], 0
+        while todo:
+            r, c = todo.pop()
+            size += 1
+            for dr in (-1, 0, 1):
+                for dc in (-1, 0, 1):
+                    if (r + dr, c + dc) in left:
+                        left.remove((r + dr, c + dc))
+                        todo.append((r + dr, c + dc))
+        shapes.append(size)
+    big = [n for n in shapes if n >= 10]   # specks of a few cells are dirt, not a second line
+    if len(big) > 1:
+        raise TrackError(f"{path}: the drawing has {len(big)} separate dark lines; a track is one "
+                         "closed line (erase the others)")
 
 
 def _trace_centreline(mask: np.ndarray, scale: float, what: str) -> tuple[Centreline, float]:

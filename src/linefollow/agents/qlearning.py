@@ -12,6 +12,7 @@ Differences from the original, on purpose (its defects, see README):
 from __future__ import annotations
 
 from ..errors import LinefollowError
+from ..npyfile import read_npy
 
 from pathlib import Path
 
@@ -19,6 +20,11 @@ import numpy as np
 
 from ..actions import ACTION_NAMES, NUM_ACTIONS, STOP
 from ..perception import LOST, NUM_STATES, STATE_NAMES
+
+
+# A Q-table file is read only if its header claims no more entries than this: the header of a
+# hostile or broken .npy can claim any shape, and numpy would try to allocate it.
+MAX_TABLE_ELEMENTS = 1_000_000
 
 
 class QTableError(LinefollowError):
@@ -84,10 +90,7 @@ class QTable:
         path = Path(path)
         if not path.is_file():
             raise QTableError(f"{path}: no such Q-table file")
-        try:
-            q = np.load(path, allow_pickle=False)
-        except (OSError, ValueError, EOFError) as exc:
-            raise QTableError(f"{path}: not a readable .npy Q-table ({exc})") from exc
+        q = read_npy(path, max_elements=MAX_TABLE_ELEMENTS, error=QTableError)
         return cls(cls._checked(q, str(path)), **kw)
 
     def to_text(self) -> str:

@@ -1,0 +1,114 @@
+"""Hostile or mistaken input ends in one clear error line (or the documented safe behaviour)."""
+
+import math
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from linefollow.agents.qlearning import QTable, QTableError
+from linefollow.config import CameraConfig, ConfigError
+from linefollow.imageio import ImageFileError, read_image
+from linefollow.track import TrackError, load_track
+
+
+def run_cli(*args, timeout=120):
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    return subprocess.run([sys.executable, "-m", "linefollow", *map(str, args)], env=env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def one_error_line(proc, *words):
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def _ring(n=400, radius=1.5, centre=None, scale=0.01):
+    yy, xx = np.mgrid[0:n, 0:n]
+    cx, cy = centre or (n / 2, n / 2)
+    r = np.hypot(xx - cx, yy - cy) * scale
+    return np.abs(r - radius) < 0.03
+
+
+def test_a_q_table_header_claiming_a_huge_array_is_refused_unread(tmp_path):
+    path = tmp_path / "huge.npy"
+    with open(path, "wb") as f:
+        np.lib.format.write_array_header_1_0(
+            f, {"descr": "<f8", "fortran_order": False, "shape": (100_000, 1_000_000)})
+    with pytest.raises(QTableError, match="claims 100,000,000,000 entries"):
+        QTable.load(path)
+
+
+def test_an_npz_or_object_array_given_as_a_q_table_is_refused(tmp_path):
+    np.savez(tmp_path / "t.npz", q=np.zeros((8, 7)))
+    os.replace(tmp_path / "t.npz", tmp_path / "t.npy")
+    with pytest.raises(QTableError, match="npz"):
+        QTable.load(tmp_path / "t.npy")
+    np.save(tmp_path / "o.npy", np.array([None, None]), allow_pickle=True)
+    with pytest.raises(QTableError, match="Python objects"):
+        QTable.load(tmp_path / "o.npy")
+
+
+def test_a_16_bit_png_is_scaled_not_clipped(tmp_path):
+    row = np.full((1, 50), 74 * 257, np.uint16)
+    row[0, 20:31] = 0
+    Image.fromarray(row).save(tmp_path / "row16.png")
+    img = read_image(tmp_path / "row16.png")
+    assert img.dtype == np.uint8 and img[0, 0] == 74 and img[0, 25] == 0
+
+
+def test_an_image_too_large_to_decode_is_one_error(tmp_path):
+    Image.new("L", (9000, 9000)).save(tmp_path / "big.png")   # 81 M pixels: over the bound
+    with pytest.raises(ImageFileError, match="pixels"):
+        read_image(tmp_path / "big.png")
+
+
+def test_perceive_reports_a_bad_file_and_goes_on_with_the_rest(tmp_path):
+    Image.new("L", (9000, 9000)).save(tmp_path / "big.png")
+    row = np.full((1, 50), 74, np.uint8)
+    row[0, 20:31] = 0
+    Image.fromarray(row).save(tmp_path / "row.png")
+    proc = run_cli("perceive", tmp_path / "big.png", tmp_path / "row.png")
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr
+    assert "row.png: 3" in proc.stdout
+
+
+def test_drawing_scales_that_would_blow_up_memory_are_refused(tmp_path):
+    path = tmp_path / "ring.png"
+    Image.fromarray(np.where(_ring(), 0, 255).astype(np.uint8)).save(path)
+    with pytest.raises(TrackError, match="between"):
+        load_track(str(path), scale=1e-9)
+    with pytest.raises(TrackError, match="texels"):
+        load_track(str(path), scale=0.5)    # 200 m a side at 5 mm texels
+
+
+def test_a_second_drawn_loop_is_an_error_not_ignored(tmp_path):
+    two = _ring(n=800, radius=1.2, centre=(200, 400)) | _ring(n=800, radius=1.2, centre=(600, 400))
+    path = tmp_path / "two.png"
+    Image.fromarray(np.where(two, 0, 255).astype(np.uint8)).save(path)
+    with pytest.raises(TrackError, match="2 separate dark lines"):
+        load_track(str(path), scale=0.01)
+    one = two.copy()
+    one[:, 400:] = False
+    one[395:398, 700:703] = True     # a speck of dirt is not a second line
+    Image.fromarray(np.where(one, 0, 255).astype(np.uint8)).save(path)
+    assert load_track(str(path), scale=0.01).length == pytest.approx(2 * math.pi * 1.2, rel=0.03)
+
+
+def test_clip_near_beyond_clip_far_is_refused():
+    with pytest.raises(ConfigError, match="clip-near"):
+        CameraConfig(clip_near=2.0, clip_far=1.0)
+
+
+def test_drive_at_speed_zero_ends_and_max_time_must_be_a_time(tmp_path):
+    out = tmp_path / "q"
+    assert run_cli("train", "--episodes", 5, "--out", out, "--quiet").returncode == 0
+    proc = run_cli("drive", "--q-table", out / "q_table.npy", "--speed", 0)
+    assert proc.returncode == 1 and "0/3 laps" in proc.stdout    # stopped by the time budget
+    for bad in ("nan", "inf", "-1", "0"):
+        one_error_line(run_cli("drive", "--policy", "hand", "--max-time", bad), "--max-time")

@@ -112,3 +112,24 @@ def test_drive_at_speed_zero_ends_and_max_time_must_be_a_time(tmp_path):
     assert proc.returncode == 1 and "0/3 laps" in proc.stdout    # stopped by the time budget
     for bad in ("nan", "inf", "-1", "0"):
         one_error_line(run_cli("drive", "--policy", "hand", "--max-time", bad), "--max-time")
+
+
+@pytest.mark.parametrize("args,words", [
+    (("train", "--seed", "-1"), ("--seed", "outside")),
+    (("train", "--algo", "dqn", "--seed", str(2**70)), ("--seed", "outside")),
+    (("train", "--num-envs", "1000000000"), ("--num-envs",)),
+    (("train", "--seeds=0..99999999999"), ("--seeds", "more than")),
+    (("bench", "--seconds", "nan"), ("--seconds",)),
+    (("bench", "--sizes", "100000000"), ("--sizes",)),
+    (("compare", "--laps", "0"), ("--laps",)),
+    (("compare", "--drivers", "nosuch"), ("--drivers", "choose from")),
+    (("drive", "--policy", "hand", "--laps", "0"), ("--laps",)),
+])
+def test_numbers_nobody_checked_are_one_error_line(args, words):
+    one_error_line(run_cli(*args), *words)
+
+
+def test_the_largest_seed_trains(tmp_path):
+    proc = run_cli("train", "--algo", "dqn", "--seed", 2**63 - 1, "--steps", 50, "--out",
+                   tmp_path / "d", "--quiet")
+    assert proc.returncode == 0, proc.stderr

@@ -20,10 +20,16 @@ import subprocess
 import sys
 import time
 
+from .argtypes import float_in, int_in
+
 ENV_ID = "linefollow/LineFollow-v0"
 CARTPOLE_ID = "CartPole-v1"
 DEFAULT_SIZES = (64, 1024, 4096)
 MEMORY_N = 4096
+
+
+# The largest vector env a benchmark builds (its arrays grow with N; 4096 is the largest default).
+MAX_N = 65536
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
@@ -31,16 +37,16 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), metavar="N,N,...",
                    help="vector env sizes (default: 64,1024,4096)")
-    p.add_argument("--seconds", type=float, default=0.5, metavar="S",
+    p.add_argument("--seconds", type=float_in(0.0, 3600.0, lo_open=True), default=0.5, metavar="S",
                    help="minimum duration of one timed run (default: 0.5)")
-    p.add_argument("--repeats", type=int, default=3, metavar="K",
+    p.add_argument("--repeats", type=int_in(1, 100), default=3, metavar="K",
                    help="timed runs per figure; the median is reported (default: 3)")
-    p.add_argument("--episodes", type=int, default=2000, metavar="E",
+    p.add_argument("--episodes", type=int_in(1, 10**6), default=2000, metavar="E",
                    help="Q-learning episodes on race_city for the training time (default: 2000)")
-    p.add_argument("--memory-n", type=int, default=MEMORY_N, metavar="N",
+    p.add_argument("--memory-n", type=int_in(0, MAX_N), default=MEMORY_N, metavar="N",
                    help="vector env size whose peak memory is measured in a child process "
                         "(default: 4096; 0 = skip)")
-    p.add_argument("--sync-n", type=int, default=64, metavar="N",
+    p.add_argument("--sync-n", type=int_in(0, MAX_N), default=64, metavar="N",
                    help="size of the SyncVectorEnv comparison (default: 64; 0 = skip)")
     p.add_argument("--no-ideal", action="store_true",
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
@@ -444,11 +450,8 @@ def run(args) -> int:
         sizes = tuple(int(s) for s in str(args.sizes).split(",") if s.strip())
     except ValueError:
         raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}")
-    if not sizes or min(sizes) < 1:
-        raise LinefollowError("--sizes needs at least one size, each at least 1")
-    if (args.seconds <= 0 or args.repeats < 1 or args.episodes < 1 or args.memory_n < 0
-            or args.sync_n < 0):
-        raise LinefollowError("--seconds must be positive; --repeats and --episodes at least 1")
+    if not sizes or min(sizes) < 1 or max(sizes) > MAX_N:
+        raise LinefollowError(f"--sizes needs at least one size, each in [1, {MAX_N}]")
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                   ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros)

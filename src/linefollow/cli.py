@@ -16,8 +16,9 @@ import signal
 import sys
 from pathlib import Path
 
-from . import __version__
-from .config import ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, SimConfig
+from . import __version__, argtypes
+from .config import (MAX_SEED, ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig,
+                     SimConfig)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -29,6 +30,13 @@ _EXTRA: dict[str, tuple[str, str]] = {
     "compare": (".compare", "every driver on the same tracks, in one table"),
     "bench": (".bench", "benchmarks: steps per second, reset time, training wall time, memory"),
 }
+
+
+# Bounds of options that are not config fields: robots in one simulator (memory grows with it), laps
+# of one drive, seeds in one --seeds list.
+MAX_ROBOTS = 65536
+MAX_LAPS = 10_000
+MAX_SEEDS = 100_000
 
 
 class _Parser(argparse.ArgumentParser):
@@ -114,16 +122,16 @@ def _add_train(sub) -> None:
     add_track_options(p)
     p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
                    help="learning algorithm (default: qlearning, the original's)")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
                         "runs DIR/seed<S>/ and DIR/summary.json, DIR from --out "
                         "(default: runs/<algo>-<track>-seeds)")
-    p.add_argument("--jobs", type=int, default=None, metavar="J",
+    p.add_argument("--jobs", type=argtypes.int_in(1, 1024), default=None, metavar="J",
                    help="with --seeds: processes training at the same time (default: CPUs)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run folder (default: runs/<algo>-<track>-seed<S>)")
-    p.add_argument("--num-envs", type=int, default=1, metavar="N",
+    p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=1, metavar="N",
                    help="robots learning in parallel on one table (default: 1, the original)")
     p.add_argument("--backend", choices=["numba", "numpy"], default=None,
                    help="simulator implementation (default: numba when installed)")
@@ -152,8 +160,6 @@ def _run_train(args) -> int:
     from .rundir import RunFolder
     from .training import train_qlearning
 
-    if args.num_envs < 1:
-        raise LinefollowError("--num-envs must be at least 1")
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
@@ -225,12 +231,18 @@ def parse_seeds(text: str) -> list[int]:
                 lo, hi = (int(v) for v in part.split(".."))
                 if hi < lo:
                     raise ValueError
-                seeds.extend(range(lo, hi + 1))
             elif part:
-                seeds.append(int(part))
+                lo = hi = int(part)
+            else:
+                continue
         except ValueError:
             raise LinefollowError(f"--seeds: {part!r} is not a seed or a range A..B") from None
-    if not seeds or min(seeds) < 0:
+        if lo < 0 or hi > MAX_SEED:
+            raise LinefollowError(f"--seeds: each seed must be in [0, {MAX_SEED}]")
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise LinefollowError(f"--seeds lists more than {MAX_SEEDS:,} seeds")
+        seeds.extend(range(lo, hi + 1))
+    if not seeds:
         raise LinefollowError("--seeds needs at least one seed, each 0 or more")
     if len(set(seeds)) != len(seeds):
         raise LinefollowError("--seeds lists a seed twice")
@@ -260,8 +272,6 @@ def _run_seeds(args) -> int:
 
     seeds = parse_seeds(args.seeds)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
-    if jobs < 1:
-        raise LinefollowError("--jobs must be at least 1")
     jobs = min(jobs, len(seeds))
     track = load_track_from(args)  # fail early on a bad track, before any process starts
     base = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seeds"
@@ -315,7 +325,8 @@ def _add_drive(sub) -> None:
                    help="hand controller wheel speeds biggest..smallest in rad/s "
                         "(default: the fastest recorded set)")
     add_track_options(p, default=None)
-    p.add_argument("--laps", type=int, default=3, help="laps to drive (default: 3)")
+    p.add_argument("--laps", type=argtypes.int_in(1, MAX_LAPS), default=3,
+                   help="laps to drive (default: 3)")
     p.add_argument("--max-time", type=float, default=None, metavar="S",
                    help="simulated seconds allowed (default: each lap at half the base speed)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
@@ -350,8 +361,6 @@ def _run_drive(args) -> int:
     from .agents.qlearning import QTable
     from .driving import HandPolicy, QTablePolicy, drive
 
-    if args.laps < 1:
-        raise LinefollowError("--laps must be at least 1")
     trained = _trained_config(args.q_table or args.model)
     sim_cfg = trained_sim_config(args, trained)
     if args.track is None and trained.get("track"):
@@ -502,7 +511,10 @@ def _stop_like_ctrl_c(received: list) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:   # a bad option (one line printed) or --help: its exit code
+        return int(exc.code or 0)
     received: list = []
     if args.command != "ros":   # the ROS nodes handle their signals themselves (ros/rosutil.py)
         _stop_like_ctrl_c(received)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .argtypes import int_in, seed
 from .config import PhysicsConfig, SimConfig
 from .errors import LinefollowError
 
@@ -145,6 +146,10 @@ class Row:
         }
 
 
+# Every driver compare knows, in the order of its table.
+DRIVERS = ("hand", "pid", "q-table", "dqn")
+
+
 def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.5",
                  pid_speed: float | None = None, q_table: Path | None = None, q_seed: int = 0,
                  model: Path | None = None, which=("hand", "pid", "q-table", "dqn")):
@@ -252,9 +257,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     where = p.add_mutually_exclusive_group()
     where.add_argument("--track", default=None, metavar="T",
                        help="one track: race_city, race_city_inner, random:SEED (default: race_city)")
-    where.add_argument("--suite", type=int, default=None, metavar="N",
+    where.add_argument("--suite", type=int_in(1, 10_000), default=None, metavar="N",
                        help=f"N seeded random tracks never used in training (random:{SUITE_SEED}...)")
-    p.add_argument("--laps", type=int, default=None,
+    p.add_argument("--laps", type=int_in(1, 10_000), default=None,
                    help="laps per track (default: 3 on one track, 1 per suite track)")
     p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
                    help="hand controller speeds in rad/s (default: the fastest recorded set)")
@@ -262,7 +267,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="PID base wheel speed in rad/s (default: --speed, 15)")
     p.add_argument("--q-table", type=Path, default=None, metavar="FILE",
                    help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
-    p.add_argument("--q-seed", type=int, default=0, help="seed of that learning (default: 0)")
+    p.add_argument("--q-seed", type=seed, default=0, help="seed of that learning (default: 0)")
     p.add_argument("--model", type=Path, default=None, metavar="FILE",
                    help="a DQN model (train --algo dqn); its column is left out without one")
     p.add_argument("--drivers", default="hand,pid,q-table,dqn", metavar="LIST",
@@ -308,18 +313,17 @@ def run(args) -> int:
     from .track import load_track
 
     sim_cfg = sim_config_from_options(args)
-    if args.suite is not None:
-        if args.suite < 1:
-            raise LinefollowError("--suite must be at least 1")
+    if args.suite is not None:   # --suite and --laps are range-checked by their argparse types
         names = [f"random:{SUITE_SEED + k}" for k in range(args.suite)]
         laps = args.laps or 1
     else:
         names = [args.track or "race_city"]
         laps = args.laps or 3
-    if laps < 1:
-        raise LinefollowError("--laps must be at least 1")
     tracks = [load_track(n) for n in names]
-    which = tuple(w.strip() for w in args.drivers.split(","))
+    which = tuple(w.strip() for w in args.drivers.split(",") if w.strip())
+    unknown = [w for w in which if w not in DRIVERS]
+    if unknown or not which:
+        raise LinefollowError(f"--drivers {args.drivers!r}: choose from {', '.join(DRIVERS)}")
     drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table, args.q_seed,
                            args.model, which)
     where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"

@@ -15,6 +15,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 
+# The largest seed (numpy's and torch's generators take 64-bit seeds; torch's signed).
+MAX_SEED = 2**63 - 1
+
+
 def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None) -> Any:
     """A config field with its help text and the closed range of valid values."""
     return field(default=default, metadata={"help": help, "lo": lo, "hi": hi})
@@ -160,7 +164,7 @@ class PhysicsConfig(_Checked):
     motor_gain: float = _f(1.0, "factor on both commanded wheel speeds (weak or strong motors)", 0.0,
                            10.0)
     motor_imbalance: float = _f(0.0, "right wheel speed x (1 + this), left x (1 - this)", -0.5, 0.5)
-    noise_seed: int = _f(0, "seed of the simulator's sensor-noise generator", 0, 2**63 - 1)
+    noise_seed: int = _f(0, "seed of the simulator's sensor-noise generator", 0, MAX_SEED)
 
     @classmethod
     def ideal(cls) -> "PhysicsConfig":

@@ -133,3 +133,19 @@ def test_the_largest_seed_trains(tmp_path):
     proc = run_cli("train", "--algo", "dqn", "--seed", 2**63 - 1, "--steps", 50, "--out",
                    tmp_path / "d", "--quiet")
     assert proc.returncode == 0, proc.stderr
+
+
+@pytest.mark.parametrize("grid", ["", "0:1:0", "nan", "1:0:0.1", "0:1000:0.0001", "5", "a,b"])
+def test_calibrate_refuses_an_empty_or_broken_grid(grid):
+    one_error_line(run_cli("calibrate", "--grid-latency", grid), "bad grid")
+
+
+def test_calibrate_says_so_when_no_candidate_learns(monkeypatch, capsys):
+    from linefollow import calibrate, cli
+
+    monkeypatch.setattr(calibrate, "qlearning_ok", lambda cfg, seeds: [(0, 0, 1)])
+    rc = cli.main(["calibrate", "--grid-latency", "0", "--grid-wheel-slip", "0.075",
+                   "--grid-lateral-friction", "0.08,0.09", "--qlearning-seeds", "1"])
+    out = capsys.readouterr().out
+    assert rc == 1 and "NO candidate's Q-learning drives 3 laps" in out
+    assert "\nfitted" not in out

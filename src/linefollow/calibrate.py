@@ -109,13 +109,31 @@ def hand_sets(sim_cfg: SimConfig, max_time_s: float = 120.0, track=None) -> list
             for i, (sp, rec) in enumerate(RECORDED)]
 
 
+# A grid may have at most this many values per parameter (each candidate drives five laps).
+MAX_GRID_VALUES = 1000
+MAX_CANDIDATES = 100_000   # about a day of fitting at 1 s a candidate
+
+
 def parse_grid(text: str) -> list[float]:
-    """``a,b,c`` or ``start:stop:step`` (stop included)."""
+    """``a,b,c`` or ``start:stop:step`` (stop included); raises ValueError with the reason."""
+    text = text.strip()
     if ":" in text:
-        a, b, s = (float(v) for v in text.split(":"))
-        count = int(math.floor((b - a) / s + 1e-9)) + 1
-        return [round(a + k * s, 10) for k in range(count)]
-    return [float(v) for v in text.split(",")]
+        parts = text.split(":")
+        if len(parts) != 3:
+            raise ValueError(f"{text!r}: give start:stop:step")
+        a, b, step = (float(v) for v in parts)
+        if not all(map(math.isfinite, (a, b, step))) or step <= 0 or b < a:
+            raise ValueError(f"{text!r}: start <= stop and a positive step, all finite")
+        count = int(math.floor((b - a) / step + 1e-9)) + 1
+        if count > MAX_GRID_VALUES:
+            raise ValueError(f"{text!r}: {count} values, more than {MAX_GRID_VALUES}")
+        return [round(a + k * step, 10) for k in range(count)]
+    values = [float(v) for v in text.split(",") if v.strip()]
+    if not values or not all(map(math.isfinite, values)):
+        raise ValueError(f"{text!r}: give finite values a,b,c")
+    if len(values) > MAX_GRID_VALUES:
+        raise ValueError(f"{text!r}: more than {MAX_GRID_VALUES} values")
+    return values
 
 
 def fit(base: SimConfig, grid: dict[str, list[float]], on_candidate=None):
@@ -193,64 +211,87 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 def run(args) -> int:
     from .cli import config_from_options
+    from .errors import LinefollowError
 
-    base_phys = config_from_options(args, PhysicsConfig, "", PhysicsConfig())
-    base = SimConfig(physics=base_phys)
+    base = SimConfig(physics=config_from_options(args, PhysicsConfig, "", PhysicsConfig()))
     grid_args = {k: getattr(args, "grid_" + k) for k in FITTED}
     try:
         grid = {k: parse_grid(v) for k, v in grid_args.items()}
-    except ValueError as exc:
-        from .errors import LinefollowError
-
-        raise LinefollowError(f"bad grid: {exc}") from exc
-    total = math.prod(len(v) for v in grid.values())
+        if math.prod(len(v) for v in grid.values()) > MAX_CANDIDATES:
+            raise ValueError(f"more than {MAX_CANDIDATES:,} candidates")
+        for values in itertools.product(*grid.values()):   # every candidate is a valid config
+            dataclasses.replace(base.physics, **dict(zip(grid, values)))
+    except ValueError as exc:   # ConfigError is a ValueError too
+        raise LinefollowError(f"bad grid: {exc}") from None
+    if args.qlearning_seeds < 0:
+        raise LinefollowError("--qlearning-seeds must be 0 or more")
     t0 = time.perf_counter()
     _, evaluated = fit(base, grid)
-    ranked = sorted(evaluated, key=lambda e: e[0])
-    checks = []
-    obj, values = ranked[0]
-    for obj, values in ranked:
-        if obj >= WRONG_OUTCOME_PENALTY or args.qlearning_seeds <= 0:
-            break
-        cand = dataclasses.replace(base, physics=dataclasses.replace(base.physics, **values))
-        q = qlearning_ok(cand, args.qlearning_seeds)
-        checks.append((values, q))
-        if not args.json:
-            verdict = "ok" if len(q) == args.qlearning_seeds and q[-1][1] == 3 and not q[-1][2] \
-                else f"seed {q[-1][0]}: {q[-1][1]} laps, lost {q[-1][2]}x"
-            print(f"candidate {values} (objective {obj:.3f}): Q-learning {verdict}")
-        if len(q) == args.qlearning_seeds and q[-1][1] == 3 and not q[-1][2]:
-            break
+    obj, values, checks, passed = _first_that_learns(sorted(evaluated, key=lambda e: e[0]), base,
+                                                     args.qlearning_seeds, not args.json)
     phys = dataclasses.replace(base.physics, **values)
     res = hand_sets(dataclasses.replace(base, physics=phys))
-    wall = time.perf_counter() - t0
+    fit_info = {"fitted": {k: getattr(phys, k) for k in FITTED}, "objective": round(obj, 4),
+                "candidates": math.prod(len(v) for v in grid.values()),
+                "wall_time_s": round(time.perf_counter() - t0, 2), "passed": passed,
+                "command": _command(args, phys, grid_args)}
     ideal = hand_sets(dataclasses.replace(base, physics=PhysicsConfig.ideal()))
-    fitted = {k: getattr(phys, k) for k in FITTED}
-    extra = sorted(k for k in vars(args) if k in {f.name for f in dataclasses.fields(PhysicsConfig)}
-                   and getattr(args, k) is not None)
-    cmd = reproduce_command(phys, grid_args) + f" --qlearning-seeds {args.qlearning_seeds}" + "".join(
-        f" --{k.replace('_', '-')} {getattr(args, k)}" for k in extra)
     if args.json:
         print(json.dumps({
-            "fitted": fitted, "objective": round(obj, 4), "candidates": total,
-            "wall_time_s": round(wall, 2), "physics": dataclasses.asdict(phys),
+            **fit_info, "physics": dataclasses.asdict(phys),
             "sets": [dataclasses.asdict(r) | {"error_pct": r.error_pct} for r in res],
             "ideal": [dataclasses.asdict(r) | {"error_pct": r.error_pct} for r in ideal],
-            "qlearning_checks": [{"candidate": v, "seeds": q} for v, q in checks],
-            "command": cmd}, indent=2))
-        return 0
-    print(f"fitted {', '.join(f'{k} = {v:g}' for k, v in fitted.items())} "
-          f"(objective {obj:.3f}: RMS lap-time error [%] + {WRONG_OUTCOME_PENALTY:g} per wrong "
-          f"outcome; best of {total} candidates whose Q-learning drives, {wall:.1f} s)")
+            "qlearning_checks": [{"candidate": v, "seeds": q} for v, q in checks]}, indent=2))
+    else:
+        _print_fit(fit_info, phys, res, ideal)
+    return 0 if passed else 1
+
+
+def _learns(q: list, seeds: int) -> bool:
+    return len(q) == seeds and q[-1][1] == 3 and not q[-1][2]
+
+
+def _first_that_learns(ranked, base: SimConfig, seeds: int, verbose: bool):
+    """The best candidate whose Q-learning drives 3 laps for every seed: (objective, values,
+    checks, True); when none does, the best by lap times alone with False."""
+    checks = []
+    for obj, values in ranked:
+        if seeds <= 0:
+            return obj, values, checks, True
+        if obj >= WRONG_OUTCOME_PENALTY:
+            break
+        cand = dataclasses.replace(base, physics=dataclasses.replace(base.physics, **values))
+        q = qlearning_ok(cand, seeds)
+        checks.append((values, q))
+        if verbose:
+            verdict = "ok" if _learns(q, seeds) else \
+                f"seed {q[-1][0]}: {q[-1][1]} laps, lost {q[-1][2]}x"
+            print(f"candidate {values} (objective {obj:.3f}): Q-learning {verdict}")
+        if _learns(q, seeds):
+            return obj, values, checks, True
+    obj, values = ranked[0]
+    return obj, values, checks, False
+
+
+def _command(args, phys: PhysicsConfig, grid_args: dict[str, str]) -> str:
+    extra = sorted(k for k in vars(args) if k in {f.name for f in dataclasses.fields(PhysicsConfig)}
+                   and getattr(args, k) is not None)
+    return reproduce_command(phys, grid_args) + f" --qlearning-seeds {args.qlearning_seeds}" + \
+        "".join(f" --{k.replace('_', '-')} {getattr(args, k)}" for k in extra)
+
+
+def _print_fit(info: dict, phys: PhysicsConfig, res, ideal) -> None:
+    fitted = ", ".join(f"{k} = {v:g}" for k, v in info["fitted"].items())
+    what = "fitted" if info["passed"] else \
+        "NO candidate's Q-learning drives 3 laps; best by lap times alone:"
+    print(f"{what} {fitted} (objective {info['objective']:.3f}: RMS lap-time error [%] + "
+          f"{WRONG_OUTCOME_PENALTY:g} per wrong outcome; of {info['candidates']} candidates, "
+          f"{info['wall_time_s']:.1f} s)")
     print(f"fixed: plugin_rate {phys.plugin_rate:g} Hz, motor_torque {phys.motor_torque:g} N m, "
           f"mass {phys.mass:g} kg, motor_time_constant {phys.motor_time_constant:g} s, "
           f"substep_rate {phys.substep_rate:g} Hz")
-    print()
-    print("calibrated:")
+    print("\ncalibrated:")
     print(table(res))
-    print()
-    print("kinematic (--ideal), for comparison:")
+    print("\nkinematic (--ideal), for comparison:")
     print(table(ideal))
-    print()
-    print(f"reproduce: {cmd}")
-    return 0
+    print(f"\nreproduce: {info['command']}")

@@ -44,7 +44,12 @@ def test_train_writes_the_run_folder(run_dir):
     from linefollow.config import PhysicsConfig  # 0.6 m/s at the wheels, less the calibrated slip
     assert rec["mean_speed_m_per_s"] == pytest.approx(0.6 * (1 - PhysicsConfig().wheel_slip), abs=0.01)
     assert rec["distance_m"] > 1000 and rec["simulated_time_s"] > 1000
-    assert "middle" in (run_dir / "q_table.txt").read_text()
+    q = np.load(run_dir / "q_table.npy")
+    rows = (run_dir / "q_table.txt").read_text().splitlines()[1:9]
+    assert [r.split()[0] for r in rows] == [str(s) for s in range(8)]
+    for s, row in enumerate(rows[:7]):   # '*' marks each state's greedy action (not for "lost")
+        cells = row.split()[-7:]
+        assert [i for i, c in enumerate(cells) if c.endswith("*")] == [int(np.argmax(q[s]))]
     assert len((run_dir / "episodes.csv").read_text().splitlines()) == 2001
     assert not list(run_dir.glob(".partial-*"))
 

@@ -22,11 +22,15 @@ def test_pid_drives_race_city_without_losing_the_line(race_city):
 def test_pid_error_sign_and_lost_search():
     pid = PIDPolicy()
     rows = np.full((2, 50), 74, dtype=np.uint8)
-    rows[0, 40:45] = 0          # line on the robot's right: turn right (left wheel faster)
+    rows[0, 40:45] = 0          # robot 0: line on its right: turn right (left wheel faster)
+    rows[1, 5:10] = 0           # robot 1: line on its left: turn left
     frame = type("F", (), {"image": rows[:, None, :]})()
     w = pid.wheels(frame)
-    assert w[0, 1] > w[0, 0]
-    assert w[1, 0] != w[1, 1]   # no line: searching at max turn
+    assert w[0, 1] > w[0, 0] and w[1, 0] > w[1, 1]
+    lost = type("F", (), {"image": np.full((2, 1, 50), 74, dtype=np.uint8)})()
+    w = pid.wheels(lost)        # no line: search at the max turn, towards where it was last seen
+    full = 2 * pid.gains.max_turn * pid.half_track
+    assert w[0, 1] - w[0, 0] == pytest.approx(full) and w[1, 0] - w[1, 1] == pytest.approx(full)
 
 
 def test_robustness_redraws_the_floor(race_city):

@@ -143,11 +143,12 @@ def test_cli_train_writes_the_run_folder_and_drive_uses_the_model(tmp_path, caps
     rc = main(["drive", "--model", str(out / "model.pt"), "--laps", "1", "--max-time", "10",
                "--json"])
     rep = json.loads(capsys.readouterr().out)
-    assert rc in (0, 1) and rep["policy"] == "double-dqn" and rep["track"] == "race_city"
-    assert rep["steps"] > 0
+    # 10 s of driving cannot complete a 49 m lap: exit 1, "fewer laps than asked"
+    assert rc == 1 and rep["policy"] == "double-dqn" and rep["track"] == "race_city"
+    assert rep["steps"] > 0 and rep["laps_completed"] == 0
     rc = main(["drive", "--model", str(out / "model.pt"), "--laps", "1", "--max-time", "10",
                "--track", "race_city_inner", "--json"])
-    assert json.loads(capsys.readouterr().out)["track"] == "race_city_inner"
+    assert rc == 1 and json.loads(capsys.readouterr().out)["track"] == "race_city_inner"
 
 
 def test_ctrl_c_saves_the_model_learned_so_far(tmp_path, monkeypatch, capsys):

@@ -63,7 +63,11 @@ def test_rows_stack_the_last_k_rows_and_reset_fills_them():
     rows = obs.reshape(3, 50, 3)
     assert (rows == rows[:1]).all()                 # all k rows are the first frame
     assert (rows[..., 0] == rows[..., 1]).all()     # grey camera: R = G = B
-    assert info == {"progress": 0.0, "laps": 0, "cross_track": pytest.approx(info["cross_track"])}
+    assert sorted(info) == ["cross_track", "laps", "progress"]
+    assert info["progress"] == 0.0 and info["laps"] == 0
+    start = env.unwrapped.track.start_poses[0]   # the cross-track of the start pose, from the map
+    _, expected, _ = env.unwrapped.track.line.project(np.array([start.x, start.y]))
+    assert info["cross_track"] == pytest.approx(float(expected), abs=1e-6)
     prev = rows
     for a in (0, 0, 6):
         obs, *_ = env.step(a)

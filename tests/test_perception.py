@@ -117,4 +117,6 @@ def test_perceive_command_prints_every_frame(capsys):
     files = sorted(need_shared(FRAMES / "row-50x1-mono").glob("*.jpg"))[:20]
     assert main(["perceive", "--json", *map(str, files)]) == 0
     out = json.loads(capsys.readouterr().out)
-    assert len(out) == 20 and all(0 <= r["state"] <= 7 for r in out)
+    # the command is a thin edge: each frame's state is the library's line state of that file
+    assert [r["state"] for r in out] == [int(P.line_state(read_image(f))) for f in files]
+    assert [r["file"] for r in out] == list(map(str, files))

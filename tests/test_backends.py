@@ -1,5 +1,7 @@
 """The numba kernels and the numpy path are the same simulator, bit for bit."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -52,10 +54,20 @@ def _run_both(track, n: int, steps: int, cfg: SimConfig | None = None, seed: int
     return a, b, resets
 
 
+PHYSICS = {
+    "default": PhysicsConfig(),
+    "ideal": PhysicsConfig.ideal(),
+    # the sharp turns (15 + 15/7 rad/s) saturate; the stop action brakes within the grip
+    "capped": PhysicsConfig(max_wheel_speed=16.0),
+    "ideal-capped": dataclasses.replace(PhysicsConfig.ideal(), max_wheel_speed=16.0),
+    "friction-circle": PhysicsConfig(friction_circle=True, max_wheel_speed=16.5),
+}
+
+
 @needs_numba
-@pytest.mark.parametrize("physics", ["default", "ideal"])
+@pytest.mark.parametrize("physics", list(PHYSICS))
 def test_backends_agree_step_by_step_with_resets(race_city, physics):
-    cfg = SimConfig() if physics == "default" else SimConfig(physics=PhysicsConfig.ideal())
+    cfg = SimConfig(physics=PHYSICS[physics])
     a, b, resets = _run_both(race_city, 7, 400, cfg, seed=1)
     assert resets > 10                              # the loop did exercise resets
     assert np.abs(a.progress).max() > 0.5           # and robots did drive along the line

@@ -60,6 +60,8 @@ def _run(backend, physics, race_city, n=3, steps=250):
     PhysicsConfig(latency=0.1, motor_time_constant=0.02, wheel_slip=0.05, lateral_friction=0.1,
                   motor_gain=0.9, motor_imbalance=0.02),
     PhysicsConfig(sensor_noise=20.0, latency=0.03),
+    PhysicsConfig(max_wheel_speed=20.0, friction_circle=True),
+    PhysicsConfig(friction_circle=True, latency=0.05, motor_time_constant=0.02, lateral_friction=0.3),
 ])
 def test_numpy_and_numba_drivetrains_are_bit_identical(race_city, physics):
     a = _run("numpy", physics, race_city)

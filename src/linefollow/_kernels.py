@@ -54,6 +54,9 @@ def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
         _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots)
         steps[i] += 1
         return
+    cap = robots[9][13]                 # the saturated motor, as Simulator._drive
+    right = min(max(right, -cap), cap)
+    left = min(max(left, -cap), cap)
     v = wheel_radius * (right + left) / 2.0
     omega = wheel_radius * (right - left) / wheel_separation
     turn = omega * dt
@@ -80,12 +83,12 @@ def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
     changes, and at the end of the frame, as ``Drivetrain.step`` does with its masks.
     """
     x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
-    _, k, h, d, rr, nbuf, p, alpha, max_dw, ground, lat, gain_r, gain_l = robots[9]
+    _, k, h, d, rr, nbuf, p, alpha, max_dw, ground, lat, gain_r, gain_l, cap, circle = robots[9]
     buf, recv, applied, w = robots[10], robots[11], robots[12], robots[13]
     m = steps[i]
     slot = m % nbuf
-    buf[i, slot, 0] = gain_r * right
-    buf[i, slot, 1] = gain_l * left
+    buf[i, slot, 0] = min(max(gain_r * right, -cap), cap)
+    buf[i, slot, 1] = min(max(gain_l * left, -cap), cap)
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
@@ -108,8 +111,12 @@ def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
         if a0 == w0 and a1 == w1 and j > 0:
             cnt += 1                    # wheels unchanged: (v, omega) unchanged
             continue
-        w0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
-        w1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
+        n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
+        n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
+        if circle != 0:
+            n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, h)
+        w0 = n0
+        w1 = n1
         v = ground * (wheel_radius * (w0 + w1) / 2.0)
         omega = ground * (wheel_radius * (w0 - w1) / wheel_separation)
         if abs(v * omega) > lat:
@@ -128,6 +135,21 @@ def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
     w[i, 0], w[i, 1] = w0, w1
+
+
+def _grip(o0, o1, w0, w1, ground, wheel_radius, wheel_separation, lat, h):
+    """Drivetrain._grip of one robot: wheels (o0, o1) -> (w0, w1) within the friction circle."""
+    v0 = ground * (wheel_radius * (o0 + o1) / 2.0)
+    v1 = ground * (wheel_radius * (w0 + w1) / 2.0)
+    om1 = ground * (wheel_radius * (w0 - w1) / wheel_separation)
+    a_lat = min(abs(v0 * om1), lat)
+    room = math.sqrt(lat * lat - a_lat * a_lat) * h
+    dv = v1 - v0
+    if abs(dv) > room:
+        shift = (math.copysign(room, dv) - dv) / (ground * wheel_radius)
+        w0 += shift
+        w1 += shift
+    return w0, w1
 
 
 def _arc(x, y, th, s0, c0, odo, v, omega, dur):
@@ -361,6 +383,7 @@ if AVAILABLE:
     # atomic incref/decref of the arrays used in branches made a segment test 35 ns, not 3 ns.
     _opts = dict(cache=True, nogil=True, _nrt=False)
     _arc = numba.njit(inline="always", **_opts)(_arc)
+    _grip = numba.njit(inline="always", **_opts)(_grip)
     _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)

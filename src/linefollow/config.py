@@ -146,6 +146,10 @@ class PhysicsConfig(_Checked):
                            "compression (ground speed = (1 - slip) r w)", 0.0, 0.9)
     lateral_friction: float = _f(0.08, "friction coefficient limiting centripetal acceleration to "
                                  "mu g (the path curvature saturates); 0 = unlimited", 0.0, 100.0)
+    max_wheel_speed: float = _f(60.0, "motor saturation: commanded wheel speeds are clamped to "
+                                "[-this, this] [rad/s]", 1e-3, 1e4)
+    friction_circle: bool = _f(False, "limit longitudinal and lateral ground acceleration together "
+                               "to lateral-friction g (no braking harder than the tyres allow)")
     substep_rate: float = _f(210.0, "integration sub-steps per second (within each camera frame)",
                              1.0, 100000.0)
     # -- robustness settings for evaluation (neutral by default) ------------------------------

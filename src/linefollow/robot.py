@@ -45,13 +45,18 @@ class Drivetrain:
 
     A camera frame of ``dt`` seconds is integrated in ``K`` sub-steps of ``h = dt / K``:
 
-    1. the command of frame m (times the motor gain) is queued; it reaches the motor plugin
+    1. the command of frame m (times the motor gain, clamped to [-max_wheel_speed,
+       max_wheel_speed] as a saturated motor) is queued; it reaches the motor plugin
        ``latency`` seconds after the frame (``D = round(latency / h)`` sub-steps later);
     2. the plugin applies the latest command it has received at its own rate (every ``P``
        sub-steps, ``P = round(1 / (plugin_rate h))``) and holds it in between;
     3. each wheel's speed follows the applied speed with time constant ``motor_time_constant``,
        its change limited to ``torque / (r^2 mass / 2) * h`` per sub-step (the torque limit on a
-       wheel accelerating half the robot);
+       wheel accelerating half the robot); with the friction circle, the ground's longitudinal
+       acceleration is also limited to ``sqrt((mu g)^2 - a_lat^2)``, a_lat the lateral
+       acceleration the new wheel speeds ask for at the old speed (capped at mu g): both wheels
+       are shifted by the same amount (the turn is kept), so the tyres brake and accelerate no
+       harder than the grip left over by the corner;
     4. the ground moves by ``(1 - wheel_slip)`` of the wheels' surface speed, and the path's
        curvature is limited so that ``|v omega| <= lateral_friction * g``;
     5. the pose moves along the exact arc of each sub-step. Consecutive sub-steps with the same
@@ -83,15 +88,19 @@ class Drivetrain:
         self.lat = phys.lateral_friction * GRAVITY if phys.lateral_friction > 0 else math.inf
         self.gain_r = phys.motor_gain * (1.0 + phys.motor_imbalance)
         self.gain_l = phys.motor_gain * (1.0 - phys.motor_imbalance)
+        self.cap = phys.max_wheel_speed
+        self.circle = bool(phys.friction_circle and phys.lateral_friction > 0)
         self.buf = np.zeros((n, self.nbuf, 2))   # commands on their way to the plugin
         self.recv = np.zeros((n, 2))             # the latest command the plugin has received
         self.applied = np.zeros((n, 2))          # the command the plugin applies
         self.w = np.zeros((n, 2))                # wheel speeds (right, left) [rad/s]
 
     def params(self) -> tuple:
-        """The kernel's view: (dynamic, K, h, d, rr, nbuf, P, alpha, max_dw, ground, lat, gains)."""
+        """The kernel's view: (dynamic, K, h, d, rr, nbuf, P, alpha, max_dw, ground, lat, gains,
+        cap, circle)."""
         return (1 if self.dynamic else 0, self.k, self.h, self.d, self.rr, self.nbuf, self.p,
-                self.alpha, self.max_dw, self.ground, self.lat, self.gain_r, self.gain_l)
+                self.alpha, self.max_dw, self.ground, self.lat, self.gain_r, self.gain_l,
+                self.cap, 1 if self.circle else 0)
 
     def reset(self, idx) -> None:
         """Robots ``idx`` stand still with a stop command everywhere in the pipeline."""
@@ -105,8 +114,9 @@ class Drivetrain:
         n = len(x)
         rows = np.arange(n)
         m = steps
-        self.buf[rows, m % self.nbuf, 0] = self.gain_r * wheels[:, 0]
-        self.buf[rows, m % self.nbuf, 1] = self.gain_l * wheels[:, 1]
+        cap = self.cap
+        self.buf[rows, m % self.nbuf, 0] = np.minimum(np.maximum(self.gain_r * wheels[:, 0], -cap), cap)
+        self.buf[rows, m % self.nbuf, 1] = np.minimum(np.maximum(self.gain_l * wheels[:, 1], -cap), cap)
         w = self.w
         phase = (m * self.k) % self.p          # plugin ticks: sub-steps j with (phase + j) % P == 0
         th = yaw.copy()                        # unwrapped within the frame
@@ -122,7 +132,10 @@ class Drivetrain:
             tick = (phase + j) % self.p == 0
             self.applied[tick] = self.recv[tick]
             dw = (self.applied - w) * self.alpha
+            old = w.copy() if self.circle else w
             w += np.minimum(np.maximum(dw, -self.max_dw), self.max_dw)
+            if self.circle:
+                self._grip(old, w)
             v = self.ground * (self.r * (w[:, 0] + w[:, 1]) / 2.0)
             omega = self.ground * (self.r * (w[:, 0] - w[:, 1]) / self.b)
             with np.errstate(divide="ignore", invalid="ignore"):
@@ -140,6 +153,21 @@ class Drivetrain:
             cnt += 1
         self._arc(rows, x, y, th, s0, c0, odometer, pv, pw, cnt)
         yaw[:] = (th + np.pi) % (2 * np.pi) - np.pi
+
+    def _grip(self, old, w) -> None:
+        """The friction circle: the ground's speed change this sub-step within the grip left."""
+        g, r = self.ground, self.r
+        v0 = g * (r * (old[:, 0] + old[:, 1]) / 2.0)
+        v1 = g * (r * (w[:, 0] + w[:, 1]) / 2.0)
+        om1 = g * (r * (w[:, 0] - w[:, 1]) / self.b)
+        a_lat = np.minimum(np.abs(v0 * om1), self.lat)
+        room = np.sqrt(self.lat * self.lat - a_lat * a_lat) * self.h
+        dv = v1 - v0
+        over = np.flatnonzero(np.abs(dv) > room)
+        if len(over):
+            shift = (np.copysign(room[over], dv[over]) - dv[over]) / (g * r)
+            w[over, 0] += shift
+            w[over, 1] += shift
 
     def _arc(self, idx, x, y, th, s0, c0, odometer, pv, pw, cnt) -> None:
         """Robots ``idx`` drive their pending arc: (pv, pw) for cnt sub-steps (in place)."""

@@ -161,6 +161,8 @@ class Simulator:
             self.drivetrain.step(self.x, self.y, self.yaw, self.odometer, self.steps, wheels)
             self.steps += 1
             return
+        cap = self.physics.max_wheel_speed   # the saturated motor (Drivetrain clamps its own)
+        wheels = np.minimum(np.maximum(wheels, -cap), cap)
         v, omega = robot.body_velocity(self.cfg.robot, wheels[:, 0], wheels[:, 1])
         self.x[:], self.y[:], self.yaw[:] = robot.integrate(self.x, self.y, self.yaw, v, omega,
                                                             self.dt)

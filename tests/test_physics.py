@@ -1,0 +1,92 @@
+"""The wheel-speed cap (a saturated motor) and the friction circle (braking within the grip)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from linefollow import cli
+from linefollow.config import ConfigError, PhysicsConfig, SimConfig
+from linefollow.robot import GRAVITY
+from linefollow.sim import Simulator
+
+
+def _sim(race_city, physics, backend="numpy"):
+    sim = Simulator(race_city, 1, SimConfig(physics=physics), max_steps=None, backend=backend)
+    sim.reset()
+    return sim
+
+
+def test_the_cap_clamps_the_kinematic_robot(race_city):
+    phys = dataclasses.replace(PhysicsConfig.ideal(), max_wheel_speed=20.0)
+    capped, free = _sim(race_city, phys), _sim(race_city, PhysicsConfig.ideal())
+    capped.step_wheels(np.array([[35.0, 30.0]]))
+    free.step_wheels(np.array([[20.0, 20.0]]))
+    assert capped.x[0] == free.x[0] and capped.yaw[0] == free.yaw[0]
+    assert PhysicsConfig.ideal().max_wheel_speed == PhysicsConfig().max_wheel_speed == 60.0
+
+
+def test_the_cap_clamps_the_drivetrain_both_ways(race_city):
+    sim = _sim(race_city, PhysicsConfig())
+    for _ in range(20):
+        sim.step_wheels(np.array([[100.0, -100.0]]))
+    assert sim.drivetrain.w[0].tolist() == [60.0, -60.0]
+    sim = _sim(race_city, PhysicsConfig(max_wheel_speed=25.0, motor_gain=2.0))
+    for _ in range(20):
+        sim.step_wheels(np.array([[20.0, 10.0]]))
+    assert sim.drivetrain.w[0].tolist() == [25.0, 20.0]   # the gain, then saturation
+
+
+def _ground_speeds(race_city, circle: bool):
+    """Ground speed per frame: 30 rad/s straight until steady, then a stop command."""
+    sim = _sim(race_city, PhysicsConfig(friction_circle=circle))
+    g, r = sim.drivetrain.ground, sim.drivetrain.r
+    speeds = []
+    for t in range(60):
+        cmd = [[30.0, 30.0]] if t < 30 else [[0.0, 0.0]]
+        sim.step_wheels(np.array(cmd))
+        speeds.append(g * r * sim.drivetrain.w[0].mean())
+    return np.array(speeds), sim.dt
+
+
+def test_the_friction_circle_limits_braking(race_city):
+    free, dt = _ground_speeds(race_city, False)
+    grip, _ = _ground_speeds(race_city, True)
+    mu_g = PhysicsConfig().lateral_friction * GRAVITY
+    assert free[29] == grip[29] == pytest.approx(0.925 * 0.04 * 30)      # both at full speed
+    assert free[30] == 0.0                                  # the torque stops it within a frame
+    decel = -np.diff(grip[29:]) / dt
+    assert decel.max() <= mu_g * (1 + 1e-9)                 # never harder than the tyres allow
+    # and that hard while it brakes (in the first frame the stop reaches the plugin late)
+    assert decel[1:10].min() == pytest.approx(mu_g, rel=1e-6)
+    assert grip[-1] == 0.0                                  # it does stop, 1.4 s later
+
+
+def test_the_friction_circle_leaves_the_grip_for_the_corner(race_city):
+    """Braking while turning at the lateral limit: no grip is left to brake with."""
+    phys = PhysicsConfig(friction_circle=True)
+    sim = _sim(race_city, phys)
+    for _ in range(40):                       # a steady left turn at the lateral limit
+        sim.step_wheels(np.array([[34.0, 26.0]]))
+    before = sim.drivetrain.w[0].copy()
+    sim.step_wheels(np.array([[30.0, 22.0]]))  # slower, same turn: asks for braking
+    assert sim.drivetrain.w[0].mean() == pytest.approx(before.mean(), abs=1e-9)
+
+
+def test_the_friction_circle_changes_nothing_within_the_grip(race_city):
+    weak = dict(motor_torque=0.1)     # the torque accelerates the ground at 0.46 m/s^2 < 0.08 g
+    a = _sim(race_city, PhysicsConfig(friction_circle=True, **weak))
+    b = _sim(race_city, PhysicsConfig(**weak))
+    for t in range(60):
+        cmd = np.array([[10.0, 10.0]]) if t < 30 else np.array([[10.5, 9.5]])
+        for sim in (a, b):
+            sim.step_wheels(cmd)
+    assert a.x[0] == b.x[0] and a.y[0] == b.y[0]
+
+
+def test_max_wheel_speed_zero_is_one_error_line(capsys):
+    with pytest.raises(ConfigError):
+        PhysicsConfig(max_wheel_speed=0.0)
+    rc = cli.main(["drive", "--policy", "hand", "--max-wheel-speed", "0", "--laps", "1"])
+    err = capsys.readouterr().err
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and "max-wheel-speed" in err

@@ -27,6 +27,7 @@ _EXTRA: dict[str, tuple[str, str]] = {
     "calibrate": (".calibrate", "fit the simulator's physical parameters to the Gazebo lap times"),
     "compare": (".compare", "every driver on the same tracks, in one table"),
     "bench": (".bench", "benchmarks: steps per second, reset time, training wall time, memory"),
+    "limit": (".limit", "the track's minimum lap time: a point mass on the centreline"),
 }
 
 

@@ -1,0 +1,73 @@
+"""The limit: the minimum lap time of a point mass on the centreline."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from linefollow import cli
+from linefollow.config import PhysicsConfig, SimConfig
+from linefollow.limit import curvature, lap_limit, profile
+from linefollow.robot import GRAVITY
+from linefollow.track import Centreline, Pose, Track, render_floor
+
+
+def _circle(radius: float) -> Track:
+    n = int(round(2 * math.pi * radius / 0.01))
+    phi = np.arange(n) * (2 * math.pi / n)
+    line = Centreline(np.stack([radius * np.cos(phi), radius * np.sin(phi)], axis=1))
+    floor = render_floor([(line, 0.069)], line, 1.12, 0.02)
+    return Track(f"circle {radius}", line, 0.069, floor, [Pose(radius, 0.0, math.pi / 2)])
+
+
+@pytest.mark.parametrize("radius", [1.0, 2.5])
+@pytest.mark.parametrize("circle", [False, True])
+def test_the_limit_of_a_circle_is_the_closed_form(radius, circle):
+    phys = PhysicsConfig(friction_circle=circle)
+    v = math.sqrt(phys.lateral_friction * GRAVITY * radius)      # below the 2.2 m/s top speed
+    assert lap_limit(_circle(radius), SimConfig(physics=phys)) == pytest.approx(
+        2 * math.pi * radius / v, rel=1e-4)
+
+
+def test_the_limit_of_a_circle_at_the_wheel_cap():
+    cfg = SimConfig(physics=PhysicsConfig(max_wheel_speed=20.0))
+    top = (1 - cfg.physics.wheel_slip) * cfg.robot.wheel_radius * 20.0   # 0.74 m/s < corner speed
+    assert lap_limit(_circle(2.5), cfg) == pytest.approx(2 * math.pi * 2.5 / top, rel=1e-4)
+
+
+def test_curvature_of_an_arc_polyline():
+    k, length = curvature(_circle(2.0).line.points)
+    assert np.allclose(k, 0.5, rtol=1e-5) and length == pytest.approx(4 * math.pi, rel=1e-5)
+
+
+def test_race_city_limits_brake_and_cap(race_city):
+    """The issue's figures: 40.6 s at 33.5 rad/s ... 30.9 s at 60, 33.7 s with the circle."""
+    def lim(cap, circle=False):
+        phys = PhysicsConfig(max_wheel_speed=cap, friction_circle=circle)
+        return lap_limit(race_city, SimConfig(physics=phys))
+
+    laps = [lim(c) for c in (33.5, 40, 50, 60)]
+    assert [round(t, 1) for t in laps] == [40.6, 36.7, 33.2, 30.9]
+    assert round(lim(60, True), 1) == 33.7
+    prof = profile(race_city)
+    assert prof.v.min() == pytest.approx(math.sqrt(0.08 * GRAVITY * 1.67), rel=2e-3)
+    assert np.all(prof.v <= prof.v_max + 1e-12)
+    # braking: where the profile slows down, no faster than the torque allows
+    ds = np.diff(prof.s)
+    decel = -(prof.v[1:] ** 2 - prof.v[:-1] ** 2) / (2 * ds)
+    assert decel.max() <= 0.925 * 0.04 * 750 * (1 + 1e-6) and decel.max() > 20
+
+
+def test_limit_cli_text_json_and_plot(tmp_path, capsys):
+    assert cli.main(["limit", "--max-wheel-speed", "40"]) == 0
+    assert "race_city: 49.06 m, limit 36.7" in capsys.readouterr().out
+    out = tmp_path / "lim"
+    assert cli.main(["limit", "--friction-circle", "--json", "--out", str(out)]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["friction_circle"] and round(info["limit_lap_s"], 1) == 33.7
+    saved = json.loads((out / "limit.json").read_text())
+    assert saved["limit_lap_s"] == info["limit_lap_s"] and len(saved["profile"]["s_m"]) > 900
+    assert (out / "limit.png").stat().st_size > 1000
+    assert cli.main(["limit", "--max-wheel-speed", "0"]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

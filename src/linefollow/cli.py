@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import importlib
 import json
 import os
@@ -16,7 +17,8 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .config import ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, SimConfig
+from .config import (ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, SimConfig,
+                     SpeedQConfig)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -112,8 +114,11 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="learn to follow the line (Q-learning by default)",
                        description="Learn on the embedded simulator; writes a run folder.")
     add_track_options(p)
-    p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
-                   help="learning algorithm (default: qlearning, the original's)")
+    p.add_argument("--algo", default="qlearning",
+                   choices=["qlearning", "q-speed", "dqn", "double-dqn"],
+                   help="learning algorithm (default: qlearning, the original's; q-speed: the "
+                        "original's speed learner Speed_4, 30 line x speed states, 10 actions, "
+                        "100-step episodes by default)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
@@ -129,6 +134,7 @@ def _add_train(sub) -> None:
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_config_options(p, QLearningConfig)
+    add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="dqn: learning budget in environment steps (default: 200000)")
     p.add_argument("--obs", choices=["rows", "row", "state"], default=None,
@@ -145,7 +151,7 @@ def _add_train(sub) -> None:
 def _run_train(args) -> int:
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)
-    if args.algo != "qlearning":
+    if args.algo not in ("qlearning", "q-speed"):
         mod = importlib.import_module(".dqn", __package__)
         return mod.run_train(args)
     from .progress import Progress
@@ -154,10 +160,13 @@ def _run_train(args) -> int:
 
     if args.num_envs < 1:
         raise LinefollowError("--num-envs must be at least 1")
-    cfg = config_from_options(args, QLearningConfig)
+    task, speed_cfg, base = _speed_task(args)
+    cfg = config_from_options(args, QLearningConfig, base=base)
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
-    out = args.out or Path("runs") / f"qlearning-{_safe(track.name)}-seed{args.seed}"
+    if task is not None:
+        task = functools.partial(task, speed_cfg, sim_cfg, track)
+    out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.episodes, "train")
     recent: list = []
 
@@ -175,18 +184,19 @@ def _run_train(args) -> int:
 
     with RunFolder(out) as run:
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
-                                 on_episode=on_episode, backend=args.backend)
+                                 on_episode=on_episode, backend=args.backend, task=task)
         if bar is not None:
             bar.close()
         result.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", result.table.to_text())
         run.write_text("episodes.csv", result.episodes_csv())
-        records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
+        records = {"track": track.name, "seed": args.seed, "algo": args.algo,
                    "num_envs": args.num_envs, **result.records()}
         run.write_json("records.json", records)
         run.write_json("config.json", {
-            "algo": "qlearning", "track": args.track, "scale": args.scale, "seed": args.seed,
+            "algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
             "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+            **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
             "sim": dataclasses.asdict(sim_cfg), "version": __version__})
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
@@ -195,6 +205,18 @@ def _run_train(args) -> int:
     print(result.table.to_text(), end="")
     print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
     return 130 if result.interrupted else 0
+
+
+def _speed_task(args):
+    """q-speed: (its task factory, its SpeedQConfig, the QLearningConfig it starts from)."""
+    if args.algo != "q-speed":
+        return None, None, None
+    from .agents import qspeed
+
+    qspeed.check_options(args)
+    speed_cfg = config_from_options(args, SpeedQConfig, "q-speed-")
+    task = lambda c, s, t, sim: qspeed.SpeedLearner(sim.n, c, s, t)  # noqa: E731
+    return task, speed_cfg, QLearningConfig(max_steps=speed_cfg.max_steps)
 
 
 def _rate(start: list, steps: int) -> str:
@@ -357,7 +379,11 @@ def _run_drive(args) -> int:
     if args.track is None and trained.get("track"):
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
     track = load_track_from(args)
-    if args.q_table is not None:
+    if args.q_table is not None and trained.get("algo") == "q-speed":
+        from .agents import qspeed
+
+        policy = qspeed.load_policy(args.q_table, trained, sim_cfg)
+    elif args.q_table is not None:
         policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
     elif args.model is not None:
         mod = importlib.import_module(".dqn", __package__)

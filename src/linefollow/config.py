@@ -94,6 +94,27 @@ class QLearningConfig(_Checked):
 
 
 @dataclass(frozen=True)
+class SpeedQConfig(_Checked):
+    """The original's speed learner (Speed_4: reinf_matrix_2.py + Bot_2.py), train --algo q-speed."""
+
+    low: float = _f(20.0, "lowest driving wheel speed [rad/s]; each episode starts at it", 1e-3,
+                    1000.0)
+    high: float = _f(40.0, "highest driving wheel speed [rad/s] (4 speed bins over [low, high])",
+                     1e-3, 1000.0)
+    change: float = _f(0.05, "slower / faster change both wheels by this fraction", 1e-4, 0.9)
+    line_weight: float = _f(2.0, "reward = line weight x the line state's reward + ...", 0.0, 1e6)
+    speed_weight: float = _f(1.0, "... + speed weight x the speed reward (bin 0-3: 0-3)", 0.0, 1e6)
+    stopped_reward: float = _f(-3.0, "speed reward while stopped (state 29, speed 0)", -1e6, 1e6)
+    # Speed_4's episodes: at most 100 steps (7 s); the default of --max-steps for q-speed.
+    max_steps: int = _f(100, "steps after which an episode is truncated", 1, 10**9)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not self.low < self.high:
+            raise ConfigError(f"q-speed-low = {self.low} must be below q-speed-high = {self.high}")
+
+
+@dataclass(frozen=True)
 class SimConfig(_Checked):
     """What the embedded simulator needs besides the track."""
 

@@ -75,32 +75,65 @@ class TrainResult:
 DRAW_CHUNK = 4096
 
 
-def _draw(rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]:
-    return rng.random(count), rng.integers(0, NUM_ACTIONS, size=count)
+def _draw(rng: np.random.Generator, count: int,
+          num_actions: int = NUM_ACTIONS) -> tuple[np.ndarray, np.ndarray]:
+    return rng.random(count), rng.integers(0, num_actions, size=count)
+
+
+class LineTask:
+    """What the original's learner sees and does: the 8 line states and their reward table, the
+    7 steering actions at the fixed speed. ``agents.qspeed.SpeedLearner`` is another such task."""
+
+    num_actions = NUM_ACTIONS
+    stop = STOP
+
+    def __init__(self, sim: Simulator, cfg: QLearningConfig):
+        self.sim, self.cfg = sim, cfg
+
+    def new_table(self, alpha: float, gamma: float) -> QTable:
+        return QTable(alpha=alpha, gamma=gamma)
+
+    def starts(self, rng: np.random.Generator, count: int):
+        return _start_poses(self.sim, self.cfg, rng, count)
+
+    def reset(self, idx, frame) -> np.ndarray:
+        return frame.state
+
+    def wheels(self, action: np.ndarray) -> np.ndarray:
+        return self.sim.wheels[action]
+
+    def observe(self, frame):
+        return frame.state, frame.reward, frame.lost
 
 
 def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
                     sim_cfg: SimConfig | None = None, seed: int = 0, num_robots: int = 1,
-                    on_episode=None, backend: str | None = None) -> TrainResult:
+                    on_episode=None, backend: str | None = None, task=None) -> TrainResult:
     """Learn a Q-table; Ctrl-C ends learning early and returns what was learned so far.
 
     ``on_episode(episode, result)`` is called after every finished episode (progress display).
+    ``task(sim)`` makes what the learner sees and does (default ``LineTask``, the original's);
+    another task runs on the numpy loop, never the fused kernel.
     """
     if cfg.episodes < 1:
         raise ValueError("episodes must be at least 1")
     if cfg.max_steps < 1:
         raise ValueError("max_steps must be at least 1")
     sim = Simulator(track, num_robots, sim_cfg, max_steps=cfg.max_steps, backend=backend)
-    table = QTable(alpha=cfg.alpha, gamma=cfg.gamma)
+    fused = sim.fused_ok and task is None
+    task = LineTask(sim, cfg) if task is None else task(sim)
+    table = task.new_table(cfg.alpha, cfg.gamma)
     result = TrainResult(table)
     rng = np.random.default_rng(seed)                       # exploration
     start_rng = np.random.default_rng([seed, 1])            # start poses, independent stream
-    run = _run_compiled if sim.fused_ok else _run_reference
-    if run is _run_compiled:
+    if fused:
         _compile_kernels(sim, table)   # the first call compiles: keep it out of the timing
     t0 = time.perf_counter()
     try:
-        run(sim, table, cfg, rng, start_rng, result, on_episode)
+        if fused:
+            _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode)
+        else:
+            _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task)
     except KeyboardInterrupt:
         result.interrupted = True
     result.wall_time_s = time.perf_counter() - t0
@@ -123,11 +156,11 @@ def _finish(sim: Simulator, i: int, episode: int, epsilon: float, ret: float, lo
         on_episode(ep, result)
 
 
-def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
+def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task) -> None:
     """The algorithm over N robots in numpy, the reference for the compiled path."""
     n = sim.n
-    frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, n))
-    state = frame.state.copy()
+    frame = sim.reset(poses=task.starts(start_rng, n))
+    state = task.reset(np.arange(n), frame).copy()
     episode = np.arange(n)                                   # episode each robot is running
     epsilon = np.array([cfg.epsilon(int(e)) for e in episode])
     ret = np.zeros(n)
@@ -141,17 +174,18 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         active = episode < cfg.episodes
         for i in np.flatnonzero(active & (pos >= avail)):
             count = min(cfg.max_steps - int(sim.steps[i]), DRAW_CHUNK)
-            u[i, :count], k[i, :count] = _draw(rng, count)
+            u[i, :count], k[i, :count] = _draw(rng, count, task.num_actions)
             pos[i], avail[i] = 0, count
         explore = u[rows, pos] < epsilon
         action = np.where(explore, k[rows, pos], table.greedy(state))
-        action = np.where(active, action, STOP)
+        action = np.where(active, action, task.stop)
         pos += 1
-        frame = sim.step(action)
-        table.update(state[active], action[active], frame.reward[active],
-                     frame.state[active], frame.lost[active])
-        ret += frame.reward
-        state = frame.state.copy()
+        frame = sim.step_wheels(task.wheels(action))
+        new_state, reward, lost = task.observe(frame)
+        table.update(state[active], action[active], reward[active], new_state[active],
+                     lost[active])
+        ret += reward
+        state = new_state.copy()
         done = (frame.lost | frame.truncated) & active
         if done.any():
             idx = np.flatnonzero(done)
@@ -163,8 +197,8 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
                 next_episode += 1
             ret[idx] = 0.0
             pos[idx] = avail[idx] = 0
-            frame = sim.reset(idx, _start_poses(sim, cfg, start_rng, len(idx)))
-            state[idx] = frame.state[idx]
+            frame = sim.reset(idx, task.starts(start_rng, len(idx)))
+            state[idx] = task.reset(idx, frame)[idx]
 
 
 def _compile_kernels(sim, table) -> None:

@@ -35,10 +35,10 @@ class QTable:
         self.alpha = alpha
         self.gamma = gamma
 
-    @staticmethod
-    def _checked(q: np.ndarray, what: str) -> np.ndarray:
-        if q.shape != QTable.shape:
-            raise QTableError(f"{what}: expected a Q-table of shape {QTable.shape}, got {q.shape}")
+    @classmethod
+    def _checked(cls, q: np.ndarray, what: str) -> np.ndarray:
+        if q.shape != cls.shape:
+            raise QTableError(f"{what}: expected a Q-table of shape {cls.shape}, got {q.shape}")
         if not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
             raise QTableError(f"{what}: a Q-table must hold finite numbers")
         return q.astype(np.float64)

@@ -31,7 +31,8 @@ from .config import PhysicsConfig, SimConfig
 from .errors import LinefollowError
 
 SUITE_SEED = 9000        # compare --suite N uses random:9000 .. random:9000+N-1
-METRICS = ("laps", "mean_lap_s", "rms_cross_track_mm", "smoothness", "line_lost")
+METRICS = ("laps", "mean_lap_s", "mean_ratio_to_limit", "rms_cross_track_mm", "smoothness",
+           "line_lost")
 
 
 @dataclass
@@ -121,6 +122,7 @@ class Row:
     steps: int = 0
     smooth_sum: float = 0.0
     line_lost: int = 0
+    ratios: list = field(default_factory=list)     # lap time / the track's limit, every lap
 
     def add(self, rep) -> None:
         self.tracks += 1
@@ -131,6 +133,7 @@ class Row:
         self.steps += rep.steps
         self.smooth_sum += rep.steering_smoothness * max(rep.steps - 1, 1)
         self.line_lost += rep.line_lost
+        self.ratios += rep.lap_ratios
 
     def metrics(self) -> dict:
         return {
@@ -139,6 +142,7 @@ class Row:
             "laps": self.laps,
             "laps_requested": self.laps_requested,
             "mean_lap_s": round(float(np.mean(self.lap_times)), 2) if self.lap_times else None,
+            "mean_ratio_to_limit": round(float(np.mean(self.ratios)), 3) if self.ratios else None,
             "rms_cross_track_mm": round(math.sqrt(self.sq_sum / max(self.steps, 1)), 1),
             "smoothness": round(self.smooth_sum / max(self.steps - self.tracks, 1), 4),
             "line_lost": self.line_lost,
@@ -161,15 +165,24 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
     if "q-table" in which:
         from .agents.qlearning import QTable
+        from .cli import _trained_config
 
-        if q_table is not None:
-            table = QTable.load(q_table)
+        trained = _trained_config(q_table)
+        if q_table is not None and trained.get("algo") == "q-speed":   # its own speed states
+            from .agents import qspeed
+
+            policy_q = qspeed.load_policy(q_table, trained, sim_cfg)
+            drivers["q-speed"] = lambda: qspeed.SpeedQPolicy(policy_q.table,
+                                                              policy_q.learner.cfg, sim_cfg)
         else:
-            from .track import race_city
-            from .training import train_qlearning
+            if q_table is not None:
+                table = QTable.load(q_table)
+            else:
+                from .track import race_city
+                from .training import train_qlearning
 
-            table = train_qlearning(race_city(), sim_cfg=sim_cfg, seed=q_seed).table
-        drivers["q-table"] = lambda: QTablePolicy(table, sim_cfg)
+                table = train_qlearning(race_city(), sim_cfg=sim_cfg, seed=q_seed).table
+            drivers["q-table"] = lambda: QTablePolicy(table, sim_cfg)
     if model is not None and "dqn" in which:
         import importlib
 
@@ -196,12 +209,14 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
 
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
-    head = ("| driver | laps | mean lap [s] | RMS cross-track [mm] | smoothness [rad/s/step] "
-            "| line lost |\n|---|---|---|---|---|---|")
+    head = ("| driver | laps | mean lap [s] | x limit | RMS cross-track [mm] | smoothness "
+            "[rad/s/step] | line lost |\n|---|---|---|---|---|---|---|")
     lines = [f"**{title}**\n"] if title else []
     lines.append(head)
     for r in rows:
         lap = f"{r['mean_lap_s']:.2f}" if r["mean_lap_s"] is not None else "-"
+        ratio = r.get("mean_ratio_to_limit")
+        lap += f" | {ratio:.3f}" if ratio is not None else " | -"
         lines.append(f"| {r['driver']} | {r['laps']}/{r['laps_requested']} | {lap} | "
                      f"{r['rms_cross_track_mm']:.1f} | {r['smoothness']:.3f} | {r['line_lost']} |")
     return "\n".join(lines)

@@ -71,3 +71,19 @@ def test_limit_cli_text_json_and_plot(tmp_path, capsys):
     assert (out / "limit.png").stat().st_size > 1000
     assert cli.main(["limit", "--max-wheel-speed", "0"]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+def test_drive_and_compare_give_every_lap_as_a_ratio_to_the_limit(race_city, capsys):
+    from linefollow.agents.hand import RECORDED, HandController
+    from linefollow.driving import HandPolicy, drive
+
+    rep = drive(race_city, HandPolicy(HandController(RECORDED[3][0])), laps=2, max_time_s=100)
+    assert rep.limit_lap_s == lap_limit(race_city) and len(rep.lap_ratios) == 2
+    assert rep.lap_ratios[1] == pytest.approx(rep.lap_times_s[1] / rep.limit_lap_s)
+    d = rep.to_dict()
+    assert d["lap_ratios_to_limit"] == [round(r, 4) for r in rep.lap_ratios]
+    assert f"= {rep.lap_ratios[0]:.3f} x" in rep.summary()
+    assert cli.main(["compare", "--drivers", "hand", "--laps", "1", "--json"]) == 0
+    row = json.loads(capsys.readouterr().out)["results"][0]["rows"][0]
+    ratio = row["mean_lap_s"] / lap_limit(race_city)
+    assert row["mean_ratio_to_limit"] == pytest.approx(ratio, abs=1e-3)

@@ -71,7 +71,7 @@ def start_poses(track: Track) -> list[Pose]:
 
 
 class SpeedQTable(QTable):
-    """The 30 x 10 table: line state x speed bin, lost and stopped; steering, slower, stop, faster."""
+    """The 30 x 10 table: line state x speed bin, lost, stopped; steering, slower, stop, faster."""
 
     shape = (NUM_STATES, NUM_ACTIONS)
 
@@ -88,7 +88,8 @@ class SpeedQTable(QTable):
             cells = [f"{self.q[s, a]:.2f}{'*' if a == best else ' '}".rjust(w)
                      for a in range(NUM_ACTIONS)]
             lines.append(state_name(s).ljust(22) + "".join(cells))
-        lines.append("* = greedy action of the state; in state 28 (lost) the robot stops and is reset.")
+        lines.append("* = greedy action of the state; in state 28 (lost) the robot stops and is "
+                     "reset.")
         return "\n".join(lines) + "\n"
 
 
@@ -138,7 +139,8 @@ class SpeedLearner:
         c, sp = self.cfg, self.speed
         self.steer = np.where(a < STEER, a, self.steer)
         moving = sp > 0
-        sp = np.where(a == SLOWER, np.where(moving, np.maximum(sp * (1 - c.change), c.low), 0.0), sp)
+        down = np.where(moving, np.maximum(sp * (1 - c.change), c.low), 0.0)
+        sp = np.where(a == SLOWER, down, sp)
         sp = np.where(a == FASTER, np.where(moving, np.minimum(sp * (1 + c.change), c.high), c.low),
                       sp)
         self.speed = np.where(a == HALT, 0.0, sp)

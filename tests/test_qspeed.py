@@ -95,3 +95,16 @@ def test_train_and_drive_a_q_speed_run(tmp_path, capsys):
 def test_q_speed_refuses_what_it_cannot_do(bad, capsys):
     assert cli.main(["train", "--algo", "q-speed", "--episodes", "1", "--quiet", *bad]) == 2
     assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+
+@pytest.mark.slow
+def test_the_documented_seed_laps_at_its_lowest_speed(race_city):
+    """README: seed 0 with Speed_4's defaults laps race_city 3/3 at 20 rad/s (66.3 s a lap)."""
+    from linefollow.driving import drive
+
+    cfg = QLearningConfig(max_steps=SpeedQConfig().max_steps)
+    task = lambda sim: qspeed.SpeedLearner(sim.n, SpeedQConfig(), SimConfig(), race_city)  # noqa
+    table = train_qlearning(race_city, cfg, SimConfig(), seed=0, task=task).table
+    rep = drive(race_city, qspeed.SpeedQPolicy(table, SpeedQConfig(), SimConfig()), laps=3)
+    assert rep.laps_completed == 3 and rep.line_lost == 0
+    assert rep.lap_times_s[1] == pytest.approx(66.29, abs=0.05)

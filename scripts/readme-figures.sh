@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Re-measures the figures quoted in README.md, each with the command that produces it.
-# Writes runs/figures/<name>.txt. About 15 minutes on 2 cores (the DQN runs are most of it).
+# Writes runs/figures/<name>.txt. About 25 minutes on 2 cores (the DQN and q-speed runs are most of it).
 # Needs `make test`'s venv (torch for DQN) and, for the ROS figures, `make ros-deps`.
 set -uo pipefail
 cd "$(dirname "$0")/.."
@@ -35,6 +35,30 @@ $LF calibrate | tee "$OUT/calibrate.txt" | tail -n 20
 
 say "compare on race_city and on a 20-track suite"
 { $LF compare; $LF compare --suite 20; } | tee "$OUT/compare.txt"
+
+say "the limit on race_city at several wheel caps, and with the friction circle"
+{ for c in 33.5 40 50 60; do $LF limit --max-wheel-speed $c; done
+  $LF limit --friction-circle; $LF limit --track race_city_inner
+  $LF limit --track race_city_inner --friction-circle; } | tee "$OUT/limit.txt"
+
+say "the friction circle: hand controller at every recorded set, the Q-table of seed 0"
+: > "$OUT/friction-circle.txt"
+for set in 25,22.6,21.6,20.6,20 30,27.1,25.9,24.7,24 33,29.6,28.2,26.8,26 33.5,30.1,28.7,27.3,26.5 34,30.6,29.2,27.8,27; do
+  $LF drive --policy hand --hand-speeds $set --laps 1 --max-time 120 --friction-circle >> "$OUT/friction-circle.txt"
+done
+$LF drive --q-table runs/figures/q0/q_table.npy --laps 3 --friction-circle >> "$OUT/friction-circle.txt"
+$LF train --seed 0 --friction-circle --out runs/figures/q0-circle --quiet | head -n 1 >> "$OUT/friction-circle.txt"
+$LF drive --q-table runs/figures/q0-circle/q_table.npy --laps 3 --friction-circle >> "$OUT/friction-circle.txt"
+cat "$OUT/friction-circle.txt"
+
+say "the original's speed learner (q-speed): seeds 0-4, then with 6000 episodes"
+for eps in 2000 6000; do
+  $LF train --algo q-speed --episodes $eps --seeds 0..4 --jobs 2 --out "runs/figures/qs$eps" > "$OUT/q-speed-$eps.txt"
+  for s in 0 1 2 3 4; do
+    $LF drive --q-table "runs/figures/qs$eps/seed$s/q_table.npy" --laps 3 >> "$OUT/q-speed-$eps.txt"
+  done
+  cat "$OUT/q-speed-$eps.txt"
+done
 
 say "Double DQN from stacked camera rows, 200k steps: seeds 0-2"
 : > "$OUT/dqn.txt"

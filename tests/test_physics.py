@@ -90,3 +90,21 @@ def test_max_wheel_speed_zero_is_one_error_line(capsys):
     rc = cli.main(["drive", "--policy", "hand", "--max-wheel-speed", "0", "--laps", "1"])
     err = capsys.readouterr().err
     assert rc == 2 and len(err.strip().splitlines()) == 1 and "max-wheel-speed" in err
+
+
+def test_fixed_speed_drivers_with_the_friction_circle_as_documented(race_city, trained_q):
+    """docs/fidelity.md: the Q-table laps as before; the hand ladder's fastest set still laps,
+    slower, and its third set leaves the line."""
+    from linefollow.agents.hand import RECORDED, HandController
+    from linefollow.driving import HandPolicy, QTablePolicy, drive
+
+    cfg = SimConfig(physics=PhysicsConfig(friction_circle=True))
+    rep = drive(race_city, QTablePolicy(trained_q.table, cfg), laps=3, sim_cfg=cfg)
+    assert rep.laps_completed == 3 and rep.line_lost == 0
+    assert rep.lap_times_s[1] == pytest.approx(88.29, abs=0.05)
+    fastest = drive(race_city, HandPolicy(HandController(RECORDED[3][0])), laps=1,
+                    max_time_s=120, sim_cfg=cfg)
+    assert fastest.line_lost == 0 and fastest.lap_times_s[0] == pytest.approx(43.43, abs=0.05)
+    third = drive(race_city, HandPolicy(HandController(RECORDED[2][0])), laps=1,
+                  max_time_s=120, sim_cfg=cfg)
+    assert third.line_lost >= 1

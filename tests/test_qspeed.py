@@ -60,7 +60,7 @@ def test_speed4_starts_on_race_city_and_quarters_elsewhere(race_city):
 
 def _train(race_city, seed, episodes=150):
     cfg = QLearningConfig(episodes=episodes, max_steps=100)
-    task = lambda sim: qspeed.SpeedLearner(sim.n, SpeedQConfig(), SimConfig(), race_city)  # noqa
+    task = qspeed.task(SpeedQConfig(), SimConfig(), race_city)
     return train_qlearning(race_city, cfg, SimConfig(), seed=seed, task=task)
 
 
@@ -103,7 +103,7 @@ def test_the_documented_seed_laps_at_its_lowest_speed(race_city):
     from linefollow.driving import drive
 
     cfg = QLearningConfig(max_steps=SpeedQConfig().max_steps)
-    task = lambda sim: qspeed.SpeedLearner(sim.n, SpeedQConfig(), SimConfig(), race_city)  # noqa
+    task = qspeed.task(SpeedQConfig(), SimConfig(), race_city)
     table = train_qlearning(race_city, cfg, SimConfig(), seed=0, task=task).table
     rep = drive(race_city, qspeed.SpeedQPolicy(table, SpeedQConfig(), SimConfig()), laps=3)
     assert rep.laps_completed == 3 and rep.line_lost == 0

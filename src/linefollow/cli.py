@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import functools
 import importlib
 import json
 import os
@@ -160,12 +159,16 @@ def _run_train(args) -> int:
 
     if args.num_envs < 1:
         raise LinefollowError("--num-envs must be at least 1")
-    task, speed_cfg, base = _speed_task(args)
+    speed_cfg = _speed_config(args)
+    base = QLearningConfig(max_steps=speed_cfg.max_steps) if speed_cfg else None
     cfg = config_from_options(args, QLearningConfig, base=base)
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
-    if task is not None:
-        task = functools.partial(task, speed_cfg, sim_cfg, track)
+    task = None
+    if speed_cfg is not None:
+        from .agents import qspeed
+
+        task = qspeed.task(speed_cfg, sim_cfg, track)
     out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.episodes, "train")
     recent: list = []
@@ -207,16 +210,14 @@ def _run_train(args) -> int:
     return 130 if result.interrupted else 0
 
 
-def _speed_task(args):
-    """q-speed: (its task factory, its SpeedQConfig, the QLearningConfig it starts from)."""
+def _speed_config(args) -> SpeedQConfig | None:
+    """q-speed's settings (its episodes are 100 steps unless --max-steps says otherwise)."""
     if args.algo != "q-speed":
-        return None, None, None
+        return None
     from .agents import qspeed
 
     qspeed.check_options(args)
-    speed_cfg = config_from_options(args, SpeedQConfig, "q-speed-")
-    task = lambda c, s, t, sim: qspeed.SpeedLearner(sim.n, c, s, t)  # noqa: E731
-    return task, speed_cfg, QLearningConfig(max_steps=speed_cfg.max_steps)
+    return config_from_options(args, SpeedQConfig, "q-speed-")
 
 
 def _rate(start: list, steps: int) -> str:

@@ -180,6 +180,11 @@ class SpeedQPolicy:
         return self.learner.wheels(action)
 
 
+def task(cfg: SpeedQConfig, sim_cfg: SimConfig, track: Track):
+    """The ``task`` argument of ``training.train_qlearning`` for this learner."""
+    return lambda sim: SpeedLearner(sim.n, cfg, sim_cfg, track)
+
+
 def config_of(trained: dict) -> SpeedQConfig:
     """The SpeedQConfig a run's config.json records."""
     try:

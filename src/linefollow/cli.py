@@ -18,7 +18,7 @@ from pathlib import Path
 
 from . import __version__, argtypes
 from .config import (MAX_SEED, ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig,
-                     SimConfig)
+                     SimConfig, SpeedQConfig)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -29,6 +29,7 @@ _EXTRA: dict[str, tuple[str, str]] = {
     "calibrate": (".calibrate", "fit the simulator's physical parameters to the Gazebo lap times"),
     "compare": (".compare", "every driver on the same tracks, in one table"),
     "bench": (".bench", "benchmarks: steps per second, reset time, training wall time, memory"),
+    "limit": (".limit", "the track's minimum lap time: a point mass on the centreline"),
 }
 
 
@@ -120,8 +121,11 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="learn to follow the line (Q-learning by default)",
                        description="Learn on the embedded simulator; writes a run folder.")
     add_track_options(p)
-    p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
-                   help="learning algorithm (default: qlearning, the original's)")
+    p.add_argument("--algo", default="qlearning",
+                   choices=["qlearning", "q-speed", "dqn", "double-dqn"],
+                   help="learning algorithm (default: qlearning, the original's; q-speed: the "
+                        "original's speed learner Speed_4, 30 line x speed states, 10 actions, "
+                        "100-step episodes by default)")
     p.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
@@ -137,6 +141,7 @@ def _add_train(sub) -> None:
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_config_options(p, QLearningConfig)
+    add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="dqn: learning budget in environment steps (default: 200000)")
     p.add_argument("--obs", choices=["rows", "row", "state"], default=None,
@@ -153,17 +158,24 @@ def _add_train(sub) -> None:
 def _run_train(args) -> int:
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)
-    if args.algo != "qlearning":
+    if args.algo not in ("qlearning", "q-speed"):
         mod = importlib.import_module(".dqn", __package__)
         return mod.run_train(args)
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning
 
-    cfg = config_from_options(args, QLearningConfig)
+    speed_cfg = _speed_config(args)
+    base = QLearningConfig(max_steps=speed_cfg.max_steps) if speed_cfg else None
+    cfg = config_from_options(args, QLearningConfig, base=base)
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
-    out = args.out or Path("runs") / f"qlearning-{_safe(track.name)}-seed{args.seed}"
+    task = None
+    if speed_cfg is not None:
+        from .agents import qspeed
+
+        task = qspeed.task(speed_cfg, sim_cfg, track)
+    out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.episodes, "train")
     recent: list = []
 
@@ -181,18 +193,19 @@ def _run_train(args) -> int:
 
     with RunFolder(out) as run:
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
-                                 on_episode=on_episode, backend=args.backend)
+                                 on_episode=on_episode, backend=args.backend, task=task)
         if bar is not None:
             bar.close()
         result.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", result.table.to_text())
         run.write_text("episodes.csv", result.episodes_csv())
-        records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
+        records = {"track": track.name, "seed": args.seed, "algo": args.algo,
                    "num_envs": args.num_envs, **result.records()}
         run.write_json("records.json", records)
         run.write_json("config.json", {
-            "algo": "qlearning", "track": args.track, "scale": args.scale, "seed": args.seed,
+            "algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
             "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+            **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
             "sim": dataclasses.asdict(sim_cfg), "version": __version__})
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
@@ -201,6 +214,16 @@ def _run_train(args) -> int:
     print(result.table.to_text(), end="")
     print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
     return 130 if result.interrupted else 0
+
+
+def _speed_config(args) -> SpeedQConfig | None:
+    """q-speed's settings (its episodes are 100 steps unless --max-steps says otherwise)."""
+    if args.algo != "q-speed":
+        return None
+    from .agents import qspeed
+
+    qspeed.check_options(args)
+    return config_from_options(args, SpeedQConfig, "q-speed-")
 
 
 def _rate(start: list, steps: int) -> str:
@@ -366,7 +389,11 @@ def _run_drive(args) -> int:
     if args.track is None and trained.get("track"):
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
     track = load_track_from(args)
-    if args.q_table is not None:
+    if args.q_table is not None and trained.get("algo") == "q-speed":
+        from .agents import qspeed
+
+        policy = qspeed.load_policy(args.q_table, trained, sim_cfg)
+    elif args.q_table is not None:
         policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
     elif args.model is not None:
         mod = importlib.import_module(".dqn", __package__)

@@ -32,6 +32,8 @@ PACKAGES=(
   python3-geometry-msgs  # geometry_msgs/Twist, Pose
   python3-nav-msgs       # nav_msgs/Odometry
   python3-rosgraph-msgs  # rosgraph_msgs/Clock (/clock, use_sim_time)
+  python3-tf2-msgs       # tf2_msgs/TFMessage (/tf, /tf_static of `ros sim`)
+  python3-visualization-msgs  # visualization_msgs/MarkerArray (`ros drive --markers`, rviz)
 )
 
 log() { printf '[ros-deps] %s\n' "$*"; }

@@ -4,7 +4,9 @@ Importing this module imports neither rospy nor numpy-heavy code: only running a
 Every ROS name, the model name and the Twist convention are options; an option not given is read
 from the node's private parameter of the same name (``_image_topic:=...`` on the command line,
 ``<param name="image_topic" .../>`` in a launch file), else the original's default. ROS
-remappings (``/camera/image_raw:=/camera/rgb/image_raw``) are accepted at the end too.
+remappings (``/camera/image_raw:=/camera/rgb/image_raw``) are accepted at the end too. Topic and
+service names are relative, resolved in the node's namespace (``ROS_NAMESPACE=robot1``, a
+launch file's ``<group ns=...>``); in the root namespace they are the original's absolute names.
 """
 
 from __future__ import annotations
@@ -17,32 +19,26 @@ from pathlib import Path
 
 from ..errors import LinefollowError
 
-# option -> default (the original's): also read as private ROS parameters ~name
+# option -> default (the original's names, relative): also read as private ROS parameters ~name.
+# The numeric ones are typed and checked in params.py.
 AGENT_PARAMS = {
-    "image_topic": "/camera/image_raw",
-    "cmd_topic": "/cmd_vel",
-    "set_model_state": "/gazebo/set_model_state",
+    "image_topic": "camera/image_raw",
+    "cmd_topic": "cmd_vel",
+    "set_model_state": "gazebo/set_model_state",
     "model_name": "three_pi",
     "reference_frame": "world",
     "twist": "wheels",
-    "twist_scale": 1.0,
     "reset": "service",
-    "watchdog": 0.5,
-    "settle_frames": 0,
-    "service_timeout": 10.0,
 }
 SIM_PARAMS = {
-    "image_topic": "/camera/image_raw",
-    "cmd_topic": "/cmd_vel",
-    "odom_topic": "/odom",
-    "set_model_state": "/gazebo/set_model_state",
-    "reset_world": "/gazebo/reset_world",
+    "image_topic": "camera/image_raw",
+    "cmd_topic": "cmd_vel",
+    "odom_topic": "odom",
+    "set_model_state": "gazebo/set_model_state",
+    "reset_world": "gazebo/reset_world",
     "model_name": "three_pi",
     "encoding": "rgb8",
     "twist": "wheels",
-    "twist_scale": 1.0,
-    "lockstep_timeout": 1.0,
-    "real_time_factor": 0.0,
 }
 
 
@@ -56,7 +52,9 @@ def _pose(text: str) -> tuple[float, float, float]:
     return vals if len(vals) == 3 else (*vals, 0.0)
 
 
-def _add_ros_names(p, names: dict, extra_help: dict) -> None:
+def _add_ros_names(p, names: dict, numbers) -> None:
+    from .params import fields
+
     g = p.add_argument_group("ROS names and conventions (also private parameters ~NAME)")
     helps = {
         "image_topic": "camera topic, sensor_msgs/Image rgb8/bgr8/mono8 of any size",
@@ -68,19 +66,10 @@ def _add_ros_names(p, names: dict, extra_help: dict) -> None:
         "reference_frame": "reference frame of the reset pose",
         "twist": "Twist convention: 'wheels' = the original plugin's (linear.x right wheel, "
                  "linear.y left wheel, rad/s); 'diff-drive' = linear.x m/s, angular.z rad/s",
-        "twist_scale": "diff-drive only: factor on forward speed and turn rate (e.g. 0.35 for a "
-                       "TurtleBot3's 0.22 m/s)",
         "encoding": "image encoding published: rgb8 (the original's R8G8B8) or mono8",
         "reset": "'service': reset through set_model_state; 'none': only stop (a real robot: "
                  "put it back on the line, the next episode starts when it sees the line)",
-        "watchdog": "stop the robot when no valid frame came for this many wall seconds (0: off)",
-        "settle_frames": "extra frames skipped after each reset",
-        "service_timeout": "seconds to wait for the reset service and the command subscriber",
-        "lockstep_timeout": "lock-step: wall seconds to wait for the command answering a frame",
-        "real_time_factor": "with sim time: simulated seconds per wall second (0: as fast as the "
-                            "agent answers)",
     }
-    helps.update(extra_help)
     for name, default in names.items():
         kw = {}
         if name == "twist":
@@ -89,10 +78,12 @@ def _add_ros_names(p, names: dict, extra_help: dict) -> None:
             kw["choices"] = ["service", "none"]
         if name == "encoding":
             kw["choices"] = ["rgb8", "mono8"]
-        typ = type(default) if not isinstance(default, str) else str
-        g.add_argument("--" + name.replace("_", "-"), dest=name, type=typ, default=None,
+        g.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
                        metavar=None if "choices" in kw else "X",
                        help=f"{helps[name]} (default: {default})", **kw)
+    for f in fields(numbers):   # checked (finite, in range) with the parameters, in params.py
+        g.add_argument("--" + f.name.replace("_", "-"), dest=f.name, default=None, metavar="X",
+                       help=f"{f.metadata['help']} (default: {f.default:g})")
 
 
 def _common(p) -> None:
@@ -146,7 +137,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                     help="wait for the command answering each frame")
     sp.add_argument("--max-frames", type=int, default=0, metavar="N",
                     help="stop after N frames (default: 0, never)")
-    _add_ros_names(sp, SIM_PARAMS, {})
+    _add_ros_names(sp, SIM_PARAMS, _numbers("sim"))
     _common(sp)
     add_sim_options(sp)
     sp.set_defaults(run=_run_sim)
@@ -160,6 +151,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
                     help="topics (default: /camera/image_raw /cmd_vel /odom)")
     rp.set_defaults(run=_run_record)
 
+    from .launcher import add_launch_parser
+
+    add_launch_parser(rsub)
+
 
 def _agent_options(p) -> None:
     from ..cli import add_track_options
@@ -170,8 +165,17 @@ def _agent_options(p) -> None:
                         "race_city: -0.9032014349,-6.22487658223,0 as the original)")
     p.add_argument("--reset-z", type=float, default=None, metavar="Z",
                    help="reset height (default: -0.0298790967155, the original's)")
-    _add_ros_names(p, AGENT_PARAMS, {})
+    p.add_argument("--markers", action="store_true", default=None,
+                   help="publish the track line and the driven path (from odom) as "
+                        "visualization_msgs markers on `markers` (rviz; also ~markers)")
+    _add_ros_names(p, AGENT_PARAMS, _numbers("agent"))
     _common(p)
+
+
+def _numbers(which: str):
+    from .params import AgentNumbers, SimNumbers
+
+    return AgentNumbers if which == "agent" else SimNumbers
 
 
 # -- running -------------------------------------------------------------------------------------
@@ -184,39 +188,36 @@ def _ros_argv(args):
         raise LinefollowError(f"unexpected argument(s) {bad} (remappings look like NAME:=VALUE)")
 
 
-def _convention(rospy, args, robot_cfg):
+def _convention(rospy, args, robot_cfg, scale: float):
     from .convert import TwistConvention
     from .rosutil import param
 
     name = param(rospy, "twist", args.twist, "wheels")
-    scale = float(param(rospy, "twist_scale", args.twist_scale, 1.0))
     if name not in ("wheels", "diff-drive"):
         raise LinefollowError(f"twist convention must be wheels or diff-drive, not {name!r}")
-    if scale <= 0:
-        raise LinefollowError("--twist-scale must be positive")
     return TwistConvention(name, robot_cfg, scale)
 
 
 def _node_options(rospy, args, track, robot_cfg):
     from .node import RESET_Z, NodeOptions
+    from .params import as_number, numbers
     from .rosutil import param
 
+    nums = numbers(_numbers("agent"), rospy, args)
     start = track.start_poses[0]
-    pose = args.reset_pose or tuple(rospy.get_param("~reset_pose", (start.x, start.y, start.yaw)))
+    pose = args.reset_pose or rospy.get_param("~reset_pose", (start.x, start.y, start.yaw))
+    if not isinstance(pose, (list, tuple)) or len(pose) != 3:
+        raise LinefollowError(f"~reset_pose: expected [x, y, yaw], got {pose!r}")
+    names = {k: param(rospy, k, getattr(args, k), d) for k, d in AGENT_PARAMS.items()
+             if k != "twist"}
     opts = NodeOptions(
-        image_topic=param(rospy, "image_topic", args.image_topic, AGENT_PARAMS["image_topic"]),
-        cmd_topic=param(rospy, "cmd_topic", args.cmd_topic, AGENT_PARAMS["cmd_topic"]),
-        set_model_state=param(rospy, "set_model_state", args.set_model_state,
-                              AGENT_PARAMS["set_model_state"]),
-        model_name=param(rospy, "model_name", args.model_name, AGENT_PARAMS["model_name"]),
-        reference_frame=param(rospy, "reference_frame", args.reference_frame, "world"),
-        convention=_convention(rospy, args, robot_cfg),
-        reset=param(rospy, "reset", args.reset, "service"),
-        reset_pose=tuple(float(v) for v in pose),
-        reset_z=float(param(rospy, "reset_z", args.reset_z, RESET_Z)),
-        watchdog=float(param(rospy, "watchdog", args.watchdog, 0.5)),
-        settle_frames=int(param(rospy, "settle_frames", args.settle_frames, 0)),
-        service_timeout=float(param(rospy, "service_timeout", args.service_timeout, 10.0)),
+        **{k: names[k] for k in ("image_topic", "cmd_topic", "set_model_state", "model_name",
+                                 "reference_frame", "reset")},
+        convention=_convention(rospy, args, robot_cfg, nums.twist_scale),
+        reset_pose=tuple(as_number("reset_pose", v, float) for v in pose),
+        reset_z=as_number("reset_z", param(rospy, "reset_z", args.reset_z, RESET_Z), float),
+        watchdog=nums.watchdog, settle_frames=nums.settle_frames,
+        service_timeout=nums.service_timeout, max_wheel_speed=nums.max_wheel_speed,
         log_every=getattr(args, "log_every", 0) or 0,
     )
     if opts.reset not in ("service", "none"):
@@ -224,140 +225,211 @@ def _node_options(rospy, args, track, robot_cfg):
     return opts
 
 
+def _markers(rospy, args, track):
+    """The marker publisher when --markers (or ~markers) asks for it, else None."""
+    from .markers import MarkerPublisher
+    from .rosutil import frame_prefix, param
+
+    if not param(rospy, "markers", args.markers, False):
+        return None
+    return MarkerPublisher(rospy, track, frame_prefix(rospy))
+
+
+def check_out(out: Path) -> None:
+    """Before any learning: ``out`` must be a folder we can write, or one we can create."""
+    import os
+
+    if out.exists() and not out.is_dir():
+        raise LinefollowError(f"--out {out}: exists and is not a folder")
+    parent = out
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise LinefollowError(f"--out {out}: {parent} is not a folder this user can write")
+
+
 def _run_learn(args) -> int:
     _ros_argv(args)
-    from .rosutil import init_node
+    out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
+    check_out(out)
+    from .rosutil import forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
-    from .. import __version__
+    try:
+        return _learn(rospy, args, out)
+    finally:
+        forget_private_params(rospy)
+        rospy.signal_shutdown("done")
+
+
+def _learn(rospy, args, out: Path) -> int:
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
-    from ..rundir import RunFolder
     from ..actions import wheel_table
     from .node import AgentNode, LearnBrain
+    from .rosutil import exit_code
 
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
     opts = _node_options(rospy, args, track, sim_cfg.robot)
-    out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
     learner = OnlineLearner(cfg, seed=args.seed)
     node = AgentNode(rospy, opts, LearnBrain(learner, wheel_table(sim_cfg.actions)), args.stats)
+    markers = _markers(rospy, args, track)   # noqa: F841 (publishes from its own callbacks)
     t0 = time.perf_counter()
     interrupted = True   # until run() returns
     try:
         interrupted = node.run()
     finally:
-        with node.lock:
-            node.ready = False
         wall = time.perf_counter() - t0
-        ros_t = rospy.Time.now().to_sec()
-        t_ros = (ros_t - node.t0_ros) if node.t0_ros is not None and ros_t > 0 else 0.0
-        with RunFolder(out) as run:
-            learner.table.save(run.path("q_table.npy"))
-            run.write_text("q_table.txt", learner.table.to_text())
-            rows = ["episode,epsilon,steps,ret,end"] + [
-                f"{e.episode},{e.epsilon:.6f},{e.steps},{e.ret:.1f},{e.end}" for e in learner.episodes]
-            run.write_text("episodes.csv", "\n".join(rows) + "\n")
-            records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
-                       "transport": "ros", "learning_time_s": round(wall, 3),
-                       "episodes": len(learner.episodes), "steps": learner.total_steps,
-                       "ros_time_s": round(t_ros, 3),
-                       "steps_per_second": round(learner.total_steps / wall) if wall else 0,
-                       "interrupted": bool(interrupted or not learner.done), **node.counts}
-            run.write_json("records.json", records)
-            run.write_json("config.json", {
-                "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
-                "seed": args.seed, "qlearning": dataclasses.asdict(cfg),
-                "sim": dataclasses.asdict(sim_cfg), "ros": {
-                    k: getattr(opts, k) for k in ("image_topic", "cmd_topic", "set_model_state",
-                                                  "model_name", "reset", "reset_pose")},
-                "version": __version__})
         node.write_stats()
-        rospy.signal_shutdown("done")
+        records = _save_learned(rospy, args, out, learner, node, track, (cfg, sim_cfg, opts), wall,
+                                interrupted)
+    if records is None:
+        print(f"nothing learned (no step taken): {out} left as it was", file=sys.stderr)
+        return exit_code(True) if interrupted else 1
     note = " (interrupted: saved what was learned)" if records["interrupted"] else ""
     print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
           f"{records['learning_time_s']:.1f} s{note}")
     print(learner.table.to_text(), end="")
     print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
-    return 130 if records["interrupted"] else 0
+    return exit_code(records["interrupted"])
 
 
-def _run_drive(args) -> int:
-    _ros_argv(args)
-    from ..cli import _trained_config, load_track_from, trained_sim_config
-    from .rosutil import import_rospy
+def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupted):
+    """The run folder of what was learned; None (and nothing written) when no step was taken,
+    so a failed or interrupted start never replaces an earlier run with a zero table."""
+    from .. import __version__
+    from ..rundir import RunFolder
 
-    import_rospy()
+    if learner.total_steps == 0:
+        return None
+    cfg, sim_cfg, opts = cfgs
+    ros_t = rospy.Time.now().to_sec()
+    t_ros = (ros_t - node.t0_ros) if node.t0_ros is not None and ros_t > 0 else 0.0
+    records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
+               "transport": "ros", "learning_time_s": round(wall, 3),
+               "episodes": len(learner.episodes), "steps": learner.total_steps,
+               "ros_time_s": round(t_ros, 3),
+               "steps_per_second": round(learner.total_steps / wall) if wall else 0,
+               "interrupted": bool(interrupted or not learner.done), **node.counts}
+    with RunFolder(out) as run:
+        learner.table.save(run.path("q_table.npy"))
+        run.write_text("q_table.txt", learner.table.to_text())
+        rows = ["episode,epsilon,steps,ret,end"] + [
+            f"{e.episode},{e.epsilon:.6f},{e.steps},{e.ret:.1f},{e.end}" for e in learner.episodes]
+        run.write_text("episodes.csv", "\n".join(rows) + "\n")
+        run.write_json("records.json", records)
+        run.write_json("config.json", {
+            "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
+            "seed": args.seed, "qlearning": dataclasses.asdict(cfg),
+            "sim": dataclasses.asdict(sim_cfg), "ros": {
+                k: getattr(opts, k) for k in ("image_topic", "cmd_topic", "set_model_state",
+                                              "model_name", "reset", "reset_pose")},
+            "version": __version__})
+    return records
+
+
+def _drive_brain(args):
+    from ..cli import _trained_config, trained_sim_config
+
     sim_cfg = trained_sim_config(args, _trained_config(args.q_table or args.model))
     if args.q_table is not None:
         from ..agents.qlearning import QTable
         from ..actions import wheel_table
         from .node import GreedyBrain
 
-        brain = GreedyBrain(QTable.load(args.q_table), wheel_table(sim_cfg.actions))
-    else:
-        import importlib
+        return GreedyBrain(QTable.load(args.q_table), wheel_table(sim_cfg.actions)), sim_cfg
+    from .node import PolicyBrain
 
-        from .node import PolicyBrain
+    return PolicyBrain(load_dqn_policy(args.model, sim_cfg)), sim_cfg
 
-        try:
-            dqn = importlib.import_module("..dqn", __package__)
-        except ModuleNotFoundError as exc:
-            raise LinefollowError(f"--model needs linefollow.dqn ({exc})") from exc
-        brain = PolicyBrain(dqn.load_policy(args.model, sim_cfg))
+
+def load_dqn_policy(path: Path, sim_cfg):
+    """A model.pt's greedy policy (drive and replay), or one line saying how to install torch."""
+    import importlib
+
+    try:
+        dqn = importlib.import_module("..dqn", __package__)
+    except ModuleNotFoundError as exc:
+        raise LinefollowError(f"--model needs linefollow.dqn ({exc})") from exc
+    return dqn.load_policy(path, sim_cfg)
+
+
+def _run_drive(args) -> int:
+    _ros_argv(args)
+    from ..cli import load_track_from
+    from .rosutil import exit_code, forget_private_params, import_rospy, init_node
+
+    import_rospy()
+    brain, sim_cfg = _drive_brain(args)
     track = load_track_from(args)
     from .node import AgentNode
-    from .rosutil import init_node
 
     rospy = init_node(args.node_name or "linefollow_driver", use_sim_time=args.use_sim_time)
-    node = AgentNode(rospy, _node_options(rospy, args, track, sim_cfg.robot), brain, args.stats)
     interrupted = True   # until run() returns
     try:
-        interrupted = node.run()
+        node = AgentNode(rospy, _node_options(rospy, args, track, sim_cfg.robot), brain, args.stats)
+        markers = _markers(rospy, args, track)   # noqa: F841 (publishes from its own callbacks)
+        try:
+            interrupted = node.run()
+        finally:
+            node.write_stats()
     finally:
-        node.write_stats()
+        forget_private_params(rospy)
         rospy.signal_shutdown("done")
     print(f"drove {node.counts['frames']} frames, line lost {node.counts['episodes_ended']}x, "
           f"{node.counts['malformed']} malformed images skipped")
-    return 130 if interrupted else 0
+    return exit_code(interrupted)
+
+
+def _sim_options(rospy, args, sim_cfg):
+    from ..track import Pose
+    from .params import numbers
+    from .rosutil import frame_prefix, param
+    from .simnode import SimOptions
+
+    nums = numbers(_numbers("sim"), rospy, args)
+    sim_time = bool(rospy.get_param("/use_sim_time", False))
+    lockstep = args.lockstep if args.lockstep is not None else \
+        bool(rospy.get_param("~lockstep", sim_time))
+    names = {k: param(rospy, k, getattr(args, k), d) for k, d in SIM_PARAMS.items()
+             if k != "twist"}
+    if names["encoding"] not in ("rgb8", "mono8"):
+        raise LinefollowError(f"encoding must be rgb8 or mono8, not {names['encoding']!r}")
+    return SimOptions(
+        **{k: names[k] for k in ("image_topic", "cmd_topic", "odom_topic", "set_model_state",
+                                 "reset_world", "model_name", "encoding")},
+        convention=_convention(rospy, args, sim_cfg.robot, nums.twist_scale),
+        sim_time=sim_time, real_time_factor=nums.real_time_factor,
+        lockstep=lockstep, lockstep_timeout=nums.lockstep_timeout, frame_prefix=frame_prefix(rospy),
+        max_frames=args.max_frames, spawn=Pose(*args.spawn) if args.spawn else None)
 
 
 def _run_sim(args) -> int:
     _ros_argv(args)
     from ..cli import load_track_from, sim_config_from_options
-    from ..track import Pose
-    from .rosutil import init_node, param
+    from .rosutil import exit_code, forget_private_params, init_node
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
     rospy = init_node(args.node_name or "linefollow_sim", use_sim_time=args.use_sim_time)
-    from .simnode import SimNode, SimOptions
+    from .simnode import SimNode
 
-    sim_time = bool(rospy.get_param("/use_sim_time", False))
-    lockstep = args.lockstep if args.lockstep is not None else \
-        bool(rospy.get_param("~lockstep", sim_time))
-    spawn = Pose(*args.spawn) if args.spawn else None
-    names = {k: param(rospy, k, getattr(args, k), d) for k, d in SIM_PARAMS.items()
-             if k not in ("twist", "twist_scale")}
-    opts = SimOptions(
-        image_topic=names["image_topic"], cmd_topic=names["cmd_topic"],
-        odom_topic=names["odom_topic"], set_model_state=names["set_model_state"],
-        reset_world=names["reset_world"], model_name=names["model_name"],
-        encoding=names["encoding"], convention=_convention(rospy, args, sim_cfg.robot),
-        sim_time=sim_time, real_time_factor=float(names["real_time_factor"]),
-        lockstep=lockstep, lockstep_timeout=float(names["lockstep_timeout"]),
-        max_frames=args.max_frames, spawn=spawn)
-    node = SimNode(rospy, track, sim_cfg, opts, args.stats)
+    interrupted = True
     try:
-        interrupted = node.run()
-    except KeyboardInterrupt:
-        interrupted = True
+        node = SimNode(rospy, track, sim_cfg, _sim_options(rospy, args, sim_cfg), args.stats)
+        try:
+            interrupted = node.run()
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            node.write_stats()
     finally:
-        node.write_stats()
+        forget_private_params(rospy)
         rospy.signal_shutdown("done")
-    return 130 if interrupted else 0
+    return exit_code(interrupted)
 
 
 def _run_record(args) -> int:

@@ -17,8 +17,11 @@ answered with a stop; the next episode starts from the first fresh frame. With `
 (a real robot) the robot is only stopped and the next episode starts when the line is seen again.
 
 A watchdog (wall clock) stops the robot when no valid frame has arrived for ``--watchdog``
-seconds; the node stops the robot on every exit; Ctrl-C (or SIGTERM) while learning saves the
-table learned so far.
+seconds (0: off); the node stops the robot on every exit; Ctrl-C, SIGTERM or SIGHUP while learning
+saves the table learned so far. Every published wheel speed is finite and within
+``--max-wheel-speed`` (a non-finite one becomes a stop). Camera stamps that jump back (the simulator
+restarted) end the running episode instead of making every later frame stale; a restarted ROS
+master gets the node's registrations again (``master.MasterWatch``).
 """
 
 from __future__ import annotations
@@ -39,9 +42,9 @@ RESET_Z = -0.0298790967155   # the original's reset height (body resting on its 
 
 @dataclass
 class NodeOptions:
-    image_topic: str = "/camera/image_raw"
-    cmd_topic: str = "/cmd_vel"
-    set_model_state: str = "/gazebo/set_model_state"
+    image_topic: str = "camera/image_raw"     # relative: resolved in the node's namespace
+    cmd_topic: str = "cmd_vel"
+    set_model_state: str = "gazebo/set_model_state"
     model_name: str = "three_pi"
     reference_frame: str = "world"
     convention: TwistConvention = field(default_factory=TwistConvention)
@@ -53,6 +56,7 @@ class NodeOptions:
     service_timeout: float = 10.0
     reset_at_start: bool = True            # learning: start the first episode from the start pose
     log_every: int = 0                     # learning: a progress line every N episodes (0: none)
+    max_wheel_speed: float = 60.0          # |wheel speed| published at most [rad/s]
 
 
 # -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------
@@ -124,7 +128,8 @@ class AgentNode:
         self.done = threading.Event()
         self.ready = False
         self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
-                       "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0}
+                       "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0,
+                       "clock_jumps": 0, "clamped": 0}
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
@@ -212,6 +217,7 @@ class AgentNode:
                 self.rospy.loginfo("camera frames are back")
             self.counts["frames"] += 1
             stamp = msg.header.stamp.to_sec()
+            self._check_clock_jump(stamp)
             if self.t0_ros is None:
                 self.t0_ros = stamp
             if self.done.is_set():
@@ -245,6 +251,21 @@ class AgentNode:
             else:
                 self._publish(wheels)
             self.latency_us.append((time.perf_counter() - t_in) * 1e6)
+
+    def _check_clock_jump(self, stamp: float) -> None:
+        """Stamps that go back mean the camera's clock restarted (e.g. the simulator): the old
+        stamps say nothing any more; a learning episode in progress is ended and reset."""
+        if stamp >= self._last_stamp:
+            return
+        self.counts["clock_jumps"] += 1
+        self.rospy.logwarn(f"camera stamps jumped back from {self._last_stamp:.3f} s to "
+                           f"{stamp:.3f} s (the simulator restarted?): starting over")
+        self._last_stamp = 0.0
+        self._stale_after = None
+        learner = getattr(self.brain, "learner", None)
+        if learner is not None and learner.running:
+            learner.abort("stalled")
+        self._need_reset = self._need_reset or (learner is not None and self.opts.reset == "service")
 
     def _is_stale(self, stamp: float) -> bool:
         if self._stale_after is None:
@@ -320,7 +341,18 @@ class AgentNode:
         return t
 
     def _publish(self, wheels) -> None:
-        self.pub.publish(self._twist(float(wheels[0]), float(wheels[1])))
+        right, left = float(wheels[0]), float(wheels[1])
+        if not (np.isfinite(right) and np.isfinite(left)):
+            self.counts["clamped"] += 1
+            self._log_once("non-finite", f"non-finite wheel speeds ({right}, {left}): stopped")
+            right = left = 0.0
+        lim = self.opts.max_wheel_speed
+        if abs(right) > lim or abs(left) > lim:
+            self.counts["clamped"] += 1
+            self._log_once("clamped", f"wheel speeds ({right:.3g}, {left:.3g}) clamped to "
+                           f"+-{lim:g} rad/s")
+            right, left = min(max(right, -lim), lim), min(max(left, -lim), lim)
+        self.pub.publish(self._twist(right, left))
 
     def _publish_stop(self) -> None:
         self.pub.publish(self.Twist())
@@ -328,30 +360,41 @@ class AgentNode:
     # -- main thread -------------------------------------------------------------------------------
 
     def run(self) -> bool:
-        """start() then spin(); True when interrupted (Ctrl-C or SIGTERM), even during start()."""
+        """start() then spin(); True when interrupted (Ctrl-C, SIGTERM, SIGHUP), even during
+        start(). The robot gets a stop whichever way this ends (an error too)."""
         try:
             self.start()
             return self.spin()
         except KeyboardInterrupt:
             return True
+        finally:
+            self._final_stop()
+
+    def _final_stop(self) -> None:
+        with self.lock:
+            self.ready = False
+            try:
+                self._publish_stop()
+            except Exception:  # publisher already closed at shutdown
+                pass
 
     def spin(self) -> bool:
         """Until learning is done or shutdown; runs the watchdog. True when interrupted (Ctrl-C)."""
+        from .master import MasterWatch
+
         rospy = self.rospy
+        watch = MasterWatch(rospy)
+        wait = min(0.05, self.opts.watchdog / 4) if self.opts.watchdog > 0 else 0.05
         interrupted = False
         try:
             while not rospy.is_shutdown() and not self.done.is_set():
-                self.done.wait(min(0.05, self.opts.watchdog / 4))
+                self.done.wait(max(wait, 0.001))
                 self._watchdog()
+                watch.check()
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            with self.lock:
-                self.ready = False
-                try:
-                    self._publish_stop()
-                except Exception:
-                    pass
+            self._final_stop()
         return interrupted
 
     def _watchdog(self) -> None:

@@ -45,13 +45,47 @@ def init_node(name: str, use_sim_time: bool = False, anonymous: bool = False):
     import sys
 
     sys.setswitchinterval(0.0002)
-    # SIGTERM (roslaunch's second request, kill) ends the node like Ctrl-C: stop and save.
-    signal.signal(signal.SIGTERM, _raise_interrupt)
+    # SIGTERM (roslaunch's second request, kill, timeout, docker stop) and SIGHUP (a dropped
+    # terminal) end the node like Ctrl-C: stop the robot and save. Only the first signal
+    # interrupts; later ones must not cut the stop or the save short.
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        signal.signal(sig, _raise_interrupt)
     return rospy
 
 
+RECEIVED: list[int] = []   # the signals that interrupted the node
+
+
 def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
+    RECEIVED.append(signum)
+    if len(RECEIVED) == 1:
+        raise KeyboardInterrupt
+
+
+def exit_code(interrupted: bool) -> int:
+    """128 + the signal that interrupted the node (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), else 0."""
+    if not interrupted:
+        return 0
+    return 128 + (RECEIVED[0] if RECEIVED else signal.SIGINT)
+
+
+def frame_prefix(rospy) -> str:
+    """``robot1/`` for a node in namespace /robot1 (TF frames of several robots in one tree)."""
+    ns = rospy.get_namespace().strip("/")
+    return ns + "/" if ns else ""
+
+
+def forget_private_params(rospy, argv=None) -> None:
+    """Delete the private parameters this node's command line set (``_name:=value``): rospy
+    puts them on the master, where a bad one would otherwise break every later start."""
+    import sys
+
+    for a in argv if argv is not None else sys.argv[1:]:
+        if a.startswith("_") and ":=" in a and not a.startswith("__"):
+            try:
+                rospy.delete_param("~" + a[1:].split(":=", 1)[0])
+            except Exception:  # already gone, or the master is down: nothing left to clean
+                pass
 
 
 def param(rospy, name: str, given, default):

@@ -8,7 +8,12 @@ Gazebo world.
   (``--twist diff-drive``: ``linear.x`` m/s and ``angular.z`` rad/s instead);
 * offers ``/gazebo/set_model_state`` (``gazebo_msgs/SetModelState``, model ``three_pi``) and
   ``/gazebo/reset_world`` (``std_srvs/Empty``: back to the spawn pose);
-* publishes the ground-truth pose on ``/odom`` (``nav_msgs/Odometry``, frame ``world``);
+* publishes the ground-truth pose on ``/odom`` (``nav_msgs/Odometry``, frame ``odom`` = the
+  track's frame, child ``base_link``) and as TF: ``odom -> base_link`` on ``/tf`` with every
+  frame, ``base_link -> camera`` (the camera's pose and pitch from ``CameraConfig``) once on the
+  latched ``/tf_static`` (``tfmsgs.py``);
+* every name is relative, so in a namespace (``ROS_NAMESPACE=robot1``) the topics and services are
+  ``/robot1/camera/image_raw`` and so on, and the frames get the prefix ``robot1/``;
 * with ``/use_sim_time`` (``--use-sim-time``, or set by the launch file) it publishes ``/clock``
   and runs as fast as the agent answers (``--real-time-factor 0``, the default then) or at a
   multiple of real time. Without it, it runs in real time on the wall clock.
@@ -39,14 +44,15 @@ from .convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
 
 @dataclass
 class SimOptions:
-    image_topic: str = "/camera/image_raw"
-    cmd_topic: str = "/cmd_vel"
-    odom_topic: str = "/odom"
-    set_model_state: str = "/gazebo/set_model_state"
-    reset_world: str = "/gazebo/reset_world"
+    image_topic: str = "camera/image_raw"       # relative: resolved in the node's namespace
+    cmd_topic: str = "cmd_vel"
+    odom_topic: str = "odom"
+    set_model_state: str = "gazebo/set_model_state"
+    reset_world: str = "gazebo/reset_world"
     model_name: str = "three_pi"
+    frame_prefix: str = ""                      # "robot1/" in namespace /robot1
     camera_frame: str = "camera"
-    world_frame: str = "world"
+    world_frame: str = "odom"
     base_frame: str = "base_link"
     encoding: str = "rgb8"
     convention: TwistConvention = field(default_factory=TwistConvention)
@@ -92,6 +98,11 @@ class SimNode:
             self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=None, tcp_nodelay=True)
         self.image_pub = rospy.Publisher(opts.image_topic, Image, queue_size=None, tcp_nodelay=True)
         self.odom_pub = rospy.Publisher(opts.odom_topic, Odometry, queue_size=None, tcp_nodelay=True)
+        from .tfmsgs import TfPublisher
+
+        self.tf = TfPublisher(rospy, sim_cfg.camera, opts.frame_prefix + opts.world_frame,
+                              opts.frame_prefix + opts.base_frame,
+                              opts.frame_prefix + opts.camera_frame)
         self.cmd_sub = rospy.Subscriber(opts.cmd_topic, Twist, self._on_cmd, tcp_nodelay=True)
         self.srv_set = rospy.Service(opts.set_model_state, SetModelState, self._on_set_model_state)
         self.srv_reset = rospy.Service(opts.reset_world, Empty, self._on_reset_world)
@@ -118,7 +129,8 @@ class SimNode:
         if ms.model_name != self.opts.model_name:
             self.counts["refused_resets"] += 1
             return SetModelStateResponse(False, f"SetModelState: model [{ms.model_name}] does not exist")
-        if ms.reference_frame not in ("", "world", "map", self.opts.world_frame):
+        if ms.reference_frame not in ("", "world", "map", self.opts.world_frame,
+                                      self.opts.frame_prefix + self.opts.world_frame):
             self.counts["refused_resets"] += 1
             return SetModelStateResponse(False, f"SetModelState: reference frame "
                                          f"[{ms.reference_frame}] not found")
@@ -140,7 +152,7 @@ class SimNode:
         grey = frame.image[0]
         h, w = grey.shape
         msg = self._Image()
-        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.opts.camera_frame
+        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.tf.camera
         msg.height, msg.width = h, w
         if self.opts.encoding == "rgb8":
             msg.encoding, msg.step = "rgb8", 3 * w
@@ -153,8 +165,8 @@ class SimNode:
     def _odom_msg(self, stamp, seq: int):
         sim = self.sim
         msg = self._Odometry()
-        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.opts.world_frame
-        msg.child_frame_id = self.opts.base_frame
+        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.tf.odom
+        msg.child_frame_id = self.tf.base
         p = msg.pose.pose
         p.position.x, p.position.y = float(sim.x[0]), float(sim.y[0])
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = \
@@ -189,6 +201,7 @@ class SimNode:
                     frame = self.frame
                     seen = self.cmd_count
                     odom = self._odom_msg(stamp, k)
+                self.tf.publish(odom)
                 self.image_pub.publish(self._image_msg(frame, stamp, k))
                 self.odom_pub.publish(odom)
                 self.counts["frames"] += 1

@@ -1,7 +1,10 @@
 <!-- The simulator standing in for the original Gazebo world, and the Q-learning node, on sim time.
 
-     ROS_PACKAGE_PATH=<repo>/src/linefollow/ros:$ROS_PACKAGE_PATH LINEFOLLOW_PYTHON=<repo>/.venv/bin/python \
-       roslaunch linefollow learn.launch episodes:=2000 out:=$PWD/runs/ros-learn
+     linefollow ros launch learn episodes:=2000 out:=$PWD/runs/ros-learn
+
+     (or, by hand: ROS_PACKAGE_PATH=<repo>/src/linefollow/ros LINEFOLLOW_PYTHON=<venv python>
+     roslaunch linefollow learn.launch ...; `linefollow ros launch` puts /use_sim_time back as
+     it was when roslaunch ends.)
 
      The learner is required: when it has learned its episodes (or is stopped with Ctrl-C, which
      saves the table) roslaunch stops the simulator too. real_time_factor:=1 learns in real time,

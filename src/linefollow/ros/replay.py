@@ -3,8 +3,13 @@
 Reads ROS 1 bags (``rosbag record`` or ``linefollow ros record``) with the pure-Python
 ``rosbags`` library: no ROS installation is needed. For every ``sensor_msgs/Image`` on the camera
 topic it prints the line state and the action the policy takes (a Q-table's greedy action, or the
-original's hand controller), and, when the bag also holds the commands, the Twist that was
-published after that frame.
+original's hand controller, or a DQN ``model.pt``), and, when the bag also holds the commands,
+the Twist that answered that frame.
+
+A Twist has no header, so commands are paired with frames by the bag's receive times: a frame
+gets the first command received after it and less than one frame period later (the median
+interval between the bag's frames), each command at most once. How many frames found no command
+and how many commands were left over is printed at the end.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     src = p.add_mutually_exclusive_group()
     src.add_argument("--q-table", type=Path, metavar="FILE",
                      help="a q_table.npy: its greedy action per frame")
+    src.add_argument("--model", type=Path, metavar="FILE",
+                     help="a model.pt from train --algo dqn: its greedy action per frame")
     src.add_argument("--policy", choices=["hand"], help="the original's hand controller")
     p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
                    help="hand controller wheel speeds in rad/s (default: the fastest recorded set)")
@@ -52,6 +59,8 @@ def _policy(args):
             a = int(table.greedy(np.array([state]))[0])
             return a, wheels[a]
         return act
+    if args.model is not None:
+        return _model_policy(args)
     if args.policy == "hand":
         from ..agents.hand import HandController, HandSpeeds
         from .convert import row_grey
@@ -62,6 +71,39 @@ def _policy(args):
             return -1, np.asarray(ctl.wheels(row_grey(row)[None, :]), dtype=float).reshape(2)
         return act
     return None
+
+
+def _model_policy(args):
+    """A DQN's wheels for one frame, the way ``ros drive --model`` drives it."""
+    import numpy as np
+
+    from ..cli import _trained_config, trained_sim_config
+    from .cli import load_dqn_policy
+    from .node import PolicyBrain
+
+    brain = PolicyBrain(load_dqn_policy(args.model,
+                                        trained_sim_config(args, _trained_config(args.model))))
+
+    def act(state, row):
+        _, w, _, _ = brain.decide(state, row)
+        return -1, np.asarray(w, dtype=float)
+    return act
+
+
+def pair_commands(frame_t: list[float], cmd_t: list[float], period: float) -> list[int | None]:
+    """For each frame time, the index of its command (receive time in [t, t + period), the first
+    one not taken), or None. Both lists ascending."""
+    out: list[int | None] = []
+    j = 0
+    for t in frame_t:
+        while j < len(cmd_t) and cmd_t[j] < t:
+            j += 1          # a command before this frame: it answered an earlier one (or none)
+        if j < len(cmd_t) and cmd_t[j] < t + period:
+            out.append(j)
+            j += 1
+        else:
+            out.append(None)
+    return out
 
 
 def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = "/cmd_vel"):
@@ -96,44 +138,54 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = "/c
         reader.close()
 
 
+def _emit(rec, as_json: bool) -> None:
+    if as_json:
+        print(json.dumps(rec))
+        return
+    line = f"{rec['frame']:6d} {rec['t']:9.3f} s  state {rec['state']} {rec['state_name']:<14}"
+    if "action" in rec:
+        line += f"  -> {rec['action_name']:<14} ({rec['wheels'][0]:.2f}, {rec['wheels'][1]:.2f})"
+    if "recorded_cmd" in rec:
+        line += f"  recorded ({rec['recorded_cmd'][0]:.2f}, {rec['recorded_cmd'][1]:.2f})"
+    print(line)
+
+
+def _frame_period(times: list[float]) -> float:
+    """The median interval between frames; the camera's configured rate for fewer than 2."""
+    import numpy as np
+
+    from ..config import CameraConfig
+
+    if len(times) < 2:
+        return 1.0 / CameraConfig().rate
+    return float(np.median(np.diff(times)))
+
+
 def run(args) -> int:
     from ..actions import ACTION_NAMES
     from ..perception import STATE_NAMES
     from .convert import MalformedImage, image_row, row_state
 
     act = _policy(args)
-    counts = [0] * len(STATE_NAMES)
-    n, bad, t0 = 0, 0, None
-    pending = None
-
-    def emit(rec):
-        if args.json:
-            print(json.dumps(rec))
-        else:
-            line = f"{rec['frame']:6d} {rec['t']:9.3f} s  state {rec['state']} {rec['state_name']:<14}"
-            if "action" in rec:
-                line += f"  -> {rec['action_name']:<14} ({rec['wheels'][0]:.2f}, {rec['wheels'][1]:.2f})"
-            if "recorded_cmd" in rec:
-                line += f"  recorded ({rec['recorded_cmd'][0]:.2f}, {rec['recorded_cmd'][1]:.2f})"
-            print(line)
-
+    frames, cmds = [], []
     for t, kind, msg in read_frames(args.bag, args.topic, args.cmd_topic):
-        t0 = t if t0 is None else t0
         if kind == "cmd":
-            if pending is not None and "recorded_cmd" not in pending:
-                pending["recorded_cmd"] = [msg.linear.x, msg.linear.y, msg.angular.z]
-            continue
-        if pending is not None:
-            emit(pending)
-            pending = None
-        if args.limit and n >= args.limit:
-            break
+            cmds.append((t, [msg.linear.x, msg.linear.y, msg.angular.z]))
+        elif args.limit and len(frames) >= args.limit:
+            break           # the commands up to the next frame are read: the last one's too
+        else:
+            frames.append((t, msg))
+    period = _frame_period([t for t, _ in frames])
+    pairs = pair_commands([t for t, _ in frames], [t for t, _ in cmds], period)
+    counts = [0] * len(STATE_NAMES)
+    bad = 0
+    t0 = frames[0][0] if frames else 0.0
+    for n, ((t, msg), j) in enumerate(zip(frames, pairs)):
         try:
             row = image_row(msg)
         except MalformedImage as exc:
             bad += 1
             print(f"frame {n}: skipped ({exc})", file=sys.stderr)
-            n += 1
             continue
         state = row_state(row)
         counts[state] += 1
@@ -141,12 +193,17 @@ def run(args) -> int:
                "width": int(msg.width), "height": int(msg.height), "encoding": msg.encoding}
         if act is not None:
             a, w = act(state, row)
-            rec.update(action=a, action_name=ACTION_NAMES[a] if a >= 0 else "hand",
+            rec.update(action=a, action_name=ACTION_NAMES[a] if a >= 0 else args.policy or "dqn",
                        wheels=[round(float(w[0]), 4), round(float(w[1]), 4)])
-        pending = rec
-        n += 1
-    if pending is not None:
-        emit(pending)
+        if j is not None:
+            rec["recorded_cmd"] = cmds[j][1]
+        _emit(rec, args.json)
     summary = ", ".join(f"{STATE_NAMES[s]} {c}" for s, c in enumerate(counts) if c)
-    print(f"{n} frames ({bad} malformed): {summary or 'none'}", file=sys.stderr)
-    return 1 if n == 0 else 0
+    print(f"{len(frames)} frames ({bad} malformed): {summary or 'none'}", file=sys.stderr)
+    if cmds:
+        unpaired = sum(j is None for j in pairs)
+        used = len(pairs) - unpaired
+        print(f"{unpaired} of {len(frames)} frames had no command within one frame period "
+              f"({period * 1000:.1f} ms); {len(cmds) - used} of {len(cmds)} commands unpaired",
+              file=sys.stderr)
+    return 1 if not frames else 0

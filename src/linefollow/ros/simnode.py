@@ -186,12 +186,16 @@ class SimNode:
         pace = (1.0 / o.real_time_factor) if (o.sim_time and o.real_time_factor > 0) else \
             (0.0 if o.sim_time else 1.0)
         wall0 = time.monotonic()
+        from .master import MasterWatch
+
+        watch = MasterWatch(rospy)
         rospy.loginfo(f"linefollow sim: {self.sim.track.name}, {1 / dt:g} frames/s of "
                       f"{'sim' if o.sim_time else 'wall'} time, lock-step {o.lockstep}")
         try:
             if o.lockstep:
                 self._wait_for_agent()
             while not rospy.is_shutdown():
+                watch.check()   # a restarted master learns of our topics and services again
                 if o.sim_time:
                     stamp = rospy.Time.from_sec(t)
                     self.clock_pub.publish(self._Clock(clock=stamp))

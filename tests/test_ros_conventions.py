@@ -182,7 +182,6 @@ def test_launch_wrapper_stops_cleanly(ros, tmp_path, sig):
     assert not {"/camera/image_raw", "/cmd_vel", "/clock"} & pubs, pubs
 
 
-@pytest.mark.slow
 @pytest.mark.skipif(shutil.which("catkin_make") is None, reason="catkin is not installed (apt "
                     "install catkin)")
 def test_the_package_builds_in_a_catkin_workspace(tmp_path):
@@ -191,8 +190,11 @@ def test_the_package_builds_in_a_catkin_workspace(tmp_path):
     ws = tmp_path / "ws"
     (ws / "src").mkdir(parents=True)
     (ws / "src" / "linefollow").symlink_to(PACKAGE_DIR)
-    env = dict(os.environ, ROS_HOME=str(tmp_path / "home"))
-    for cmd in (["catkin_make"], ["catkin_make", "install"]):
+    # catkin_make takes the workspace from $PWD (not the working directory): -C; Debian's
+    # catkin_pkg is for Debian's Python.
+    env = dict(os.environ, ROS_HOME=str(tmp_path / "home"), PWD=str(ws))
+    py = ["-DPYTHON_EXECUTABLE=/usr/bin/python3"]
+    for cmd in (["catkin_make", "-C", str(ws), *py], ["catkin_make", "-C", str(ws), "install", *py]):
         out = subprocess.run(cmd, cwd=ws, env=env, capture_output=True, text=True, timeout=300)
         assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     share = ws / "install" / "share" / "linefollow"

@@ -61,6 +61,16 @@ class RosMaster:
         self.master = None
 
     def __enter__(self) -> "RosMaster":
+        self._start_master()
+        return self
+
+    def restart_master(self) -> None:
+        """Stop the master and start a new one on the same port (the nodes keep running)."""
+        self.stop(self.master)
+        self.procs.remove(self.master)
+        self._start_master()
+
+    def _start_master(self) -> None:
         cmd = ["roscore", "-p", str(self.port)] if self.core == "roscore" and shutil.which("roscore") \
             else ["rosmaster", "--core", "-p", str(self.port)]
         self.master = self._popen(cmd, self.tmp / "master.log")
@@ -71,7 +81,7 @@ class RosMaster:
             try:
                 code, _, _ = xmlrpc.client.ServerProxy(self.uri).getSystemState("/probe")
                 if code == 1:
-                    return self
+                    return
             except OSError:
                 pass
             time.sleep(0.05)

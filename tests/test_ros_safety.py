@@ -1,0 +1,251 @@
+"""Issue 15, the ROS items: no unsafe command, a stop and a save on every signal, checked
+numbers and parameters, a master or simulator restart survived, no learned table lost."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+import xmlrpc.client
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from linefollow.ros.harness import RosMaster, default_sigint, ros_available
+
+from .test_ros import _ECHO, _wait, needs_ros, ros  # noqa: F401 (the ros fixture)
+from .test_ros_conventions import _wait_for
+
+ROS_WHY = ros_available()
+
+
+# -- without a master -------------------------------------------------------------------------------
+
+
+class _FakePub:
+    resolved_name = "/cmd_vel"
+
+    def __init__(self, *a, **k):
+        self.sent = []
+
+    def publish(self, msg):
+        self.sent.append((msg.linear.x, msg.linear.y, msg.angular.z))
+
+    def get_num_connections(self):
+        return 1
+
+
+def _node(brain, **opts):
+    pytest.importorskip("geometry_msgs.msg", reason=ROS_WHY or "")
+    from linefollow.ros.node import AgentNode, NodeOptions
+
+    rospy = SimpleNamespace(Publisher=_FakePub, Subscriber=lambda *a, **k: SimpleNamespace(),
+                            logwarn=lambda *a: None, loginfo=lambda *a: None)
+    return AgentNode(rospy, NodeOptions(**opts), brain)
+
+
+@pytest.mark.parametrize("wheels,want", [((1e9, -1e9), (60.0, -60.0)), ((20.0, 70.0), (20.0, 60.0)),
+                                         ((float("nan"), 3.0), (0.0, 0.0)),
+                                         ((float("inf"), 1.0), (0.0, 0.0))])
+def test_every_published_velocity_is_finite_and_within_the_wheel_limit(wheels, want):
+    node = _node(None)
+    node._publish(np.array(wheels))
+    assert node.pub.sent == [(*want, 0.0)]
+
+
+def test_the_wheel_limit_holds_in_the_diff_drive_convention_too():
+    from linefollow.ros.convert import TwistConvention
+
+    node = _node(None, convention=TwistConvention("diff-drive"), max_wheel_speed=10.0)
+    node._publish(np.array([1e6, 1e6]))
+    assert node.pub.sent[0][0] == pytest.approx(0.04 * 10.0)
+
+
+def test_numbers_and_parameters_are_checked():
+    from linefollow.config import ConfigError
+    from linefollow.ros.params import AgentNumbers, SimNumbers, numbers
+
+    rospy = SimpleNamespace(get_param=lambda name, default: {"~watchdog": "abc"}.get(name, default))
+    args = SimpleNamespace()
+    with pytest.raises(ConfigError, match="watchdog.*expected a number, got 'abc'"):
+        numbers(AgentNumbers, rospy, args)
+    ok = SimpleNamespace(get_param=lambda name, default: default)
+    for name, bad in [("watchdog", "-1"), ("watchdog", "nan"), ("twist_scale", "inf"),
+                      ("twist_scale", "0"), ("max_wheel_speed", "-3"), ("settle_frames", "1.5")]:
+        with pytest.raises(ConfigError):
+            numbers(AgentNumbers, ok, SimpleNamespace(**{name: bad}))
+    with pytest.raises(ConfigError):
+        numbers(SimNumbers, ok, SimpleNamespace(lockstep_timeout="nan"))
+    assert numbers(AgentNumbers, ok, SimpleNamespace(watchdog="0")).watchdog == 0.0   # 0 = off
+
+
+# -- against a real roscore ---------------------------------------------------------------------------
+
+
+def _run(ros, args, timeout=60):
+    return subprocess.run([sys.executable, "-m", "linefollow", *args], env=ros.env,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.parametrize("bad", [["--twist-scale", "nan"], ["--twist-scale", "inf"],
+                                 ["--watchdog", "-1"], ["--watchdog", "nan"],
+                                 ["_watchdog:=abc"], ["_twist_scale:=inf"]])
+def test_bad_numbers_one_error_line_and_no_parameter_left_behind(ros, tmp_path, bad):
+    from linefollow.ros.latency import distinct_table
+
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    out = _run(ros, ["ros", "drive", "--q-table", str(table), "--reset", "none", *bad])
+    assert out.returncode == 2, out.stderr
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "error:" in lines[0], out.stderr
+    master = xmlrpc.client.ServerProxy(ros.uri)
+    for name in ("watchdog", "twist_scale"):
+        assert not master.hasParam("/t", f"/linefollow_driver/{name}")[2]
+
+
+def _echo(ros, tmp_path, topic="/cmd_vel"):
+    log = open(tmp_path / "echo.txt", "w")
+    p = subprocess.Popen([sys.executable, "-c", _ECHO.replace('"/cmd_vel"', repr(topic))],
+                         env=ros.env, stdout=log, stderr=subprocess.DEVNULL, text=True,
+                         start_new_session=True, preexec_fn=default_sigint)
+    log.close()
+    return p
+
+
+def _twists(tmp_path):
+    return [[float(v) for v in ln.split(",")[1:7]]
+            for ln in (tmp_path / "echo.txt").read_text().splitlines() if ln.startswith("twist,")]
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_signals_stop_the_robot_and_save_what_was_learned(ros, tmp_path, sig, code):
+    sim = ros.spawn(["ros", "sim", "--use-sim-time"], "sim")
+    out = tmp_path / "run"
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "100000", "--out",
+                         str(out), "--log-every", "20"], "learn")
+    echo = _echo(ros, tmp_path)
+    try:
+        _wait_for(lambda: "episode 20/" in ros.output(learner) or learner.poll() is not None, 60,
+                  "20 episodes")
+        time.sleep(1.0)            # the echo is connected by now
+        os.kill(learner.pid, sig)
+        rc = _wait(learner, 30, ros, "ros learn")
+        time.sleep(0.5)
+    finally:
+        RosMaster.stop(echo)
+        ros.stop(sim)
+    assert rc == code, ros.output(learner)[-3000:]
+    rec = json.loads((out / "records.json").read_text())
+    assert rec["interrupted"] and rec["episodes"] >= 20 and np.load(out / "q_table.npy").any()
+    tw = _twists(tmp_path)
+    assert len(tw) > 10 and any(t != [0.0] * 6 for t in tw) and tw[-1] == [0.0] * 6, tw[-5:]
+
+
+@needs_ros
+@pytest.mark.ros
+def test_sighup_stops_ros_drive(ros, tmp_path):
+    from linefollow.ros.latency import distinct_table
+
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    sim = ros.spawn(["ros", "sim"], "sim")
+    drive = ros.spawn(["ros", "drive", "--q-table", str(table), "--reset", "none"], "drive")
+    echo = _echo(ros, tmp_path)
+    try:
+        _wait_for(lambda: any(t != [0.0] * 6 for t in _twists(tmp_path)), 60, "driving")
+        os.kill(drive.pid, signal.SIGHUP)
+        rc = _wait(drive, 30, ros, "ros drive")
+        time.sleep(0.3)
+    finally:
+        RosMaster.stop(echo)
+        ros.stop(sim)
+    assert rc == 129, ros.output(drive)[-3000:]
+    assert _twists(tmp_path)[-1] == [0.0] * 6
+
+
+@needs_ros
+@pytest.mark.ros
+def test_after_a_master_restart_the_nodes_register_again(ros, tmp_path):
+    """A subscriber that comes after the restart still gets the driver's commands, and the
+    driver still gets the sim's frames (both re-registered with the new master)."""
+    from linefollow.ros.latency import distinct_table
+
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    ros.spawn(["ros", "sim"], "sim")
+    drive = ros.spawn(["ros", "drive", "--q-table", str(table), "--reset", "none"], "drive")
+    _wait_for(lambda: "linefollow drive:" in ros.output(drive), 60, "the driver")
+    ros.restart_master()
+    _wait_for(lambda: ros.output(drive).count("registered this node") >= 1, 30, "re-registration")
+    echo = _echo(ros, tmp_path)
+    try:
+        _wait_for(lambda: any(t != [0.0] * 6 for t in _twists(tmp_path)), 30,
+                  "commands after the restart")
+    finally:
+        RosMaster.stop(echo)
+    code, _, (pubs, subs, srvs) = xmlrpc.client.ServerProxy(ros.uri).getSystemState("/t")
+    assert "/gazebo/set_model_state" in {s for s, _ in srvs}
+    assert drive.poll() is None
+
+
+@needs_ros
+@pytest.mark.ros
+def test_after_a_sim_restart_the_learner_recovers(ros, tmp_path):
+    out = tmp_path / "run"
+    sim = ros.spawn(["ros", "sim", "--use-sim-time"], "sim")
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "100000", "--out",
+                         str(out), "--log-every", "20", "--stats", str(tmp_path / "s.json")],
+                        "learn")
+    _wait_for(lambda: "episode 40/" in ros.output(learner), 60, "40 episodes")
+    ros.stop(sim)
+    ros.spawn(["ros", "sim", "--use-sim-time"], "sim2")
+    _wait_for(lambda: "episode 100/" in ros.output(learner), 60,
+              "episodes after the restart: " + ros.output(learner)[-1500:])
+    rc = RosMaster.stop(learner)
+    assert rc == 130
+    stats = json.loads((tmp_path / "s.json").read_text())
+    assert stats["clock_jumps"] >= 1 and stats["stale_skipped"] < stats["frames"] / 10, stats
+
+
+@needs_ros
+@pytest.mark.ros
+def test_a_failed_learn_leaves_an_earlier_run_as_it_was(ros, tmp_path):
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "q_table.npy").write_bytes(b"earlier run")
+    # no simulator: the reset service never comes
+    res = _run(ros, ["ros", "learn", "--episodes", "5", "--out", str(out), "--service-timeout",
+                     "0.5"])
+    assert res.returncode == 2, res.stderr
+    assert (out / "q_table.npy").read_bytes() == b"earlier run"
+    assert sorted(p.name for p in out.iterdir()) == ["q_table.npy"]
+    # interrupted before any step (SIGTERM while it waits for the service): nothing written
+    p = ros.spawn(["ros", "learn", "--episodes", "5", "--out", str(out)], "learn")
+    master = xmlrpc.client.ServerProxy(ros.uri)
+    _wait_for(lambda: master.lookupNode("/t", "/linefollow_learner")[0] == 1, 30, "the start")
+    time.sleep(0.5)
+    os.kill(p.pid, signal.SIGTERM)
+    assert _wait(p, 30, ros, "ros learn") == 143, ros.output(p)
+    assert (out / "q_table.npy").read_bytes() == b"earlier run"
+    assert "left as it was" in ros.output(p)
+
+
+def test_learn_checks_out_before_anything(tmp_path):
+    """A bad --out is one line before connecting to any master (nothing is learned first)."""
+    bad = tmp_path / "file"
+    bad.write_text("x")
+    env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:9")
+    res = subprocess.run([sys.executable, "-m", "linefollow", "ros", "learn", "--out", str(bad)],
+                         env=env, capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2
+    assert res.stderr.strip().splitlines() == [
+        f"linefollow ros: error: --out {bad}: exists and is not a folder"]

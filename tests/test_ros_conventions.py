@@ -112,9 +112,14 @@ def test_tf_frames_consistent_with_odom_and_markers(ros, tmp_path, race_city):
                          text=True, timeout=60)
     assert out.returncode == 0, out.stderr[-3000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
-    (tx, ty, tz), q = camera_offset(CameraConfig())
+    cam = CameraConfig()
+    (tx, ty, tz), q = camera_offset(cam)
     assert r["static"] == ["base_link", "camera", tx, ty, tz, *q]
-    assert (tx, tz) == (CameraConfig().forward_of_axle, CameraConfig().height_above_ground)
+    assert (tx, ty, tz) == (cam.forward_of_axle, 0.0, cam.height_above_ground)
+    # the camera's x axis (optical axis) points forward and down by the pitch
+    qx, qy, qz, qw = q
+    axis = (1 - 2 * (qy * qy + qz * qz), 2 * (qx * qy + qw * qz), 2 * (qx * qz - qw * qy))
+    assert axis == pytest.approx((np.cos(cam.pitch), 0.0, -np.sin(cam.pitch)))
     assert r["tf_frames"] == [["odom", "base_link"]]
     assert r["odom_frames"] == [["odom", "base_link"]]
     assert r["n_odom"] >= 20 and len(r["pairs"]) >= r["n_odom"] - 2

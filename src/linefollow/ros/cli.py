@@ -148,7 +148,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     rp.add_argument("--duration", type=float, default=None, metavar="S",
                     help="stop after S seconds (default: until Ctrl-C)")
     rp.add_argument("topics", nargs="*", default=None, metavar="TOPIC",
-                    help="topics (default: /camera/image_raw /cmd_vel /odom)")
+                    help="topics (default: camera/image_raw cmd_vel odom in this namespace, "
+                         "/tf /tf_static)")
     rp.set_defaults(run=_run_record)
 
     from .launcher import add_launch_parser
@@ -441,7 +442,8 @@ def _run_record(args) -> int:
         from .rosutil import INSTALL_HINT
 
         raise LinefollowError(INSTALL_HINT + " (rosbag not found)")
-    topics = args.topics or ["/camera/image_raw", "/cmd_vel", "/odom"]
+    # relative names: rosbag resolves them in ROS_NAMESPACE, like the nodes do
+    topics = args.topics or ["camera/image_raw", "cmd_vel", "odom", "/tf", "/tf_static"]
     cmd = [rosbag, "record", "-O", str(args.out), "--tcpnodelay"]
     if args.duration:
         cmd += [f"--duration={args.duration}"]

@@ -34,8 +34,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="hand controller wheel speeds in rad/s (default: the fastest recorded set)")
     p.add_argument("--topic", default=None, metavar="T",
                    help="camera topic (default: /camera/image_raw, else the bag's only Image topic)")
-    p.add_argument("--cmd-topic", default="/cmd_vel", metavar="T",
-                   help="command topic shown beside each frame when present (default: /cmd_vel)")
+    p.add_argument("--cmd-topic", default=None, metavar="T",
+                   help="command topic shown beside each frame when present (default: cmd_vel "
+                        "in the camera topic's namespace, e.g. /robot1/cmd_vel)")
     p.add_argument("--limit", type=int, default=0, metavar="N", help="first N frames only")
     p.add_argument("--json", action="store_true", help="one JSON object per frame")
     p.add_argument("--speed", type=float, default=None, metavar="X",
@@ -106,7 +107,7 @@ def pair_commands(frame_t: list[float], cmd_t: list[float], period: float) -> li
     return out
 
 
-def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = "/cmd_vel"):
+def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = None):
     """Yield (time [s], kind, message) for the camera topic ("image") and the commands ("cmd")."""
     try:
         from rosbags.highlevel import AnyReader
@@ -129,6 +130,9 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = "/c
         if not cam or len(topics) > 1:
             have = ", ".join(sorted({c.topic for c in images})) or "none"
             raise LinefollowError(f"{bag}: choose one camera topic with --topic (Image topics: {have})")
+        if cmd_topic is None:   # /robot1/camera/image_raw -> /robot1/cmd_vel
+            ns = topics[0].rsplit("/camera/", 1)[0] if "/camera/" in topics[0] else ""
+            cmd_topic = ns + "/cmd_vel"
         cmds = [c for c in reader.connections
                 if c.topic == cmd_topic and c.msgtype == "geometry_msgs/msg/Twist"]
         for conn, t_ns, raw in reader.messages(connections=cam + cmds):

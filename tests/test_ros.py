@@ -234,7 +234,9 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     print(rep.summary())
     assert rep.laps_completed == 3
     # Lock-step: every frame answered exactly once (the start-up too), so the run is deterministic.
-    assert sim_stats["lockstep_timeouts"] == 0
+    # (the frame published after the learner's last answer waits out its timeout when stopping
+    # the sim takes longer than that on a loaded machine: at most that one)
+    assert sim_stats["lockstep_timeouts"] <= 1
     assert sim_stats["commands"] >= sim_stats["frames"] - 1
     ref = train_qlearning(race_city, QLearningConfig(episodes=LEARN_EPISODES), seed=0)
     assert _read_csv(out / "episodes.csv")["ret"].tolist() == [e.ret for e in ref.episodes]

@@ -11,9 +11,18 @@ own ``publisherUpdate`` call would.
 
 from __future__ import annotations
 
-import socket
 import time
 import xmlrpc.client
+
+
+class _QuickTransport(xmlrpc.client.Transport):
+    """An XML-RPC transport that gives up after a second (a dead master must not block the
+    node's main loop); per connection, not socket.setdefaulttimeout, which rospy's threads share."""
+
+    def make_connection(self, host):
+        conn = super().make_connection(host)
+        conn.timeout = 1.0
+        return conn
 
 
 class MasterWatch:
@@ -29,15 +38,12 @@ class MasterWatch:
         self.reregistered = 0
 
     def _pid(self):
-        old = socket.getdefaulttimeout()
-        socket.setdefaulttimeout(1.0)
         try:
-            code, _, pid = xmlrpc.client.ServerProxy(self.uri).getPid("/linefollow_watch")
+            proxy = xmlrpc.client.ServerProxy(self.uri, transport=_QuickTransport())
+            code, _, pid = proxy.getPid("/linefollow_watch")
             return pid if code == 1 else None
         except (OSError, xmlrpc.client.Error):
             return None
-        finally:
-            socket.setdefaulttimeout(old)
 
     def check(self) -> None:
         """Called from the node's main loop: at most one master call per ``every`` seconds."""

@@ -206,10 +206,7 @@ class AgentNode:
         with self.lock:
             if not self.ready:   # starting or finished: still one answer (a stop) per frame
                 self.counts["not_ready"] += 1
-                try:
-                    self._publish_stop()
-                except Exception:  # publisher already closed at shutdown
-                    pass
+                self._try_stop()
                 return
             self._last_valid = time.monotonic()
             if self._stopped_by_watchdog:
@@ -373,10 +370,13 @@ class AgentNode:
     def _final_stop(self) -> None:
         with self.lock:
             self.ready = False
-            try:
-                self._publish_stop()
-            except Exception:  # publisher already closed at shutdown
-                pass
+            self._try_stop()
+
+    def _try_stop(self) -> None:
+        try:
+            self._publish_stop()
+        except Exception:  # publisher already closed at shutdown
+            pass
 
     def spin(self) -> bool:
         """Until learning is done or shutdown; runs the watchdog. True when interrupted (Ctrl-C)."""

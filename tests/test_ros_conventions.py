@@ -206,3 +206,34 @@ def test_the_package_builds_in_a_catkin_workspace(tmp_path):
     for f in ("package.xml", "launch/learn.launch", "launch/drive.launch", "rviz/linefollow.rviz"):
         assert (share / f).is_file(), f
     assert os.access(ws / "install" / "lib" / "linefollow" / "linefollow_ros", os.X_OK)
+
+
+def test_drive_launch_takes_a_q_table_or_a_model(tmp_path):
+    """drive.launch's `model` argument: the driver's command line (roslaunch --args)."""
+    from linefollow.ros.launcher import launch_env
+
+    env = launch_env(dict(os.environ, ROS_HOME=str(tmp_path)))
+    for arg, want in [("model:=/x/model.pt", "drive --model /x/model.pt --track race_city"),
+                      ("q_table:=/x/q.npy", "drive --q-table /x/q.npy --track race_city")]:
+        out = subprocess.run(["roslaunch", "--args", "/driver", "linefollow", "drive.launch", arg],
+                             env=env, capture_output=True, text=True, timeout=60)
+        assert out.returncode == 0, out.stderr
+        assert want in out.stdout, out.stdout
+
+
+def test_launch_wrapper_drives_with_markers(ros, tmp_path):
+    from linefollow.ros.latency import distinct_table
+
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    log = tmp_path / "d.log"
+    p = _launch(ros, ["drive", f"q_table:={table}", "sim:=true", "markers:=true"], log)
+    try:
+        _wait_for(lambda: {"/markers", "/cmd_vel", "/tf"} <= _topics(ros)[0], 60,
+                  "the driver's topics: " + log.read_text()[-2000:])
+        os.kill(p.pid, signal.SIGINT)
+        rc = p.wait(60)
+    finally:
+        RosMaster.stop(p)
+    assert rc == 0, log.read_text()[-3000:]
+    assert not {"/markers", "/cmd_vel", "/tf"} & _topics(ros)[0]

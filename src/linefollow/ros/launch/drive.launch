@@ -30,7 +30,7 @@
         args="drive $(arg source) --track $(arg track)">
     <param name="twist" value="$(arg twist)"/>
     <param name="reset" value="$(arg reset)"/>
-    <param name="markers" value="$(eval arg('markers') == 'true' or arg('rviz') == 'true')"/>
+    <param name="markers" value="$(eval str(arg('markers')).lower() == 'true' or str(arg('rviz')).lower() == 'true')"/>
   </node>
 
   <node if="$(arg rviz)" pkg="rviz" type="rviz" name="rviz"

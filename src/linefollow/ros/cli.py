@@ -253,11 +253,14 @@ def _run_learn(args) -> int:
     _ros_argv(args)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
     check_out(out)
-    from .rosutil import forget_private_params, init_node
+    from .rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
     try:
         return _learn(rospy, args, out)
+    except KeyboardInterrupt:   # a signal before learning started (node.run handles later ones)
+        print(f"interrupted before learning: {out} left as it was", file=sys.stderr)
+        return exit_code(True)
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
@@ -377,6 +380,8 @@ def _run_drive(args) -> int:
             interrupted = node.run()
         finally:
             node.write_stats()
+    except KeyboardInterrupt:   # before the node ran: it has published nothing
+        return exit_code(True)
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
@@ -423,10 +428,10 @@ def _run_sim(args) -> int:
         node = SimNode(rospy, track, sim_cfg, _sim_options(rospy, args, sim_cfg), args.stats)
         try:
             interrupted = node.run()
-        except KeyboardInterrupt:
-            interrupted = True
         finally:
             node.write_stats()
+    except KeyboardInterrupt:
+        interrupted = True
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")

@@ -76,7 +76,10 @@ rospy.Subscriber("/tf", TFMessage, lambda m: tf.extend(m.transforms), queue_size
 rospy.Subscriber("/tf_static", TFMessage, lambda m: static.extend(m.transforms), queue_size=None)
 rospy.Subscriber("/odom", Odometry, lambda m: odom.append(m), queue_size=None)
 rospy.Subscriber("/markers", MarkerArray, lambda m: markers.append(m), queue_size=None)
-time.sleep(4.0)
+deadline = time.time() + 45   # the nodes may still be starting on a loaded machine
+while time.time() < deadline and not (static and len(odom) >= 40 and any(
+        k.ns == "path" for m in markers for k in m.markers)):
+    time.sleep(0.1)
 def xyzq(p, q):
     return [p.x, p.y, p.z, q.x, q.y, q.z, q.w]
 by_stamp = {t.header.stamp.to_nsec(): t for t in tf}
@@ -109,7 +112,7 @@ def test_tf_frames_consistent_with_odom_and_markers(ros, tmp_path, race_city):
     ros.spawn(["ros", "sim"], "sim")
     ros.spawn(["ros", "drive", "--q-table", str(table), "--markers", "--reset", "none"], "drive")
     out = subprocess.run([sys.executable, "-c", _TF_CLIENT], env=ros.env, capture_output=True,
-                         text=True, timeout=60)
+                         text=True, timeout=120)
     assert out.returncode == 0, out.stderr[-3000:]
     r = json.loads(out.stdout.strip().splitlines()[-1])
     cam = CameraConfig()

@@ -17,6 +17,7 @@ import sys
 import time
 from pathlib import Path
 
+from .. import argtypes
 from ..errors import LinefollowError
 
 # option -> default (the original's names, relative): also read as private ROS parameters ~name.
@@ -53,6 +54,7 @@ def _pose(text: str) -> tuple[float, float, float]:
 
 
 def _add_ros_names(p, names: dict, numbers) -> None:
+    from ..config import PhysicsConfig
     from .params import fields
 
     g = p.add_argument_group("ROS names and conventions (also private parameters ~NAME)")
@@ -81,7 +83,10 @@ def _add_ros_names(p, names: dict, numbers) -> None:
         g.add_argument("--" + name.replace("_", "-"), dest=name, default=None,
                        metavar=None if "choices" in kw else "X",
                        help=f"{helps[name]} (default: {default})", **kw)
+    sim_options = {f.name for f in fields(PhysicsConfig)}
     for f in fields(numbers):   # checked (finite, in range) with the parameters, in params.py
+        if f.name in sim_options:   # --max-wheel-speed: the simulator option, read as this too
+            continue
         g.add_argument("--" + f.name.replace("_", "-"), dest=f.name, default=None, metavar="X",
                        help=f"{f.metadata['help']} (default: {f.default:g})")
 
@@ -107,7 +112,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
                          description="Q-learning exactly as `linefollow train`, one step per "
                                      "camera frame of a ROS topic.")
-    lp.add_argument("--seed", type=int, default=0, help="random seed of the exploration (default: 0)")
+    lp.add_argument("--seed", type=argtypes.seed, default=0,
+                    help="random seed of the exploration (default: 0)")
     lp.add_argument("--out", type=Path, default=None, metavar="DIR",
                     help="run folder: q_table.npy/txt, records.json, episodes.csv, config.json "
                          "(default: runs/ros-qlearning-seed<S>)")

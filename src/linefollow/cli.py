@@ -16,7 +16,8 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .config import ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, SimConfig
+from .config import (ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig, RewardConfig,
+                     SimConfig)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -78,6 +79,7 @@ def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:
         camera=config_from_options(args, CameraConfig, "camera-", base.camera),
         actions=config_from_options(args, ActionConfig, "", base.actions),
         physics=config_from_options(args, PhysicsConfig, "", physics),
+        reward=config_from_options(args, RewardConfig, "", base.reward),
     )
 
 
@@ -88,6 +90,7 @@ def add_sim_options(parser) -> None:
                         help="purely kinematic simulator: every PhysicsConfig effect off "
                              "(options below still apply on top)")
     add_config_options(parser, PhysicsConfig)
+    add_config_options(parser, RewardConfig)
 
 
 def add_track_options(parser, default: str | None = "race_city") -> None:
@@ -130,7 +133,9 @@ def _add_train(sub) -> None:
     add_config_options(p, QLearningConfig)
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="dqn: learning budget in environment steps (default: 200000)")
-    p.add_argument("--obs", choices=["rows", "row", "state"], default=None,
+    from .modes import OBS_MODES
+
+    p.add_argument("--obs", choices=list(OBS_MODES), default=None,
                    help="dqn: network input, the last k camera rows, one row, or the line state "
                         "(default: rows)")
     from .config import DQNConfig
@@ -155,6 +160,9 @@ def _run_train(args) -> int:
         raise LinefollowError("--num-envs must be at least 1")
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
+    if sim_cfg.actions.actions != "steer":
+        raise LinefollowError(f"--actions {sim_cfg.actions.actions}: the tabular learner "
+                              "(--algo qlearning) has the 7 steering actions only (--actions steer)")
     track = load_track_from(args)
     out = args.out or Path("runs") / f"qlearning-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.episodes, "train")

@@ -73,6 +73,33 @@ class ActionConfig(_Checked):
     sharp_divisor: float = _f(7.0, "sharp turn offset = speed / this", 1e-3, 1e6)
     middle_divisor: float = _f(8.5, "turn offset = speed / this", 1e-3, 1e6)
     slight_divisor: float = _f(10.0, "slight turn offset = speed / this", 1e-3, 1e6)
+    actions: str = _f("steer", "what a learner commands (modes.py): steer (the 7 steering actions "
+                      "at the base speed), steer-speed (7 steering x slower/keep/faster) or wheels "
+                      "(both wheel speeds, continuous)")
+    speed_step: float = _f(5.0, "steer-speed: base speed change of slower / faster [rad/s]", 0.0,
+                           1000.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from .modes import check_names
+
+        check_names(actions=self)
+
+
+@dataclass(frozen=True)
+class RewardConfig(_Checked):
+    """What a learner is rewarded for (modes.py)."""
+
+    reward: str = _f("table", "table (the original's reward of each line state) or progress "
+                     "(metres along the line per step, a penalty for losing the line)")
+    progress_per_metre: float = _f(1.0, "progress: reward per metre along the line", 0.0, 1e9)
+    lost_penalty: float = _f(10.0, "progress: penalty for losing the line", 0.0, 1e9)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from .modes import check_names
+
+        check_names(reward=self)
 
 
 @dataclass(frozen=True)
@@ -101,6 +128,7 @@ class SimConfig(_Checked):
     camera: CameraConfig = field(default_factory=CameraConfig)
     actions: ActionConfig = field(default_factory=ActionConfig)
     physics: "PhysicsConfig" = field(default_factory=lambda: PhysicsConfig())
+    reward: RewardConfig = field(default_factory=RewardConfig)
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -146,6 +174,10 @@ class PhysicsConfig(_Checked):
                            "compression (ground speed = (1 - slip) r w)", 0.0, 0.9)
     lateral_friction: float = _f(0.08, "friction coefficient limiting centripetal acceleration to "
                                  "mu g (the path curvature saturates); 0 = unlimited", 0.0, 100.0)
+    max_wheel_speed: float = _f(60.0, "motor saturation: commanded wheel speeds are clamped to "
+                                "[-this, this] [rad/s]", 1e-3, 1e4)
+    friction_circle: bool = _f(False, "limit longitudinal and lateral ground acceleration together "
+                               "to lateral-friction g (no braking harder than the tyres allow)")
     substep_rate: float = _f(210.0, "integration sub-steps per second (within each camera frame)",
                              1.0, 100000.0)
     # -- robustness settings for evaluation (neutral by default) ------------------------------
@@ -231,8 +263,10 @@ class DQNConfig(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.obs not in ("rows", "row", "state"):
-            raise ConfigError(f"obs = {self.obs!r}: choose rows, row or state")
+        from .modes import OBS_MODES
+
+        if self.obs not in OBS_MODES:
+            raise ConfigError(f"obs = {self.obs!r}: choose {', '.join(OBS_MODES)}")
         if self.epsilon_schedule not in ("linear", "exp"):
             raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
         self.hidden_sizes()

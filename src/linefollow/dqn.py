@@ -30,10 +30,10 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .actions import NUM_ACTIONS, wheel_table
+from . import config, modes
+from .actions import NUM_ACTIONS
 from .config import DQNConfig, SimConfig
 from .errors import LinefollowError
-from .perception import NUM_STATES
 from .track import Track
 
 INSTALL_HINT = ("DQN needs PyTorch: pip install 'linefollow[dqn]' (torch==2.13.0 on this machine: "
@@ -52,17 +52,11 @@ def _torch():
 # -- network and input ---------------------------------------------------------------------------
 
 
-def input_size(obs: str, k: int, width: int) -> int:
-    return {"state": NUM_STATES, "row": width, "rows": k * width}[obs]
-
-
-def encode_env_obs(obs_mode: str, obs: np.ndarray) -> np.ndarray:
-    """Batched env observations -> (N, D) uint8 network input (grey levels; one-hot x 255)."""
-    if obs_mode == "state":
-        out = np.zeros((len(obs), NUM_STATES), np.uint8)
-        out[np.arange(len(obs)), obs] = 255
-        return out
-    return np.ascontiguousarray(obs[:, ::3])      # R of R8G8B8 (the camera is grey: R = G = B)
+def discrete_actions(sim_cfg: SimConfig) -> None:
+    """LinefollowError unless the action mode is discrete (a Q-network scores each action)."""
+    if sim_cfg.actions.actions == "wheels":
+        raise LinefollowError("--actions wheels is continuous: a Q-network needs discrete actions "
+                              "(steer or steer-speed; --algo cem learns wheel speeds)")
 
 
 def build_qnet(n_in: int, hidden: tuple[int, ...], n_out: int = NUM_ACTIONS):
@@ -158,6 +152,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
     from .env import LineFollowVectorEnv
 
     sim_cfg = sim_cfg or SimConfig()
+    discrete_actions(sim_cfg)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 1])               # exploration and replay sampling
@@ -166,10 +161,11 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
                                random_start=cfg.random_start, start_lateral=cfg.start_lateral,
                                start_yaw=cfg.start_yaw, sim_cfg=sim_cfg, backend=backend)
     width = envs.sim.camera.shape[1]
-    n_in = input_size(cfg.obs, cfg.k, width)
+    seen = envs._fleet.obs
+    n_in, n_out = seen.input_size, envs._fleet.act.size
     hidden = cfg.hidden_sizes()
-    q_net = build_qnet(n_in, hidden)
-    target_net = build_qnet(n_in, hidden)
+    q_net = build_qnet(n_in, hidden, n_out)
+    target_net = build_qnet(n_in, hidden, n_out)
     target_net.load_state_dict(q_net.state_dict())
     optimizer = torch.optim.Adam(q_net.parameters(), lr=cfg.learning_rate)
     loss_fn = torch.nn.functional.smooth_l1_loss if cfg.huber else torch.nn.functional.mse_loss
@@ -194,7 +190,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
 
     result = DQNResult(model={})
     obs, _ = envs.reset(seed=seed)
-    x = encode_env_obs(cfg.obs, obs)
+    x = seen.encode(obs)
     resetting = np.zeros(n, dtype=bool)                  # this step only resets (NEXT_STEP)
     ep_ret = np.zeros(n)
     ep_len = np.zeros(n, dtype=np.int64)
@@ -214,10 +210,10 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
                 qv = q_net(torch.from_numpy(x).float().mul_(scale))
                 best_q, greedy = qv.max(dim=1)
             explore = rng.random(n) < epsilon
-            random_a = rng.integers(0, NUM_ACTIONS, size=n)
+            random_a = rng.integers(0, n_out, size=n)
             actions = np.where(explore, random_a, greedy.numpy())
             obs, reward, terminated, truncated, info = envs.step(actions)
-            x_next = encode_env_obs(cfg.obs, obs)
+            x_next = seen.encode(obs)
 
             # remember the transitions (not the reset steps of NEXT_STEP autoreset)
             real = ~resetting
@@ -307,7 +303,8 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
         "format": MODEL_FORMAT, "version": __version__,
         "algo": "double-dqn" if cfg.double else "dqn",
         "state_dict": {k: v.detach().clone() for k, v in q_net.state_dict().items()},
-        "n_inputs": n_in, "hidden": list(hidden), "obs": cfg.obs, "k": cfg.k, "width": width,
+        "n_inputs": n_in, "n_outputs": n_out, "hidden": list(hidden), "obs": cfg.obs, "k": cfg.k,
+        "width": width,
         "track": track.name, "seed": seed, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
     }
     return result
@@ -317,35 +314,36 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
 
 
 class DQNPolicy:
-    """Greedy driving from a Q-network; keeps its own stack of the last k camera rows.
+    """Greedy driving from a Q-network; sees what the env's observation mode shows (modes.py).
 
-    ``reset()`` (called by ``driving.drive`` after every reset of the robot) refills the stack
-    from the next frame, as the environment does after a reset.
+    ``reset()`` (called by ``driving.drive`` after every reset of the robot) starts the
+    observation afresh from the next frame, as the environment does after a reset.
     """
 
     def __init__(self, net, obs: str, k: int, sim_cfg: SimConfig, name: str = "dqn"):
         self.net = net.eval()
-        self.obs = obs
+        self.obs_mode = obs
         self.k = k if obs == "rows" else 1
         self.name = name
-        self.table = wheel_table(sim_cfg.actions)
-        self._stack: np.ndarray | None = None
+        self.sim_cfg = sim_cfg
+        self.act = modes.action_mode(sim_cfg, 1)
+        self._seen: modes.Observation | None = None
+        self._last = np.zeros((1, 2))
 
     def reset(self) -> None:
-        self._stack = None
+        self._seen = None
 
     def inputs(self, frame) -> np.ndarray:
-        if self.obs == "state":
-            return encode_env_obs("state", frame.state)
-        row = frame.image[:, frame.image.shape[1] // 2, :]
-        if self.obs == "row":
-            return row
-        if self._stack is None or self._stack.shape[0] != len(row):
-            self._stack = np.repeat(row[:, None, :], self.k, axis=1)
+        """The (N, D) uint8 network input of this frame (and the commands before it)."""
+        n = len(frame.state)
+        if self._seen is None or self._seen.n != n:
+            self._seen = modes.observation(self.obs_mode, n, frame.image.shape[2], self.k,
+                                           self.act.max if self.act.learns_speed else None)
+            self.act = modes.action_mode(self.sim_cfg, n)
+            self._seen.reset(np.arange(n), frame)
         else:
-            self._stack[:, :-1] = self._stack[:, 1:]
-            self._stack[:, -1] = row
-        return self._stack.reshape(len(row), -1)
+            self._seen.step(frame, self._last)
+        return self._seen.encode(self._seen.batch())
 
     def actions(self, frame) -> np.ndarray:
         torch = _torch()
@@ -355,7 +353,8 @@ class DQNPolicy:
         return q.argmax(dim=1).numpy()
 
     def wheels(self, frame) -> np.ndarray:
-        return self.table[self.actions(frame)]
+        self._last = self.act.wheels(self.actions(frame))
+        return self._last
 
 
 def save_model(model: dict, path: str | Path) -> None:
@@ -377,17 +376,23 @@ def load_model(path: str | Path) -> dict:
 
 
 def policy_from_model(model: dict, sim_cfg: SimConfig | None = None) -> DQNPolicy:
-    sim_cfg = sim_cfg or SimConfig()
+    sim_cfg = _model_actions(model, sim_cfg or SimConfig())
     if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
         raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
                               f"not {sim_cfg.camera.width}")
     _torch()
-    net = build_qnet(model["n_inputs"], tuple(model["hidden"]))
+    net = build_qnet(model["n_inputs"], tuple(model["hidden"]), model.get("n_outputs", NUM_ACTIONS))
     try:
         net.load_state_dict(model["state_dict"])
     except (RuntimeError, KeyError) as exc:
         raise LinefollowError(f"model weights do not fit its network: {exc}") from None
     return DQNPolicy(net, model["obs"], model["k"], sim_cfg, name=model.get("algo", "dqn"))
+
+
+def _model_actions(model: dict, sim_cfg: SimConfig) -> SimConfig:
+    """``sim_cfg`` with the action mode the model's outputs mean (its training config's)."""
+    mode = model.get("sim", {}).get("actions", {}).get("actions", "steer")
+    return config.replace(sim_cfg, actions=config.replace(sim_cfg.actions, actions=mode))
 
 
 def load_policy(path: str | Path, sim_cfg: SimConfig | None = None) -> DQNPolicy:

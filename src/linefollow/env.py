@@ -24,18 +24,27 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .actions import NUM_ACTIONS, STOP
+from . import config, modes
 from .config import SimConfig
-from .perception import NUM_STATES
+from .modes import OBS_MODES  # noqa: F401 - the public name of the observation modes
 from .sim import Frame, Simulator
 from .track import Pose, Track, load_track
 
-OBS_MODES = ("state", "row", "rows")
 RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
 
 
 def _as_track(track: str | Track, scale: float | None) -> Track:
     return track if isinstance(track, Track) else load_track(str(track), scale)
+
+
+def _with_modes(sim_cfg: SimConfig | None, actions: str | None, reward: str | None) -> SimConfig:
+    """``sim_cfg`` with the action and reward modes given to the env (None: keep its own)."""
+    cfg = sim_cfg or SimConfig()
+    if actions is not None:
+        cfg = config.replace(cfg, actions=config.replace(cfg.actions, actions=actions))
+    if reward is not None:
+        cfg = config.replace(cfg, reward=config.replace(cfg.reward, reward=reward))
+    return cfg
 
 
 def _as_pose(p: Any) -> Pose:
@@ -46,16 +55,13 @@ def _as_pose(p: Any) -> Pose:
 
 
 class _Fleet:
-    """N robots of one Simulator seen as N episodes: start poses, observations, info, trails."""
+    """N robots of one Simulator seen as N episodes: start poses, observations, actions,
+    rewards, info, trails (the modes are modes.py's)."""
 
     def __init__(self, n: int, track: str | Track, obs: str, k: int, max_steps: int | None,
                  random_start: bool, start_lateral: float, start_yaw: float,
                  sim_cfg: SimConfig | None, scale: float | None, backend: str | None,
                  trails: bool):
-        if obs not in OBS_MODES:
-            raise ValueError(f"obs must be one of {OBS_MODES}, not {obs!r}")
-        if int(k) < 1:
-            raise ValueError(f"k (rows stacked) must be at least 1, not {k}")
         if max_steps is not None and max_steps < 1:
             raise ValueError("max_steps must be at least 1 (or None for no limit)")
         if start_lateral < 0 or start_yaw < 0:
@@ -63,8 +69,6 @@ class _Fleet:
         self.track = _as_track(track, scale)
         self.sim = Simulator(self.track, n, sim_cfg, max_steps=max_steps, backend=backend)
         self.n = n
-        self.obs_mode = obs
-        self.k = int(k) if obs == "rows" else 1
         self.random_start = bool(random_start)
         self.start_lateral = float(start_lateral)
         self.start_yaw = float(start_yaw)
@@ -72,11 +76,14 @@ class _Fleet:
         h, w = self.sim.camera.shape
         self.width = w
         self.row_index = h // 2
-        if obs == "state":
-            self.space: spaces.Space = spaces.Discrete(NUM_STATES)
-        else:  # raw R8G8B8 bytes, as /camera/image_raw's data: 1-D so both checkers accept it
-            self.space = spaces.Box(0, 255, (self.k * w * 3,), np.uint8)
-        self.stack = np.zeros((n, self.k, w), np.uint8)      # last k grey rows, oldest first
+        cfg = self.sim.cfg
+        self.act = modes.action_mode(cfg, n)
+        self.obs = modes.observation(obs, n, w, k, cfg.physics.max_wheel_speed
+                                     if self.act.learns_speed else None)
+        self.rew = modes.reward_mode(cfg.reward, n)
+        self.obs_mode = obs
+        self.k = self.obs.k
+        self.space: spaces.Space = self.obs.space
         self.trails: list[list[tuple[float, float]]] | None = [[] for _ in range(n)] if trails else None
         self._renderer = None
 
@@ -102,34 +109,30 @@ class _Fleet:
         """Reset robots ``idx`` to ``poses`` (None: the default start, as ``start_pose`` gives
         when ``fixed_start``; the simulator caches its projection)."""
         frame = self.sim.reset(np.asarray(idx, dtype=np.int64), poses)
-        if self.obs_mode == "rows":
-            self.stack[idx] = frame.image[idx, self.row_index, None, :]
+        self.act.reset(idx)
+        self.rew.reset(idx, self.sim)
+        self.obs.reset(idx, frame)
         if self.trails is not None:
             for i in idx:
                 self.trails[i] = [(float(self.sim.x[i]), float(self.sim.y[i]))]
         return frame
 
-    def step(self, actions: np.ndarray) -> Frame:
-        frame = self.sim.step(actions)
-        if self.obs_mode == "rows":
-            st = self.stack
-            if self.k > 1:
-                st[:, :-1] = st[:, 1:]
-            st[:, -1] = frame.image[:, self.row_index]
+    def step(self, actions: np.ndarray, stop: np.ndarray | None = None):
+        """Checked actions for one frame (robots in ``stop`` stand still): (frame, rewards)."""
+        wheels = self.act.wheels(actions, stop)
+        frame = self.sim.step_wheels(wheels)
+        self.obs.step(frame, wheels)
+        reward = self.rew.rewards(frame, self.sim)
         if self.trails is not None:
             for i in range(self.n):
                 self.trails[i].append((float(self.sim.x[i]), float(self.sim.y[i])))
-        return frame
+        return frame, reward
 
     # -- observations and info ---------------------------------------------------------------
 
-    def observations(self, frame: Frame) -> np.ndarray:
+    def observations(self) -> np.ndarray:
         """Batched observations (N, ...) of every robot, fresh arrays."""
-        if self.obs_mode == "state":
-            return frame.state.copy()
-        if self.obs_mode == "row":
-            return np.repeat(frame.image[:, self.row_index], 3, axis=1)
-        return np.repeat(self.stack.reshape(self.n, -1), 3, axis=1)
+        return self.obs.batch()
 
     def info(self, i: int) -> dict[str, Any]:
         p = float(self.sim.progress[i])
@@ -173,6 +176,8 @@ _ARGS_DOC = """
         scale: metres per pixel of a PNG drawing given as ``track``.
         backend: ``"numba"`` or ``"numpy"`` simulator (default numba when installed).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (pygame window).
+        actions: ``"steer"``, ``"steer-speed"`` or ``"wheels"`` (default: ``sim_cfg``'s, steer).
+        reward: ``"table"`` or ``"progress"`` (default: ``sim_cfg``'s, table).
 """
 
 
@@ -197,6 +202,13 @@ class LineFollowEnv(gym.Env):
     | 5   | right          | (speed - speed/8.5, speed + speed/8.5) |
     | 6   | sharp right    | (speed - speed/7, speed + speed/7)   |
 
+    That is ``actions="steer"``, the default. ``actions="steer-speed"``: ``Discrete(21)``, action
+    = 3 x steering + speed change (slower, keep, faster by ``speed_step``; each episode starts at
+    the base speed). ``actions="wheels"``: ``Box(0, max_wheel_speed, (2,))``, the (right, left)
+    wheel speeds. Commands are clamped to [0, ``max_wheel_speed``]. When speed is learned
+    (steer-speed, wheels) the observation is a Dict: ``camera`` (below) and ``wheels``, the two
+    wheel speeds commanded in the last step (0 after a reset). All modes: modes.py.
+
     ## Observation Space
 
     | ``obs``  | space                                  | what                                  |
@@ -210,8 +222,10 @@ class LineFollowEnv(gym.Env):
 
     ## Rewards
 
-    The reward of the new line state: 0 in the middle (3), -1 slightly off (2, 4), -2 off (1, 5),
-    -3 far off (0, 6) and -1000 when the line is lost (7).
+    ``reward="table"`` (default): the reward of the new line state: 0 in the middle (3), -1
+    slightly off (2, 4), -2 off (1, 5), -3 far off (0, 6) and -1000 when the line is lost (7).
+    ``reward="progress"``: ``progress_per_metre`` x metres along the line in the step, minus
+    ``lost_penalty`` when the line is lost (``config.RewardConfig``).
 
     ## Starting State
 
@@ -235,55 +249,44 @@ class LineFollowEnv(gym.Env):
                  max_steps: int | None = 3500, random_start: bool = False,
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
-                 backend: str | None = None, render_mode: str | None = None):
+                 backend: str | None = None, render_mode: str | None = None,
+                 actions: str | None = None, reward: str | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self._fleet = _Fleet(1, track, obs, k, max_steps, random_start, start_lateral, start_yaw,
-                             sim_cfg, scale, backend, trails=render_mode is not None)
+                             _with_modes(sim_cfg, actions, reward), scale, backend,
+                             trails=render_mode is not None)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.observation_space = self._fleet.space
-        self.action_space = spaces.Discrete(NUM_ACTIONS)
-        self._act = np.zeros(1, dtype=np.int64)
+        self.action_space = self._fleet.act.space
         self._frame: Frame | None = None
         self._window = None
         self._clock = None
-        self._observe = {"state": self._obs_state, "row": self._obs_row, "rows": self._obs_rows}[obs]
-        # Without a row stack or a trail to keep, a step is the simulator's step alone.
-        plain = obs != "rows" and render_mode is None
-        self._advance = self.sim.step if plain else self._fleet.step
-
-    def _obs_state(self, frame: Frame):
-        return int(frame.state[0])
-
-    def _obs_row(self, frame: Frame):
-        return np.repeat(frame.image[0, self._fleet.row_index], 3)
-
-    def _obs_rows(self, frame: Frame):
-        return np.repeat(self._fleet.stack[0].ravel(), 3)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         pose = self._fleet.start_pose(self.np_random, options)
-        self._frame = frame = self._fleet.reset([0], [pose])
+        self._frame = self._fleet.reset([0], [pose])
         if self.render_mode == "human":
             self.render()
-        return self._observe(frame), self._fleet.info(0)
+        return self._fleet.obs.single(0), self._fleet.info(0)
 
     def step(self, action):
-        a = self._act
-        a[0] = action
-        if not 0 <= a[0] < NUM_ACTIONS:
-            raise ValueError(f"action must be 0-{NUM_ACTIONS - 1}, not {action!r}")
-        self._frame = frame = self._advance(a)
+        try:
+            a = self._fleet.act.check(action)
+        except ValueError:
+            raise ValueError(f"action must be in {self.action_space}, not {action!r}") from None
+        frame, reward = self._fleet.step(a)
+        self._frame = frame
         sim = self.sim
         p = float(sim.progress[0])
         info = {"progress": p, "laps": math.floor(p / self._fleet.length),
                 "cross_track": float(sim.cross_track[0])}
         if self.render_mode == "human":
             self.render()
-        return (self._observe(frame), float(frame.reward[0]), bool(frame.lost[0]),
+        return (self._fleet.obs.single(0), float(reward[0]), bool(frame.lost[0]),
                 bool(frame.truncated[0]), info)
 
     def render(self):
@@ -333,7 +336,8 @@ class LineFollowVectorEnv(VectorEnv):
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
-                 max_episode_steps: int | None = None):
+                 max_episode_steps: int | None = None, actions: str | None = None,
+                 reward: str | None = None):
         if num_envs < 1:
             raise ValueError("num_envs must be at least 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -343,11 +347,12 @@ class LineFollowVectorEnv(VectorEnv):
         self.num_envs = num_envs
         self.render_mode = render_mode
         self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,
-                             start_yaw, sim_cfg, scale, backend, trails=render_mode is not None)
+                             start_yaw, _with_modes(sim_cfg, actions, reward), scale, backend,
+                             trails=render_mode is not None)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.single_observation_space = self._fleet.space
-        self.single_action_space = spaces.Discrete(NUM_ACTIONS)
+        self.single_action_space = self._fleet.act.space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
         self.action_space = batch_space(self.single_action_space, num_envs)
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
@@ -386,17 +391,13 @@ class LineFollowVectorEnv(VectorEnv):
         poses = [self._fleet.start_pose(self._rng(i), options) for i in idx]
         self._frame = frame = self._fleet.reset(idx, poses)
         self._autoreset[mask] = False
-        return self._fleet.observations(frame), self._fleet.infos(mask)
+        return self._fleet.observations(), self._fleet.infos(mask)
 
     def step(self, actions):
-        actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
-        if actions.min() < 0 or actions.max() >= NUM_ACTIONS:
-            raise ValueError(f"actions must be 0-{NUM_ACTIONS - 1}, got {actions}")
-        again = self._autoreset
-        if again.any():
-            actions = np.where(again, STOP, actions)   # these robots are reset below, unmoved
-        frame = self._fleet.step(actions)
-        reward = frame.reward.copy()
+        actions = self._fleet.act.check(actions)
+        again = self._autoreset      # these robots stand still and are reset below
+        frame, reward = self._fleet.step(actions, again)
+        reward = reward.copy()
         terminated = frame.lost.copy()
         truncated = frame.truncated.copy()
         if again.any():
@@ -411,7 +412,7 @@ class LineFollowVectorEnv(VectorEnv):
             truncated[again] = False
         self._frame = frame
         self._autoreset = terminated | truncated
-        return (self._fleet.observations(frame), reward, terminated, truncated,
+        return (self._fleet.observations(), reward, terminated, truncated,
                 self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
 
     def render(self):

@@ -114,8 +114,14 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="learn to follow the line (Q-learning by default)",
                        description="Learn on the embedded simulator; writes a run folder.")
     add_track_options(p)
-    p.add_argument("--algo", default="qlearning", choices=["qlearning", "dqn", "double-dqn"],
-                   help="learning algorithm (default: qlearning, the original's)")
+    from . import presets
+
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="a named set of the options below; options given explicitly override "
+                        "it. " + presets.describe())
+    p.add_argument("--algo", default=None, choices=["qlearning", "dqn", "double-dqn", "cem"],
+                   help="learning algorithm (default: qlearning, the original's; cem: the "
+                        "racing driver of --preset race)")
     p.add_argument("--seed", type=int, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
@@ -142,16 +148,26 @@ def _add_train(sub) -> None:
 
     add_config_options(p, DQNConfig, prefix="dqn-",
                        skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
+    from .config import CEMConfig
+
+    add_config_options(p, CEMConfig, prefix="cem-")
     add_sim_options(p)
     p.set_defaults(run=_run_train)
 
 
 def _run_train(args) -> int:
+    from . import presets
+
+    presets.apply(args)
+    args.algo = args.algo or "qlearning"
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)
+    if args.algo in ("dqn", "double-dqn"):
+        return importlib.import_module(".dqn", __package__).run_train(args)
+    if args.algo == "cem":
+        return importlib.import_module(".cem", __package__).run_train(args)
     if args.algo != "qlearning":
-        mod = importlib.import_module(".dqn", __package__)
-        return mod.run_train(args)
+        raise LinefollowError(f"--algo {args.algo} is not in this build of linefollow")
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning

@@ -170,12 +170,15 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
 
             table = train_qlearning(race_city(), sim_cfg=sim_cfg, seed=q_seed).table
         drivers["q-table"] = lambda: QTablePolicy(table, sim_cfg)
-    if model is not None and "dqn" in which:
+    models = [model] if isinstance(model, (str, Path)) else list(model or [])
+    if models and "dqn" in which:
         import importlib
 
         dqn = importlib.import_module(".dqn", __package__)
-        policy = dqn.load_policy(model, sim_cfg)
-        drivers["dqn"] = lambda: policy
+        for path in models:
+            policy = dqn.load_policy(path, sim_cfg)
+            name = policy.name if len(models) == 1 else f"{policy.name} {Path(path).parent.name}"
+            drivers[name] = (lambda p: lambda: p)(policy)
     return drivers
 
 
@@ -263,8 +266,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--q-table", type=Path, default=None, metavar="FILE",
                    help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
     p.add_argument("--q-seed", type=int, default=0, help="seed of that learning (default: 0)")
-    p.add_argument("--model", type=Path, default=None, metavar="FILE",
-                   help="a DQN model (train --algo dqn); its column is left out without one")
+    p.add_argument("--model", type=Path, action="append", default=None, metavar="FILE",
+                   help="a model.pt (train --algo dqn, or --preset race); give it again for more "
+                        "(each a driver named after its algorithm and folder); left out without one")
     p.add_argument("--drivers", default="hand,pid,q-table,dqn", metavar="LIST",
                    help="drivers to include (default: all available)")
     g = p.add_argument_group("robustness (off by default)")

@@ -270,3 +270,24 @@ class DQNConfig(_Checked):
         if self.epsilon_schedule not in ("linear", "exp"):
             raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
         self.hidden_sizes()
+
+
+@dataclass(frozen=True)
+class CEMConfig(_Checked):
+    """The learned racing driver: cross-entropy method on a small network (cem.py)."""
+
+    generations: int = _f(100, "generations (each: every candidate drives every training track)", 1,
+                          10**6)
+    population: int = _f(48, "candidate networks per generation (even: mirrored pairs)", 2, 10**5)
+    elite_fraction: float = _f(0.25, "fraction of the population the next Gaussian is fitted to",
+                               1e-6, 1.0)
+    sigma_init: float = _f(0.5, "initial standard deviation of every weight", 0.0, 100.0)
+    sigma_keep: float = _f(0.1, "share of the old standard deviation kept at each refit", 0.0, 1.0)
+    sigma_floor: float = _f(1e-3, "added to every standard deviation at each refit", 0.0, 100.0)
+    hidden: int = _f(16, "hidden units of the network (one tanh layer)", 1, 4096)
+    k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
+    # Random tracks with seeds well away from the held-out random:9000-9019 of the README.
+    tracks: str = _f("race_city,random:1001..1008", "training tracks, comma-separated, random:A..B "
+                     "for a range (every generation drives from random points of each)")
+    starts: int = _f(2, "random starting points per track and generation", 1, 10**4)
+    horizon_s: float = _f(20.0, "simulated seconds of each episode", 0.1, 1e5)

@@ -370,13 +370,21 @@ def load_model(path: str | Path) -> dict:
         model = torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt or not a torch file
         raise LinefollowError(f"{path}: not a readable DQN model ({type(exc).__name__})") from None
-    if not isinstance(model, dict) or model.get("format") != MODEL_FORMAT:
-        raise LinefollowError(f"{path}: not a linefollow DQN model (train one with --algo dqn)")
+    from .cem import MODEL_FORMAT as CEM_FORMAT
+
+    if not isinstance(model, dict) or model.get("format") not in (MODEL_FORMAT, CEM_FORMAT):
+        raise LinefollowError(f"{path}: not a linefollow DQN model or CEM driver (train one "
+                              "with --algo dqn or --preset race)")
     return model
 
 
-def policy_from_model(model: dict, sim_cfg: SimConfig | None = None) -> DQNPolicy:
+def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
+    """The driving policy of a loaded model: a DQN's greedy one or the CEM driver."""
     sim_cfg = _model_actions(model, sim_cfg or SimConfig())
+    if model.get("algo") == "cem":
+        from . import cem
+
+        return cem.policy_from_model(model, sim_cfg)
     if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
         raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
                               f"not {sim_cfg.camera.width}")
@@ -395,7 +403,7 @@ def _model_actions(model: dict, sim_cfg: SimConfig) -> SimConfig:
     return config.replace(sim_cfg, actions=config.replace(sim_cfg.actions, actions=mode))
 
 
-def load_policy(path: str | Path, sim_cfg: SimConfig | None = None) -> DQNPolicy:
+def load_policy(path: str | Path, sim_cfg: SimConfig | None = None):
     """The greedy policy of a ``model.pt`` written by ``linefollow train --algo dqn``."""
     return policy_from_model(load_model(path), sim_cfg)
 
@@ -426,6 +434,7 @@ def run_train(args) -> int:
         raise LinefollowError("--num-envs must be at least 1")
     cfg = config_from_args(args)
     sim_cfg = sim_config_from_options(args)
+    discrete_actions(sim_cfg)
     track = load_track_from(args)
     out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.steps, f"train {args.algo}")

@@ -1,0 +1,315 @@
+"""A learned racing driver: the cross-entropy method on a small network, wheel speeds out.
+
+The driver sees what the robot knows: the last k camera rows and the two wheel speeds it
+commanded last (``modes.observation("rows", ..., wheel_max)``), never its map pose. A fixed first
+stage reads each row as perception does (line pixels <= 50) and keeps where the line is (its
+centre, -1 left .. 1 right) and how wide it looks; a tanh MLP turns these 2k + 2 numbers into a
+speed (a sigmoid of the wheel-speed cap) and a turn (right = speed (1 + turn), left = speed
+(1 - turn), tanh), clamped to [0, max_wheel_speed] by ``actions="wheels"``.
+
+Learning (``train_cem``) is policy search by the cross-entropy method: each generation draws a
+population of weight vectors around a Gaussian (mirrored pairs), drives every one of them from the
+same random points of every training track for ``horizon_s`` simulated seconds (one batched
+simulator per track, all candidates at once), scores each by its return under
+``reward="progress"`` (metres along the line, ``lost_penalty`` when the line is lost, which ends
+its episode), and refits the Gaussian to the best ``elite_fraction`` (log-rank weights). The
+model is the final mean. Everything is drawn from one numpy Generator seeded by ``seed``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from . import __version__, modes, perception
+from .config import CEMConfig, SimConfig
+from .errors import LinefollowError
+from .sim import Simulator
+from .track import Pose, Track, load_track
+
+MODEL_FORMAT = "linefollow-cem-1"
+
+
+# -- the network ---------------------------------------------------------------------------------
+
+
+def features(stack: np.ndarray, wheels: np.ndarray, wheel_max: float) -> np.ndarray:
+    """(N, 2k + 2): line centre (-1 .. 1, 0 when none) and width (x 4, fraction of the row) of
+    each of the k rows (N, k, W), then the wheel speeds / max."""
+    width = stack.shape[-1]
+    left, right = perception.edges(perception.segment(stack))
+    seen = left < width
+    centre = np.where(seen, (left + (width - right)) / width - 1.0, 0.0)
+    wide = np.where(seen, (width - right - left) / width, 0.0) * 4.0
+    return np.concatenate([centre, wide, wheels / wheel_max], axis=1)
+
+
+def shapes(n_in: int, hidden: int) -> list[tuple[int, ...]]:
+    return [(n_in, hidden), (hidden,), (hidden, 2), (2,)]
+
+
+def unpack(theta: np.ndarray, n_in: int, hidden: int) -> list[np.ndarray]:
+    """(P, D) weight vectors -> the P networks' weight arrays, each with a leading P axis."""
+    out, i = [], 0
+    for s in shapes(n_in, hidden):
+        n = int(np.prod(s))
+        out.append(theta[:, i:i + n].reshape((len(theta),) + s))
+        i += n
+    return out
+
+
+def n_weights(n_in: int, hidden: int) -> int:
+    return sum(int(np.prod(s)) for s in shapes(n_in, hidden))
+
+
+def wheel_command(net: list[np.ndarray], x: np.ndarray, wheel_max: float) -> np.ndarray:
+    """P networks on inputs (P, M, D) -> wheel speeds (P, M, 2) (right, left), unclamped."""
+    w1, b1, w2, b2 = net
+    h = np.tanh(np.einsum("pmd,pdh->pmh", x, w1) + b1[:, None])
+    o = np.einsum("pmh,pho->pmo", h, w2) + b2[:, None]
+    speed = wheel_max / (1.0 + np.exp(-o[..., 0]))
+    turn = np.tanh(o[..., 1])
+    return np.stack([speed * (1.0 + turn), speed * (1.0 - turn)], axis=-1)
+
+
+# -- learning ------------------------------------------------------------------------------------
+
+
+@dataclass
+class Generation:
+    generation: int
+    best: float            # best return of a candidate (mean over its episodes)
+    mean: float
+    elite: float           # mean return of the elite
+    sigma: float           # mean standard deviation of the search distribution afterwards
+    lost: float            # fraction of episodes that lost the line
+
+
+@dataclass
+class CEMResult:
+    model: dict
+    generations: list[Generation] = field(default_factory=list)
+    steps: int = 0                 # robot steps simulated
+    wall_time_s: float = 0.0
+    cpu_time_s: float = 0.0
+    interrupted: bool = False
+
+    def records(self) -> dict:
+        last = self.generations[-1] if self.generations else None
+        return {"learning_time_s": round(self.wall_time_s, 3), "cpu_time_s": round(self.cpu_time_s, 3),
+                "steps": self.steps, "generations": len(self.generations),
+                "last_mean_return": round(last.mean, 3) if last else None,
+                "last_best_return": round(last.best, 3) if last else None,
+                "interrupted": self.interrupted}
+
+    def generations_csv(self) -> str:
+        rows = ["generation,best,mean,elite,sigma,lost"]
+        rows += [f"{g.generation},{g.best:.4f},{g.mean:.4f},{g.elite:.4f},{g.sigma:.5f},{g.lost:.4f}"
+                 for g in self.generations]
+        return "\n".join(rows) + "\n"
+
+
+class _Course:
+    """One training track: a batched simulator for all candidates x starts."""
+
+    def __init__(self, track: Track, count: int, sim_cfg: SimConfig, k: int, backend):
+        self.track = track
+        self.sim = Simulator(track, count, sim_cfg, max_steps=None, backend=backend)
+        w = self.sim.camera.shape[1]
+        self.obs = modes.observation("rows", count, w, k, sim_cfg.physics.max_wheel_speed)
+        self.act = modes.action_mode(sim_cfg, count)
+        self.reward = modes.reward_mode(sim_cfg.reward, count)
+
+    def poses(self, rng: np.random.Generator, starts: int) -> list[Pose]:
+        """Random points of the line, heading along it."""
+        out = []
+        for s in rng.uniform(0.0, self.track.length, size=starts):
+            xy, yaw = self.track.line.point_at(float(s))
+            out.append(Pose(float(xy[0]), float(xy[1]), float(yaw), "random"))
+        return out
+
+    def returns(self, net, pop: int, poses: list[Pose], steps: int, n_in: int):
+        """(pop,) mean return over the poses, and the fraction of episodes lost."""
+        n = self.sim.n
+        idx = np.arange(n)
+        frame = self.sim.reset(idx, [poses[j % len(poses)] for j in range(n)])
+        self.act.reset(idx)
+        self.reward.reset(idx, self.sim)
+        self.obs.reset(idx, frame)
+        wmax = self.act.max
+        alive = np.ones(n, dtype=bool)
+        ret = np.zeros(n)
+        for _ in range(steps):
+            x = features(self.obs.stack, self.obs.wheels, wmax).reshape(pop, -1, n_in)
+            wheels = self.act.wheels(wheel_command(net, x, wmax).reshape(n, 2), ~alive)
+            frame = self.sim.step_wheels(wheels)
+            self.obs.step(frame, wheels)
+            ret += np.where(alive, self.reward.rewards(frame, self.sim), 0.0)
+            alive &= ~frame.lost
+            if not alive.any():
+                break
+        return ret.reshape(pop, -1).mean(axis=1), 1.0 - alive.mean()
+
+
+def _check(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
+    if sim_cfg.actions.actions != "wheels":
+        raise LinefollowError("--algo cem learns wheel speeds: use --actions wheels (as --preset race)")
+    if sim_cfg.reward.reward != "progress":
+        raise LinefollowError("--algo cem maximises the progress reward: use --reward progress")
+    if cfg.population % 2:
+        raise LinefollowError("--cem-population must be even (mirrored pairs)")
+    return [load_track(t) for t in track_names(cfg.tracks)]
+
+
+def track_names(text: str) -> list[str]:
+    """``"race_city,random:1001..1003"`` -> race_city, random:1001, random:1002, random:1003."""
+    names = []
+    for part in (p.strip() for p in text.split(",")):
+        if part.startswith("random:") and ".." in part:
+            try:
+                lo, hi = (int(v) for v in part[len("random:"):].split(".."))
+            except ValueError:
+                raise LinefollowError(f"--cem-tracks: {part!r} is not random:A..B") from None
+            names += [f"random:{s}" for s in range(lo, hi + 1)]
+        elif part:
+            names.append(part)
+    return names
+
+
+def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, seed: int = 0,
+              on_generation=None, backend: str | None = None) -> CEMResult:
+    """Learn a driver; Ctrl-C (also from ``on_generation(gen, result)``) keeps what was learned."""
+    sim_cfg = sim_cfg or SimConfig()
+    tracks = _check(cfg, sim_cfg)
+    if not tracks:
+        raise LinefollowError("--cem-tracks names no track")
+    rng = np.random.default_rng([seed, 7])
+    pop, n_in = cfg.population, 2 * cfg.k + 2
+    dim = n_weights(n_in, cfg.hidden)
+    courses = [_Course(t, pop * cfg.starts, sim_cfg, cfg.k, backend) for t in tracks]
+    steps = max(1, int(round(cfg.horizon_s * sim_cfg.camera.rate)))
+    mean, sigma = np.zeros(dim), np.full(dim, cfg.sigma_init)
+    n_elite = max(1, int(round(cfg.elite_fraction * pop)))
+    weights = np.log(n_elite + 0.5) - np.log(np.arange(1, n_elite + 1))
+    weights /= weights.sum()
+    result = CEMResult(model={})
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        for g in range(cfg.generations):
+            eps = rng.standard_normal((pop // 2, dim))
+            theta = np.concatenate([mean + sigma * eps, mean - sigma * eps])
+            net = unpack(theta, n_in, cfg.hidden)
+            score, lost = np.zeros(pop), 0.0
+            for c in courses:
+                r, l = c.returns(net, pop, c.poses(rng, cfg.starts), steps, n_in)
+                score += r / len(courses)
+                lost += l / len(courses)
+            result.steps += steps * pop * cfg.starts * len(courses)
+            elite = theta[np.argsort(-score, kind="stable")[:n_elite]]
+            sigma = (np.sqrt(weights @ (elite - mean) ** 2) * (1 - cfg.sigma_keep)
+                     + cfg.sigma_keep * sigma + cfg.sigma_floor)
+            mean = weights @ elite
+            result.generations.append(Generation(g, float(score.max()), float(score.mean()),
+                                                 float(np.sort(score)[-n_elite:].mean()),
+                                                 float(sigma.mean()), float(lost)))
+            result.model = _model(mean, cfg, sim_cfg, seed, n_in)
+            if on_generation is not None:
+                on_generation(result.generations[-1], result)
+    except KeyboardInterrupt:
+        result.interrupted = True
+    if not result.model:
+        result.model = _model(mean, cfg, sim_cfg, seed, n_in)
+    result.wall_time_s = time.perf_counter() - t0
+    result.cpu_time_s = time.process_time() - c0
+    return result
+
+
+def _model(mean: np.ndarray, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, n_in: int) -> dict:
+    return {"format": MODEL_FORMAT, "version": __version__, "algo": "cem",
+            "weights": mean.tolist(), "n_inputs": n_in, "hidden": cfg.hidden, "k": cfg.k,
+            "obs": "rows", "seed": seed, "cem": asdict(cfg), "sim": asdict(sim_cfg)}
+
+
+# -- driving -------------------------------------------------------------------------------------
+
+
+class CEMPolicy:
+    """Drives with a learned network (``driving.Policy``); keeps its own rows and wheel speeds."""
+
+    def __init__(self, model: dict, sim_cfg: SimConfig, name: str = "cem"):
+        self.name = name
+        self.k, self.hidden, self.n_in = int(model["k"]), int(model["hidden"]), int(model["n_inputs"])
+        theta = np.asarray(model["weights"], dtype=np.float64)
+        if theta.shape != (n_weights(self.n_in, self.hidden),) or self.n_in != 2 * self.k + 2:
+            raise LinefollowError("model weights do not fit its network")
+        self.net = unpack(theta[None], self.n_in, self.hidden)
+        self.sim_cfg = sim_cfg
+        self.reset()
+
+    def reset(self) -> None:
+        self._seen: modes.Observation | None = None
+        self._last = np.zeros((1, 2))
+
+    def wheels(self, frame) -> np.ndarray:
+        n = len(frame.state)
+        if self._seen is None or self._seen.n != n:
+            self.act = modes.action_mode(self.sim_cfg, n)
+            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.act.max)
+            self._seen.reset(np.arange(n), frame)
+        else:
+            self._seen.step(frame, self._last)
+        wmax = self.act.max
+        x = features(self._seen.stack, self._seen.wheels, wmax)[None]
+        self._last = self.act.wheels(wheel_command(self.net, x, wmax)[0])
+        return self._last
+
+
+def policy_from_model(model: dict, sim_cfg: SimConfig) -> CEMPolicy:
+    return CEMPolicy(model, sim_cfg)
+
+
+# -- command line --------------------------------------------------------------------------------
+
+
+def run_train(args) -> int:
+    """``linefollow train --algo cem`` (``--preset race``): learn, then write the run folder."""
+    from .cli import config_from_options, sim_config_from_options
+    from .dqn import save_model
+    from .progress import Progress
+    from .rundir import RunFolder
+
+    cfg = config_from_options(args, CEMConfig, "cem-")
+    sim_cfg = sim_config_from_options(args)
+    _check(cfg, sim_cfg)
+    from .dqn import _torch
+
+    _torch()    # model.pt is a torch file: fail before learning, not after
+    out = args.out or f"runs/cem-seed{args.seed}"
+    bar = None if args.quiet else Progress(cfg.generations, "train cem")
+
+    def on_generation(gen, res):
+        if bar is not None:
+            bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} m, "
+                                           f"lost {100 * gen.lost:.0f} %")
+
+    with RunFolder(out) as run:
+        result = train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
+                           backend=args.backend)
+        if bar is not None:
+            bar.close()
+        save_model(result.model, run.path("model.pt"))
+        run.write_text("generations.csv", result.generations_csv())
+        run.write_json("records.json", {"algo": "cem", "seed": args.seed, **result.records()})
+        run.write_json("config.json", {"algo": "cem", "track": "race_city", "scale": None,
+                                       "seed": args.seed, "preset": getattr(args, "preset", None),
+                                       "cem": asdict(cfg), "sim": asdict(sim_cfg),
+                                       "version": __version__})
+    r = result.records()
+    note = " (interrupted: saved what was learned)" if result.interrupted else ""
+    print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
+          f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){note}; last generation: "
+          f"mean return {r['last_mean_return']}, best {r['last_best_return']}")
+    print(f"saved {out}/model.pt, records.json, generations.csv, config.json")
+    return 130 if result.interrupted else 0

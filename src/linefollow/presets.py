@@ -1,0 +1,41 @@
+"""``linefollow train --preset NAME``: named sets of train options, each defined here once.
+
+A preset fills in the options the user did not give (explicit options override it); the values
+are the option destinations of ``linefollow train`` (``cli._add_train``).
+"""
+
+from __future__ import annotations
+
+from .errors import LinefollowError
+
+# name -> (what it is, the options it sets)
+PRESETS: dict[str, tuple[str, dict]] = {
+    "original": ("today's default, the original's tabular Q-learning at the fixed 15 rad/s",
+                 {"algo": "qlearning"}),
+    "race": ("the recommended learned racing driver: the cross-entropy method on camera rows and "
+             "wheel speeds, wheel speeds out, with the --cem-* defaults (trained on race_city "
+             "and random tracks, never the held-out random:9000-9019)",
+             {"algo": "cem", "actions": "wheels", "reward": "progress", "lost_penalty": 20.0}),
+    "speed4": ("the original's speed learner Speed_4", {"algo": "q-speed"}),
+}
+
+
+def describe() -> str:
+    """The --preset help: every preset with what it sets."""
+    parts = []
+    for name, (what, opts) in PRESETS.items():
+        sets = ", ".join(f"--{k.replace('_', '-')} {v}" for k, v in opts.items())
+        parts.append(f"{name}: {what} ({sets})")
+    return "; ".join(parts)
+
+
+def apply(args) -> None:
+    """Fill in ``args.preset``'s values where the user gave no option (None)."""
+    name = getattr(args, "preset", None)
+    if name is None:
+        return
+    if name not in PRESETS:
+        raise LinefollowError(f"--preset {name!r} does not exist; choose {', '.join(PRESETS)}")
+    for dest, value in PRESETS[name][1].items():
+        if getattr(args, dest, None) is None:
+            setattr(args, dest, value)

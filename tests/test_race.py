@@ -1,0 +1,131 @@
+"""The learned racing driver (cem.py) and train --preset: it learns speed, presets, bad input."""
+
+import json
+
+import numpy as np
+import pytest
+
+from linefollow import cem, presets
+from linefollow.cli import build_parser, main
+from linefollow.config import ActionConfig, CEMConfig, RewardConfig, SimConfig
+from linefollow.driving import QTablePolicy
+from linefollow.sim import Simulator
+from linefollow.track import race_city
+
+from .test_cli import assert_one_line_error, run_cli
+
+pytest.importorskip("torch")
+
+# A short learning: a few small generations on race_city alone.
+SHORT = ["--cem-generations", "6", "--cem-population", "16", "--cem-tracks", "race_city",
+         "--cem-horizon-s", "8", "--cem-starts", "2"]
+
+
+@pytest.fixture(scope="module")
+def short_race(tmp_path_factory):
+    out = tmp_path_factory.mktemp("race")
+    assert main(["train", "--preset", "race", "--seed", "0", "--out", str(out), "--quiet",
+                 *SHORT]) == 0
+    return out
+
+
+def progress_per_step(track, policy, sim_cfg, steps=300):
+    """Metres along the line per step until the line is lost (or ``steps`` steps)."""
+    sim = Simulator(track, 1, sim_cfg, max_steps=None)
+    frame = sim.reset()
+    for n in range(1, steps + 1):
+        frame = sim.step_wheels(np.asarray(policy.wheels(frame), dtype=float).reshape(1, 2))
+        if frame.lost[0]:
+            break
+    return float(sim.progress[0]) / n
+
+
+def test_a_short_race_run_beats_the_fixed_speed_q_table(short_race, trained_q):
+    from linefollow import dqn
+
+    sim_cfg = SimConfig()
+    policy = dqn.load_policy(short_race / "model.pt", sim_cfg)
+    assert policy.name == "cem"
+    track = race_city()
+    learned = progress_per_step(track, policy, sim_cfg)
+    table = progress_per_step(track, QTablePolicy(trained_q.table, sim_cfg), sim_cfg)
+    assert learned > 1.2 * table > 0
+
+
+def test_the_run_folder_and_drive_use_the_trained_settings(short_race, capsys):
+    cfg = json.loads((short_race / "config.json").read_text())
+    assert cfg["preset"] == "race" and cfg["sim"]["actions"]["actions"] == "wheels"
+    assert cfg["sim"]["reward"] == {"reward": "progress", "progress_per_metre": 1.0,
+                                    "lost_penalty": 20.0}
+    rows = (short_race / "generations.csv").read_text().splitlines()
+    assert rows[0].startswith("generation,best,mean") and len(rows) == 7
+    rec = json.loads((short_race / "records.json").read_text())
+    assert rec["generations"] == 6 and rec["cpu_time_s"] > 0
+    main(["drive", "--model", str(short_race / "model.pt"), "--laps", "1", "--max-time", "10",
+          "--json"])
+    rep = json.loads(capsys.readouterr().out)
+    assert rep["policy"] == "cem" and rep["mean_speed_m_per_s"] > 0.6   # faster than 15 rad/s
+
+
+def test_wheel_commands_never_exceed_the_cap(short_race):
+    from linefollow import dqn
+    from linefollow.config import PhysicsConfig
+
+    cfg = SimConfig(physics=PhysicsConfig(max_wheel_speed=12.0))
+    policy = dqn.load_policy(short_race / "model.pt", cfg)
+    sim = Simulator(race_city(), 1, cfg)
+    frame = sim.reset()
+    for _ in range(50):
+        w = policy.wheels(frame)
+        assert 0.0 <= w.min() and w.max() <= 12.0
+        frame = sim.step_wheels(w)
+
+
+def test_same_seed_same_driver_other_seed_another():
+    cfg = CEMConfig(generations=2, population=8, tracks="race_city", horizon_s=2.0, starts=1)
+    sim_cfg = SimConfig(actions=ActionConfig(actions="wheels"), reward=RewardConfig(reward="progress"))
+    a = cem.train_cem(cfg, sim_cfg, seed=1)
+    b = cem.train_cem(cfg, sim_cfg, seed=1)
+    c = cem.train_cem(cfg, sim_cfg, seed=2)
+    assert a.model["weights"] == b.model["weights"] != c.model["weights"]
+    assert a.generations_csv() == b.generations_csv()
+
+
+def test_presets_fill_in_only_what_was_not_given():
+    args = build_parser().parse_args(["train", "--preset", "race", "--lost-penalty", "5"])
+    presets.apply(args)
+    assert (args.algo, args.actions, args.reward, args.lost_penalty) == ("cem", "wheels",
+                                                                        "progress", 5.0)
+    args = build_parser().parse_args(["train", "--preset", "speed4"])
+    presets.apply(args)
+    assert args.algo == "q-speed"
+    args = build_parser().parse_args(["train", "--preset", "original"])
+    presets.apply(args)
+    assert args.algo == "qlearning" and args.actions is None
+
+
+def test_help_says_what_each_preset_sets(capsys):
+    with pytest.raises(SystemExit):
+        main(["train", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    for name in presets.PRESETS:
+        assert f"{name}:" in text
+    assert "--actions wheels" in text and "--algo q-speed" in text
+
+
+def test_cem_track_ranges():
+    assert cem.track_names("race_city, random:3..5") == ["race_city", "random:3", "random:4",
+                                                         "random:5"]
+
+
+@pytest.mark.parametrize("argv", [
+    ["--preset", "nope"],
+    ["--actions", "wheels"],                      # the tabular learner has discrete steering
+    ["--algo", "cem", "--actions", "steer", "--reward", "progress"],
+    ["--algo", "dqn", "--actions", "wheels"],
+    ["--actions", "fly"],
+    ["--preset", "race", "--cem-tracks", "random:x..y"],
+])
+def test_bad_input_is_one_error_line(tmp_path, argv):
+    assert_one_line_error(run_cli("train", "--out", tmp_path / "r", "--quiet", *argv))
+    assert not (tmp_path / "r").exists()

@@ -5,8 +5,9 @@
 For each run folder (from ``linefollow train --preset race --out RUN_DIR``) it drives its
 model.pt, as ``linefollow drive --model RUN_DIR/model.pt --track T --laps 3`` does, on race_city
 and on random:9000-9019 (3 laps from the default start, a line loss counts as a failure), and
-prints laps, lap times and, where ``linefollow.limit.lap_limit`` exists, the ratio to each
-track's minimum lap time.
+prints laps, lap times and the ratio of the mean lap time to each track's minimum lap time:
+``linefollow.limit.lap_limit`` where it exists, else ``interim_limit`` below (the same
+point-mass speed profile; it gives race_city 30.85 s, the issue's 30.9 s).
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from linefollow import cli, dqn
 from linefollow.driving import drive
 from linefollow.track import load_track
@@ -23,11 +26,33 @@ from linefollow.track import load_track
 HELD_OUT = [f"random:{s}" for s in range(9000, 9020)]
 
 
+def interim_limit(track, sim_cfg, ground_accel: float = 28.0) -> float:
+    """Minimum lap time of a point mass on the centreline: speed at most the wheel cap (less
+    slip) and sqrt(mu g / curvature), accelerating and braking at most ``ground_accel`` (the
+    torque limit at the ground, m/s^2); a forward and a backward pass, twice round the loop."""
+    phys, r = sim_cfg.physics, sim_cfg.robot.wheel_radius
+    pts = track.line.points
+    d1 = (np.roll(pts, -1, 0) - np.roll(pts, 1, 0)) / 2
+    d2 = np.roll(pts, -1, 0) - 2 * pts + np.roll(pts, 1, 0)
+    k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(*d1.T) ** 3
+    k = np.convolve(np.concatenate([k[-4:], k, k[:4]]), np.ones(9) / 9, "valid")
+    ds = np.hypot(*(np.roll(pts, -1, 0) - pts).T)
+    v = np.minimum(phys.max_wheel_speed * r * (1 - phys.wheel_slip),
+                   np.sqrt(phys.lateral_friction * 9.81 / np.maximum(k, 1e-9)))
+    n = len(v)
+    for _ in range(2):
+        for i in range(n):
+            v[(i + 1) % n] = min(v[(i + 1) % n], np.sqrt(v[i] ** 2 + 2 * ground_accel * ds[i]))
+        for i in range(n - 1, -1, -1):
+            v[i] = min(v[i], np.sqrt(v[(i + 1) % n] ** 2 + 2 * ground_accel * ds[i]))
+    return float(np.sum(ds / ((v + np.roll(v, -1)) / 2)))
+
+
 def limit_of(track, sim_cfg):
     try:
         from linefollow.limit import lap_limit
     except ImportError:
-        return None
+        return interim_limit(track, sim_cfg)
     res = lap_limit(track, sim_cfg)
     return float(getattr(res, "lap_time_s", res))
 
@@ -51,6 +76,7 @@ def one_run(run: Path) -> dict:
     out["held_out_lapped"] = sum(t["ok"] for t in held)
     ratios = [t["ratio"] for t in held if t["ok"] and t["ratio"]]
     out["held_out_mean_ratio"] = round(sum(ratios) / len(ratios), 3) if ratios else None
+    out["held_out_max_ratio"] = round(max(ratios), 3) if ratios else None
     return out
 
 
@@ -66,7 +92,7 @@ def main(argv=None) -> int:
         rc = r["tracks"]["race_city"]
         print(f"{run}: race_city {rc['laps']}/3 laps {rc['lap_times_s']} lost {rc['lost']} "
               f"ratio {rc['ratio']}; held-out lapped {r['held_out_lapped']}/20, mean ratio "
-              f"{r['held_out_mean_ratio']}", flush=True)
+              f"{r['held_out_mean_ratio']}, max {r['held_out_max_ratio']}", flush=True)
         for name in HELD_OUT:
             t = r["tracks"][name]
             print(f"  {name}: {t['laps']}/3 lost {t['lost']} mean {t['mean_lap_s']} "

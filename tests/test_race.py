@@ -126,6 +126,12 @@ def test_cem_track_ranges():
     ["--actions", "fly"],
     ["--preset", "race", "--cem-tracks", "random:x..y"],
 ])
-def test_bad_input_is_one_error_line(tmp_path, argv):
-    assert_one_line_error(run_cli("train", "--out", tmp_path / "r", "--quiet", *argv))
+def test_bad_input_is_one_error_line(tmp_path, argv, capsys):
+    assert main(["train", "--out", str(tmp_path / "r"), "--quiet", *argv]) == 2
+    err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1 and "error" in err[0], err
     assert not (tmp_path / "r").exists()
+
+
+def test_a_bad_preset_from_the_real_command_line(tmp_path):
+    assert_one_line_error(run_cli("train", "--preset", "fastest", "--out", tmp_path / "r"))

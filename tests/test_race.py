@@ -135,3 +135,18 @@ def test_bad_input_is_one_error_line(tmp_path, argv, capsys):
 
 def test_a_bad_preset_from_the_real_command_line(tmp_path):
     assert_one_line_error(run_cli("train", "--preset", "fastest", "--out", tmp_path / "r"))
+
+
+def test_compare_lists_every_model_beside_the_other_drivers(short_race, tmp_path):
+    import shutil
+
+    from linefollow.compare import compare, make_drivers
+
+    other = tmp_path / "seed9"
+    shutil.copytree(short_race, other)
+    drivers = make_drivers(SimConfig(), model=[short_race / "model.pt", other / "model.pt"],
+                           which=("hand", "dqn"))
+    assert list(drivers) == ["hand", f"cem {short_race.name}", "cem seed9"]
+    rows = compare([race_city()], drivers, SimConfig(), laps=1)
+    assert [r["driver"] for r in rows] == list(drivers)
+    assert rows[1] == {**rows[2], "driver": rows[1]["driver"]}       # the same driver twice

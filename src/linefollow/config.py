@@ -287,7 +287,7 @@ class CEMConfig(_Checked):
     hidden: int = _f(16, "hidden units of the network (one tanh layer)", 1, 4096)
     k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
     # Random tracks with seeds well away from the held-out random:9000-9019 of the README.
-    tracks: str = _f("race_city,random:1001..1008", "training tracks, comma-separated, random:A..B "
+    tracks: str = _f("race_city,random:1001..1012", "training tracks, comma-separated, random:A..B "
                      "for a range (every generation drives from random points of each)")
     starts: int = _f(2, "random starting points per track and generation", 1, 10**4)
     horizon_s: float = _f(20.0, "simulated seconds of each episode", 0.1, 1e5)

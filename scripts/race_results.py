@@ -57,6 +57,17 @@ def limit_of(track, sim_cfg):
     return float(getattr(res, "lap_time_s", res))
 
 
+def braking(traj: list, dt: float) -> dict:
+    """Peak deceleration along the path and the slowest speed after the first second, from a
+    drive's trajectory (t, x, y, yaw, state): what a friction circle would limit."""
+    xy = np.array([(x, y) for _, x, y, _, _ in traj])
+    v = np.hypot(*np.diff(xy, axis=0).T) / dt
+    a = np.diff(v) / dt
+    start = int(round(1.0 / dt))
+    return {"peak_decel_m_s2": round(float(-a[start:].min()), 2),
+            "min_speed_m_s": round(float(v[start:].min()), 3)}
+
+
 def one_run(run: Path) -> dict:
     args = cli.build_parser().parse_args(["drive", "--model", str(run / "model.pt")])
     sim_cfg = cli.trained_sim_config(args, cli._trained_config(args.model))
@@ -64,14 +75,16 @@ def one_run(run: Path) -> dict:
     out = {"run": str(run), "tracks": {}}
     for name in ["race_city"] + HELD_OUT:
         track = load_track(name)
-        rep = drive(track, policy, laps=3, sim_cfg=sim_cfg)
+        traj: list = []
+        rep = drive(track, policy, laps=3, sim_cfg=sim_cfg, trajectory=traj)
         lim = limit_of(track, sim_cfg)
         ok = rep.laps_completed == 3 and rep.line_lost == 0
         mean = sum(rep.lap_times_s) / len(rep.lap_times_s) if rep.lap_times_s else None
         out["tracks"][name] = {"laps": rep.laps_completed, "lost": rep.line_lost, "ok": ok,
                                "lap_times_s": [round(t, 2) for t in rep.lap_times_s],
                                "mean_lap_s": round(mean, 3) if mean else None,
-                               "ratio": round(mean / lim, 3) if mean and lim else None}
+                               "ratio": round(mean / lim, 3) if mean and lim else None,
+                               **braking(traj, 1.0 / sim_cfg.camera.rate)}
     held = [out["tracks"][n] for n in HELD_OUT]
     out["held_out_lapped"] = sum(t["ok"] for t in held)
     ratios = [t["ratio"] for t in held if t["ok"] and t["ratio"]]
@@ -91,7 +104,8 @@ def main(argv=None) -> int:
         results.append(r)
         rc = r["tracks"]["race_city"]
         print(f"{run}: race_city {rc['laps']}/3 laps {rc['lap_times_s']} lost {rc['lost']} "
-              f"ratio {rc['ratio']}; held-out lapped {r['held_out_lapped']}/20, mean ratio "
+              f"ratio {rc['ratio']}, peak deceleration {rc['peak_decel_m_s2']} m/s^2, slowest "
+              f"{rc['min_speed_m_s']} m/s; held-out lapped {r['held_out_lapped']}/20, mean ratio "
               f"{r['held_out_mean_ratio']}, max {r['held_out_max_ratio']}", flush=True)
         for name in HELD_OUT:
             t = r["tracks"][name]

@@ -150,3 +150,21 @@ def test_compare_lists_every_model_beside_the_other_drivers(short_race, tmp_path
     rows = compare([race_city()], drivers, SimConfig(), laps=1)
     assert [r["driver"] for r in rows] == list(drivers)
     assert rows[1] == {**rows[2], "driver": rows[1]["driver"]}       # the same driver twice
+
+
+def test_double_dqn_learns_with_steer_speed_actions_and_drives_them():
+    from linefollow import dqn
+    from linefollow.config import DQNConfig
+
+    sim_cfg = SimConfig(actions=ActionConfig(actions="steer-speed"),
+                        reward=RewardConfig(reward="progress"))
+    cfg = DQNConfig(steps=600, learning_starts=200, num_envs=2, batch_size=32, hidden="16")
+    res = dqn.train_dqn(race_city(), cfg, sim_cfg, seed=0)
+    assert res.model["n_outputs"] == 21 and res.model["n_inputs"] == 4 * 50 + 2
+    policy = dqn.policy_from_model(res.model, SimConfig())      # its action mode from the model
+    sim = Simulator(race_city(), 1, SimConfig())
+    frame = sim.reset()
+    for _ in range(5):
+        w = policy.wheels(frame)
+        frame = sim.step_wheels(w)
+    assert policy.act.name == "steer-speed" and w.shape == (1, 2)

@@ -298,7 +298,9 @@ def command_line(args) -> str:
         if v is None or v == action.default:
             continue
         opt = action.option_strings[-1] if len(action.option_strings) > 1 else action.option_strings[0]
-        if v is True:
+        if isinstance(v, list):          # an option given more than once (--model)
+            parts += [f"{opt} {x}" for x in v]
+        elif v is True:
             parts.append(opt)
         elif v is False:
             parts.append(opt.replace("--", "--no-", 1))

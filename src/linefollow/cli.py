@@ -168,6 +168,11 @@ def _run_train(args) -> int:
         return importlib.import_module(".cem", __package__).run_train(args)
     if args.algo != "qlearning":
         raise LinefollowError(f"--algo {args.algo} is not in this build of linefollow")
+    return _run_qlearning(args)
+
+
+def _run_qlearning(args) -> int:
+    """``linefollow train`` (--algo qlearning): learn a Q-table, then write the run folder."""
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning

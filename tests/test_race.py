@@ -30,14 +30,15 @@ def short_race(tmp_path_factory):
 
 
 def progress_per_step(track, policy, sim_cfg, steps=300):
-    """Metres along the line per step until the line is lost (or ``steps`` steps)."""
+    """Metres along the line per step of a ``steps``-step episode (it ends early when the line
+    is lost: what was driven until then counts, over all ``steps``)."""
     sim = Simulator(track, 1, sim_cfg, max_steps=None)
     frame = sim.reset()
-    for n in range(1, steps + 1):
+    for _ in range(steps):
         frame = sim.step_wheels(np.asarray(policy.wheels(frame), dtype=float).reshape(1, 2))
         if frame.lost[0]:
             break
-    return float(sim.progress[0]) / n
+    return float(sim.progress[0]) / steps
 
 
 def test_a_short_race_run_beats_the_fixed_speed_q_table(short_race, trained_q):

@@ -246,6 +246,9 @@ class CEMPolicy:
             raise LinefollowError("model weights do not fit its network")
         self.net = unpack(theta[None], self.n_in, self.hidden)
         self.sim_cfg = sim_cfg
+        # the network's scale is the cap it learned with; the simulator's own cap clamps on top
+        trained = model.get("sim", {}).get("physics", {})
+        self.scale = float(trained.get("max_wheel_speed", sim_cfg.physics.max_wheel_speed))
         self.reset()
 
     def reset(self) -> None:
@@ -256,13 +259,12 @@ class CEMPolicy:
         n = len(frame.state)
         if self._seen is None or self._seen.n != n:
             self.act = modes.action_mode(self.sim_cfg, n)
-            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.act.max)
+            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.scale)
             self._seen.reset(np.arange(n), frame)
         else:
             self._seen.step(frame, self._last)
-        wmax = self.act.max
-        x = features(self._seen.stack, self._seen.wheels, wmax)[None]
-        self._last = self.act.wheels(wheel_command(self.net, x, wmax)[0])
+        x = features(self._seen.stack, self._seen.wheels, self.scale)[None]
+        self._last = self.act.wheels(wheel_command(self.net, x, self.scale)[0])
         return self._last
 
 

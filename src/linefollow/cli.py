@@ -18,7 +18,7 @@ from pathlib import Path
 
 from . import __version__, argtypes
 from .config import (MAX_SEED, ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig,
-                     SimConfig, SpeedQConfig)
+                     RewardConfig, SimConfig, SpeedQConfig)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -88,6 +88,7 @@ def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:
         camera=config_from_options(args, CameraConfig, "camera-", base.camera),
         actions=config_from_options(args, ActionConfig, "", base.actions),
         physics=config_from_options(args, PhysicsConfig, "", physics),
+        reward=config_from_options(args, RewardConfig, "", base.reward),
     )
 
 
@@ -98,6 +99,7 @@ def add_sim_options(parser) -> None:
                         help="purely kinematic simulator: every PhysicsConfig effect off "
                              "(options below still apply on top)")
     add_config_options(parser, PhysicsConfig)
+    add_config_options(parser, RewardConfig)
 
 
 def add_track_options(parser, default: str | None = "race_city") -> None:
@@ -121,11 +123,16 @@ def _add_train(sub) -> None:
     p = sub.add_parser("train", help="learn to follow the line (Q-learning by default)",
                        description="Learn on the embedded simulator; writes a run folder.")
     add_track_options(p)
-    p.add_argument("--algo", default="qlearning",
-                   choices=["qlearning", "q-speed", "dqn", "double-dqn"],
+    from . import presets
+
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="a named set of the options below; options given explicitly override "
+                        "it. " + presets.describe())
+    p.add_argument("--algo", default=None,
+                   choices=["qlearning", "q-speed", "dqn", "double-dqn", "cem"],
                    help="learning algorithm (default: qlearning, the original's; q-speed: the "
                         "original's speed learner Speed_4, 30 line x speed states, 10 actions, "
-                        "100-step episodes by default)")
+                        "100-step episodes by default; cem: the racing driver of --preset race)")
     p.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
@@ -144,23 +151,40 @@ def _add_train(sub) -> None:
     add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
     p.add_argument("--steps", type=int, default=None, metavar="N",
                    help="dqn: learning budget in environment steps (default: 200000)")
-    p.add_argument("--obs", choices=["rows", "row", "state"], default=None,
+    from .modes import OBS_MODES
+
+    p.add_argument("--obs", choices=list(OBS_MODES), default=None,
                    help="dqn: network input, the last k camera rows, one row, or the line state "
                         "(default: rows)")
     from .config import DQNConfig
 
     add_config_options(p, DQNConfig, prefix="dqn-",
                        skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
+    from .config import CEMConfig
+
+    add_config_options(p, CEMConfig, prefix="cem-")
     add_sim_options(p)
     p.set_defaults(run=_run_train)
 
 
 def _run_train(args) -> int:
+    from . import presets
+
+    presets.apply(args)
+    args.algo = args.algo or "qlearning"
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)
+    if args.algo in ("dqn", "double-dqn"):
+        return importlib.import_module(".dqn", __package__).run_train(args)
+    if args.algo == "cem":
+        return importlib.import_module(".cem", __package__).run_train(args)
     if args.algo not in ("qlearning", "q-speed"):
-        mod = importlib.import_module(".dqn", __package__)
-        return mod.run_train(args)
+        raise LinefollowError(f"--algo {args.algo} is not in this build of linefollow")
+    return _run_qlearning(args)
+
+
+def _run_qlearning(args) -> int:
+    """``linefollow train`` (--algo qlearning or q-speed): learn a Q-table, then write the run folder."""
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning
@@ -169,6 +193,10 @@ def _run_train(args) -> int:
     base = QLearningConfig(max_steps=speed_cfg.max_steps) if speed_cfg else None
     cfg = config_from_options(args, QLearningConfig, base=base)
     sim_cfg = sim_config_from_options(args)
+    if sim_cfg.actions.actions != "steer":
+        raise LinefollowError(f"--actions {sim_cfg.actions.actions}: the tabular learners "
+                              f"(--algo {args.algo}) have their own discrete actions only "
+                              "(--actions steer)")
     track = load_track_from(args)
     task = None
     if speed_cfg is not None:

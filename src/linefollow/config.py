@@ -83,6 +83,33 @@ class ActionConfig(_Checked):
     sharp_divisor: float = _f(7.0, "sharp turn offset = speed / this", 1e-3, 1e6)
     middle_divisor: float = _f(8.5, "turn offset = speed / this", 1e-3, 1e6)
     slight_divisor: float = _f(10.0, "slight turn offset = speed / this", 1e-3, 1e6)
+    actions: str = _f("steer", "what a learner commands (modes.py): steer (the 7 steering actions "
+                      "at the base speed), steer-speed (7 steering x slower/keep/faster) or wheels "
+                      "(both wheel speeds, continuous)")
+    speed_step: float = _f(5.0, "steer-speed: base speed change of slower / faster [rad/s]", 0.0,
+                           1000.0)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from .modes import check_names
+
+        check_names(actions=self)
+
+
+@dataclass(frozen=True)
+class RewardConfig(_Checked):
+    """What a learner is rewarded for (modes.py)."""
+
+    reward: str = _f("table", "table (the original's reward of each line state) or progress "
+                     "(metres along the line per step, a penalty for losing the line)")
+    progress_per_metre: float = _f(1.0, "progress: reward per metre along the line", 0.0, 1e9)
+    lost_penalty: float = _f(10.0, "progress: penalty for losing the line", 0.0, 1e9)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        from .modes import check_names
+
+        check_names(reward=self)
 
 
 @dataclass(frozen=True)
@@ -132,6 +159,7 @@ class SimConfig(_Checked):
     camera: CameraConfig = field(default_factory=CameraConfig)
     actions: ActionConfig = field(default_factory=ActionConfig)
     physics: "PhysicsConfig" = field(default_factory=lambda: PhysicsConfig())
+    reward: RewardConfig = field(default_factory=RewardConfig)
 
 
 def to_dict(cfg: Any) -> dict[str, Any]:
@@ -266,8 +294,31 @@ class DQNConfig(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.obs not in ("rows", "row", "state"):
-            raise ConfigError(f"obs = {self.obs!r}: choose rows, row or state")
+        from .modes import OBS_MODES
+
+        if self.obs not in OBS_MODES:
+            raise ConfigError(f"obs = {self.obs!r}: choose {', '.join(OBS_MODES)}")
         if self.epsilon_schedule not in ("linear", "exp"):
             raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
         self.hidden_sizes()
+
+
+@dataclass(frozen=True)
+class CEMConfig(_Checked):
+    """The learned racing driver: cross-entropy method on a small network (cem.py)."""
+
+    generations: int = _f(100, "generations (each: every candidate drives every training track)", 1,
+                          10**6)
+    population: int = _f(48, "candidate networks per generation (even: mirrored pairs)", 2, 10**5)
+    elite_fraction: float = _f(0.25, "fraction of the population the next Gaussian is fitted to",
+                               1e-6, 1.0)
+    sigma_init: float = _f(0.5, "initial standard deviation of every weight", 0.0, 100.0)
+    sigma_keep: float = _f(0.1, "share of the old standard deviation kept at each refit", 0.0, 1.0)
+    sigma_floor: float = _f(1e-3, "added to every standard deviation at each refit", 0.0, 100.0)
+    hidden: int = _f(16, "hidden units of the network (one tanh layer)", 1, 4096)
+    k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
+    # Random tracks with seeds well away from the held-out random:9000-9019 of the README.
+    tracks: str = _f("race_city,random:1001..1012", "training tracks, comma-separated, random:A..B "
+                     "for a range (every generation drives from random points of each)")
+    starts: int = _f(2, "random starting points per track and generation", 1, 10**4)
+    horizon_s: float = _f(20.0, "simulated seconds of each episode", 0.1, 1e5)

@@ -27,6 +27,7 @@ _EXTRA: dict[str, tuple[str, str]] = {
     "calibrate": (".calibrate", "fit the simulator's physical parameters to the Gazebo lap times"),
     "compare": (".compare", "every driver on the same tracks, in one table"),
     "bench": (".bench", "benchmarks: steps per second, reset time, training wall time, memory"),
+    "sweep": (".sweep", "train and evaluate over grids of options, seeds and tracks on Ray Tune"),
 }
 
 
@@ -238,17 +239,9 @@ def parse_seeds(text: str) -> list[int]:
 
 def _train_one(args) -> tuple[int, int, str]:
     """One seed of ``train --seeds`` (in a worker process): (seed, exit code, its output)."""
-    import contextlib
-    import io
+    from .trials import train_trial
 
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        try:
-            rc = _run_train(args)
-        except LinefollowError as exc:
-            print(f"error: {exc}")
-            rc = 2
-    return args.seed, int(rc or 0), buf.getvalue()
+    return (args.seed, *train_trial(args))
 
 
 def _run_seeds(args) -> int:

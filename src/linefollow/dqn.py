@@ -425,10 +425,13 @@ def run_train(args) -> int:
     out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.steps, f"train {args.algo}")
     recent: list[EpisodeLog] = []
+    report = getattr(args, "report_episode", None)   # a sweep trial's Ray Tune report
 
     def on_episode(log, res):
         recent.append(log)
         del recent[:-20]
+        if report is not None:
+            report(log, res)
 
     def on_progress(step, res):
         if bar is not None and recent:

@@ -1,0 +1,228 @@
+"""The Ray Tune side of ``linefollow sweep``: the driver (Tuner, restore) and the trial runner.
+
+Imported only once Ray is known to be installed (``sweep.need_ray``). Ray is kept quiet and in
+DIR: no dashboard, no usage statistics, Tune's state in ``DIR/tune``, an embedded cluster's
+session files in a temporary folder that is removed at the end.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import secrets
+import shutil
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import ray
+from ray import tune
+
+from . import sweepplan as plan_mod
+from .rundir import RunFolder
+from .trials import evaluate_trial, read_json, train_trial
+
+# Ray reads these in the driver and in every worker (runtime_env passes them on).
+RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
+           "RAY_CHDIR_TO_TRIAL_DIR": "0", "TUNE_RESULT_BUFFER_LENGTH": "1",
+           "RAY_AIR_NEW_OUTPUT": "0", "RAY_DEDUP_LOGS": "0"}
+REPORT_EVERY_S = 1.0   # DQN trials: at most one Tune report per second while learning
+
+
+# -- in the worker: one trial ------------------------------------------------------------------
+
+
+def _event(root: Path, what: str, trial: str, node: str) -> None:
+    """One line of DIR/events.log (O_APPEND: lines of concurrent workers do not mix)."""
+    line = f"{time.strftime('%Y-%m-%dT%H:%M:%S')} {what} {trial} node={node[:12]} pid={os.getpid()}\n"
+    fd = os.open(root / "events.log", os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+    try:
+        os.write(fd, line.encode())
+    finally:
+        os.close(fd)
+
+
+def _learning_reporter(name: str):
+    """A DQN trial's per-episode hook: reports the mean laps of its last 10 episodes to Tune."""
+    recent: list[int] = []
+    last = [0.0]
+
+    def report(log, result) -> None:
+        recent.append(log.laps)
+        del recent[:-10]
+        now = time.perf_counter()
+        if now - last[0] >= REPORT_EVERY_S:
+            last[0] = now
+            tune.report({"trial": name, "score": sum(recent) / len(recent),
+                         "env_steps": int(result.steps), "final": False})
+    return report
+
+
+def run_trial(spec: dict, trial: dict, root: Path, learning_reports: bool) -> dict:
+    """Train and evaluate one trial into DIR/trials/<trial>/ unless it is already complete."""
+    folder = root / "trials" / trial["trial"]
+    done = read_json(folder / "trial.json")
+    if done:
+        return {**done, "skipped": True}
+    for stale in folder.glob(".partial-*"):   # left by a worker killed while writing
+        shutil.rmtree(stale, ignore_errors=True)
+    node = ray.get_runtime_context().get_node_id()
+    _event(root, "start", trial["trial"], node)
+    ns = plan_mod.trial_args(spec["base"], trial["overrides"], trial["seed"], trial["track"], folder)
+    if learning_reports:
+        ns.report_episode = _learning_reporter(trial["trial"])
+    t0 = time.perf_counter()
+    rc, text = train_trial(ns)
+    t1 = time.perf_counter()
+    if rc == 130:   # stopped while learning: not finished, run again on resume
+        return {"trial": trial["trial"], "exit": rc, "skipped": False}
+    drive = evaluate_trial(ns, folder, spec["eval_laps"]) if rc == 0 else {}
+    t2 = time.perf_counter()
+    records = read_json(folder / "records.json")
+    info = {"trial": trial["trial"], "config": trial["config"], "seed": trial["seed"],
+            "track": trial["track"], "exit": rc, "error": "" if rc == 0 else text.strip()[-500:],
+            "node_id": node, "node_ip": ray.util.get_node_ip_address(),
+            "host": socket.gethostname(), "pid": os.getpid(),
+            "learning_time_s": records.get("learning_time_s"),
+            "train_time_s": round(t1 - t0, 3), "eval_time_s": round(t2 - t1, 3),
+            "trial_time_s": round(t2 - t0, 3), "finished_at": round(time.time(), 3)}
+    with RunFolder(folder) as run:   # trial.json last: its presence marks a complete folder
+        if drive:
+            run.write_json("drive.json", drive)
+        run.write_json("trial.json", info)
+    _event(root, "done", trial["trial"], node)
+    return {**info, "skipped": False, **{k: drive.get(k) for k in ("laps_completed", "line_lost")}}
+
+
+def trainable(config: dict) -> None:
+    """One Ray Tune trial: a batch of sweep trials, one Tune report after each."""
+    root = Path(config["dir"])
+    learning = config["learning_reports"]
+    for trial in config["trials"]:
+        info = run_trial(config["spec"], trial, root, learning)
+        laps = info.get("laps_completed")
+        if laps is None:
+            laps = read_json(root / "trials" / trial["trial"] / "drive.json").get("laps_completed", 0)
+        tune.report({"trial": trial["trial"], "score": float(laps or 0), "final": True,
+                     "env_steps": int(config["max_t"]), "skipped": bool(info.get("skipped")),
+                     "trial_time_s": float(info.get("trial_time_s") or 0.0),
+                     "node_id": info.get("node_id", "")})
+
+
+class Progress(tune.Callback):
+    """One readable line per finished trial (Tune's own table is switched off)."""
+
+    def __init__(self, total: int):
+        self.total = total
+        self.seen: set[str] = set()
+        self.run_time = 0.0
+
+    def on_trial_result(self, iteration, trials, trial, result, **info):
+        if not result.get("final") or result["trial"] in self.seen:
+            return
+        self.seen.add(result["trial"])
+        self.run_time += 0.0 if result.get("skipped") else result.get("trial_time_s", 0.0)
+        how = "already done" if result.get("skipped") else \
+            f"{result.get('trial_time_s', 0.0):.2f} s on node {str(result.get('node_id'))[:8]}"
+        print(f"[{len(self.seen)}/{self.total}] {result['trial']}: {result['score']:.0f} laps ({how})",
+              flush=True)
+
+
+# -- in the driver --------------------------------------------------------------------------------
+
+
+def _init(address: str | None) -> str | None:
+    """Connect to a cluster, or start an embedded one with its files in a temp folder."""
+    os.environ.update(RAY_ENV)
+    common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
+                  runtime_env={"env_vars": dict(RAY_ENV)})
+    if address:
+        try:
+            ray.init(address=address, **common)
+        except (ConnectionError, RuntimeError, ValueError) as exc:
+            raise plan_mod.LinefollowError(f"--address {address}: {str(exc).splitlines()[0]}") from None
+        return None
+    tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
+    # The embedded cluster's auth token lives in the temp folder, not in ~/.ray (Ray's default).
+    token = Path(tmp) / "auth_token"
+    token.write_text(secrets.token_hex(32))
+    token.chmod(0o600)
+    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+    ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+    return tmp
+
+
+def _tuner(plan: dict, root: Path, slots: int, restore: bool):
+    from . import sweep
+
+    steps = plan["base"].get("steps") or 200_000
+    spec = {"base": plan["base"], "eval_laps": plan["eval_laps"]}
+    overrides = {c["index"]: c["overrides"] for c in plan["configs"]}
+    learning = plan["algo"] != "qlearning"
+    param_space = {"batch": tune.grid_search(
+        [{"dir": str(root), "spec": spec, "learning_reports": learning, "max_t": steps,
+          "trials": [{**t, "overrides": overrides[t["config"]]} for t in b]}
+         for b in sweep.batches(plan, slots)])}
+    fn = tune.with_resources(lambda cfg: trainable(cfg["batch"]), {"cpu": plan["cpus_per_trial"]})
+    if restore:
+        return tune.Tuner.restore(str(root / "tune"), trainable=fn, resume_errored=True)
+    scheduler = None
+    if plan["scheduler"] == "asha":
+        from ray.tune.schedulers import ASHAScheduler
+
+        scheduler = ASHAScheduler(time_attr="env_steps", max_t=steps, grace_period=max(1, steps // 8))
+    return tune.Tuner(
+        fn, param_space=param_space,
+        tune_config=tune.TuneConfig(metric="score", mode="max", scheduler=scheduler,
+                                    reuse_actors=True, trial_dirname_creator=_dirname),
+        run_config=tune.RunConfig(name="tune", storage_path=str(root), verbose=0,
+                                  callbacks=[Progress(len(plan["trials"]))]))
+
+
+def _remove(folder: Path) -> None:
+    """Remove the embedded cluster's temp folder; its last processes may still be writing."""
+    for _ in range(20):
+        shutil.rmtree(folder, ignore_errors=True)
+        if not folder.exists():
+            return
+        time.sleep(0.25)
+
+
+def _dirname(trial) -> str:
+    return f"batch-{trial.trial_id}"
+
+
+def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
+    """Run (or resume) the sweep's Tune experiment: timing figures of this session."""
+    saved_env = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH")}
+    try:
+        return _run(plan, root, address, restore)
+    finally:
+        for k, v in saved_env.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _run(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
+    tmp = _init(address)
+    try:
+        cpus = float(ray.cluster_resources().get("CPU", 1))
+        nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+        slots = max(1, int(cpus // plan["cpus_per_trial"]))
+        tuner = _tuner(plan, root, slots, restore)
+        t0 = time.perf_counter()
+        grid = tuner.fit()
+        wall = time.perf_counter() - t0
+        errors = [str(r.error).splitlines()[0] for r in grid if r.error is not None]
+    finally:
+        ray.shutdown()
+        if tmp:
+            _remove(Path(tmp))
+    return {"wall_time_s": round(wall, 3), "cluster_cpus": cpus, "nodes": len(nodes),
+            "slots": slots, "tune_trials": len(grid), "errors": errors}

@@ -130,7 +130,7 @@ def parse_sample(parser, texts: list[str], taken: set[str]) -> list[tuple[str, s
 def _check_bounds(action, dist: str, vals: list, flag: str) -> None:
     numeric = int if dist == "randint" else float
     if action.type is not numeric:
-        kind = "an integer option" if dist == "randint" else "a number option"
+        kind = "an integer option" if dist == "randint" else "a float option (randint for integers)"
         raise LinefollowError(f"{flag}: {dist} needs {kind}")
     if len(vals) != 2 or not vals[0] < vals[1]:
         raise LinefollowError(f"{flag}: give two bounds LO,HI with LO < HI")

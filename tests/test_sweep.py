@@ -1,0 +1,257 @@
+"""``linefollow sweep``: the plan is checked before Ray starts; on a real two-node Ray cluster a
+sweep runs trials on both nodes, each the same bytes as ``linefollow train``; an interrupted
+sweep resumes without running a finished trial again."""
+
+import json
+import os
+import secrets
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from linefollow import cli, sweep, sweepplan
+
+SMALL = ["--episodes", "30", "--max-steps", "300"]
+
+
+# -- the plan (no Ray) ---------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("grid, message", [
+    ("nope=1,2", "not a train option"),
+    ("alpha=0.5,2", "alpha = 2.0 is outside [0.0, 1.0]"),
+    ("alpha=", "the list of values is empty"),
+    ("alpha=x", "not a valid value"),
+    ("alpha=0.5,0.5", "listed twice"),
+    ("seed=1,2", "set by the sweep itself"),
+    ("backend=numba,fortran", "not one of"),
+])
+def test_a_bad_grid_is_one_error_line_before_anything_starts(tmp_path, capsys, grid, message):
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--grid", grid, "--out", str(out), *SMALL]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err and "Traceback" not in err
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--sample", "alpha=normal:0,1"], "DIST one of"),
+    (["--sample", "alpha=uniform:0.5"], "two bounds"),
+    (["--sample", "episodes=uniform:1,5"], "randint for integers"),
+    (["--sample", "alpha=randint:0,1"], "needs an integer option"),
+    (["--sample", "alpha=loguniform:0,1"], "LO > 0"),
+    (["--sample", "alpha=uniform:0.5,1.5"], "outside"),
+    (["--tracks", "race_city,nowhere"], "unknown track"),
+    (["--seeds", "3..1"], "--seeds"),
+    (["--track", "race_city"], "use --tracks"),
+    (["--scheduler", "asha"], "needs --algo dqn"),
+])
+def test_bad_sweep_options_are_one_error_line(tmp_path, capsys, argv, message):
+    assert cli.main(["sweep", *argv, "--out", str(tmp_path / "s")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and message in err
+    assert not (tmp_path / "s").exists()
+
+
+def _plan(argv):
+    return sweep.build_plan(cli.build_parser().parse_args(["sweep", *argv]))
+
+
+def test_plan_is_grid_times_tracks_times_seeds():
+    plan = _plan(["--grid", "alpha=0.5,0.8", "--grid", "speed=15,20", "--seeds", "0..2",
+                  "--tracks", "race_city,random:1..2"])
+    assert [c["params"] for c in plan["configs"]] == [
+        {"alpha": 0.5, "speed": 15.0}, {"alpha": 0.5, "speed": 20.0},
+        {"alpha": 0.8, "speed": 15.0}, {"alpha": 0.8, "speed": 20.0}]
+    assert plan["tracks"] == ["race_city", "random:1", "random:2"]
+    assert len(plan["trials"]) == 4 * 3 * 3 == len({t["trial"] for t in plan["trials"]})
+    assert plan["configs"][3]["overrides"] == {"alpha": 0.8, "speed": 20.0}
+
+
+def test_samples_are_drawn_from_their_seed_within_their_bounds():
+    argv = ["--sample", "alpha=uniform:0.2,0.9", "--sample", "epsilon-decay=loguniform:1e-4,1e-2",
+            "--sample", "max-steps=randint:100,200", "--sample", "backend=choice:numpy,numba",
+            "--num-samples", "6"]
+    one, again = _plan(argv), _plan(argv)
+    other = _plan([*argv, "--sample-seed", "1"])
+    params = [c["params"] for c in one["configs"]]
+    assert params == [c["params"] for c in again["configs"]] != [c["params"] for c in other["configs"]]
+    assert len(params) == 6
+    assert all(0.2 <= p["alpha"] <= 0.9 and 1e-4 <= p["epsilon-decay"] <= 1e-2 for p in params)
+    assert all(100 <= p["max-steps"] <= 200 and isinstance(p["max-steps"], int) for p in params)
+    assert {p["backend"] for p in params} <= {"numpy", "numba"}
+
+
+def test_batches_cut_qlearning_trials_and_keep_dqn_trials_alone():
+    plan = _plan(["--seeds", "0..9"])
+    assert [len(b) for b in sweep.batches(plan, slots=1)] == [3, 3, 3, 1]
+    assert sum(sweep.batches(plan, slots=2), []) == plan["trials"]
+    dqn = _plan(["--seeds", "0..3", "--algo", "dqn"])
+    assert [len(b) for b in sweep.batches(dqn, slots=1)] == [1, 1, 1, 1]
+
+
+def test_train_options_pass_through_to_every_trial(tmp_path):
+    plan = _plan(["--grid", "alpha=0.5", "--gamma", "0.9", "--episodes", "7", "--speed", "18"])
+    ns = sweepplan.trial_args(plan["base"], plan["configs"][0]["overrides"], 3, "race_city",
+                              tmp_path)
+    assert (ns.alpha, ns.gamma, ns.episodes, ns.speed, ns.seed, ns.out) == \
+        (0.5, 0.9, 7, 18.0, 3, tmp_path)
+
+
+def test_resume_needs_a_sweep_folder(tmp_path, capsys):
+    assert cli.main(["sweep", "--resume", str(tmp_path)]) == 2
+    assert "not a sweep folder" in capsys.readouterr().err
+
+
+# -- a real two-node Ray cluster -------------------------------------------------------------------
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait_for(predicate, timeout: float, what: str) -> None:
+    t0 = time.monotonic()
+    while not predicate():
+        if time.monotonic() - t0 > timeout:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.2)
+
+
+def _start_node(args: list[str], log: Path, env: dict) -> subprocess.Popen:
+    """``ray start --block``: the process stays ours, and ends its node's processes on SIGTERM."""
+    ray = Path(sys.executable).parent / "ray"
+    return subprocess.Popen([str(ray), "start", "--block", "--disable-usage-stats", *args],
+                            stdout=log.open("w"), stderr=subprocess.STDOUT, env=env,
+                            start_new_session=True)
+
+
+def _wait_started(proc: subprocess.Popen, log: Path) -> None:
+    def up() -> bool:
+        if proc.poll() is not None:
+            raise AssertionError(f"ray start failed: {log.read_text()[-2000:]}")
+        return "Ray runtime started" in log.read_text()
+    _wait_for(up, 180, f"ray start ({log.name})")
+
+
+def _stop_node(proc: subprocess.Popen) -> None:
+    """Stop one node by its process (group) id, never with ``ray stop`` (it stops every Ray)."""
+    if proc.poll() is None:
+        os.killpg(proc.pid, signal.SIGTERM)
+        try:
+            proc.wait(timeout=30)
+        except subprocess.TimeoutExpired:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait(timeout=10)
+    try:   # whatever the node left in its process group
+        os.killpg(proc.pid, signal.SIGKILL)
+    except ProcessLookupError:
+        pass
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A head and a second node, 1 CPU each, on free ports, with their own temp dirs."""
+    pytest.importorskip("ray.tune")
+    root = Path(tempfile.mkdtemp(prefix="lfrt-"))   # short: Ray's socket paths have a limit
+    token = root / "token"
+    token.write_text(secrets.token_hex(32))
+    env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(token), "RAY_USAGE_STATS_ENABLED": "0"}
+    port = _free_port()
+    nodes = []
+    try:
+        nodes.append(_start_node(
+            ["--head", "--port", str(port), "--num-cpus", "1", "--temp-dir", str(root / "h"),
+             "--include-dashboard=false", "--dashboard-agent-listen-port", str(_free_port())],
+            root / "head.log", env))
+        _wait_started(nodes[-1], root / "head.log")
+        nodes.append(_start_node(
+            ["--address", f"127.0.0.1:{port}", "--num-cpus", "1", "--temp-dir", str(root / "w"),
+             "--dashboard-agent-listen-port", str(_free_port())], root / "worker.log", env))
+        _wait_started(nodes[-1], root / "worker.log")
+        yield {"address": f"127.0.0.1:{port}", "env": env}
+    finally:
+        for node in reversed(nodes):
+            _stop_node(node)
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _sweep(argv: list[str], env: dict, **kw) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "linefollow", "sweep", *argv], env=env,
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **kw)
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_sweep_on_two_nodes_gives_the_bytes_of_train(cluster, tmp_path):
+    out = tmp_path / "sweep"
+    p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..1", "--tracks", "race_city,random:3",
+                "--batch", "1", "--address", cluster["address"], "--out", str(out), *SMALL],
+               cluster["env"])
+    text, _ = p.communicate(timeout=600)
+    assert p.returncode == 0, text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["finished"] == summary["trials"] == 8
+    rows = [r for c in summary["configs"] for r in c["trials"]]
+    assert len({r["node_id"] for r in rows}) == 2, "trials ran on one node only"
+    assert summary["ray"]["nodes"] == 2 and summary["best"] is not None
+    assert (out / "summary.csv").read_text().count("\n") == 9 and (out / "summary.png").is_file()
+    for c in summary["configs"]:
+        assert c["seeds"] == [0, 1] and c["tracks"] == ["race_city", "random:3"]
+        for r in c["trials"]:
+            trial = Path(r["dir"])
+            assert json.loads((trial / "drive.json").read_text())["laps_completed"] == r["laps"]
+            alone = tmp_path / "alone" / r["trial"]
+            assert cli.main(["train", "--quiet", "--alpha", str(c["params"]["alpha"]), "--seed",
+                             str(r["seed"]), "--track", r["track"], "--out", str(alone), *SMALL]) == 0
+            assert (trial / "q_table.npy").read_bytes() == (alone / "q_table.npy").read_bytes()
+            assert (trial / "episodes.csv").read_bytes() == (alone / "episodes.csv").read_bytes()
+    assert not any(out.glob("trials/*/.partial-*"))
+
+
+def _done_lines(out: Path) -> list[str]:
+    log = out / "events.log"
+    return [ln.split()[2] for ln in log.read_text().splitlines() if ln.split()[1] == "done"] \
+        if log.exists() else []
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_an_interrupted_sweep_resumes_without_running_a_finished_trial_again(cluster, tmp_path):
+    out = tmp_path / "sweep"
+    argv = ["--seeds", "0..11", "--episodes", "300", "--batch", "2", "--address",
+            cluster["address"], "--out", str(out)]
+    p = _sweep(argv, cluster["env"])
+    try:
+        _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
+        p.send_signal(signal.SIGINT)   # Ctrl-C
+        text, _ = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    before = _done_lines(out)
+    assert p.returncode == 130, text
+    assert "--resume" in text and 1 <= len(before) < 12
+    for name in before:   # every finished trial's folder is complete
+        folder = out / "trials" / name
+        assert {"q_table.npy", "records.json", "drive.json", "trial.json"} <= \
+            {f.name for f in folder.iterdir()}
+    q = _sweep(["--resume", str(out), "--address", cluster["address"]], cluster["env"])
+    text, _ = q.communicate(timeout=600)
+    assert q.returncode == 0, text
+    after = _done_lines(out)
+    assert sorted(after) == sorted(set(after)) and len(after) == 12, "a trial ran twice"
+    assert json.loads((out / "summary.json").read_text())["finished"] == 12
+    assert not any(out.glob("trials/*/.partial-*"))
+    first = np.load(out / "trials" / "c000-race_city-seed0" / "q_table.npy")
+    assert first.shape[0] > 0

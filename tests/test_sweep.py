@@ -3,14 +3,9 @@ sweep runs trials on both nodes, each the same bytes as ``linefollow train``; an
 sweep resumes without running a finished trial again."""
 
 import json
-import os
-import secrets
-import shutil
 import signal
-import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -114,12 +109,6 @@ def test_resume_needs_a_sweep_folder(tmp_path, capsys):
 # -- a real two-node Ray cluster -------------------------------------------------------------------
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _wait_for(predicate, timeout: float, what: str) -> None:
     t0 = time.monotonic()
     while not predicate():
@@ -128,62 +117,15 @@ def _wait_for(predicate, timeout: float, what: str) -> None:
         time.sleep(0.2)
 
 
-def _start_node(args: list[str], log: Path, env: dict) -> subprocess.Popen:
-    """``ray start --block``: the process stays ours, and ends its node's processes on SIGTERM."""
-    ray = Path(sys.executable).parent / "ray"
-    return subprocess.Popen([str(ray), "start", "--block", "--disable-usage-stats", *args],
-                            stdout=log.open("w"), stderr=subprocess.STDOUT, env=env,
-                            start_new_session=True)
-
-
-def _wait_started(proc: subprocess.Popen, log: Path) -> None:
-    def up() -> bool:
-        if proc.poll() is not None:
-            raise AssertionError(f"ray start failed: {log.read_text()[-2000:]}")
-        return "Ray runtime started" in log.read_text()
-    _wait_for(up, 180, f"ray start ({log.name})")
-
-
-def _stop_node(proc: subprocess.Popen) -> None:
-    """Stop one node by its process (group) id, never with ``ray stop`` (it stops every Ray)."""
-    if proc.poll() is None:
-        os.killpg(proc.pid, signal.SIGTERM)
-        try:
-            proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=10)
-    try:   # whatever the node left in its process group
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
-
-
 @pytest.fixture(scope="module")
 def cluster():
-    """A head and a second node, 1 CPU each, on free ports, with their own temp dirs."""
+    """A head and a second node, 1 CPU each, on free ports, each with its own temp dir, stopped
+    by their process ids (linefollow.localray)."""
     pytest.importorskip("ray.tune")
-    root = Path(tempfile.mkdtemp(prefix="lfrt-"))   # short: Ray's socket paths have a limit
-    token = root / "token"
-    token.write_text(secrets.token_hex(32))
-    env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(token), "RAY_USAGE_STATS_ENABLED": "0"}
-    port = _free_port()
-    nodes = []
-    try:
-        nodes.append(_start_node(
-            ["--head", "--port", str(port), "--num-cpus", "1", "--temp-dir", str(root / "h"),
-             "--include-dashboard=false", "--dashboard-agent-listen-port", str(_free_port())],
-            root / "head.log", env))
-        _wait_started(nodes[-1], root / "head.log")
-        nodes.append(_start_node(
-            ["--address", f"127.0.0.1:{port}", "--num-cpus", "1", "--temp-dir", str(root / "w"),
-             "--dashboard-agent-listen-port", str(_free_port())], root / "worker.log", env))
-        _wait_started(nodes[-1], root / "worker.log")
-        yield {"address": f"127.0.0.1:{port}", "env": env}
-    finally:
-        for node in reversed(nodes):
-            _stop_node(node)
-        shutil.rmtree(root, ignore_errors=True)
+    from linefollow.localray import local_cluster
+
+    with local_cluster(nodes=2, cpus=1) as c:
+        yield c
 
 
 def _sweep(argv: list[str], env: dict, **kw) -> subprocess.Popen:
@@ -255,3 +197,21 @@ def test_an_interrupted_sweep_resumes_without_running_a_finished_trial_again(clu
     assert not any(out.glob("trials/*/.partial-*"))
     first = np.load(out / "trials" / "c000-race_city-seed0" / "q_table.npy")
     assert first.shape[0] > 0
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_dqn_trials_report_as_they_learn_under_asha(cluster, tmp_path):
+    pytest.importorskip("torch")
+    out = tmp_path / "sweep"
+    p = _sweep(["--algo", "dqn", "--steps", "3000", "--dqn-learning-starts", "200", "--obs", "state",
+                "--max-steps", "400", "--seeds", "0..2", "--eval-laps", "1", "--scheduler", "asha",
+                "--address", cluster["address"], "--out", str(out)], cluster["env"])
+    text, _ = p.communicate(timeout=600)
+    assert p.returncode == 0, text
+    rows = [r for c in json.loads((out / "summary.json").read_text())["configs"] for r in c["trials"]]
+    finished = [r for r in rows if r["status"] == "finished"]
+    assert finished and all(r["status"] in ("finished", "not run") for r in rows)
+    for r in finished:
+        assert (Path(r["dir"]) / "model.pt").is_file()
+        assert json.loads((Path(r["dir"]) / "trial.json").read_text())["learning_reports"] >= 1

@@ -7,14 +7,11 @@ session files in a temporary folder that is removed at the end.
 
 from __future__ import annotations
 
-import json
 import logging
-import math
 import os
 import secrets
 import shutil
 import socket
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -27,9 +24,11 @@ from .rundir import RunFolder
 from .trials import evaluate_trial, read_json, train_trial
 
 # Ray reads these in the driver and in every worker (runtime_env passes them on).
+# RAY_worker_niceness=0: workers run at the driver's priority (Ray's default adds 15, so under
+# `nice` or beside other jobs they would get almost no CPU).
 RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
            "RAY_CHDIR_TO_TRIAL_DIR": "0", "TUNE_RESULT_BUFFER_LENGTH": "1",
-           "RAY_AIR_NEW_OUTPUT": "0", "RAY_DEDUP_LOGS": "0"}
+           "RAY_AIR_NEW_OUTPUT": "0", "RAY_DEDUP_LOGS": "0", "RAY_worker_niceness": "0"}
 REPORT_EVERY_S = 1.0   # DQN trials: at most one Tune report per second while learning
 
 
@@ -57,8 +56,10 @@ def _learning_reporter(name: str):
         now = time.perf_counter()
         if now - last[0] >= REPORT_EVERY_S:
             last[0] = now
+            report.count += 1
             tune.report({"trial": name, "score": sum(recent) / len(recent),
                          "env_steps": int(result.steps), "final": False})
+    report.count = 0
     return report
 
 
@@ -73,8 +74,7 @@ def run_trial(spec: dict, trial: dict, root: Path, learning_reports: bool) -> di
     node = ray.get_runtime_context().get_node_id()
     _event(root, "start", trial["trial"], node)
     ns = plan_mod.trial_args(spec["base"], trial["overrides"], trial["seed"], trial["track"], folder)
-    if learning_reports:
-        ns.report_episode = _learning_reporter(trial["trial"])
+    ns.report_episode = _learning_reporter(trial["trial"]) if learning_reports else None
     t0 = time.perf_counter()
     rc, text = train_trial(ns)
     t1 = time.perf_counter()
@@ -89,7 +89,8 @@ def run_trial(spec: dict, trial: dict, root: Path, learning_reports: bool) -> di
             "host": socket.gethostname(), "pid": os.getpid(),
             "learning_time_s": records.get("learning_time_s"),
             "train_time_s": round(t1 - t0, 3), "eval_time_s": round(t2 - t1, 3),
-            "trial_time_s": round(t2 - t0, 3), "finished_at": round(time.time(), 3)}
+            "trial_time_s": round(t2 - t0, 3), "finished_at": round(time.time(), 3),
+            "learning_reports": getattr(ns.report_episode, "count", 0)}
     with RunFolder(folder) as run:   # trial.json last: its presence marks a complete folder
         if drive:
             run.write_json("drive.json", drive)

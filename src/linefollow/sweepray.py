@@ -181,6 +181,7 @@ def _tuner(plan: dict, root: Path, slots: int, restore: bool):
         tune_config=tune.TuneConfig(metric="score", mode="max", scheduler=scheduler,
                                     reuse_actors=True, trial_dirname_creator=_dirname),
         run_config=tune.RunConfig(name="tune", storage_path=str(root), verbose=0,
+                                  failure_config=tune.FailureConfig(max_failures=2),
                                   callbacks=[Progress(len(plan["trials"]))]))
 
 

@@ -15,6 +15,7 @@ import pytest
 from linefollow import cli, sweep, sweepplan
 
 SMALL = ["--episodes", "30", "--max-steps", "300"]
+LONGER = ["--episodes", "2000", "--max-steps", "300"]
 
 
 # -- the plan (no Ray) ---------------------------------------------------------------------------
@@ -137,8 +138,10 @@ def _sweep(argv: list[str], env: dict, **kw) -> subprocess.Popen:
 @pytest.mark.slow
 def test_sweep_on_two_nodes_gives_the_bytes_of_train(cluster, tmp_path):
     out = tmp_path / "sweep"
+    # Trials of about a second each: the second node's worker takes seconds to start, and Tune
+    # hands shorter trials to the first node's worker as soon as it is free.
     p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..1", "--tracks", "race_city,random:3",
-                "--batch", "1", "--address", cluster["address"], "--out", str(out), *SMALL],
+                "--batch", "1", "--address", cluster["address"], "--out", str(out), *LONGER],
                cluster["env"])
     text, _ = p.communicate(timeout=600)
     assert p.returncode == 0, text
@@ -155,7 +158,7 @@ def test_sweep_on_two_nodes_gives_the_bytes_of_train(cluster, tmp_path):
             assert json.loads((trial / "drive.json").read_text())["laps_completed"] == r["laps"]
             alone = tmp_path / "alone" / r["trial"]
             assert cli.main(["train", "--quiet", "--alpha", str(c["params"]["alpha"]), "--seed",
-                             str(r["seed"]), "--track", r["track"], "--out", str(alone), *SMALL]) == 0
+                             str(r["seed"]), "--track", r["track"], "--out", str(alone), *LONGER]) == 0
             assert (trial / "q_table.npy").read_bytes() == (alone / "q_table.npy").read_bytes()
             assert (trial / "episodes.csv").read_bytes() == (alone / "episodes.csv").read_bytes()
     assert not any(out.glob("trials/*/.partial-*"))

@@ -70,7 +70,8 @@ def local_cluster(nodes: int = 2, cpus: int = 1):
     token.write_text(secrets.token_hex(32))
     token.chmod(0o600)
     env = {**os.environ, "RAY_AUTH_TOKEN_PATH": str(token), "RAY_USAGE_STATS_ENABLED": "0",
-           "RAY_worker_niceness": "0"}   # workers at this process's priority, not 15 nicer
+           "RAY_worker_niceness": "0",   # workers at this process's priority, not 15 nicer
+           "RAY_TMPDIR": str(root)}      # Ray's lock files here, not in /tmp/_ray_lockfiles
     port = free_port()
     procs: list[subprocess.Popen] = []
     try:

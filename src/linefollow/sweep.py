@@ -171,6 +171,12 @@ def run(args) -> int:
     stats = sweepray.run_on_ray(plan, folder.resolve(), args.address, args.resume is not None)
     summary = sweepsummary.write(folder, plan, stats, started)
     sweepsummary.report(summary, folder)
+    for err in stats["errors"][:3]:   # Tune trials that raised: their trials count as not run
+        print(f"linefollow sweep: a Ray Tune trial failed: {err}", file=sys.stderr)
+    if stats["errors"]:
+        print(f"linefollow sweep: {len(stats['errors'])} Ray Tune trials failed; --resume {folder} "
+              "runs them again", file=sys.stderr)
+        return 1
     if summary["finished"] < n and plan["scheduler"] != "asha":
         print(f"sweep stopped with {summary['finished']} of {n} trials finished: resume with "
               f"linefollow sweep --resume {folder}", file=sys.stderr)

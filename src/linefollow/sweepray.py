@@ -136,9 +136,12 @@ class Progress(tune.Callback):
 # -- in the driver --------------------------------------------------------------------------------
 
 
-def _init(address: str | None) -> str | None:
-    """Connect to a cluster, or start an embedded one with its files in a temp folder."""
+def _init(address: str | None) -> str:
+    """Connect to a cluster, or start an embedded one; this process's Ray files (lock files,
+    and an embedded cluster's session) go to a temp folder that ``_run`` removes."""
     os.environ.update(RAY_ENV)
+    tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
+    os.environ["RAY_TMPDIR"] = tmp            # else Ray leaves /tmp/_ray_lockfiles behind
     common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
                   runtime_env={"env_vars": dict(RAY_ENV)})
     if address:
@@ -146,8 +149,7 @@ def _init(address: str | None) -> str | None:
             ray.init(address=address, **common)
         except (ConnectionError, RuntimeError, ValueError) as exc:
             raise plan_mod.LinefollowError(f"--address {address}: {str(exc).splitlines()[0]}") from None
-        return None
-    tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
+        return tmp
     # The embedded cluster's auth token lives in the temp folder, not in ~/.ray (Ray's default).
     token = Path(tmp) / "auth_token"
     token.write_text(secrets.token_hex(32))
@@ -200,7 +202,7 @@ def _dirname(trial) -> str:
 
 def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
     """Run (or resume) the sweep's Tune experiment: timing figures of this session."""
-    saved_env = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH")}
+    saved_env = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH", "RAY_TMPDIR")}
     try:
         return _run(plan, root, address, restore)
     finally:
@@ -224,7 +226,6 @@ def _run(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
         errors = [str(r.error).splitlines()[0] for r in grid if r.error is not None]
     finally:
         ray.shutdown()
-        if tmp:
-            _remove(Path(tmp))
+        _remove(Path(tmp))
     return {"wall_time_s": round(wall, 3), "cluster_cpus": cpus, "nodes": len(nodes),
             "slots": slots, "tune_trials": len(grid), "errors": errors}

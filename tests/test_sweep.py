@@ -218,3 +218,12 @@ def test_dqn_trials_report_as_they_learn_under_asha(cluster, tmp_path):
     for r in finished:
         assert (Path(r["dir"]) / "model.pt").is_file()
         assert json.loads((Path(r["dir"]) / "trial.json").read_text())["learning_reports"] >= 1
+
+
+def test_without_ray_the_error_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(sys.modules, "ray", None)   # import ray -> ImportError
+    monkeypatch.setitem(sys.modules, "ray.tune", None)
+    assert cli.main(["sweep", "--out", str(tmp_path / "s"), *SMALL]) == 2
+    err = capsys.readouterr().err
+    assert "pip install -e '.[sweep]'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "s").exists()

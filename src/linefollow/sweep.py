@@ -67,7 +67,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 def build_plan(args) -> dict:
     """Every configuration and trial of the sweep, checked; JSON (it is saved as sweep.json)."""
-    from .cli import parse_seeds
+    from .cli import _safe, parse_seeds
 
     if args.track is not None or args.seed is not None or args.jobs is not None:
         raise LinefollowError("a sweep sets the track, seed and jobs itself: use --tracks, --seeds")
@@ -97,8 +97,9 @@ def build_plan(args) -> dict:
         params = {names[d]: v for d, v in overrides.items()}
         out["configs"].append({"index": c, "params": params, "overrides": overrides})
         for track in tracks:
+            short = _safe(Path(track).stem if track.endswith(".png") else track)
             for seed in seeds:
-                trial = f"c{c:03d}-{_safe(track)}-seed{seed}"
+                trial = f"c{c:03d}-{short}-seed{seed}"
                 ns = plan_mod.trial_args(base, overrides, seed, track, Path(trial))
                 plan_mod.check_trial_config(ns, f"configuration {params}")
                 out["trials"].append({"trial": trial, "config": c, "seed": seed, "track": track})
@@ -107,10 +108,6 @@ def build_plan(args) -> dict:
 
 def _jsonable(v):
     return str(v) if isinstance(v, Path) else v
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "-_." else "-" for c in name)
 
 
 def batches(plan: dict, slots: int) -> list[list[dict]]:

@@ -169,7 +169,7 @@ def parse_tracks(text: str, scale: float | None) -> list[str]:
             specs.append(part)
         elif part:
             load_track(part, scale)  # a drawing: raises one clear error when it cannot be read
-            specs.append(part)
+            specs.append(str(Path(part).resolve()))   # workers may run in another folder
     if not specs:
         raise LinefollowError("--tracks needs at least one track")
     if len(set(specs)) != len(specs):

@@ -29,7 +29,7 @@ $(VENV)/.core: pyproject.toml | $(BIN)/python
 $(VENV)/.full: $(VENV)/.core
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,test]'
+	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,tensorboard,video,test]'
 	@$(ROS_LINK)
 	touch $@
 

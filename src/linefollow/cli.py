@@ -147,6 +147,7 @@ def _run_train(args) -> int:
     if args.algo != "qlearning":
         mod = importlib.import_module(".dqn", __package__)
         return mod.run_train(args)
+    from .metrics import TB_DIR, Metrics
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning
@@ -170,29 +171,33 @@ def _run_train(args) -> int:
             laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
                        f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
-                       f" | {_rate(rate_from, res.steps)}")
+                       f" | {_rate(rate_from, res.steps)}", elapsed=res.wall_time_s,
+                       mean_return=res.metrics.mean_return())
 
+    config = {"algo": "qlearning", "track": args.track, "scale": args.scale, "seed": args.seed,
+              "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+              "sim": dataclasses.asdict(sim_cfg), "version": __version__}
     with RunFolder(out) as run:
+        metrics = Metrics(run.path(TB_DIR), config)
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
-                                 on_episode=on_episode, backend=args.backend)
+                                 on_episode=on_episode, backend=args.backend, metrics=metrics)
+        metrics.close()
         if bar is not None:
             bar.close()
         result.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", result.table.to_text())
-        run.write_text("episodes.csv", result.episodes_csv())
+        run.write_text("episodes.csv", metrics.csv())
         records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
                    "num_envs": args.num_envs, **result.records()}
         run.write_json("records.json", records)
-        run.write_json("config.json", {
-            "algo": "qlearning", "track": args.track, "scale": args.scale, "seed": args.seed,
-            "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
-            "sim": dataclasses.asdict(sim_cfg), "version": __version__})
+        run.write_json("config.json", config)
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
     print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
           f"simulated) in {r['learning_time_s']:.2f} s{note}")
     print(result.table.to_text(), end="")
-    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json"
+          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
     return 130 if result.interrupted else 0
 
 

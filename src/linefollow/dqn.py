@@ -15,7 +15,7 @@ One algorithm, top to bottom, in ``train_dqn``; every hyperparameter is a field 
 * Replay memory (uniform), target network (copied every ``target_update`` steps, or Polyak with
   ``tau`` < 1), Huber loss, Adam, gradient-norm clipping, linear or exponential epsilon.
 
-torch is optional (``pip install 'linefollow[dqn]'``): it is imported only inside functions, so
+torch is optional (``pip install -e '.[dqn]'`` from the clone): it is imported only inside functions, so
 ``import linefollow.dqn`` works without it and ``run_train`` says how to install it.
 """
 
@@ -33,11 +33,13 @@ from . import __version__
 from .actions import NUM_ACTIONS, wheel_table
 from .config import DQNConfig, SimConfig
 from .errors import LinefollowError
+from .extras import install_hint
 from .perception import NUM_STATES
 from .track import Track
 
-INSTALL_HINT = ("DQN needs PyTorch: pip install 'linefollow[dqn]' (torch==2.13.0 on this machine: "
-                "pip install torch==2.13.0 first, it is the CPU build)")
+INSTALL_HINT = ("DQN needs PyTorch: pip install torch, then " + install_hint("dqn")
+                + " (torch first: on a machine without a GPU, pip install torch==2.13.0 picks "
+                "the CPU build)")
 MODEL_FORMAT = "linefollow-dqn-1"
 
 

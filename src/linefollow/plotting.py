@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LinefollowError
+from .extras import install_hint
 
 
 def _pyplot():
     try:
         import matplotlib
     except ImportError as exc:
-        raise LinefollowError("plotting needs matplotlib: pip install 'linefollow[plot]'") from exc
+        raise LinefollowError("plotting needs matplotlib: " + install_hint("plot")) from exc
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 

@@ -15,9 +15,14 @@ class Progress:
         self.min_interval = min_interval
         self._last = 0.0
         self._last_decile = -1
+        self._last_line = ""
         self.t0 = time.perf_counter()
 
-    def update(self, done: int, text: str = "", force: bool = False) -> None:
+    def update(self, done: int, text: str = "", force: bool = False,
+               elapsed: float | None = None, mean_return: float | None = None) -> None:
+        """Redraw at ``done`` of ``total``. ``elapsed``: the learner's own wall time (so that
+        the last line shows what its summary shows; default: since this bar was made);
+        ``mean_return``: mean return of the last 100 episodes."""
         now = time.perf_counter()
         decile = 10 * done // self.total
         if self.tty:
@@ -29,7 +34,15 @@ class Progress:
         width = 24
         fill = int(width * done / self.total)
         bar = "#" * fill + "-" * (width - fill)
-        line = f"{self.label} [{bar}] {done}/{self.total} {text} {now - self.t0:.1f}s"
+        spent = now - self.t0 if elapsed is None else elapsed
+        ret = "" if mean_return is None or mean_return != mean_return else \
+            f"return {mean_return:.1f} | "
+        left = spent * (self.total - done) / done if done > 0 else float("nan")
+        line = (f"{self.label} [{bar}] {done}/{self.total} {ret}{text} | {spent:.2f} s, "
+                f"{_duration(left)} left")
+        if line == self._last_line:      # the final redraw repeats the last 100 % line
+            return
+        self._last_line = line
         if self.tty:
             self.stream.write("\r" + line[:160].ljust(120))
         else:
@@ -40,3 +53,12 @@ class Progress:
         if self.tty:
             self.stream.write("\n")
             self.stream.flush()
+
+
+def _duration(s: float) -> str:
+    if s != s:          # nan: nothing done yet
+        return "?"
+    if s < 60:
+        return f"{s:.1f} s"
+    m, s = divmod(int(round(s)), 60)
+    return f"{m // 60}:{m % 60:02d}:{s:02d}" if m >= 60 else f"{m}:{s:02d}"

@@ -131,8 +131,11 @@ def show_human(img: np.ndarray, window, clock, fps: float):
     except ImportError as exc:
         from gymnasium.error import DependencyNotInstalled
 
+        from .extras import install_hint
+
         raise DependencyNotInstalled(
-            'render_mode="human" needs pygame: pip install pygame (or use render_mode="rgb_array")'
+            'render_mode="human" needs pygame: ' + install_hint("human")
+            + ' (or use render_mode="rgb_array")'
         ) from exc
     if window is None:
         pygame.init()

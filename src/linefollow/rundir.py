@@ -21,7 +21,8 @@ class RunFolder:
         self._names: list[str] = []
 
     def path(self, name: str) -> Path:
-        """Where to write ``name`` now; it appears in the run folder at ``commit``."""
+        """Where to write ``name`` (a file or a folder) now; it appears in the run folder at
+        ``commit``, replacing what an earlier run left under that name."""
         if name not in self._names:
             self._names.append(name)
         return self.stage / name
@@ -34,7 +35,12 @@ class RunFolder:
 
     def commit(self) -> None:
         for name in self._names:
-            os.replace(self.stage / name, self.out / name)
+            staged, target = self.stage / name, self.out / name
+            if not staged.exists():       # asked for, never written (e.g. no tensorboard)
+                continue
+            if staged.is_dir() and target.is_dir():   # a folder (tb/) replaces the last run's
+                shutil.rmtree(target)
+            os.replace(staged, target)
         shutil.rmtree(self.stage, ignore_errors=True)
 
     def abort(self) -> None:

@@ -64,7 +64,9 @@ class Simulator:
         if backend not in ("numba", "numpy"):
             raise ValueError(f"backend must be 'numba' or 'numpy', not {backend!r}")
         if backend == "numba" and not _kernels.AVAILABLE:
-            raise ImportError("the numba backend needs numba: pip install 'linefollow[fast]'")
+            from .extras import install_hint
+
+            raise ImportError("the numba backend needs numba: " + install_hint("fast"))
         self.backend = backend
         n = num_robots
         self.x = np.zeros(n)

@@ -13,26 +13,18 @@ episodes start, and the N updates of a step are applied in robot order.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from .actions import NUM_ACTIONS, REWARDS, STOP
 from .agents.qlearning import QTable
 from .config import QLearningConfig, SimConfig
+from .metrics import EpisodeRow as Episode  # one episodes.csv schema for every learner
+from .metrics import csv_text
 from .sim import Simulator
 from .track import Track
 
-
-@dataclass
-class Episode:
-    episode: int
-    epsilon: float
-    steps: int
-    ret: float
-    progress_m: float
-    laps: int
-    end: str                 # "lost" or "truncated"
 
 
 @dataclass
@@ -44,6 +36,8 @@ class TrainResult:
     sim_time_s: float = 0.0
     distance_m: float = 0.0
     interrupted: bool = False
+    started: float = 0.0      # perf_counter at the start of learning (wall_time_s counts from it)
+    metrics: object = None    # a metrics.Metrics that gets every finished episode, or None
 
     def records(self) -> dict:
         """Figures of the run in physical units (the original's 'distance' and 'm/s' were not)."""
@@ -59,15 +53,7 @@ class TrainResult:
         }
 
     def episodes_csv(self) -> str:
-        cols = list(Episode.__dataclass_fields__)
-        rows = [",".join(cols)]
-        for e in self.episodes:
-            d = asdict(e)
-            d["epsilon"] = f"{e.epsilon:.6f}"
-            d["ret"] = f"{e.ret:.1f}"
-            d["progress_m"] = f"{e.progress_m:.3f}"
-            rows.append(",".join(str(d[c]) for c in cols))
-        return "\n".join(rows) + "\n"
+        return csv_text(self.episodes)
 
 
 # Exploration draws come in chunks per episode so that the compiled path and this reference loop
@@ -81,10 +67,11 @@ def _draw(rng: np.random.Generator, count: int) -> tuple[np.ndarray, np.ndarray]
 
 def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
                     sim_cfg: SimConfig | None = None, seed: int = 0, num_robots: int = 1,
-                    on_episode=None, backend: str | None = None) -> TrainResult:
+                    on_episode=None, backend: str | None = None, metrics=None) -> TrainResult:
     """Learn a Q-table; Ctrl-C ends learning early and returns what was learned so far.
 
-    ``on_episode(episode, result)`` is called after every finished episode (progress display).
+    ``on_episode(episode, result)`` is called after every finished episode (progress display);
+    ``metrics`` (a ``metrics.Metrics``) logs every episode.
     """
     if cfg.episodes < 1:
         raise ValueError("episodes must be at least 1")
@@ -92,18 +79,19 @@ def train_qlearning(track: Track, cfg: QLearningConfig = QLearningConfig(),
         raise ValueError("max_steps must be at least 1")
     sim = Simulator(track, num_robots, sim_cfg, max_steps=cfg.max_steps, backend=backend)
     table = QTable(alpha=cfg.alpha, gamma=cfg.gamma)
-    result = TrainResult(table)
+    result = TrainResult(table, metrics=metrics)
     rng = np.random.default_rng(seed)                       # exploration
     start_rng = np.random.default_rng([seed, 1])            # start poses, independent stream
     run = _run_compiled if sim.fused_ok else _run_reference
     if run is _run_compiled:
         _compile_kernels(sim, table)   # the first call compiles: keep it out of the timing
-    t0 = time.perf_counter()
+    result.started = time.perf_counter()
     try:
         run(sim, table, cfg, rng, start_rng, result, on_episode)
     except KeyboardInterrupt:
         result.interrupted = True
-    result.wall_time_s = time.perf_counter() - t0
+        result.wall_time_s = time.perf_counter() - result.started
+    # else: the last finished episode set wall_time_s, the figure the progress line showed
     return result
 
 
@@ -113,12 +101,16 @@ def _start_poses(sim: Simulator, cfg: QLearningConfig, start_rng, count: int):
 
 def _finish(sim: Simulator, i: int, episode: int, epsilon: float, ret: float, lost: bool,
             result: TrainResult, on_episode) -> None:
-    ep = Episode(episode, epsilon, int(sim.steps[i]), ret, float(sim.progress[i]),
-                 int(sim.laps[i]), "lost" if lost else "truncated")
+    steps = int(sim.steps[i])
+    ep = Episode(episode, epsilon, steps, ret, float(sim.progress[i]), int(sim.laps[i]),
+                 "lost" if lost else "truncated", env=i, step=result.steps + steps)
     result.episodes.append(ep)
     result.steps += ep.steps
     result.sim_time_s += float(sim.sim_time[i])
     result.distance_m += float(sim.odometer[i])
+    result.wall_time_s = time.perf_counter() - result.started
+    if result.metrics is not None:
+        result.metrics.episode(ep, result.wall_time_s)
     if on_episode is not None:
         on_episode(ep, result)
 

@@ -135,7 +135,7 @@ class OnlineLearner:
 
     def _finish(self, end: str) -> str:
         self.episodes.append(Episode(self._episode, self._epsilon, self._steps, self._ret,
-                                     math.nan, 0, end))
+                                     math.nan, 0, end, step=self.total_steps + self._steps))
         self.total_steps += self._steps
         self._episode += 1
         self._running = False

@@ -23,14 +23,14 @@ from pathlib import Path
 def ros_available() -> str | None:
     """None when rospy and roscore are usable here, else why not."""
     if shutil.which("roscore") is None and shutil.which("rosmaster") is None:
-        return "roscore is not installed (make ros-deps)"
+        return "roscore is not installed (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
     try:
         import importlib.util
 
         if importlib.util.find_spec("rospy") is None:
-            return "rospy is not importable (make ros-deps)"
+            return "rospy is not importable (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
     except (ImportError, ValueError):
-        return "rospy is not importable (make ros-deps)"
+        return "rospy is not importable (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
     return None
 
 

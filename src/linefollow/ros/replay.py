@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 
 from ..errors import LinefollowError
+from ..extras import install_hint
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
@@ -69,7 +70,7 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = "/c
     try:
         from rosbags.highlevel import AnyReader
     except ImportError as exc:
-        raise LinefollowError("replay needs rosbags: pip install 'linefollow[ros]'") from exc
+        raise LinefollowError("replay needs rosbags: " + install_hint("ros")) from exc
     if not bag.is_file():
         raise LinefollowError(f"{bag}: no such bag file")
     try:

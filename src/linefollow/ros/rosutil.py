@@ -7,9 +7,9 @@ import signal
 import warnings
 
 from ..errors import LinefollowError
+from ..extras import ROS_HINT
 
-INSTALL_HINT = ("ROS 1 (rospy) is not installed or not visible to this Python: run `make ros-deps` "
-                "(Debian's packages, plus the venv's debian-ros.pth)")
+INSTALL_HINT = "ROS 1 (rospy) is not installed or not visible to this Python. " + ROS_HINT
 
 
 def import_rospy():

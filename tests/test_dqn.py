@@ -197,10 +197,10 @@ def test_without_torch_dqn_says_how_to_install_it(monkeypatch, tmp_path, capsys)
     rc = main(["train", "--algo", "double-dqn", "--steps", "10", "--out", str(tmp_path / "r")])
     assert rc == 2
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.strip()]
-    assert len(err) == 1 and "pip install 'linefollow[dqn]'" in err[0] and "torch==2.13.0" in err[0]
+    assert len(err) == 1 and "pip install -e '.[dqn]'" in err[0] and "torch==2.13.0" in err[0]
     assert not (tmp_path / "r" / "model.pt").exists()
     rc = main(["drive", "--model", str(tmp_path / "model.pt")])
-    assert rc == 2 and "linefollow[dqn]" in capsys.readouterr().err
+    assert rc == 2 and ".[dqn]" in capsys.readouterr().err
 
 
 def test_import_linefollow_and_its_dqn_module_stay_light_without_torch():

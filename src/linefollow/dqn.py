@@ -34,6 +34,7 @@ from .actions import NUM_ACTIONS, wheel_table
 from .config import DQNConfig, SimConfig
 from .errors import LinefollowError
 from .extras import install_hint
+from .metrics import EpisodeRow, Metrics, csv_text
 from .perception import NUM_STATES
 from .track import Track
 
@@ -95,19 +96,9 @@ def td_targets(q_net, target_net, next_obs, reward, lost, gamma: float, double: 
 # -- results -------------------------------------------------------------------------------------
 
 
-@dataclass
-class EpisodeLog:
-    episode: int
-    env: int
-    step: int              # environment steps learned from when the episode ended
-    steps: int
-    ret: float
-    laps: int
-    progress_m: float
-    epsilon: float
-    loss: float            # mean loss of the gradient steps during the episode (nan before any)
-    mean_max_q: float      # mean over the episode's steps of max_a Q(s, a) (scaled rewards)
-    end: str               # "lost" or "truncated"
+# One episode: the episodes.csv row every learner writes (loss: mean TD loss of the episode's
+# gradient steps, nan before any; mean_max_q in scaled rewards).
+EpisodeLog = EpisodeRow
 
 
 @dataclass
@@ -133,15 +124,7 @@ class DQNResult:
         }
 
     def episodes_csv(self) -> str:
-        cols = [f.name for f in dataclasses.fields(EpisodeLog)]
-        rows = [",".join(cols)]
-        for e in self.episodes:
-            d = asdict(e)
-            for c, fmt in (("ret", ".1f"), ("progress_m", ".3f"), ("epsilon", ".5f"),
-                           ("loss", ".6g"), ("mean_max_q", ".5g")):
-                d[c] = format(d[c], fmt)
-            rows.append(",".join(str(d[c]) for c in cols))
-        return "\n".join(rows) + "\n"
+        return csv_text(self.episodes)
 
 
 # -- the algorithm -------------------------------------------------------------------------------
@@ -149,12 +132,12 @@ class DQNResult:
 
 def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | None = None,
               seed: int = 0, on_episode=None, on_progress=None, backend: str | None = None,
-              tensorboard_dir: str | Path | None = None) -> DQNResult:
+              metrics: Metrics | None = None) -> DQNResult:
     """Learn a Q-network; Ctrl-C (KeyboardInterrupt, also from a callback) ends learning early
     and returns what was learned so far.
 
     ``on_episode(log, result)`` after every finished episode; ``on_progress(step, result)``
-    about every 1000 steps.
+    about every 1000 steps; ``metrics`` logs episodes, TD loss and SPS.
     """
     torch = _torch()
     from .env import LineFollowVectorEnv
@@ -186,14 +169,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
     mem_lost = np.zeros(cap, np.float32)
     mem_pos = mem_size = 0
 
-    writer = None
-    if tensorboard_dir is not None:
-        try:
-            from torch.utils.tensorboard import SummaryWriter
-            writer = SummaryWriter(str(tensorboard_dir))
-        except ImportError:  # tensorboard is optional; the CSV is always written
-            writer = None
-
+    writer = metrics if metrics is not None else Metrics(None)   # a CSV-only one: no events
     result = DQNResult(model={})
     obs, _ = envs.reset(seed=seed)
     x = encode_env_obs(cfg.obs, obs)
@@ -258,8 +234,8 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
                 lv = loss.detach().item()
                 ep_loss += lv
                 ep_loss_n += 1
-                if writer is not None and updates_done % 100 == 0:
-                    writer.add_scalar("train/loss", lv, step)
+                if updates_done % 100 == 0:
+                    writer.scalar("losses/td_loss", lv, step)
             result.gradient_steps = updates_done
 
             # target network
@@ -273,17 +249,15 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
             done = terminated | truncated
             if done.any():
                 for i in np.flatnonzero(done):
-                    log = EpisodeLog(len(result.episodes), int(i), step, int(ep_len[i]),
-                                     float(ep_ret[i]), int(info["laps"][i]),
-                                     float(info["progress"][i]), epsilon,
-                                     float(ep_loss[i] / ep_loss_n[i]) if ep_loss_n[i] else math.nan,
-                                     float(ep_q[i] / max(ep_len[i], 1)),
-                                     "lost" if terminated[i] else "truncated")
+                    log = EpisodeLog(
+                        len(result.episodes), epsilon, int(ep_len[i]), float(ep_ret[i]),
+                        float(info["progress"][i]), int(info["laps"][i]),
+                        "lost" if terminated[i] else "truncated", env=int(i), step=step,
+                        loss=float(ep_loss[i] / ep_loss_n[i]) if ep_loss_n[i] else math.nan,
+                        mean_max_q=float(ep_q[i] / max(ep_len[i], 1)))
                     result.episodes.append(log)
                     ep_ret[i] = ep_len[i] = ep_q[i] = ep_loss[i] = ep_loss_n[i] = 0
-                    if writer is not None:
-                        for key in ("ret", "steps", "laps", "epsilon", "loss", "mean_max_q"):
-                            writer.add_scalar(f"episode/{key}", getattr(log, key), step)
+                    writer.episode(log)
                     result.steps = step
                     if on_episode is not None:
                         on_episode(log, result)
@@ -293,8 +267,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
                 next_progress += 1000
                 result.steps = step
                 result.wall_time_s = time.perf_counter() - t0
-                if writer is not None:
-                    writer.add_scalar("train/steps_per_second", step / result.wall_time_s, step)
+                writer.scalar("charts/SPS", step / result.wall_time_s, step)
                 if on_progress is not None:
                     on_progress(step, result)
     except KeyboardInterrupt:
@@ -302,8 +275,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
     result.steps = step
     result.gradient_steps = updates_done
     result.wall_time_s = time.perf_counter() - t0
-    if writer is not None:
-        writer.close()
+    writer.flush()
     envs.close()
     result.model = {
         "format": MODEL_FORMAT, "version": __version__,
@@ -416,6 +388,7 @@ def run_train(args) -> int:
     """``linefollow train --algo dqn|double-dqn``: learn, then write the run folder."""
     _torch()
     from .cli import _safe, load_track_from, sim_config_from_options
+    from .metrics import TB_DIR
     from .progress import Progress
     from .rundir import RunFolder
 
@@ -437,25 +410,28 @@ def run_train(args) -> int:
             laps = sum(e.laps for e in recent) / len(recent)
             steps = sum(e.steps for e in recent) / len(recent)
             bar.update(step, f"eps {cfg.epsilon(step):.3f} steps/ep {steps:.0f} laps/ep {laps:.1f} "
-                             f"| {step / max(res.wall_time_s, 1e-9):.0f} steps/s")
+                             f"| {step / max(res.wall_time_s, 1e-9):.0f} steps/s",
+                       elapsed=res.wall_time_s, mean_return=metrics.mean_return())
 
-    tb_dir = Path(out) / "tensorboard"
+    config = {"algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
+              "num_envs": cfg.num_envs, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
+              "version": __version__}
     with RunFolder(out) as run:
+        metrics = Metrics(run.path(TB_DIR), config)
         result = train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
-                           on_progress=on_progress, backend=args.backend,
-                           tensorboard_dir=tb_dir if _have_tensorboard() else None)
+                           on_progress=on_progress, backend=args.backend, metrics=metrics)
+        metrics.close()
         if bar is not None:
+            bar.update(result.steps, force=True, elapsed=result.wall_time_s,
+                       mean_return=metrics.mean_return())
             bar.close()
         model = dict(result.model, track_spec=args.track, scale=args.scale)
         save_model(model, run.path("model.pt"))
-        run.write_text("episodes.csv", result.episodes_csv())
+        run.write_text("episodes.csv", metrics.csv())
         records = {"track": track.name, "seed": args.seed, "algo": args.algo,
                    "num_envs": cfg.num_envs, **result.records()}
         run.write_json("records.json", records)
-        run.write_json("config.json", {
-            "algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
-            "num_envs": cfg.num_envs, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
-            "version": __version__})
+        run.write_json("config.json", config)
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
     print(f"learned {r['steps']} steps, {r['episodes']} episodes, {r['gradient_steps']} gradient "
@@ -463,11 +439,6 @@ def run_train(args) -> int:
     if r["episodes"]:
         print(f"last 10 episodes: mean return {r['last10_mean_return']}, "
               f"mean laps {r['last10_mean_laps']}")
-    print(f"saved {out}/model.pt, records.json, episodes.csv, config.json")
+    print(f"saved {out}/model.pt, records.json, episodes.csv, config.json"
+          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
     return 130 if result.interrupted else 0
-
-
-def _have_tensorboard() -> bool:
-    import importlib.util
-
-    return importlib.util.find_spec("tensorboard") is not None

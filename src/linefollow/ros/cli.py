@@ -233,6 +233,7 @@ def _run_learn(args) -> int:
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
+    from ..metrics import TB_DIR, Metrics
     from ..rundir import RunFolder
     from ..actions import wheel_table
     from .node import AgentNode, LearnBrain
@@ -257,9 +258,12 @@ def _run_learn(args) -> int:
         with RunFolder(out) as run:
             learner.table.save(run.path("q_table.npy"))
             run.write_text("q_table.txt", learner.table.to_text())
-            rows = ["episode,epsilon,steps,ret,end"] + [
-                f"{e.episode},{e.epsilon:.6f},{e.steps},{e.ret:.1f},{e.end}" for e in learner.episodes]
-            run.write_text("episodes.csv", "\n".join(rows) + "\n")
+            metrics = Metrics(run.path(TB_DIR), {"algo": "qlearning", "transport": "ros",
+                                                  "seed": args.seed, **dataclasses.asdict(cfg)})
+            for e in learner.episodes:      # logged after learning: the node's loop stays lean
+                metrics.episode(e)
+            metrics.close()
+            run.write_text("episodes.csv", metrics.csv())
             records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
                        "transport": "ros", "learning_time_s": round(wall, 3),
                        "episodes": len(learner.episodes), "steps": learner.total_steps,

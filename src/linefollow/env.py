@@ -34,6 +34,26 @@ OBS_MODES = ("state", "row", "rows")
 RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
 
 
+class _DefaultSteps(int):
+    """The default step limit: an int that ``gym.make(..., max_episode_steps=M)`` overrides."""
+
+
+MAX_STEPS = _DefaultSteps(3500)   # about three laps at 15 rad/s
+# gymnasium.utils.play: a/d left/right, q/e sharp, w forward, w+a / w+d slightly (noop=3)
+KEYS_TO_ACTION = {("q",): 0, ("a",): 1, ("a", "w"): 2, ("w",): 3, ("d", "w"): 4, ("d",): 5,
+                  ("e",): 6}
+
+
+def _step_limit(max_steps: int | None, max_episode_steps: int | None) -> int | None:
+    """The env's own limit follows Gymnasium's ``max_episode_steps`` unless given explicitly
+    (then the smaller one ends the episode, as both would)."""
+    if max_episode_steps is None:
+        return max_steps
+    if max_steps is None or isinstance(max_steps, _DefaultSteps):
+        return int(max_episode_steps)
+    return min(int(max_steps), int(max_episode_steps))
+
+
 def _as_track(track: str | Track, scale: float | None) -> Track:
     return track if isinstance(track, Track) else load_track(str(track), scale)
 
@@ -232,7 +252,7 @@ class LineFollowEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
 
     def __init__(self, track: str | Track = "race_city", obs: str = "state", k: int = 4,
-                 max_steps: int | None = 3500, random_start: bool = False,
+                 max_steps: int | None = MAX_STEPS, random_start: bool = False,
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None):
@@ -262,6 +282,10 @@ class LineFollowEnv(gym.Env):
 
     def _obs_rows(self, frame: Frame):
         return np.repeat(self._fleet.stack[0].ravel(), 3)
+
+    def get_keys_to_action(self) -> dict[tuple[str, ...], int]:
+        """Keys for ``gymnasium.utils.play.play(env, noop=3)`` (``KEYS_TO_ACTION``)."""
+        return dict(KEYS_TO_ACTION)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -329,7 +353,7 @@ class LineFollowVectorEnv(VectorEnv):
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, track: str | Track = "race_city", obs: str = "state",
-                 k: int = 4, max_steps: int | None = 3500, random_start: bool = False,
+                 k: int = 4, max_steps: int | None = MAX_STEPS, random_start: bool = False,
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
@@ -338,8 +362,7 @@ class LineFollowVectorEnv(VectorEnv):
             raise ValueError("num_envs must be at least 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
-        if max_episode_steps is not None:  # gymnasium.make_vec passes the spec's limit this way
-            max_steps = max_episode_steps if max_steps is None else min(max_steps, max_episode_steps)
+        max_steps = _step_limit(max_steps, max_episode_steps)   # make_vec passes the spec's
         self.num_envs = num_envs
         self.render_mode = render_mode
         self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,

@@ -43,6 +43,11 @@ class TopDownRenderer:
         padded = np.full((hh, ww), BEYOND_ROAD, np.uint8)
         padded[:h, :w] = floor.image
         small = padded.reshape(hh // f, f, ww // f, f).min(axis=(1, 3))
+        # even width and height (with the strip): H.264 in yuv420p, the MP4 every browser plays,
+        # needs them, and MoviePy (Gymnasium's RecordVideo) picks yuv420p only then
+        extra_rows = (strip_height + 2 + small.shape[0]) % 2
+        small = np.pad(small, ((0, extra_rows), (0, small.shape[1] % 2)),
+                       constant_values=BEYOND_ROAD)
         self.base = _palette()[small]
         self.scale = floor.texel * f              # metres per picture pixel
         self.x_min, self.y_max = floor.x_min, floor.y_max

@@ -325,6 +325,9 @@ def _add_drive(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="also write drive.json and trajectory.csv into this folder")
+    p.add_argument("--video", type=Path, default=None, metavar="FILE",
+                   help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
+                        "the video extra; .gif), one frame per camera frame")
     add_sim_options(p)
     p.set_defaults(run=_run_drive)
 
@@ -356,6 +359,10 @@ def _run_drive(args) -> int:
 
     if args.laps < 1:
         raise LinefollowError("--laps must be at least 1")
+    if args.video is not None:
+        from .video import check_target
+
+        check_target(args.video)           # before driving: a bad name costs nothing
     trained = _trained_config(args.q_table or args.model)
     sim_cfg = trained_sim_config(args, trained)
     if args.track is None and trained.get("track"):
@@ -381,6 +388,12 @@ def _run_drive(args) -> int:
             run.write_text("trajectory.csv", "\n".join(lines) + "\n")
             run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
                                                  "sim": dataclasses.asdict(sim_cfg)})
+    if args.video is not None:
+        from .video import drive_video
+
+        n = drive_video(args.video, track, sim_cfg, traj, f"{policy.name} on {track.name}")
+        print(f"wrote {args.video}: {n} frames at {sim_cfg.camera.rate:g} frames/s",
+              file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(rep.to_dict(), indent=2))
     else:

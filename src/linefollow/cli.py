@@ -313,7 +313,9 @@ def _add_drive(sub) -> None:
     p = sub.add_parser("drive", help="drive the track with a learned or hand-written policy")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy from train")
-    src.add_argument("--model", type=Path, metavar="FILE", help="a model.pt from train --algo dqn")
+    src.add_argument("--model", type=Path, metavar="FILE",
+                     help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
+                          "DQN; SB3 zips hold pickles: load only your own)")
     src.add_argument("--policy", choices=["hand"], help="a built-in controller")
     p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
                    help="hand controller wheel speeds biggest..smallest in rad/s "
@@ -371,7 +373,8 @@ def _run_drive(args) -> int:
     if args.q_table is not None:
         policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
     elif args.model is not None:
-        mod = importlib.import_module(".dqn", __package__)
+        mod = importlib.import_module(".sb3" if args.model.suffix == ".zip" else ".dqn",
+                                      __package__)
         policy = mod.load_policy(args.model, sim_cfg)
     else:
         policy = HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))

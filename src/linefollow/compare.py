@@ -173,9 +173,10 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
     if model is not None and "dqn" in which:
         import importlib
 
-        dqn = importlib.import_module(".dqn", __package__)
-        policy = dqn.load_policy(model, sim_cfg)
-        drivers["dqn"] = lambda: policy
+        sb3 = Path(model).suffix == ".zip"   # a Stable-Baselines3 model, else a model.pt
+        mod = importlib.import_module(".sb3" if sb3 else ".dqn", __package__)
+        policy = mod.load_policy(model, sim_cfg)
+        drivers[policy.name if sb3 else "dqn"] = lambda: policy
     return drivers
 
 
@@ -264,7 +265,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
     p.add_argument("--q-seed", type=int, default=0, help="seed of that learning (default: 0)")
     p.add_argument("--model", type=Path, default=None, metavar="FILE",
-                   help="a DQN model (train --algo dqn); its column is left out without one")
+                   help="a DQN model (train --algo dqn) or a Stable-Baselines3 .zip; its column "
+                        "is left out without one")
     p.add_argument("--drivers", default="hand,pid,q-table,dqn", metavar="LIST",
                    help="drivers to include (default: all available)")
     g = p.add_argument_group("robustness (off by default)")

@@ -1,0 +1,254 @@
+"""Stable-Baselines3 on the batched core: a ``VecEnv`` adapter, a row features extractor, and
+driving a saved SB3 model (the ``sb3`` extra).
+
+``make_vec`` gives SB3 the native vector env (``env.LineFollowVectorEnv``: N robots in one
+simulator) as an SB3 ``VecEnv``, so ``PPO("MlpPolicy", linefollow.sb3.make_vec(num_envs=16))``
+learns without DummyVecEnv's one-env-at-a-time loop. SB3's conventions hold: a finished
+sub-env is reset in the same step, its last observation is ``info["terminal_observation"]``,
+``info["TimeLimit.truncated"]`` marks a step-limit end; ``VecMonitor`` adds ``info["episode"]``
+(SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets torch to one thread (``threads=``): on a
+small MLP more threads only wait for each other, and on a busy machine they cost many times over.
+
+Camera rows for a CNN: ``RowsExtractor`` is a features extractor that reads the ``obs="rows"``
+observation as k grey rows (k channels of a 1-D image 50 pixels wide) through two 1-D
+convolutions; ``policy_kwargs=rows_policy_kwargs(k)`` plugs it into ``"MlpPolicy"``.
+
+Loading a ``.zip``: SB3 zips hold pickles. ``load_model`` replaces every pickled entry it can by
+a known object (``custom_objects``: spaces, schedules, buffers, the policy class from a short
+list), so none of them is unpickled; the weights are read by SB3 with ``weights_only``. One
+entry stays a pickle when a model was made with a custom network (``policy_kwargs`` with a
+class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
+"""
+
+from __future__ import annotations
+
+import json
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .errors import LinefollowError
+from .extras import install_hint
+
+try:
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+except ImportError as _exc:   # one line from the CLI; a clear ImportError for `import linefollow.sb3`
+    raise LinefollowError("Stable-Baselines3 support needs torch and stable-baselines3: "
+                          "pip install torch, then " + install_hint("sb3")) from _exc
+
+from .dqn import DQNPolicy
+from .env import LineFollowVectorEnv
+
+
+class LineFollowVecEnv(VecEnv):
+    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
+
+    def __init__(self, envs: LineFollowVectorEnv):
+        self.envs = envs
+        self.render_mode = envs.render_mode
+        super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
+        self._actions = np.zeros(envs.num_envs, dtype=np.int64)
+
+    def reset(self):
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        options = self._options[0] if self._options[0] else None
+        obs, info = self.envs.reset(seed=seeds, options=options)
+        self.reset_infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.envs.step(self._actions)
+        done = terminated | truncated
+        infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
+        for i in range(self.num_envs):
+            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        if done.any():
+            for i in np.flatnonzero(done):
+                infos[i]["terminal_observation"] = obs[i].copy()
+            new_obs, new_info = self.envs.reset(options={"reset_mask": done})
+            obs[done] = new_obs[done]
+            for i, d in zip(np.flatnonzero(done), self._infos(new_info, done)):
+                self.reset_infos[i] = d
+        return obs, reward.astype(np.float32), done, infos
+
+    @staticmethod
+    def _infos(info: dict, mask: np.ndarray) -> list[dict[str, Any]]:
+        keys = [k for k in info if not k.startswith("_")]
+        return [{k: info[k][i].item() for k in keys} for i in np.flatnonzero(mask)]
+
+    def close(self) -> None:
+        self.envs.close()
+
+    def get_images(self):
+        return list(self.envs.render() or [])
+
+    # the attribute calls of VecEnv, answered by the one underlying env
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        if attr_name == "render_mode" and not hasattr(self, "envs"):
+            return [None] * self.num_envs
+        value = getattr(self.envs, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.envs, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        result = getattr(self.envs, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
+             **env_kwargs) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``VecMonitor`` around it
+    unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s (track, obs, k, ...).
+    ``threads``: torch's CPU threads (default 1; None leaves torch's setting alone)."""
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    venv: VecEnv = LineFollowVecEnv(LineFollowVectorEnv(num_envs, **env_kwargs))
+    return VecMonitor(venv) if monitor else venv
+
+
+# -- camera rows into a CNN ------------------------------------------------------------------
+
+
+class RowsExtractor(BaseFeaturesExtractor):
+    """``obs="rows"`` (k x W x RGB bytes) -> k grey rows -> two 1-D convolutions -> features."""
+
+    def __init__(self, observation_space: spaces.Box, k: int = 4, features_dim: int = 64):
+        super().__init__(observation_space, features_dim)
+        n = int(np.prod(observation_space.shape))
+        if n % (3 * k):
+            raise ValueError(f"an observation of {n} bytes is not {k} RGB rows")
+        self.k, self.width = k, n // (3 * k)
+        nn = torch.nn
+        self.cnn = nn.Sequential(nn.Conv1d(k, 16, 5, stride=2), nn.ReLU(),
+                                 nn.Conv1d(16, 32, 3, stride=2), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            flat = self.cnn(torch.zeros(1, k, self.width)).shape[1]
+        self.linear = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        grey = obs.reshape(obs.shape[0], self.k, self.width, 3)[..., 0] / 255.0
+        return self.linear(self.cnn(grey))
+
+
+def rows_policy_kwargs(k: int = 4, features_dim: int = 64) -> dict:
+    """``policy_kwargs`` for ``PPO("MlpPolicy", ..., policy_kwargs=...)`` on ``obs="rows"``."""
+    return {"features_extractor_class": RowsExtractor,
+            "features_extractor_kwargs": {"k": k, "features_dim": features_dim}}
+
+
+# -- driving a saved model -------------------------------------------------------------------
+
+
+def _policy_classes() -> dict:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.dqn.policies import DQNPolicy as SB3DQNPolicy
+
+    return {"ActorCriticPolicy": ActorCriticPolicy, "DQNPolicy": SB3DQNPolicy}
+
+
+def _read_data(path: Path) -> dict:
+    if not path.is_file():
+        raise LinefollowError(f"{path}: no such model file")
+    if not zipfile.is_zipfile(path):
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 .zip")
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (KeyError, ValueError, zipfile.BadZipFile, OSError):
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model (no readable data)") from None
+    if not isinstance(data, dict) or "policy_class" not in data:
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model")
+    return data
+
+
+def _space(desc: Any, path: Path):
+    kind = str(desc.get(":type:", "")) if isinstance(desc, dict) else ""
+    if "Discrete" in kind:
+        return spaces.Discrete(int(desc["n"]))
+    if "Box" in kind and desc.get("dtype") == "uint8" and len(desc.get("_shape", [])) == 1:
+        return spaces.Box(0, 255, (int(desc["_shape"][0]),), np.uint8)
+    raise LinefollowError(f"{path}: its observations are not linefollow's ({kind or 'unknown'})")
+
+
+def _custom_objects(data: dict, path: Path) -> tuple[type, dict]:
+    """(algorithm class, custom_objects) with a safe object for every pickled entry we know."""
+    from stable_baselines3 import A2C, DQN, PPO
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+    init = str(data["policy_class"].get("__init__", "")) if isinstance(data["policy_class"], dict) else ""
+    name = init.split("<function ", 1)[-1].split(".", 1)[0]
+    classes = _policy_classes()
+    if name not in classes:
+        raise LinefollowError(f"{path}: policy {name or '?'} is not one linefollow drives "
+                              f"({', '.join(classes)})")
+    algo = DQN if name == "DQNPolicy" else PPO if "clip_range" in data else A2C
+    custom: dict[str, Any] = {"policy_class": classes[name],
+                              "observation_space": _space(data.get("observation_space"), path),
+                              "action_space": spaces.Discrete(7)}
+    for key, value in data.items():
+        if key in custom or key == "policy_kwargs" or not isinstance(value, dict) \
+                or ":serialized:" not in value:
+            continue
+        custom[key] = (TrainFreq(1, TrainFrequencyUnit.STEP) if key == "train_freq"
+                       else (lambda _: 0.0) if "Schedule" in value.get(":type:", "")
+                       or "function" in value.get(":type:", "") else None)
+    return algo, custom
+
+
+def load_model(path: str | Path):
+    """A saved SB3 model (PPO, A2C or DQN on this env), on the CPU, with one torch thread."""
+    path = Path(path)
+    data = _read_data(path)
+    algo, custom = _custom_objects(data, path)
+    torch.set_num_threads(1)
+    try:
+        return algo.load(str(path), device="cpu", custom_objects=custom)
+    except Exception as exc:  # a corrupt or foreign zip: SB3 raises many kinds
+        raise LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0][:120] if str(exc) else ''})") from None
+
+
+class SB3Policy(DQNPolicy):
+    """Greedy driving from an SB3 model: the env's observation built from each frame."""
+
+    def __init__(self, model, sim_cfg, name: str):
+        space = model.observation_space
+        width = sim_cfg.camera.width
+        if isinstance(space, spaces.Discrete):
+            obs, k = "state", 1
+        else:
+            k, rest = divmod(int(space.shape[0]), 3 * width)
+            if rest or k < 1:
+                raise LinefollowError(f"the model's observations ({space.shape[0]} bytes) are not "
+                                      f"rows of this {width}-pixel camera")
+            obs = "row" if k == 1 else "rows"
+        super().__init__(model.policy, obs, k, sim_cfg, name=name)
+        self.model = model
+
+    def actions(self, frame) -> np.ndarray:
+        x = frame.state if self.obs == "state" else np.repeat(self.inputs(frame), 3, axis=1)
+        action, _ = self.model.predict(x, deterministic=True)
+        return np.asarray(action, dtype=np.int64).reshape(-1)
+
+
+def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
+    """The greedy policy of a saved SB3 model, for ``drive --model X.zip`` and ``compare``."""
+    from .config import SimConfig
+
+    model = load_model(path)
+    return SB3Policy(model, sim_cfg or SimConfig(), name=f"sb3-{type(model).__name__.lower()}")

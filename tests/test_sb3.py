@@ -1,0 +1,149 @@
+"""Stable-Baselines3: the VecEnv adapter gives the native env's transitions (with SB3's autoreset
+and terminal_observation), PPO trains on it, the rows recipe works, drive/compare load a .zip."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+torch = pytest.importorskip("torch")
+
+from linefollow.cli import main  # noqa: E402
+from linefollow.env import LineFollowVectorEnv  # noqa: E402
+from linefollow.sb3 import LineFollowVecEnv, make_vec, rows_policy_kwargs  # noqa: E402
+
+KW = dict(track="race_city", obs="rows", k=2, max_steps=25, random_start=True,
+          start_lateral=0.03, start_yaw=0.2)
+
+
+def _native_transitions(n: int, steps: int, actions: np.ndarray):
+    """Per sub-env (obs, action, reward, next_obs, terminated, truncated) of the native env;
+    its NEXT_STEP reset steps are not transitions and take no action from the stream."""
+    env = LineFollowVectorEnv(n, **KW)
+    obs, _ = env.reset(seed=7)
+    out = [[] for _ in range(n)]
+    used = np.zeros(n, dtype=np.int64)
+    resetting = np.zeros(n, dtype=bool)
+    while min(len(o) for o in out) < steps:
+        a = actions[np.arange(n), np.minimum(used, actions.shape[1] - 1)]
+        nxt, r, te, tr, _ = env.step(a)
+        for i in np.flatnonzero(~resetting):
+            out[i].append((obs[i], a[i], r[i], nxt[i], te[i], tr[i]))
+        used += ~resetting
+        resetting = te | tr
+        obs = nxt
+    return [o[:steps] for o in out]
+
+
+def _adapter_transitions(n: int, steps: int, actions: np.ndarray):
+    venv = LineFollowVecEnv(LineFollowVectorEnv(n, **KW))
+    venv.seed(7)
+    obs = venv.reset()
+    out = [[] for _ in range(n)]
+    truncations = 0
+    for t in range(steps):
+        nxt, r, done, infos = venv.step(actions[:, t])
+        for i in range(n):
+            info = infos[i]
+            final = info.get("terminal_observation", nxt[i])
+            assert ("terminal_observation" in info) == bool(done[i])
+            truncated = bool(info["TimeLimit.truncated"])
+            truncations += truncated
+            out[i].append((obs[i], actions[i, t], r[i], final, bool(done[i] and not truncated),
+                           truncated))
+        obs = nxt
+    assert truncations > 0            # the step limit was reached at least once
+    return out
+
+
+def test_adapter_gives_the_native_transitions():
+    n, steps = 4, 120
+    actions = np.random.default_rng(3).integers(0, 7, size=(n, steps))
+    native = _native_transitions(n, steps, actions)
+    mine = _adapter_transitions(n, steps, actions)
+    ends = 0
+    for a, b in zip(native, mine):
+        for (o1, a1, r1, n1, te1, tr1), (o2, a2, r2, n2, te2, tr2) in zip(a, b):
+            assert np.array_equal(o1, o2) and a1 == a2 and r1 == r2
+            assert np.array_equal(n1, n2) and bool(te1) == te2 and bool(tr1) == tr2
+            ends += te2 or tr2
+    assert ends > 8                   # many autoresets were compared, both kinds
+
+
+def test_adapter_info_and_monitor():
+    venv = make_vec(num_envs=3, obs="state", max_steps=10)
+    venv.seed(0)
+    obs = venv.reset()
+    assert obs.shape == (3,)
+    for _ in range(10):
+        obs, rew, done, infos = venv.step(np.full(3, 3))
+    assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
+    assert {"progress", "laps", "cross_track"} <= set(infos[0])
+    assert torch.get_num_threads() == 1
+
+
+def _ppo_params(seed: int):
+    from stable_baselines3 import PPO
+
+    model = PPO("MlpPolicy", make_vec(num_envs=8, obs="state", max_steps=300), n_steps=32,
+                batch_size=64, n_epochs=1, seed=seed, verbose=0)
+    model.learn(512)
+    return model, torch.nn.utils.parameters_to_vector(model.policy.parameters()).detach()
+
+
+def test_ppo_trains_on_the_native_vector_env_deterministically(tmp_path):
+    model, p1 = _ppo_params(0)
+    _, p2 = _ppo_params(0)
+    assert model.num_timesteps == 512
+    assert torch.equal(p1, p2)        # same seed, same weights
+
+
+def test_rows_recipe_trains_saves_and_drives(tmp_path, capsys):
+    from stable_baselines3 import PPO
+
+    venv = make_vec(num_envs=4, obs="rows", k=4, max_steps=200)
+    model = PPO("MlpPolicy", venv, policy_kwargs=rows_policy_kwargs(k=4), n_steps=32,
+                batch_size=64, n_epochs=1, seed=0)
+    model.learn(256)
+    assert type(model.policy.features_extractor).__name__ == "RowsExtractor"
+    path = tmp_path / "ppo_rows.zip"
+    model.save(path)
+    assert main(["drive", "--model", str(path), "--laps", "1", "--max-time", "5"]) in (0, 1)
+    assert "sb3-ppo on race_city" in capsys.readouterr().out
+
+
+def test_drive_and_compare_take_an_sb3_zip(tmp_path, capsys):
+    from stable_baselines3 import DQN
+
+    model = DQN("MlpPolicy", make_vec(num_envs=2, obs="state"), learning_starts=10, seed=0)
+    model.learn(100)
+    path = tmp_path / "dqn.zip"
+    model.save(path)
+    assert main(["drive", "--model", str(path), "--laps", "1", "--max-time", "3"]) in (0, 1)
+    assert "sb3-dqn on race_city" in capsys.readouterr().out
+    assert main(["compare", "--model", str(path), "--drivers", "pid,dqn", "--json",
+                 "--laps", "1"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    names = [r["driver"] for r in rows["results"][0]["rows"]]
+    assert names == ["pid", "sb3-dqn"]
+
+
+def test_bad_sb3_files_are_one_line(tmp_path, capsys):
+    bad = tmp_path / "bad.zip"
+    bad.write_bytes(b"not a zip at all")
+    nodata = tmp_path / "nodata.zip"
+    with zipfile.ZipFile(nodata, "w") as z:
+        z.writestr("x", "y")
+    wrong_policy = tmp_path / "wrong.zip"
+    with zipfile.ZipFile(wrong_policy, "w") as z:
+        z.writestr("data", json.dumps({"policy_class": {"__init__": "<function Evil.__init__>"}}))
+    for path, text in ((bad, "not a Stable-Baselines3 .zip"), (nodata, "no readable data"),
+                       (wrong_policy, "not one linefollow drives"),
+                       (tmp_path / "missing.zip", "no such model file")):
+        assert main(["drive", "--model", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and text in err[0], err

@@ -7,7 +7,7 @@ import pytest
 from linefollow import bench, cli
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "1", "--episodes", "5",
-        "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros"]
+        "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0"]
 
 
 @pytest.fixture(scope="module")

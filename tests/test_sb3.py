@@ -147,3 +147,15 @@ def test_bad_sb3_files_are_one_line(tmp_path, capsys):
         assert main(["drive", "--model", str(path)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and text in err[0], err
+
+
+def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
+    from linefollow import bench
+
+    res = bench._sb3_ppo(4)
+    assert res["num_envs"] == 4 and res["timesteps"] == 256
+    assert res["native_steps_per_s"] > 0 and res["dummy_steps_per_s"] > 0
+    base = {"rows": [], "versions": {}, "machine": {"cpus": 1, "processor": "x"},
+            "load_before": [0.0], "backend": "numba"}
+    text = bench.table(dict(base, sb3_ppo=res))
+    assert "SB3 PPO" in text and "DummyVecEnv" in text and f"{res['ratio']:.1f} x" in text

@@ -42,6 +42,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                         "(default: 4096; 0 = skip)")
     p.add_argument("--sync-n", type=int, default=64, metavar="N",
                    help="size of the SyncVectorEnv comparison (default: 64; 0 = skip)")
+    p.add_argument("--sb3-n", type=int, default=1024, metavar="N",
+                   help="envs of the SB3 PPO comparison, native vector env vs DummyVecEnv "
+                        "(default: 1024; 0 = skip; needs the sb3 extra)")
     p.add_argument("--no-ideal", action="store_true",
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
     p.add_argument("--no-ros", action="store_true",
@@ -251,7 +254,7 @@ def _load() -> list[float]:
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True) -> dict:
+            ros: bool = True, sb3_n: int = 0) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -327,6 +330,9 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episode
     res["reset"] = _reset_times(repeats, max(sizes))
     say(f"Q-learning, {episodes} episodes ...")
     res["training"] = _training_time(episodes)
+    if sb3_n:
+        say(f"SB3 PPO, N = {sb3_n}: native vector env, then DummyVecEnv ...")
+        res["sb3_ppo"] = _sb3_ppo(sb3_n)
     if ros:
         say("ROS latency, 600 frames at 60 Hz ...")
         res["ros_latency"] = _ros_latency()
@@ -366,6 +372,17 @@ def _training_time(episodes: int) -> dict:
     return {"episodes": rec["episodes"], "steps": rec["steps"],
             "learning_time_s": result.wall_time_s, "call_time_s": total,
             "simulated_time_s": rec["simulated_time_s"], "original_s": 71 * 60}
+
+
+def _sb3_ppo(n: int) -> dict:
+    """SB3 PPO learning on the native vector env and on DummyVecEnv (sb3.ppo_rates)."""
+    from .errors import LinefollowError
+
+    try:
+        from .sb3 import ppo_rates
+    except LinefollowError as exc:
+        return {"skipped": str(exc)}
+    return ppo_rates(num_envs=n)
 
 
 def _ros_latency() -> dict:
@@ -422,6 +439,14 @@ def table(res: dict) -> str:
                 f"{mem['linefollow_baseline_rss_mb']:.0f} MB); CartPoleVectorEnv "
                 f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
                 f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
+    ppo = res.get("sb3_ppo")
+    if ppo and "skipped" in ppo:
+        out += f"- SB3 PPO: skipped ({ppo['skipped']})\n"
+    elif ppo:
+        out += (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {ppo['ppo']}, one torch thread), "
+                f"N = {ppo['num_envs']}, {ppo['timesteps']} steps: native vector env "
+                f"(linefollow.sb3.make_vec) {_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
+                f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
     lat = res.get("ros_latency")
     if lat and "skipped" in lat:
         out += f"- ROS latency: skipped ({lat['skipped']})\n"
@@ -447,11 +472,12 @@ def run(args) -> int:
     if not sizes or min(sizes) < 1:
         raise LinefollowError("--sizes needs at least one size, each at least 1")
     if (args.seconds <= 0 or args.repeats < 1 or args.episodes < 1 or args.memory_n < 0
-            or args.sync_n < 0):
+            or args.sync_n < 0 or args.sb3_n < 0):
         raise LinefollowError("--seconds must be positive; --repeats and --episodes at least 1")
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
-                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros)
+                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
+                  sb3_n=args.sb3_n)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

@@ -423,12 +423,7 @@ class LineFollowVectorEnv(VectorEnv):
         terminated = frame.lost.copy()
         truncated = frame.truncated.copy()
         if again.any():
-            idx = np.flatnonzero(again)
-            if self._fleet.fixed_start:    # no draw: the default start for all of them
-                frame = self._fleet.reset(idx, None)
-            else:
-                frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
-                                                for i in idx])
+            frame = self.restart(again)
             reward[again] = 0.0
             terminated[again] = False
             truncated[again] = False
@@ -436,6 +431,20 @@ class LineFollowVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         return (self._fleet.observations(frame), reward, terminated, truncated,
                 self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
+
+    def restart(self, mask: np.ndarray) -> Frame:
+        """Reset the masked sub-envs to new start poses now, as an autoreset does (each from
+        its own generator; the default start needs no draw and no new projection). For
+        same-step autoreset (``sb3.LineFollowVecEnv``); returns the frame of all robots."""
+        idx = np.flatnonzero(mask)
+        if self._fleet.fixed_start:
+            frame = self._fleet.reset(idx, None)
+        else:
+            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
+                                            for i in idx])
+        self._frame = frame
+        self._autoreset = self._autoreset & ~mask      # a new array: step() holds the old one
+        return frame
 
     def render(self):
         if self.render_mode is None:

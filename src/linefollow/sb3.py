@@ -48,8 +48,9 @@ from .env import LineFollowVectorEnv
 class LineFollowVecEnv(VecEnv):
     """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
 
-    def __init__(self, envs: LineFollowVectorEnv):
+    def __init__(self, envs: LineFollowVectorEnv, threads: int | None = None):
         self.envs = envs
+        self.threads = threads
         self.render_mode = envs.render_mode
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
         self._actions = np.zeros(envs.num_envs, dtype=np.int64)
@@ -68,6 +69,10 @@ class LineFollowVecEnv(VecEnv):
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.envs.step(self._actions)
+        if self.threads is not None and torch.get_num_threads() != self.threads:
+            # numba's parallel step (OpenMP, the same runtime as torch's) resets the thread
+            # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
+            torch.set_num_threads(self.threads)
         done = terminated | truncated
         infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
         for i in range(self.num_envs):
@@ -75,16 +80,15 @@ class LineFollowVecEnv(VecEnv):
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = obs[i].copy()
-            new_obs, new_info = self.envs.reset(options={"reset_mask": done})
+            new_obs = self.envs._fleet.observations(self.envs.restart(done))
             obs[done] = new_obs[done]
-            for i, d in zip(np.flatnonzero(done), self._infos(new_info, done)):
-                self.reset_infos[i] = d
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
     def _infos(info: dict, mask: np.ndarray) -> list[dict[str, Any]]:
         keys = [k for k in info if not k.startswith("_")]
-        return [{k: info[k][i].item() for k in keys} for i in np.flatnonzero(mask)]
+        columns = [info[k][mask].tolist() for k in keys]
+        return [dict(zip(keys, values)) for values in zip(*columns)]
 
     def close(self) -> None:
         self.envs.close()
@@ -117,7 +121,12 @@ def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
     ``threads``: torch's CPU threads (default 1; None leaves torch's setting alone)."""
     if threads is not None:
         torch.set_num_threads(int(threads))
-    venv: VecEnv = LineFollowVecEnv(LineFollowVectorEnv(num_envs, **env_kwargs))
+    envs = LineFollowVectorEnv(num_envs, **env_kwargs)
+    if threads is not None:
+        # numba's parallel step and torch share one OpenMP runtime: switching its thread count
+        # between them each step made the threaded step 30 x slower than the plain loop here
+        envs.sim._threads_ok = False
+    venv: VecEnv = LineFollowVecEnv(envs, None if threads is None else int(threads))
     return VecMonitor(venv) if monitor else venv
 
 
@@ -252,3 +261,42 @@ def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
 
     model = load_model(path)
     return SB3Policy(model, sim_cfg or SimConfig(), name=f"sb3-{type(model).__name__.lower()}")
+
+
+# -- benchmark ---------------------------------------------------------------------------------
+
+# One PPO for both rows, set up as for many parallel envs (a big rollout, few large
+# minibatches): then the rollout, which is where the two VecEnvs differ, is what costs.
+BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2}
+
+
+def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
+              **env_kwargs) -> dict:
+    """Steps per second of the same PPO (``BENCH_PPO``, one torch thread) learning on this
+    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs, one after the other, for
+    ``timesteps`` (default: two rollouts). Each VecEnv is reset once before the clock starts
+    (numba loads its compiled kernels then)."""
+    timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
+    import time
+
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+
+    import linefollow  # noqa: F401  (registers the env)
+
+    kwargs = {"obs": "state", **env_kwargs}
+    out = {"num_envs": num_envs, "timesteps": timesteps, "ppo": dict(BENCH_PPO)}
+    for name in ("native", "dummy"):
+        torch.set_num_threads(1)
+        venv = (make_vec(num_envs, **kwargs) if name == "native" else
+                make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
+                             n_envs=num_envs, seed=seed))
+        venv.reset()
+        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        t0 = time.perf_counter()
+        model.learn(timesteps)
+        out[f"{name}_steps_per_s"] = model.num_timesteps / (time.perf_counter() - t0)
+        venv.close()
+    out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
+    return out

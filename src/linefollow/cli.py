@@ -462,7 +462,8 @@ def _run_plot(args) -> int:
 def _add_tracks(sub) -> None:
     p = sub.add_parser("tracks", help="list the built-in tracks, or draw one as PNG")
     p.add_argument("--png", type=Path, default=None, metavar="FILE",
-                   help="write the floor texture of --track to this PNG")
+                   help="draw --track as a map to this PNG: axes in metres, the line, its "
+                        "direction, the start pose (needs the plot extra)")
     add_track_options(p)
     p.set_defaults(run=_run_tracks)
 
@@ -471,10 +472,10 @@ def _run_tracks(args) -> int:
     from .track import BUILTIN, load_track, track_names
 
     if args.png is not None:
-        from .imageio import write_png
+        from .plotting import plot_track
 
         track = load_track_from(args)
-        write_png(args.png, track.floor.image)
+        plot_track(track, args.png)
         print(f"wrote {args.png} ({track.describe()})")
         return 0
     for name in BUILTIN:

@@ -233,7 +233,10 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
     fig, axes = plt.subplots(1, len(panels), figsize=(3.0 * len(panels), 3.2))
     colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3"]
     for ax, (label, vals, unit) in zip(axes, panels):
-        ax.bar(names, vals, color=colours[:len(names)])
+        bars = ax.bar(names, vals, color=colours[:len(names)])
+        ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=8, padding=2)
+        ax.margins(y=0.15)             # room for the values above the bars
+        ax.set_ylim(bottom=0, top=max(max(vals, default=0) * 1.18, 1))
         ax.set_title(label, fontsize=10)
         ax.set_ylabel(unit, fontsize=8)
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)

@@ -15,6 +15,7 @@ import numpy as np
 from .actions import wheel_table
 from .agents.qlearning import QTable
 from .config import SimConfig
+from .perception import LOST
 from .sim import Frame, Simulator
 from .track import Pose, Track
 
@@ -156,3 +157,20 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     rep.mean_speed_m_per_s = rep.distance_m / t if t else 0.0
     rep.steering_smoothness = turn_changes / max(rep.steps - 1, 1)
     return rep
+
+
+def along_line(track: Track, trajectory: list) -> tuple[np.ndarray, np.ndarray]:
+    """Cross-track error [m] and whole laps since the last reset, at each trajectory row."""
+    rows = np.asarray([r[:5] for r in trajectory], dtype=np.float64).reshape(-1, 5)
+    s, cross, _ = track.line.project(rows[:, 1:3])
+    ds = np.diff(s, prepend=s[:1])
+    length = track.length
+    ds = (ds + length / 2) % length - length / 2          # across the start line
+    lost_before = np.r_[False, rows[:-1, 4] == LOST]
+    ds[lost_before] = 0.0                                   # the reset jump is not driven
+    progress = np.zeros(len(ds))
+    run = 0.0
+    for i, (d, reset) in enumerate(zip(ds, lost_before)):
+        run = 0.0 if reset else run + d
+        progress[i] = run
+    return cross, np.floor(np.maximum(progress, 0.0) / length).astype(np.int64)

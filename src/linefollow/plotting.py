@@ -43,25 +43,36 @@ def _smooth(v: np.ndarray, k: int) -> np.ndarray:
 
 
 def plot_learning_curve(run_dir: Path, plt) -> Path | None:
+    """Return and laps per episode over environment steps (every learner's episodes.csv)."""
     path = run_dir / "episodes.csv"
     if not path.is_file():
         return None
     ep = _read_csv(path)
     if not ep:
         return None
-    fig, ax = plt.subplots(figsize=(8, 4.5))
-    x = ep["episode"]
-    k = max(1, len(x) // 50)
-    ax.plot(x, ep["steps"], ".", ms=2, alpha=0.3, color="tab:blue", label="steps per episode")
-    ax.plot(x[k - 1:], _smooth(ep["steps"], k), color="tab:blue", label=f"mean of {k}")
-    ax.set_xlabel("episode")
-    ax.set_ylabel("steps per episode (one step per camera frame)")
-    ax2 = ax.twinx()
-    ax2.plot(x, ep["epsilon"], color="tab:orange", label="epsilon")
-    ax2.set_ylabel("epsilon", color="tab:orange")
-    ax2.set_ylim(0, 1.05)
-    ax.legend(loc="upper left")
-    ax.set_title(f"Learning curve: {run_dir.name}")
+    # x: environment steps when the episode ended (older CSVs: the running sum of steps)
+    x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
+    k = int(min(100, max(1, len(x) // 10)))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    top.plot(x, ep["ret"], ".", ms=2, alpha=0.25, color="tab:blue", label="return of an episode")
+    top.plot(x[k - 1:], _smooth(ep["ret"], k), color="tab:blue", lw=2,
+             label=f"mean of the last {k}")
+    top.set_ylabel("return (sum of rewards)")
+    top.legend(loc="lower right", fontsize=8)
+    top.grid(alpha=0.3)
+    bottom.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
+                label=f"laps per episode, mean of {k}")
+    bottom.set_ylabel("laps per episode", color="tab:green")
+    bottom.set_xlabel("environment steps (one per camera frame)")
+    bottom.set_ylim(bottom=0)
+    bottom.grid(alpha=0.3)
+    if "epsilon" in ep:
+        eps = bottom.twinx()
+        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1, label="epsilon")
+        eps.set_ylabel("epsilon", color="tab:orange")
+        eps.set_ylim(0, 1.05)
+    top.set_title(f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)")
     fig.tight_layout()
     out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=110)
@@ -97,16 +108,33 @@ def plot_q_table(run_dir: Path, plt) -> Path | None:
     return out
 
 
-def plot_trajectory(run_dir: Path, plt) -> Path | None:
+def _draw_track(ax, track, plt, arrows: int = 12) -> None:
+    """The floor (faint), the line on top of it, arrows in the driving direction, the start."""
+    ax.imshow(track.floor.image, cmap="gray", vmin=0, vmax=255, extent=track.floor.extent,
+              alpha=0.35)
+    pts = track.line.points
+    ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=0.8, label="the line", zorder=3)
+    s = np.linspace(0, track.length, arrows, endpoint=False) + track.length / (2 * arrows)
+    xy, yaw = track.line.point_at(s)
+    size = 0.04 * max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]))   # arrow length: 4 % of the map
+    ax.quiver(xy[:, 0], xy[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale_units="xy",
+              scale=1 / size, color="tab:blue", width=0.006, headwidth=4, headlength=4,
+              headaxislength=3.5, zorder=4)
+    p = track.start_poses[0]
+    ax.plot([p.x], [p.y], "o", color="tab:green", ms=8, zorder=5, label="start")
+    ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
+                xytext=(p.x, p.y),
+                arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2}, zorder=5)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+
+
+def _run_track(run_dir: Path):
     from .track import load_track
 
-    path = run_dir / "trajectory.csv"
+    track_name, scale = "race_city", None
     cfg_path = run_dir / "drive_config.json"
-    if not path.is_file():
-        return None
-    tr = _read_csv(path)
-    track_name = "race_city"
-    scale = None
     if cfg_path.is_file():
         track_name = json.loads(cfg_path.read_text()).get("track", track_name)
     train_cfg = run_dir / "config.json"
@@ -114,24 +142,66 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
         c = json.loads(train_cfg.read_text())
         if c.get("track") and Path(str(c["track"])).name == track_name:
             track_name, scale = c["track"], c.get("scale")
-    track = load_track(track_name, scale)
-    fig, ax = plt.subplots(figsize=(7, 7))
-    ax.imshow(track.floor.image, cmap="gray", vmin=0, vmax=255, extent=track.floor.extent)
+    return load_track(track_name, scale)
+
+
+def plot_trajectory(run_dir: Path, plt) -> Path | None:
+    """The driven path coloured by its cross-track error, under the line; the error over time."""
+    from matplotlib.collections import LineCollection
+
+    from .driving import along_line
+
+    path = run_dir / "trajectory.csv"
+    if not path.is_file():
+        return None
+    tr = _read_csv(path)
+    if not tr:
+        return None
+    track = _run_track(run_dir)
+    rows = list(zip(tr["t"], tr["x"], tr["y"], tr["yaw"], tr["state"]))
+    cross_mm = 1000 * along_line(track, rows)[0]
+    fig, (ax, err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
+    _draw_track(ax, track, plt)
+    xy = np.stack([tr["x"], tr["y"]], axis=1)
+    segs = np.stack([xy[:-1], xy[1:]], axis=1)
+    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < 0.5       # no stroke across a reset
+    lim = max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
+    lc = LineCollection(segs[keep], cmap="plasma", norm=plt.Normalize(0, lim), lw=4, zorder=2,
+                        alpha=0.9)
+    lc.set_array(np.abs(cross_mm[1:])[keep])
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, shrink=0.7, label="|cross-track error| [mm]")
     lost = tr["state"] == 7
-    ax.plot(tr["x"], tr["y"], "-", color="tab:red", lw=1, label="driven path")
     if lost.any():
-        ax.plot(tr["x"][lost], tr["y"][lost], "x", color="yellow", label="line lost")
-    p = track.start_poses[0]
-    ax.plot([p.x], [p.y], "o", color="tab:green", label="start")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("y [m]")
-    ax.legend(loc="upper right")
-    ax.set_title(f"Driven trajectory on {track.name}")
+        ax.plot(tr["x"][lost], tr["y"][lost], "x", color="red", ms=8, zorder=6, label="line lost")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"Driven path on {track.name} (arrows: driving direction)")
+    err.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
+    err.axhline(0, color="black", lw=0.8)
+    err.set_xlabel("time [s]")
+    err.set_ylabel("cross-track error [mm] (left of the line > 0)")
+    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
+    err.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm")
+    err.grid(alpha=0.3)
     fig.tight_layout()
     out = run_dir / "trajectory.png"
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def plot_track(track, out: str | Path) -> Path:
+    """A track as a map: axes in metres, the line, its direction and the start pose."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 8))
+    _draw_track(ax, track, plt)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{track.name}: line {track.length:.2f} m, {1000 * track.line_width:.0f} mm "
+                 "wide (arrows: driving direction)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return Path(out)
 
 
 def plot_run(run_dir: str | Path) -> list[Path]:

@@ -18,6 +18,7 @@ from .errors import LinefollowError
 from .extras import install_hint
 from .perception import NUM_STATES, STATE_NAMES
 from .render import TopDownRenderer
+from .driving import along_line
 from .sim import Simulator
 from .track import Pose, Track
 
@@ -158,20 +159,3 @@ def drive_video(path: str | Path, track: Track, sim_cfg, trajectory: list, title
     """The video of a drive (``driving.drive``'s trajectory) at the camera's frame rate."""
     sim = Simulator(track, 1, sim_cfg, max_steps=None)
     return write_video(path, frames(track, sim, trajectory, title), sim_cfg.camera.rate)
-
-
-def along_line(track: Track, trajectory: list) -> tuple[np.ndarray, np.ndarray]:
-    """Cross-track error [m] and whole laps since the last reset, at each trajectory row."""
-    rows = np.asarray([r[:5] for r in trajectory], dtype=np.float64).reshape(-1, 5)
-    s, cross, _ = track.line.project(rows[:, 1:3])
-    ds = np.diff(s, prepend=s[:1])
-    length = track.length
-    ds = (ds + length / 2) % length - length / 2          # across the start line
-    lost_before = np.r_[False, rows[:-1, 4] == NUM_STATES - 1]
-    ds[lost_before] = 0.0                                   # the reset jump is not driven
-    progress = np.zeros(len(ds))
-    run = 0.0
-    for i, (d, reset) in enumerate(zip(ds, lost_before)):
-        run = 0.0 if reset else run + d
-        progress[i] = run
-    return cross, np.floor(np.maximum(progress, 0.0) / length).astype(np.int64)

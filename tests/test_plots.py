@@ -1,0 +1,82 @@
+"""Plots: learning curve over environment steps with return and laps; trajectory coloured by
+cross-track error with the direction; values on the comparison bars; tracks --png as a map."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("matplotlib")
+
+from linefollow import plotting  # noqa: E402
+from linefollow.cli import main  # noqa: E402
+
+
+@pytest.fixture
+def figures(monkeypatch):
+    """Every figure the plotting code closes, kept for inspection."""
+    plt = plotting._pyplot()
+    kept = []
+    real_close = plt.close
+    monkeypatch.setattr(plt, "close", lambda fig=None: kept.append(fig))
+    yield kept
+    for fig in kept:
+        real_close(fig)
+
+
+@pytest.fixture(scope="module")
+def run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run")
+    assert main(["train", "--episodes", "300", "--out", str(out), "--quiet"]) == 0
+    main(["drive", "--q-table", str(out / "q_table.npy"), "--laps", "1", "--max-time", "20",
+          "--out", str(out)])
+    return out
+
+
+def test_learning_curve_is_over_steps_with_return_and_laps(run, figures):
+    plotting.plot_learning_curve(run, plotting._pyplot())
+    (fig,) = figures
+    top, bottom = fig.axes[:2]
+    assert "return" in top.get_ylabel() and "laps" in bottom.get_ylabel()
+    assert "environment steps" in bottom.get_xlabel()
+    steps = plotting._read_csv(run / "episodes.csv")["step"]
+    assert top.lines[0].get_xdata()[-1] == steps[-1]          # x = env steps, not episodes
+    assert (run / "learning_curve.png").is_file()
+
+
+def test_trajectory_coloured_by_cross_track_with_direction(run, figures):
+    plotting.plot_trajectory(run, plotting._pyplot())
+    (fig,) = figures
+    ax, err = fig.axes[:2]
+    from matplotlib.collections import LineCollection
+    from matplotlib.quiver import Quiver
+
+    (path,) = [c for c in ax.collections if isinstance(c, LineCollection)]
+    assert path.get_array().max() > 1.0                        # mm of cross-track error
+    assert any(isinstance(c, Quiver) for c in ax.collections)  # driving direction
+    line = [ln for ln in ax.lines if ln.get_label() == "the line"][0]
+    assert line.get_zorder() > path.get_zorder()               # the line stays visible
+    assert "RMS" in err.get_title()
+
+
+def test_tracks_png_is_a_map_in_metres(tmp_path, figures):
+    assert main(["tracks", "--track", "random:1", "--png", str(tmp_path / "t.png")]) == 0
+    (fig,) = figures
+    ax = fig.axes[0]
+    assert ax.get_xlabel() == "x [m]" and ax.get_ylabel() == "y [m]"
+    labels = [ln.get_label() for ln in ax.lines]
+    assert "start" in labels and "the line" in labels
+    assert (tmp_path / "t.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_compare_bars_show_their_values(tmp_path, figures):
+    from linefollow.compare import chart
+
+    rows = [{"driver": "a", "laps": 3, "laps_requested": 3, "mean_lap_s": 88.31,
+             "rms_cross_track_mm": 27.8, "smoothness": 1.166, "line_lost": 0},
+            {"driver": "b", "laps": 1, "laps_requested": 3, "mean_lap_s": None,
+             "rms_cross_track_mm": 2.3, "smoothness": 0.013, "line_lost": 2}]
+    chart(rows, tmp_path / "c.png", "t")
+    texts = {t.get_text() for ax in figures[0].axes for t in ax.texts}
+    assert {"88.3", "27.8", "1.17", "0.013", "2", "100", "33.3"} <= texts
+    assert np.isfinite([ax.get_ylim()[1] for ax in figures[0].axes]).all()

@@ -439,14 +439,7 @@ def table(res: dict) -> str:
                 f"{mem['linefollow_baseline_rss_mb']:.0f} MB); CartPoleVectorEnv "
                 f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
                 f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
-    ppo = res.get("sb3_ppo")
-    if ppo and "skipped" in ppo:
-        out += f"- SB3 PPO: skipped ({ppo['skipped']})\n"
-    elif ppo:
-        out += (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {ppo['ppo']}, one torch thread), "
-                f"N = {ppo['num_envs']}, {ppo['timesteps']} steps: native vector env "
-                f"(linefollow.sb3.make_vec) {_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
-                f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
+    out += _ppo_line(res.get("sb3_ppo"))
     lat = res.get("ros_latency")
     if lat and "skipped" in lat:
         out += f"- ROS latency: skipped ({lat['skipped']})\n"
@@ -460,6 +453,17 @@ def table(res: dict) -> str:
             f"average before {res['load_before']}, after {res.get('load_after')}; backend "
             f"{res['backend']}; " + ", ".join(f"{k} {x}" for k, x in v.items()) + "\n")
     return out
+
+
+def _ppo_line(ppo: dict | None) -> str:
+    if not ppo:
+        return ""
+    if "skipped" in ppo:
+        return f"- SB3 PPO: skipped ({ppo['skipped']})\n"
+    return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {ppo['ppo']}, one torch thread), "
+            f"N = {ppo['num_envs']}, {ppo['timesteps']} steps: native vector env "
+            f"(linefollow.sb3.make_vec) {_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
+            f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
 
 
 def run(args) -> int:

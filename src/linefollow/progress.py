@@ -35,11 +35,13 @@ class Progress:
         fill = int(width * done / self.total)
         bar = "#" * fill + "-" * (width - fill)
         spent = now - self.t0 if elapsed is None else elapsed
-        ret = "" if mean_return is None or mean_return != mean_return else \
-            f"return {mean_return:.1f} | "
+        parts = [f"{self.label} [{bar}] {done}/{self.total}"]
+        if mean_return is not None and mean_return == mean_return:     # not nan
+            parts.append(f"return {mean_return:.1f}")
+        if text:
+            parts.append(text)
         left = spent * (self.total - done) / done if done > 0 else float("nan")
-        line = (f"{self.label} [{bar}] {done}/{self.total} {ret}{text} | {spent:.2f} s, "
-                f"{_duration(left)} left")
+        line = " | ".join(parts) + f" | {spent:.2f} s, {_duration(left)} left"
         if line == self._last_line:      # the final redraw repeats the last 100 % line
             return
         self._last_line = line

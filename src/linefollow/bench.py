@@ -460,7 +460,8 @@ def _ppo_line(ppo: dict | None) -> str:
         return ""
     if "skipped" in ppo:
         return f"- SB3 PPO: skipped ({ppo['skipped']})\n"
-    return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {ppo['ppo']}, one torch thread), "
+    setup = ", ".join(f"{k} {v}" for k, v in ppo["ppo"].items())
+    return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {setup}, one torch thread), "
             f"N = {ppo['num_envs']}, {ppo['timesteps']} steps: native vector env "
             f"(linefollow.sb3.make_vec) {_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
             f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")

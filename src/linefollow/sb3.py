@@ -49,9 +49,8 @@ class LineFollowVecEnv(VecEnv):
     """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
 
     def __init__(self, envs: LineFollowVectorEnv, threads: int | None = None):
-        self.envs = envs
+        self.envs = envs          # before VecEnv.__init__, which asks get_attr("render_mode")
         self.threads = threads
-        self.render_mode = envs.render_mode
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
         self._actions = np.zeros(envs.num_envs, dtype=np.int64)
 
@@ -98,8 +97,6 @@ class LineFollowVecEnv(VecEnv):
 
     # the attribute calls of VecEnv, answered by the one underlying env
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        if attr_name == "render_mode" and not hasattr(self, "envs"):
-            return [None] * self.num_envs
         value = getattr(self.envs, attr_name)
         return [value for _ in self._get_indices(indices)]
 

@@ -15,8 +15,8 @@ One algorithm, top to bottom, in ``train_dqn``; every hyperparameter is a field 
 * Replay memory (uniform), target network (copied every ``target_update`` steps, or Polyak with
   ``tau`` < 1), Huber loss, Adam, gradient-norm clipping, linear or exponential epsilon.
 
-torch is optional (``pip install -e '.[dqn]'`` from the clone): it is imported only inside functions, so
-``import linefollow.dqn`` works without it and ``run_train`` says how to install it.
+torch is optional (``pip install -e '.[dqn]'`` from the clone): it is imported only inside
+functions, so ``import linefollow.dqn`` works without it and ``run_train`` says how to install it.
 """
 
 from __future__ import annotations

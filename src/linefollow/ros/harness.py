@@ -20,17 +20,20 @@ import xmlrpc.client
 from pathlib import Path
 
 
+_HINT = "(ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
+
+
 def ros_available() -> str | None:
     """None when rospy and roscore are usable here, else why not."""
     if shutil.which("roscore") is None and shutil.which("rosmaster") is None:
-        return "roscore is not installed (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
+        return "roscore is not installed " + _HINT
     try:
         import importlib.util
 
         if importlib.util.find_spec("rospy") is None:
-            return "rospy is not importable (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
+            return "rospy is not importable " + _HINT
     except (ImportError, ValueError):
-        return "rospy is not importable (ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
+        return "rospy is not importable " + _HINT
     return None
 
 

@@ -355,7 +355,7 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None) -> DQNPolic
     if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
         raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
                               f"not {sim_cfg.camera.width}")
-    _torch()
+    _torch().set_num_threads(1)   # one small forward per frame: more threads only wait
     net = build_qnet(model["n_inputs"], tuple(model["hidden"]))
     try:
         net.load_state_dict(model["state_dict"])

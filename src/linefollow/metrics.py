@@ -117,6 +117,15 @@ def flat_hparams(config: dict, prefix: str = "") -> dict:
     return out
 
 
+def preload() -> None:
+    """Import tensorboard's writer now (it takes a second): for a learner that must not pause
+    when it writes its run folder (``ros learn``: the simulator waits for every answer)."""
+    if tensorboard_available():
+        import tensorboard.compat.proto.event_pb2  # noqa: F401
+        import tensorboard.plugins.hparams.summary_v2  # noqa: F401
+        import tensorboard.summary.writer.event_file_writer  # noqa: F401
+
+
 def tensorboard_available() -> bool:
     import importlib.util
 

@@ -233,10 +233,12 @@ def _run_learn(args) -> int:
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
-    from ..metrics import TB_DIR, Metrics
+    from ..metrics import TB_DIR, Metrics, preload
     from ..rundir import RunFolder
     from ..actions import wheel_table
     from .node import AgentNode, LearnBrain
+
+    preload()   # not after learning, while the lock-step simulator waits for answers
 
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)

@@ -122,6 +122,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                          "(default: runs/ros-qlearning-seed<S>)")
     lp.add_argument("--log-every", type=int, default=100, metavar="N",
                     help="a progress line every N episodes (default: 100; 0: none)")
+    lp.add_argument("--tensorboard", action="store_true",
+                    help="also write TensorBoard events to DIR/tb/ after learning (about 1 s per "
+                         "1000 episodes, while the lock-step simulator waits; default: CSV only)")
     add_config_options(lp, QLearningConfig, skip=("random_start",))
     _agent_options(lp)
     add_sim_options(lp)
@@ -233,12 +236,10 @@ def _run_learn(args) -> int:
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
-    from ..metrics import TB_DIR, Metrics, preload
+    from ..metrics import csv_text
     from ..rundir import RunFolder
     from ..actions import wheel_table
     from .node import AgentNode, LearnBrain
-
-    preload()   # not after learning, while the lock-step simulator waits for answers
 
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
@@ -260,12 +261,7 @@ def _run_learn(args) -> int:
         with RunFolder(out) as run:
             learner.table.save(run.path("q_table.npy"))
             run.write_text("q_table.txt", learner.table.to_text())
-            metrics = Metrics(run.path(TB_DIR), {"algo": "qlearning", "transport": "ros",
-                                                  "seed": args.seed, **dataclasses.asdict(cfg)})
-            for e in learner.episodes:      # logged after learning: the node's loop stays lean
-                metrics.episode(e)
-            metrics.close()
-            run.write_text("episodes.csv", metrics.csv())
+            run.write_text("episodes.csv", csv_text(learner.episodes))
             records = {"track": track.name, "seed": args.seed, "algo": "qlearning",
                        "transport": "ros", "learning_time_s": round(wall, 3),
                        "episodes": len(learner.episodes), "steps": learner.total_steps,
@@ -282,12 +278,28 @@ def _run_learn(args) -> int:
                 "version": __version__})
         node.write_stats()
         rospy.signal_shutdown("done")
+    # TensorBoard only when asked, after the node is down: tensorboard's writer takes about 1 s
+    # per 1000 episodes (a pure-Python CRC per event), which a lock-step simulator counts as a stall
+    if getattr(args, "tensorboard", False):
+        _write_tensorboard(out, learner.episodes, {"algo": "qlearning", "transport": "ros",
+                                                   "seed": args.seed, **dataclasses.asdict(cfg)})
     note = " (interrupted: saved what was learned)" if records["interrupted"] else ""
     print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
           f"{records['learning_time_s']:.1f} s{note}")
     print(learner.table.to_text(), end="")
     print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
     return 130 if records["interrupted"] else 0
+
+
+def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
+    from ..metrics import TB_DIR, Metrics
+    from ..rundir import RunFolder
+
+    with RunFolder(out) as run:
+        metrics = Metrics(run.path(TB_DIR), hparams)
+        for e in episodes:
+            metrics.episode(e)
+        metrics.close()
 
 
 def _run_drive(args) -> int:

@@ -185,7 +185,8 @@ def _run_train(args) -> int:
 
 
 def _run_qlearning(args) -> int:
-    """``linefollow train`` (--algo qlearning or q-speed): learn a Q-table, then write the run folder."""
+    """``linefollow train`` (--algo qlearning or q-speed): learn a Q-table, write the run folder."""
+    from .metrics import TB_DIR, Metrics
     from .progress import Progress
     from .rundir import RunFolder
     from .training import train_qlearning
@@ -218,30 +219,35 @@ def _run_qlearning(args) -> int:
             laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
                        f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
-                       f" | {_rate(rate_from, res.steps)}")
+                       f" | {_rate(rate_from, res.steps)}", elapsed=res.wall_time_s,
+                       mean_return=res.metrics.mean_return())
 
+    config = {"algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
+              "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+              **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
+              "sim": dataclasses.asdict(sim_cfg), "version": __version__}
     with RunFolder(out) as run:
+        metrics = Metrics(run.path(TB_DIR), config)
         result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
-                                 on_episode=on_episode, backend=args.backend, task=task)
+                                 on_episode=on_episode, backend=args.backend, task=task,
+                                 metrics=metrics)
+        metrics.close()
         if bar is not None:
             bar.close()
         result.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", result.table.to_text())
-        run.write_text("episodes.csv", result.episodes_csv())
+        run.write_text("episodes.csv", metrics.csv())
         records = {"track": track.name, "seed": args.seed, "algo": args.algo,
                    "num_envs": args.num_envs, **result.records()}
         run.write_json("records.json", records)
-        run.write_json("config.json", {
-            "algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
-            "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
-            **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
-            "sim": dataclasses.asdict(sim_cfg), "version": __version__})
+        run.write_json("config.json", config)
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
     print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
           f"simulated) in {r['learning_time_s']:.2f} s{note}")
     print(result.table.to_text(), end="")
-    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json"
+          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
     return 130 if result.interrupted else 0
 
 
@@ -363,7 +369,9 @@ def _add_drive(sub) -> None:
     p = sub.add_parser("drive", help="drive the track with a learned or hand-written policy")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy from train")
-    src.add_argument("--model", type=Path, metavar="FILE", help="a model.pt from train --algo dqn")
+    src.add_argument("--model", type=Path, metavar="FILE",
+                     help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
+                          "DQN; SB3 zips hold pickles: load only your own)")
     src.add_argument("--policy", choices=["hand"], help="a built-in controller")
     p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
                    help="hand controller wheel speeds biggest..smallest in rad/s "
@@ -376,6 +384,9 @@ def _add_drive(sub) -> None:
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="also write drive.json and trajectory.csv into this folder")
+    p.add_argument("--video", type=Path, default=None, metavar="FILE",
+                   help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
+                        "the video extra; .gif), one frame per camera frame")
     add_sim_options(p)
     p.set_defaults(run=_run_drive)
 
@@ -405,6 +416,10 @@ def _run_drive(args) -> int:
     from .agents.qlearning import QTable
     from .driving import HandPolicy, QTablePolicy, drive
 
+    if args.video is not None:
+        from .video import check_target
+
+        check_target(args.video)           # before driving: a bad name costs nothing
     trained = _trained_config(args.q_table or args.model)
     sim_cfg = trained_sim_config(args, trained)
     if args.track is None and trained.get("track"):
@@ -417,7 +432,8 @@ def _run_drive(args) -> int:
     elif args.q_table is not None:
         policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
     elif args.model is not None:
-        mod = importlib.import_module(".dqn", __package__)
+        mod = importlib.import_module(".sb3" if args.model.suffix == ".zip" else ".dqn",
+                                      __package__)
         policy = mod.load_policy(args.model, sim_cfg)
     else:
         policy = HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
@@ -434,6 +450,12 @@ def _run_drive(args) -> int:
             run.write_text("trajectory.csv", "\n".join(lines) + "\n")
             run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
                                                  "sim": dataclasses.asdict(sim_cfg)})
+    if args.video is not None:
+        from .video import drive_video
+
+        n = drive_video(args.video, track, sim_cfg, traj, f"{policy.name} on {track.name}")
+        print(f"wrote {args.video}: {n} frames at {sim_cfg.camera.rate:g} frames/s",
+              file=sys.stderr if args.json else sys.stdout)
     if args.json:
         print(json.dumps(rep.to_dict(), indent=2))
     else:
@@ -499,7 +521,8 @@ def _run_plot(args) -> int:
 def _add_tracks(sub) -> None:
     p = sub.add_parser("tracks", help="list the built-in tracks, or draw one as PNG")
     p.add_argument("--png", type=Path, default=None, metavar="FILE",
-                   help="write the floor texture of --track to this PNG")
+                   help="draw --track as a map to this PNG: axes in metres, the line, its "
+                        "direction, the start pose (needs the plot extra)")
     add_track_options(p)
     p.set_defaults(run=_run_tracks)
 
@@ -508,10 +531,10 @@ def _run_tracks(args) -> int:
     from .track import BUILTIN, load_track, track_names
 
     if args.png is not None:
-        from .imageio import write_png
+        from .plotting import plot_track
 
         track = load_track_from(args)
-        write_png(args.png, track.floor.image)
+        plot_track(track, args.png)
         print(f"wrote {args.png} ({track.describe()})")
         return 0
     for name in BUILTIN:

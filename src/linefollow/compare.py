@@ -192,9 +192,10 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
     if models and "dqn" in which:
         import importlib
 
-        dqn = importlib.import_module(".dqn", __package__)
         for path in models:
-            policy = dqn.load_policy(path, sim_cfg)
+            sb3 = Path(path).suffix == ".zip"   # a Stable-Baselines3 model, else a model.pt
+            mod = importlib.import_module(".sb3" if sb3 else ".dqn", __package__)
+            policy = mod.load_policy(path, sim_cfg)
             name = policy.name if len(models) == 1 else f"{policy.name} {Path(path).parent.name}"
             drivers[name] = (lambda p: lambda: p)(policy)
     return drivers
@@ -255,7 +256,10 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
     fig, axes = plt.subplots(1, len(panels), figsize=(3.0 * len(panels), 3.2))
     colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3"]
     for ax, (label, vals, unit) in zip(axes, panels):
-        ax.bar(names, vals, color=colours[:len(names)])
+        bars = ax.bar(names, vals, color=colours[:len(names)])
+        ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=8, padding=2)
+        ax.margins(y=0.15)             # room for the values above the bars
+        ax.set_ylim(bottom=0, top=max(max(vals, default=0) * 1.18, 1))
         ax.set_title(label, fontsize=10)
         ax.set_ylabel(unit, fontsize=8)
         ax.tick_params(axis="x", labelrotation=30, labelsize=8)
@@ -287,8 +291,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
     p.add_argument("--q-seed", type=seed, default=0, help="seed of that learning (default: 0)")
     p.add_argument("--model", type=Path, action="append", default=None, metavar="FILE",
-                   help="a model.pt (train --algo dqn, or --preset race); give it again for more "
-                        "(each a driver named after its algorithm and folder); left out without one")
+                   help="a model.pt (train --algo dqn, or --preset race) or a Stable-Baselines3 "
+                        ".zip; give it again for more (each a driver named after its algorithm "
+                        "and folder); left out without one")
     p.add_argument("--drivers", default="hand,pid,q-table,dqn", metavar="LIST",
                    help="drivers to include (default: all available)")
     g = p.add_argument_group("robustness (off by default)")

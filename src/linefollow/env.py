@@ -33,6 +33,26 @@ from .track import Pose, Track, load_track
 RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
 
 
+class _DefaultSteps(int):
+    """The default step limit: an int that ``gym.make(..., max_episode_steps=M)`` overrides."""
+
+
+MAX_STEPS = _DefaultSteps(3500)   # about three laps at 15 rad/s
+# gymnasium.utils.play: a/d left/right, q/e sharp, w forward, w+a / w+d slightly (noop=3)
+KEYS_TO_ACTION = {("q",): 0, ("a",): 1, ("a", "w"): 2, ("w",): 3, ("d", "w"): 4, ("d",): 5,
+                  ("e",): 6}
+
+
+def _step_limit(max_steps: int | None, max_episode_steps: int | None) -> int | None:
+    """The env's own limit follows Gymnasium's ``max_episode_steps`` unless given explicitly
+    (then the smaller one ends the episode, as both would)."""
+    if max_episode_steps is None:
+        return max_steps
+    if max_steps is None or isinstance(max_steps, _DefaultSteps):
+        return int(max_episode_steps)
+    return min(int(max_steps), int(max_episode_steps))
+
+
 def _as_track(track: str | Track, scale: float | None) -> Track:
     return track if isinstance(track, Track) else load_track(str(track), scale)
 
@@ -246,7 +266,7 @@ class LineFollowEnv(gym.Env):
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": RENDER_FPS}
 
     def __init__(self, track: str | Track = "race_city", obs: str = "state", k: int = 4,
-                 max_steps: int | None = 3500, random_start: bool = False,
+                 max_steps: int | None = MAX_STEPS, random_start: bool = False,
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
@@ -264,6 +284,10 @@ class LineFollowEnv(gym.Env):
         self._frame: Frame | None = None
         self._window = None
         self._clock = None
+
+    def get_keys_to_action(self) -> dict[tuple[str, ...], int]:
+        """Keys for ``gymnasium.utils.play.play(env, noop=3)`` (``KEYS_TO_ACTION``)."""
+        return dict(KEYS_TO_ACTION)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -332,7 +356,7 @@ class LineFollowVectorEnv(VectorEnv):
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs: int = 1, track: str | Track = "race_city", obs: str = "state",
-                 k: int = 4, max_steps: int | None = 3500, random_start: bool = False,
+                 k: int = 4, max_steps: int | None = MAX_STEPS, random_start: bool = False,
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
@@ -342,8 +366,7 @@ class LineFollowVectorEnv(VectorEnv):
             raise ValueError("num_envs must be at least 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
-        if max_episode_steps is not None:  # gymnasium.make_vec passes the spec's limit this way
-            max_steps = max_episode_steps if max_steps is None else min(max_steps, max_episode_steps)
+        max_steps = _step_limit(max_steps, max_episode_steps)   # make_vec passes the spec's
         self.num_envs = num_envs
         self.render_mode = render_mode
         self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,
@@ -401,12 +424,7 @@ class LineFollowVectorEnv(VectorEnv):
         terminated = frame.lost.copy()
         truncated = frame.truncated.copy()
         if again.any():
-            idx = np.flatnonzero(again)
-            if self._fleet.fixed_start:    # no draw: the default start for all of them
-                frame = self._fleet.reset(idx, None)
-            else:
-                frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
-                                                for i in idx])
+            frame = self.restart(again)
             reward[again] = 0.0
             terminated[again] = False
             truncated[again] = False
@@ -414,6 +432,20 @@ class LineFollowVectorEnv(VectorEnv):
         self._autoreset = terminated | truncated
         return (self._fleet.observations(), reward, terminated, truncated,
                 self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
+
+    def restart(self, mask: np.ndarray) -> Frame:
+        """Reset the masked sub-envs to new start poses now, as an autoreset does (each from
+        its own generator; the default start needs no draw and no new projection). For
+        same-step autoreset (``sb3.LineFollowVecEnv``); returns the frame of all robots."""
+        idx = np.flatnonzero(mask)
+        if self._fleet.fixed_start:
+            frame = self._fleet.reset(idx, None)
+        else:
+            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
+                                            for i in idx])
+        self._frame = frame
+        self._autoreset = self._autoreset & ~mask      # a new array: step() holds the old one
+        return frame
 
     def render(self):
         if self.render_mode is None:

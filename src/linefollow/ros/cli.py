@@ -119,6 +119,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                          "(default: runs/ros-qlearning-seed<S>)")
     lp.add_argument("--log-every", type=int, default=100, metavar="N",
                     help="a progress line every N episodes (default: 100; 0: none)")
+    lp.add_argument("--tensorboard", action="store_true",
+                    help="also write TensorBoard events to DIR/tb/ after learning (about 1 s per "
+                         "1000 episodes, while the lock-step simulator waits; default: CSV only)")
     add_config_options(lp, QLearningConfig, skip=("random_start",))
     _agent_options(lp)
     add_sim_options(lp)
@@ -262,17 +265,20 @@ def _run_learn(args) -> int:
     from .rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
+    after: list = []   # what is done once the node is down
     try:
-        return _learn(rospy, args, out)
+        return _learn(rospy, args, out, after)
     except KeyboardInterrupt:   # a signal before learning started (node.run handles later ones)
         print(f"interrupted before learning: {out} left as it was", file=sys.stderr)
         return exit_code(True)
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
+        for job in after:
+            job()
 
 
-def _learn(rospy, args, out: Path) -> int:
+def _learn(rospy, args, out: Path, after: list) -> int:
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
@@ -299,6 +305,10 @@ def _learn(rospy, args, out: Path) -> int:
     if records is None:
         print(f"nothing learned (no step taken): {out} left as it was", file=sys.stderr)
         return exit_code(True) if interrupted else 1
+    if getattr(args, "tensorboard", False):   # written after the node is down (_run_learn)
+        after.append(lambda: _write_tensorboard(out, learner.episodes, {
+            "algo": "qlearning", "transport": "ros", "seed": args.seed,
+            **dataclasses.asdict(cfg)}))
     note = " (interrupted: saved what was learned)" if records["interrupted"] else ""
     print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
           f"{records['learning_time_s']:.1f} s{note}")
@@ -311,6 +321,7 @@ def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupte
     """The run folder of what was learned; None (and nothing written) when no step was taken,
     so a failed or interrupted start never replaces an earlier run with a zero table."""
     from .. import __version__
+    from ..metrics import csv_text
     from ..rundir import RunFolder
 
     if learner.total_steps == 0:
@@ -327,9 +338,7 @@ def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupte
     with RunFolder(out) as run:
         learner.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", learner.table.to_text())
-        rows = ["episode,epsilon,steps,ret,end"] + [
-            f"{e.episode},{e.epsilon:.6f},{e.steps},{e.ret:.1f},{e.end}" for e in learner.episodes]
-        run.write_text("episodes.csv", "\n".join(rows) + "\n")
+        run.write_text("episodes.csv", csv_text(learner.episodes))
         run.write_json("records.json", records)
         run.write_json("config.json", {
             "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
@@ -339,6 +348,20 @@ def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupte
                                               "model_name", "reset", "reset_pose")},
             "version": __version__})
     return records
+
+
+def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
+    """TensorBoard events of a saved run, added to its folder. Only when asked and after the
+    node is down: tensorboard's writer takes about 1 s per 1000 episodes (a pure-Python CRC per
+    event), which a lock-step simulator would count as a stall."""
+    from ..metrics import TB_DIR, Metrics
+    from ..rundir import RunFolder
+
+    with RunFolder(out, keep_others=True) as run:
+        metrics = Metrics(run.path(TB_DIR), hparams)
+        for e in episodes:
+            metrics.episode(e)
+        metrics.close()
 
 
 def _drive_brain(args):

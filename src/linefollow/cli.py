@@ -244,7 +244,7 @@ def _run_qlearning(args) -> int:
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     r = result.records()
     print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
-          f"simulated) in {r['learning_time_s']:.2f} s{note}")
+          f"simulated) in {result.wall_time_s:.2f} s{note}")
     print(result.table.to_text(), end="")
     print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json"
           + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))

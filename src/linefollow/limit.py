@@ -195,7 +195,7 @@ def run(args) -> int:
     if args.out is not None:
         from .rundir import RunFolder
 
-        with RunFolder(args.out) as run_dir:
+        with RunFolder(args.out, keep_others=True) as run_dir:
             every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
             run_dir.write_json("limit.json", {**info, "profile": {
                 "s_m": [round(float(x), 3) for x in prof.s[::every]],

@@ -45,6 +45,19 @@ from .dqn import DQNPolicy
 from .env import LineFollowVectorEnv
 
 
+def _pick(obs, i: int):
+    """Robot i's observation (a Dict observation, when speed is learned, is a dict of arrays)."""
+    return {k: v[i].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[i].copy()
+
+
+def _merge(obs, new, mask: np.ndarray):
+    """``obs`` with the masked robots' entries from ``new``."""
+    if isinstance(obs, dict):
+        return {k: np.where(mask.reshape(-1, *[1] * (v.ndim - 1)), new[k], v) for k, v in obs.items()}
+    obs[mask] = new[mask]
+    return obs
+
+
 class LineFollowVecEnv(VecEnv):
     """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
 
@@ -52,7 +65,11 @@ class LineFollowVecEnv(VecEnv):
         self.envs = envs          # before VecEnv.__init__, which asks get_attr("render_mode")
         self.threads = threads
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
-        self._actions = np.zeros(envs.num_envs, dtype=np.int64)
+        space = envs.single_action_space
+        self._discrete = isinstance(space, spaces.Discrete)
+        self._action_shape = () if self._discrete else space.shape
+        self._actions = np.zeros((envs.num_envs, *self._action_shape),
+                                 dtype=np.int64 if self._discrete else np.float32)
 
     def reset(self):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
@@ -64,7 +81,8 @@ class LineFollowVecEnv(VecEnv):
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions, dtype=np.int64).reshape(self.num_envs)
+        self._actions = np.asarray(actions, dtype=self._actions.dtype).reshape(
+            self.num_envs, *self._action_shape)   # Discrete: (N,); Box (wheels): (N, 2)
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.envs.step(self._actions)
@@ -78,9 +96,9 @@ class LineFollowVecEnv(VecEnv):
             infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
         if done.any():
             for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = obs[i].copy()
-            new_obs = self.envs._fleet.observations(self.envs.restart(done))
-            obs[done] = new_obs[done]
+                infos[i]["terminal_observation"] = _pick(obs, i)
+            self.envs.restart(done)
+            obs = _merge(obs, self.envs._fleet.observations(), done)
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
@@ -247,7 +265,7 @@ class SB3Policy(DQNPolicy):
         self.model = model
 
     def actions(self, frame) -> np.ndarray:
-        x = frame.state if self.obs == "state" else np.repeat(self.inputs(frame), 3, axis=1)
+        x = frame.state if self.obs_mode == "state" else np.repeat(self.inputs(frame), 3, axis=1)
         action, _ = self.model.predict(x, deterministic=True)
         return np.asarray(action, dtype=np.int64).reshape(-1)
 

@@ -75,11 +75,12 @@ def build_plan(args) -> dict:
                         ("--batch", args.batch, 1), ("--cpus-per-trial", args.cpus_per_trial, 0.01)):
         if v is not None and v < lo:
             raise LinefollowError(f"{flag} must be at least {lo}")
-    if args.scheduler == "asha" and args.algo == "qlearning":
-        raise LinefollowError("--scheduler asha needs --algo dqn or double-dqn (Q-learning trials "
-                              "report once, at their end)")
     parser = plan_mod.train_parser()
     base = {d: _jsonable(getattr(args, d, None)) for d in plan_mod.train_dests(parser)}
+    algo = plan_mod.trial_args(base, {}, 0, "race_city", Path(".")).algo   # after --preset
+    if args.scheduler == "asha" and algo in plan_mod.TABULAR:
+        raise LinefollowError("--scheduler asha needs --algo dqn or double-dqn (Q-learning trials "
+                              "report once, at their end)")
     grid = plan_mod.parse_grid(parser, args.grid)
     samples = plan_mod.parse_sample(parser, args.sample, {g[1] for g in grid})
     plan_mod.check_values(base, grid, samples)
@@ -90,7 +91,7 @@ def build_plan(args) -> dict:
     configs = plan_mod.configurations(grid, samples, args.num_samples,
                                       np.random.default_rng(args.sample_seed))
     names = {dest: name for name, dest, *_ in [*grid, *samples]}
-    out = {"algo": args.algo, "base": base, "seeds": seeds, "tracks": tracks,
+    out = {"algo": algo, "base": base, "seeds": seeds, "tracks": tracks,
            "eval_laps": args.eval_laps, "batch": args.batch, "scheduler": args.scheduler,
            "cpus_per_trial": args.cpus_per_trial, "configs": [], "trials": []}
     for c, overrides in enumerate(configs):
@@ -103,6 +104,8 @@ def build_plan(args) -> dict:
                 ns = plan_mod.trial_args(base, overrides, seed, track, Path(trial))
                 plan_mod.check_trial_config(ns, f"configuration {params}")
                 out["trials"].append({"trial": trial, "config": c, "seed": seed, "track": track})
+                if ns.algo != algo:   # a grid over --algo or --preset: no one learner
+                    out["algo"] = "mixed"
     return out
 
 
@@ -115,7 +118,7 @@ def batches(plan: dict, slots: int) -> list[list[dict]]:
     trials = plan["trials"]
     size = plan["batch"]
     if size is None:
-        size = 1 if plan["algo"] != "qlearning" else max(1, math.ceil(len(trials) / (4 * slots)))
+        size = 1 if plan["algo"] not in plan_mod.TABULAR else max(1, math.ceil(len(trials) / (4 * slots)))
     return [trials[i:i + size] for i in range(0, len(trials), size)]
 
 

@@ -177,12 +177,20 @@ def parse_tracks(text: str, scale: float | None) -> list[str]:
     return specs
 
 
+# Learners whose trials take about a second: batched several to a Ray task, reporting once.
+TABULAR = ("qlearning", "q-speed")
+
+
 def trial_args(base: dict, overrides: dict, seed: int, track: str, folder: Path) -> argparse.Namespace:
     """The ``train`` options of one trial."""
     ns = argparse.Namespace(**base)
     for k, v in overrides.items():
         setattr(ns, k, v)
     ns.seed, ns.track, ns.out, ns.quiet, ns.seeds, ns.jobs = seed, track, Path(folder), True, None, None
+    from . import presets
+
+    presets.apply(ns)   # as train does: a preset (also a gridded one) fills in what is not given
+    ns.algo = ns.algo or "qlearning"
     return ns
 
 
@@ -192,7 +200,7 @@ def check_trial_config(ns: argparse.Namespace, what: str) -> None:
     from .config import QLearningConfig
 
     try:
-        if ns.algo == "qlearning":
+        if ns.algo in TABULAR:
             config_from_options(ns, QLearningConfig)
         else:
             from .dqn import config_from_args

@@ -21,6 +21,7 @@ from ray import tune
 
 from . import sweepplan as plan_mod
 from .rundir import RunFolder
+from .sweepplan import TABULAR
 from .trials import evaluate_trial, read_json, train_trial
 
 # Ray reads these in the driver and in every worker (runtime_env passes them on).
@@ -91,7 +92,7 @@ def run_trial(spec: dict, trial: dict, root: Path, learning_reports: bool) -> di
             "train_time_s": round(t1 - t0, 3), "eval_time_s": round(t2 - t1, 3),
             "trial_time_s": round(t2 - t0, 3), "finished_at": round(time.time(), 3),
             "learning_reports": getattr(ns.report_episode, "count", 0)}
-    with RunFolder(folder) as run:   # trial.json last: its presence marks a complete folder
+    with RunFolder(folder, keep_others=True) as run:   # trial.json last: its presence marks a complete folder
         if drive:
             run.write_json("drive.json", drive)
         run.write_json("trial.json", info)
@@ -165,7 +166,7 @@ def _tuner(plan: dict, root: Path, slots: int, restore: bool):
     steps = plan["base"].get("steps") or 200_000
     spec = {"base": plan["base"], "eval_laps": plan["eval_laps"]}
     overrides = {c["index"]: c["overrides"] for c in plan["configs"]}
-    learning = plan["algo"] != "qlearning"
+    learning = plan["algo"] not in TABULAR
     param_space = {"batch": tune.grid_search(
         [{"dir": str(root), "spec": spec, "learning_reports": learning, "max_t": steps,
           "trials": [{**t, "overrides": overrides[t["config"]]} for t in b]}

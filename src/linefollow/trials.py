@@ -31,6 +31,10 @@ def train_trial(args) -> tuple[int, str]:
 
 def policy_of(args, folder: Path, sim_cfg):
     """The greedy policy that ``train`` saved in ``folder`` (Q-table or network)."""
+    if args.algo == "q-speed":   # its own speed states, rebuilt from the run's config.json
+        from .agents import qspeed
+
+        return qspeed.load_policy(folder / "q_table.npy", read_json(folder / "config.json"), sim_cfg)
     if args.algo == "qlearning":
         from .agents.qlearning import QTable
         from .driving import QTablePolicy

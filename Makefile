@@ -40,6 +40,7 @@ run: $(VENV)/.core
 
 test: $(VENV)/.full
 	@$(ROS_LINK)
+	$(BIN)/ruff check src tests scripts
 	$(BIN)/python -m pytest -q -ra
 
 bench: $(VENV)/.full

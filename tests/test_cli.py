@@ -4,13 +4,12 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from linefollow.cli import main
-from linefollow.ros.harness import default_sigint   # stdlib only: no ROS needed
+from linefollow.ros.harness import default_sigint  # stdlib only: no ROS needed
 
 
 def run_cli(*args, cwd=None, timeout=300):

@@ -10,7 +10,6 @@ from linefollow.agents.pid import PIDPolicy
 from linefollow.cli import main
 from linefollow.config import SimConfig
 from linefollow.driving import drive
-from linefollow.track import load_track
 
 
 def test_pid_drives_race_city_without_losing_the_line(race_city):

@@ -84,7 +84,7 @@ def test_rows_stack_the_last_k_rows_and_reset_fills_them():
 def test_reward_termination_truncation_and_info():
     env = gym.make(ENV_ID, max_steps=40)
     obs, _ = env.reset(seed=0)
-    total, n = 0.0, 0
+    n = 0
     while True:
         obs, r, term, trunc, info = env.step(follow(obs))
         n += 1

@@ -109,7 +109,7 @@ def test_merged_arcs_are_the_substep_integration(race_city, physics):
     x, y, yaw, odo = ref.x.copy(), ref.y.copy(), ref.yaw.copy(), ref.odometer.copy()
     rng = np.random.default_rng(3)
     wheels_table = sim.wheels
-    for t in range(300):
+    for _ in range(300):
         wheels = wheels_table[rng.integers(0, 7, n)] * rng.uniform(0.5, 2.0)
         sim._drive(wheels)
         _substep_reference(ref.drivetrain, x, y, yaw, odo, ref.steps, wheels)

@@ -149,3 +149,46 @@ def test_calibrate_says_so_when_no_candidate_learns(monkeypatch, capsys):
     out = capsys.readouterr().out
     assert rc == 1 and "NO candidate's Q-learning drives 3 laps" in out
     assert "\nfitted" not in out
+
+
+@pytest.mark.parametrize("args,words", [
+    (("train", "--algo", "dqn", "--alpha", "0.5", "--episodes", "3"), ("--alpha, --episodes",)),
+    (("train", "--steps", "100"), ("--steps", "--algo qlearning")),
+    (("train", "--preset", "race", "--episodes", "3"), ("--episodes", "--algo cem")),
+    (("train", "--algo", "dqn", "--dqn-batch-size", "500", "--dqn-buffer-size", "100"),
+     ("batch-size", "buffer-size")),
+])
+def test_options_that_would_be_ignored_or_learn_nothing_are_refused(args, words):
+    one_error_line(run_cli(*args), *words)
+
+
+def test_stepping_before_reset_raises_in_both_envs():
+    import gymnasium as gym
+
+    from linefollow.env import LineFollowEnv, LineFollowVectorEnv
+
+    with pytest.raises(gym.error.ResetNeeded):
+        LineFollowEnv().step(0)
+    with pytest.raises(gym.error.ResetNeeded):
+        LineFollowVectorEnv(2).step(np.zeros(2, np.int64))
+
+
+@pytest.mark.parametrize("action", [3.7, 3.0, True, 7, -1, np.array([1, 2])])
+def test_a_float_or_out_of_space_action_raises(action):
+    from linefollow.env import LineFollowEnv
+
+    env = LineFollowEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="action"):
+        env.step(action)
+
+
+def test_vector_env_actions_must_be_whole_and_one_per_robot():
+    from linefollow.env import LineFollowVectorEnv
+
+    env = LineFollowVectorEnv(2)
+    env.reset(seed=0)
+    for bad in (np.array([3.7, 1.0]), np.array([1, 2, 3])):
+        with pytest.raises(ValueError, match="whole number"):
+            env.step(bad)
+    env.step(np.array([1, 2]))   # a valid one still steps

@@ -50,7 +50,7 @@ def test_two_robots_in_two_namespaces_learn_at_once(ros, tmp_path):
     _wait_for(lambda: all("linefollow learn:" in ros.output(p[1]) for p in procs.values()), 60,
               "both learners")
     pubs, subs, srvs = _topics(ros)
-    for r, (sim, learner) in procs.items():
+    for r in procs:
         assert f"/{r}/camera/image_raw" in pubs and f"/{r}/cmd_vel" in pubs
         assert f"/{r}/camera/image_raw" in subs and f"/{r}/odom" in pubs
         assert {f"/{r}/gazebo/set_model_state", f"/{r}/gazebo/reset_world"} <= srvs

@@ -3,8 +3,17 @@ import math
 import numpy as np
 import pytest
 
-from linefollow.track import (BEYOND_ROAD, LINE_BLACK, ROAD_GREY, Centreline, TrackError,
-                              chain_segments, load_track, race_city_inner, random_track)
+from linefollow.track import (
+    BEYOND_ROAD,
+    LINE_BLACK,
+    ROAD_GREY,
+    Centreline,
+    TrackError,
+    chain_segments,
+    load_track,
+    race_city_inner,
+    random_track,
+)
 
 from .conftest import MAP_PNG, need_shared
 

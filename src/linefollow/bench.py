@@ -216,6 +216,7 @@ def _child(spec_json: str) -> None:
 
     if spec["env"] == ENV_ID:
         import linefollow  # noqa: F401  (registers the env)
+
         from . import sim  # noqa: F401
     base = _vm_rss_mb()
     kwargs = _ideal_kwargs() if spec.get("ideal") else {}
@@ -479,7 +480,7 @@ def run(args) -> int:
     try:
         sizes = tuple(int(s) for s in str(args.sizes).split(",") if s.strip())
     except ValueError:
-        raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}")
+        raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}") from None
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_N:
         raise LinefollowError(f"--sizes needs at least one size, each in [1, {MAX_N}]")
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))

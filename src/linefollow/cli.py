@@ -17,8 +17,16 @@ import sys
 from pathlib import Path
 
 from . import __version__, argtypes
-from .config import (MAX_SEED, ActionConfig, CameraConfig, PhysicsConfig, QLearningConfig,
-                     RewardConfig, SimConfig, SpeedQConfig)
+from .config import (
+    MAX_SEED,
+    ActionConfig,
+    CameraConfig,
+    PhysicsConfig,
+    QLearningConfig,
+    RewardConfig,
+    SimConfig,
+    SpeedQConfig,
+)
 from .errors import LinefollowError
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
@@ -173,6 +181,7 @@ def _run_train(args) -> int:
 
     presets.apply(args)
     args.algo = args.algo or "qlearning"
+    _refuse_other_learners_options(args)
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)
     if args.algo in ("dqn", "double-dqn"):
@@ -182,6 +191,29 @@ def _run_train(args) -> int:
     if args.algo not in ("qlearning", "q-speed"):
         raise LinefollowError(f"--algo {args.algo} is not in this build of linefollow")
     return _run_qlearning(args)
+
+
+def _options_of_learners() -> dict[str, set[str]]:
+    """algo -> the option destinations of ``train`` that it reads (besides track and sim)."""
+    from .config import CEMConfig, DQNConfig
+
+    names = lambda cls, prefix="": {prefix + f.name for f in dataclasses.fields(cls)}  # noqa: E731
+    episode = {"max_steps", "random_start"}          # shared by the learners with episodes
+    table = names(QLearningConfig) - episode
+    dqn = names(DQNConfig, "dqn_") | {"steps", "obs"} | episode
+    return {"qlearning": table | episode, "q-speed": table | episode | names(SpeedQConfig, "q_speed_"),
+            "dqn": dqn, "double-dqn": dqn, "cem": names(CEMConfig, "cem_")}
+
+
+def _refuse_other_learners_options(args) -> None:
+    """``train --algo dqn --alpha 0.5`` is one error line, not a silently ignored option."""
+    uses = _options_of_learners()
+    every = set().union(*uses.values())
+    given = sorted(d for d in every - uses.get(args.algo, every) if getattr(args, d, None) is not None)
+    if given:
+        opts = ", ".join("--" + d.replace("_", "-") for d in given)
+        raise LinefollowError(f"{opts}: not an option of --algo {args.algo} (see linefollow "
+                              "train --help for which learner reads which option)")
 
 
 def _run_qlearning(args) -> int:

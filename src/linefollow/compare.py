@@ -73,8 +73,14 @@ class Robustness:
 
     def track(self, track):
         """The track with its floor re-drawn for line width and contrast (same line, starts)."""
-        from .track import (BEYOND_ROAD, LINE_BLACK, RACE_CITY_LINE_GAP, RACE_CITY_ROAD_WIDTH,
-                            Floor, render_floor)
+        from .track import (
+            BEYOND_ROAD,
+            LINE_BLACK,
+            RACE_CITY_LINE_GAP,
+            RACE_CITY_ROAD_WIDTH,
+            Floor,
+            render_floor,
+        )
 
         if self.line_width is None and self.contrast == 1.0:
             return track
@@ -202,8 +208,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness = Robustness()) -> list[dict]:
+            robustness: Robustness | None = None) -> list[dict]:
     """Every driver on every track (same start), one row of metrics per driver."""
+    robustness = robustness or Robustness()
     from .driving import drive
 
     cfg = robustness.sim_config(sim_cfg)

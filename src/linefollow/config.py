@@ -6,14 +6,13 @@ Each field's ``metadata["help"]`` is the text the command line shows for it.
 
 from __future__ import annotations
 
-from .errors import LinefollowError
-
 import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from .errors import LinefollowError
 
 # The largest seed (numpy's and torch's generators take 64-bit seeds; torch's signed).
 MAX_SEED = 2**63 - 1
@@ -300,6 +299,9 @@ class DQNConfig(_Checked):
             raise ConfigError(f"obs = {self.obs!r}: choose {', '.join(OBS_MODES)}")
         if self.epsilon_schedule not in ("linear", "exp"):
             raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
+        if self.batch_size > self.buffer_size:   # else no batch is ever drawn: nothing learned
+            raise ConfigError(f"batch-size = {self.batch_size} is more than buffer-size = "
+                              f"{self.buffer_size}: the replay memory never holds one batch")
         self.hidden_sizes()
 
 

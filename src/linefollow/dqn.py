@@ -29,8 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from . import config, modes
+from . import __version__, config, modes
 from .actions import NUM_ACTIONS
 from .config import DQNConfig, SimConfig
 from .errors import LinefollowError

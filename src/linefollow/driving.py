@@ -14,8 +14,8 @@ import numpy as np
 
 from .actions import wheel_table
 from .agents.qlearning import QTable
-from .errors import LinefollowError
 from .config import SimConfig
+from .errors import LinefollowError
 from .perception import LOST
 from .sim import Frame, Simulator
 from .track import Pose, Track

@@ -298,6 +298,8 @@ class LineFollowEnv(gym.Env):
         return self._fleet.obs.single(0), self._fleet.info(0)
 
     def step(self, action):
+        if self._frame is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
         try:
             a = self._fleet.act.check(action)
         except ValueError:
@@ -412,11 +414,13 @@ class LineFollowVectorEnv(VectorEnv):
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
         poses = [self._fleet.start_pose(self._rng(i), options) for i in idx]
-        self._frame = frame = self._fleet.reset(idx, poses)
+        self._frame = self._fleet.reset(idx, poses)
         self._autoreset[mask] = False
         return self._fleet.observations(), self._fleet.infos(mask)
 
     def step(self, actions):
+        if self._frame is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
         actions = self._fleet.act.check(actions)
         again = self._autoreset      # these robots stand still and are reset below
         frame, reward = self._fleet.step(actions, again)

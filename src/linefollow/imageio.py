@@ -2,11 +2,11 @@
 
 from __future__ import annotations
 
-from .errors import LinefollowError
-
 from pathlib import Path
 
 import numpy as np
+
+from .errors import LinefollowError
 
 
 class ImageFileError(LinefollowError):

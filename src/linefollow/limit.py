@@ -30,6 +30,7 @@ import numpy as np
 from .config import SimConfig
 from .robot import GRAVITY
 
+
 @dataclass
 class Profile:
     """The limit's speed profile along the lap, from the track's start (s = 0)."""

@@ -215,7 +215,11 @@ class ActionMode:
 
     def check(self, actions) -> np.ndarray:
         """The N actions as an int64 array; ValueError when one is outside the space."""
-        a = np.asarray(actions, dtype=np.int64).reshape(self.n)
+        raw = np.asarray(actions)
+        if raw.dtype.kind not in "iu" or raw.size != self.n:   # 3.7 is no action: not truncated
+            raise ValueError(f"actions must be {self.n} whole number(s) 0-{self.size - 1}, "
+                             f"got {actions!r}")
+        a = raw.astype(np.int64).reshape(self.n)
         if a.min() < 0 or a.max() >= self.size:
             raise ValueError(f"actions must be 0-{self.size - 1}, got {actions}")
         return a
@@ -292,7 +296,10 @@ class WheelActions(ActionMode):
         raise ValueError("actions='wheels' is continuous: it has no number of actions")
 
     def check(self, actions):
-        a = np.asarray(actions, dtype=np.float64).reshape(self.n, 2)
+        a = np.asarray(actions, dtype=np.float64)
+        if a.size != 2 * self.n:
+            raise ValueError(f"actions must be {self.n} pair(s) of wheel speeds, got {actions!r}")
+        a = a.reshape(self.n, 2)
         if not np.isfinite(a).all():
             raise ValueError(f"wheel speeds must be finite, got {actions}")
         return a

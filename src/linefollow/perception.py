@@ -24,9 +24,9 @@ Images of several rows are read at their middle row, as the original's offline t
 
 from __future__ import annotations
 
-from .errors import LinefollowError
-
 import numpy as np
+
+from .errors import LinefollowError
 
 LINE_MAX = 50
 NUM_STATES = 8

@@ -18,8 +18,8 @@ The policy every command that writes a run follows:
 from __future__ import annotations
 
 import errno
-import glob
 import fcntl
+import glob
 import json
 import os
 import shutil
@@ -100,6 +100,9 @@ class RunFolder:
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
 
     def abort(self) -> None:
+        """Drop what was staged; nothing (and harmless) after a commit."""
+        if self._lock is None:   # committed or aborted already
+            return
         shutil.rmtree(self.stage, ignore_errors=True)
         self._release()
 

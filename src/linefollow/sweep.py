@@ -16,8 +16,8 @@ import sys
 import time
 from pathlib import Path
 
-from .errors import LinefollowError
 from . import sweepplan as plan_mod
+from .errors import LinefollowError
 
 PLAN = "sweep.json"
 EVENTS = "events.log"

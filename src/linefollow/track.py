@@ -14,8 +14,6 @@ Built in:
 
 from __future__ import annotations
 
-from .errors import LinefollowError
-
 import functools
 import math
 import re
@@ -23,6 +21,8 @@ from dataclasses import dataclass, field
 from pathlib import Path as FsPath
 
 import numpy as np
+
+from .errors import LinefollowError
 
 ROAD_GREY = 74
 LINE_BLACK = 0

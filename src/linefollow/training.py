@@ -26,7 +26,6 @@ from .sim import Simulator
 from .track import Track
 
 
-
 @dataclass
 class TrainResult:
     table: QTable

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
+from .driving import along_line
 from .errors import LinefollowError
 from .extras import install_hint
 from .perception import NUM_STATES, STATE_NAMES
 from .render import TopDownRenderer
-from .driving import along_line
 from .sim import Simulator
 from .track import Pose, Track
 

@@ -25,7 +25,7 @@ class HandSpeeds:
         try:
             vals = [float(v) for v in text.split(",")]
         except ValueError:
-            raise ConfigError(f"--hand-speeds {text!r}: expected five numbers like 25,22.6,21.6,20.6,20")
+            raise ConfigError(f"--hand-speeds {text!r}: expected five numbers like 25,22.6,21.6,20.6,20") from None
         if len(vals) != 5 or any(v < 0 for v in vals):
             raise ConfigError(f"--hand-speeds {text!r}: expected five non-negative numbers "
                              "biggest,big,middle,small,smallest in rad/s")

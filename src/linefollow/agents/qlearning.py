@@ -11,16 +11,14 @@ Differences from the original, on purpose (its defects, see README):
 
 from __future__ import annotations
 
-from ..errors import LinefollowError
-from ..npyfile import read_npy
-
 from pathlib import Path
 
 import numpy as np
 
 from ..actions import ACTION_NAMES, NUM_ACTIONS, STOP
+from ..errors import LinefollowError
+from ..npyfile import read_npy
 from ..perception import LOST, NUM_STATES, STATE_NAMES
-
 
 # A Q-table file is read only if its header claims no more entries than this: the header of a
 # hostile or broken .npy can claim any shape, and numpy would try to allocate it.

@@ -245,44 +245,35 @@ def _markers(rospy, args, track):
     return MarkerPublisher(rospy, track, frame_prefix(rospy))
 
 
-def check_out(out: Path) -> None:
-    """Before any learning: ``out`` must be a folder we can write, or one we can create."""
-    import os
-
-    if out.exists() and not out.is_dir():
-        raise LinefollowError(f"--out {out}: exists and is not a folder")
-    parent = out
-    while not parent.exists():
-        parent = parent.parent
-    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
-        raise LinefollowError(f"--out {out}: {parent} is not a folder this user can write")
-
-
 def _run_learn(args) -> int:
     _ros_argv(args)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
-    check_out(out)
+    from ..rundir import RunFolder
+
+    run = RunFolder(out)   # checked, staged and locked before any learning (rundir.py's policy)
     from .rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
     after: list = []   # what is done once the node is down
     try:
-        return _learn(rospy, args, out, after)
+        return _learn(rospy, args, run, after)
     except KeyboardInterrupt:   # a signal before learning started (node.run handles later ones)
         print(f"interrupted before learning: {out} left as it was", file=sys.stderr)
         return exit_code(True)
     finally:
+        run.abort()   # when nothing was saved; after a commit there is nothing left to abort
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
         for job in after:
             job()
 
 
-def _learn(rospy, args, out: Path, after: list) -> int:
+def _learn(rospy, args, run, after: list) -> int:
+    out = run.out
+    from ..actions import wheel_table
     from ..agents.online import OnlineLearner
     from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
-    from ..actions import wheel_table
     from .node import AgentNode, LearnBrain
     from .rosutil import exit_code
 
@@ -300,7 +291,7 @@ def _learn(rospy, args, out: Path, after: list) -> int:
     finally:
         wall = time.perf_counter() - t0
         node.write_stats()
-        records = _save_learned(rospy, args, out, learner, node, track, (cfg, sim_cfg, opts), wall,
+        records = _save_learned(rospy, args, run, learner, node, track, (cfg, sim_cfg, opts), wall,
                                 interrupted)
     if records is None:
         print(f"nothing learned (no step taken): {out} left as it was", file=sys.stderr)
@@ -317,12 +308,11 @@ def _learn(rospy, args, out: Path, after: list) -> int:
     return exit_code(records["interrupted"])
 
 
-def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupted):
+def _save_learned(rospy, args, run, learner, node, track, cfgs, wall, interrupted):
     """The run folder of what was learned; None (and nothing written) when no step was taken,
     so a failed or interrupted start never replaces an earlier run with a zero table."""
     from .. import __version__
     from ..metrics import csv_text
-    from ..rundir import RunFolder
 
     if learner.total_steps == 0:
         return None
@@ -335,7 +325,7 @@ def _save_learned(rospy, args, out, learner, node, track, cfgs, wall, interrupte
                "ros_time_s": round(t_ros, 3),
                "steps_per_second": round(learner.total_steps / wall) if wall else 0,
                "interrupted": bool(interrupted or not learner.done), **node.counts}
-    with RunFolder(out) as run:
+    with run:
         learner.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", learner.table.to_text())
         run.write_text("episodes.csv", csv_text(learner.episodes))
@@ -369,8 +359,8 @@ def _drive_brain(args):
 
     sim_cfg = trained_sim_config(args, _trained_config(args.q_table or args.model))
     if args.q_table is not None:
-        from ..agents.qlearning import QTable
         from ..actions import wheel_table
+        from ..agents.qlearning import QTable
         from .node import GreedyBrain
 
         return GreedyBrain(QTable.load(args.q_table), wheel_table(sim_cfg.actions)), sim_cfg

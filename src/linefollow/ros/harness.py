@@ -19,7 +19,6 @@ import time
 import xmlrpc.client
 from pathlib import Path
 
-
 _HINT = "(ROS 1 is Debian's: `make ros-deps` in the linefollow clone)"
 
 

@@ -34,8 +34,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..perception import LOST
-from .convert import MalformedImage, TwistConvention, image_row, row_grey, row_state, \
-    yaw_to_quaternion
+from .convert import (
+    MalformedImage,
+    TwistConvention,
+    image_row,
+    row_grey,
+    row_state,
+    yaw_to_quaternion,
+)
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
 
@@ -179,7 +185,7 @@ class AgentNode:
             if required:
                 from ..errors import LinefollowError
 
-                raise LinefollowError(msg)
+                raise LinefollowError(msg) from None
             rospy.logwarn(msg)
         self._proxy = rospy.ServiceProxy(o.set_model_state, SetModelState, persistent=True)
 
@@ -301,6 +307,7 @@ class AgentNode:
         if o.reset != "service":
             return
         from geometry_msgs.msg import Pose, Twist
+
         from ..ros.gazebo_msgs.msg import ModelState
 
         x, y, yaw = o.reset_pose

@@ -15,8 +15,8 @@ INSTALL_HINT = "ROS 1 (rospy) is not installed or not visible to this Python. " 
 def import_rospy():
     """rospy, or a LinefollowError that says how to install it."""
     try:
-        import rospy  # noqa: F401
         import geometry_msgs.msg  # noqa: F401
+        import rospy  # noqa: F401
         import sensor_msgs.msg  # noqa: F401
     except ImportError as exc:
         raise LinefollowError(f"{INSTALL_HINT} ({exc})") from exc

@@ -214,7 +214,7 @@ class SimNode:
                     break
                 if o.lockstep:
                     with self.cond:
-                        if not self.cond.wait_for(lambda: self.cmd_count > seen,
+                        if not self.cond.wait_for(lambda seen=seen: self.cmd_count > seen,
                                                   timeout=o.lockstep_timeout):
                             self.counts["lockstep_timeouts"] += 1
                 if pace > 0:

@@ -5,9 +5,9 @@
 For each run folder (from ``linefollow train --preset race --out RUN_DIR``) it drives its
 model.pt, as ``linefollow drive --model RUN_DIR/model.pt --track T --laps 3`` does, on race_city
 and on random:9000-9019 (3 laps from the default start, a line loss counts as a failure), and
-prints laps, lap times and the ratio of the mean lap time to each track's minimum lap time:
-``linefollow.limit.lap_limit`` where it exists, else ``interim_limit`` below (the same
-point-mass speed profile; it gives race_city 30.85 s, the issue's 30.9 s).
+prints laps, lap times and the ratio of the mean lap time to each track's minimum lap time
+(``linefollow.limit.lap_limit``, in the same physics). ``--friction-circle`` drives (and takes
+the limit) with the friction circle on, whatever the model was trained with.
 """
 
 from __future__ import annotations
@@ -21,40 +21,10 @@ import numpy as np
 
 from linefollow import cli, dqn
 from linefollow.driving import drive
+from linefollow.limit import lap_limit
 from linefollow.track import load_track
 
 HELD_OUT = [f"random:{s}" for s in range(9000, 9020)]
-
-
-def interim_limit(track, sim_cfg, ground_accel: float = 28.0) -> float:
-    """Minimum lap time of a point mass on the centreline: speed at most the wheel cap (less
-    slip) and sqrt(mu g / curvature), accelerating and braking at most ``ground_accel`` (the
-    torque limit at the ground, m/s^2); a forward and a backward pass, twice round the loop."""
-    phys, r = sim_cfg.physics, sim_cfg.robot.wheel_radius
-    pts = track.line.points
-    d1 = (np.roll(pts, -1, 0) - np.roll(pts, 1, 0)) / 2
-    d2 = np.roll(pts, -1, 0) - 2 * pts + np.roll(pts, 1, 0)
-    k = np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) / np.hypot(*d1.T) ** 3
-    k = np.convolve(np.concatenate([k[-4:], k, k[:4]]), np.ones(9) / 9, "valid")
-    ds = np.hypot(*(np.roll(pts, -1, 0) - pts).T)
-    v = np.minimum(phys.max_wheel_speed * r * (1 - phys.wheel_slip),
-                   np.sqrt(phys.lateral_friction * 9.81 / np.maximum(k, 1e-9)))
-    n = len(v)
-    for _ in range(2):
-        for i in range(n):
-            v[(i + 1) % n] = min(v[(i + 1) % n], np.sqrt(v[i] ** 2 + 2 * ground_accel * ds[i]))
-        for i in range(n - 1, -1, -1):
-            v[i] = min(v[i], np.sqrt(v[(i + 1) % n] ** 2 + 2 * ground_accel * ds[i]))
-    return float(np.sum(ds / ((v + np.roll(v, -1)) / 2)))
-
-
-def limit_of(track, sim_cfg):
-    try:
-        from linefollow.limit import lap_limit
-    except ImportError:
-        return interim_limit(track, sim_cfg)
-    res = lap_limit(track, sim_cfg)
-    return float(getattr(res, "lap_time_s", res))
 
 
 def braking(traj: list, dt: float) -> dict:
@@ -68,8 +38,10 @@ def braking(traj: list, dt: float) -> dict:
             "min_speed_m_s": round(float(v[start:].min()), 3)}
 
 
-def one_run(run: Path) -> dict:
-    args = cli.build_parser().parse_args(["drive", "--model", str(run / "model.pt")])
+def one_run(run: Path, friction_circle: bool = False) -> dict:
+    argv = ["drive", "--model", str(run / "model.pt")] + (["--friction-circle"] if friction_circle
+                                                          else ["--no-friction-circle"])
+    args = cli.build_parser().parse_args(argv)
     sim_cfg = cli.trained_sim_config(args, cli._trained_config(args.model))
     policy = dqn.load_policy(args.model, sim_cfg)
     out = {"run": str(run), "tracks": {}}
@@ -77,7 +49,7 @@ def one_run(run: Path) -> dict:
         track = load_track(name)
         traj: list = []
         rep = drive(track, policy, laps=3, sim_cfg=sim_cfg, trajectory=traj)
-        lim = limit_of(track, sim_cfg)
+        lim = lap_limit(track, sim_cfg)
         ok = rep.laps_completed == 3 and rep.line_lost == 0
         mean = sum(rep.lap_times_s) / len(rep.lap_times_s) if rep.lap_times_s else None
         out["tracks"][name] = {"laps": rep.laps_completed, "lost": rep.line_lost, "ok": ok,
@@ -97,10 +69,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--friction-circle", action="store_true")
     a = p.parse_args(argv)
     results = []
     for run in a.runs:
-        r = one_run(run)
+        r = one_run(run, a.friction_circle)
         results.append(r)
         rc = r["tracks"]["race_city"]
         print(f"{run}: race_city {rc['laps']}/3 laps {rc['lap_times_s']} lost {rc['lost']} "

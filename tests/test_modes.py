@@ -131,5 +131,7 @@ def test_bad_modes_are_one_clear_error():
         RewardConfig(reward="gold")
     with pytest.raises(ValueError, match="obs must be one of"):
         LineFollowEnv(obs="pose")
+    env = LineFollowEnv(actions="steer-speed")
+    env.reset(seed=0)
     with pytest.raises(ValueError, match="action must be in"):
-        LineFollowEnv(actions="steer-speed").step(21)
+        env.step(21)

@@ -222,12 +222,13 @@ def test_a_failed_learn_leaves_an_earlier_run_as_it_was(ros, tmp_path):
     out = tmp_path / "run"
     out.mkdir()
     (out / "q_table.npy").write_bytes(b"earlier run")
+    (out / "config.json").write_text("{}")   # a run folder (rundir.py replaces only those)
     # no simulator: the reset service never comes
     res = _run(ros, ["ros", "learn", "--episodes", "5", "--out", str(out), "--service-timeout",
                      "0.5"])
     assert res.returncode == 2, res.stderr
     assert (out / "q_table.npy").read_bytes() == b"earlier run"
-    assert sorted(p.name for p in out.iterdir()) == ["q_table.npy"]
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "q_table.npy"]
     # interrupted before any step (SIGTERM while it waits for the service): nothing written
     p = ros.spawn(["ros", "learn", "--episodes", "5", "--out", str(out)], "learn")
     master = xmlrpc.client.ServerProxy(ros.uri)
@@ -248,4 +249,4 @@ def test_learn_checks_out_before_anything(tmp_path):
                          env=env, capture_output=True, text=True, timeout=60)
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [
-        f"linefollow ros: error: --out {bad}: exists and is not a folder"]
+        f"linefollow ros: error: {bad} exists and is not a folder"]

@@ -192,3 +192,42 @@ def test_vector_env_actions_must_be_whole_and_one_per_robot():
         with pytest.raises(ValueError, match="whole number"):
             env.step(bad)
     env.step(np.array([1, 2]))   # a valid one still steps
+
+
+def _trained(tmp_path):
+    out = tmp_path / "q"
+    assert run_cli("train", "--episodes", 5, "--out", out, "--quiet").returncode == 0
+    return out
+
+
+def test_a_config_json_with_an_unknown_key_or_broken_is_one_error_line(tmp_path):
+    import json
+
+    out = _trained(tmp_path)
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["sim"]["camera"]["bogus"] = 1
+    (out / "config.json").write_text(json.dumps(cfg))
+    one_error_line(run_cli("drive", "--q-table", out / "q_table.npy"), "bogus")
+    (out / "config.json").write_text("{not json")
+    one_error_line(run_cli("drive", "--q-table", out / "q_table.npy"), "not a readable config.json")
+
+
+def test_plot_reads_a_half_written_episodes_csv(tmp_path):
+    out = _trained(tmp_path)
+    text = (out / "episodes.csv").read_text()
+    (out / "episodes.csv").write_text(text[: len(text) // 2 + 7])   # cut inside a row
+    proc = run_cli("plot", out)
+    assert proc.returncode == 0 and "Traceback" not in proc.stderr, proc.stderr
+    assert (out / "learning_curve.png").is_file()
+
+
+@pytest.mark.parametrize("key,value", [("obs", "pose"), ("k", 0), ("hidden", "64,64"),
+                                       ("n_inputs", -5), ("state_dict", None), ("hidden", [32])])
+def test_a_model_with_wrong_metadata_is_one_error_line(tmp_path, key, value):
+    torch = pytest.importorskip("torch")
+    out = tmp_path / "d"
+    assert run_cli("train", "--algo", "dqn", "--steps", 200, "--out", out, "--quiet").returncode == 0
+    model = torch.load(out / "model.pt", weights_only=True)
+    model[key] = value
+    torch.save(model, tmp_path / "bad.pt")
+    one_error_line(run_cli("drive", "--model", tmp_path / "bad.pt", "--max-time", 5), "model")

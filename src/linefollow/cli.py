@@ -424,22 +424,34 @@ def _add_drive(sub) -> None:
 
 
 def _trained_config(path: Path | None) -> dict:
-    """The config.json that train wrote beside a Q-table or model, if any."""
+    """The config.json that train wrote beside a Q-table or model ({} when there is none); one
+    error line when it is there but unreadable (driving with other settings would be wrong)."""
     if path is None:
         return {}
     cfg = path.parent / "config.json"
-    try:
-        return json.loads(cfg.read_text()) if cfg.is_file() else {}
-    except (OSError, ValueError):
+    if not cfg.is_file():
         return {}
+    try:
+        data = json.loads(cfg.read_text())
+    except (OSError, ValueError) as exc:
+        raise LinefollowError(f"{cfg}: not a readable config.json ({exc}); it says how the policy "
+                              "was trained: fix it, or move it away to use the defaults") from None
+    if not isinstance(data, dict):
+        raise LinefollowError(f"{cfg}: not a linefollow config.json (not an object)")
+    return data
 
 
 def trained_sim_config(args, trained: dict) -> SimConfig:
     """The options over the speed and camera the policy was trained with (its config.json)."""
     base = SimConfig()
-    if "sim" in trained:
-        base = SimConfig(camera=CameraConfig(**trained["sim"]["camera"]),
-                         actions=ActionConfig(**trained["sim"]["actions"]))
+    sim = trained.get("sim")
+    if sim is not None:
+        try:
+            base = SimConfig(camera=CameraConfig(**sim["camera"]),
+                             actions=ActionConfig(**sim["actions"]))
+        except (TypeError, KeyError, AttributeError) as exc:   # an unknown or missing key
+            raise LinefollowError(f"the config.json beside the policy has sim settings that are "
+                                  f"not linefollow's ({exc})") from None
     return sim_config_from_options(args, base)
 
 

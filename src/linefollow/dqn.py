@@ -358,6 +358,7 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
         from . import cem
 
         return cem.policy_from_model(model, sim_cfg)
+    _check_meta(model)
     if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
         raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
                               f"not {sim_cfg.camera.width}")
@@ -365,9 +366,36 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
     net = build_qnet(model["n_inputs"], tuple(model["hidden"]), model.get("n_outputs", NUM_ACTIONS))
     try:
         net.load_state_dict(model["state_dict"])
-    except (RuntimeError, KeyError) as exc:
-        raise LinefollowError(f"model weights do not fit its network: {exc}") from None
+    except (RuntimeError, KeyError, TypeError) as exc:
+        first = " ".join(str(exc).split())[:200]   # torch's message spans lines: one line here
+        raise LinefollowError(f"model weights do not fit its network: {first}") from None
     return DQNPolicy(net, model["obs"], model["k"], sim_cfg, name=model.get("algo", "dqn"))
+
+
+def _whole(v, lo: int, hi: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def _check_meta(model: dict) -> None:
+    """A model.pt's description of its network, checked before anything is built from it."""
+    hidden = model.get("hidden")
+    problems = [
+        (model.get("obs") in modes.OBS_MODES, f"obs {model.get('obs')!r} is not one of "
+                                               f"{', '.join(modes.OBS_MODES)}"),
+        (_whole(model.get("k"), 1, 64), f"k = {model.get('k')!r} is not a whole number in [1, 64]"),
+        (isinstance(hidden, (list, tuple)) and 0 < len(hidden) <= 16
+         and all(_whole(h, 1, 65536) for h in hidden), f"hidden = {hidden!r} is not a list of "
+                                                       "layer sizes"),
+        (_whole(model.get("n_inputs"), 1, 10**6), f"n_inputs = {model.get('n_inputs')!r}"),
+        (_whole(model.get("n_outputs", NUM_ACTIONS), 1, 10**4),
+         f"n_outputs = {model.get('n_outputs')!r}"),
+        (model.get("obs") == "state" or _whole(model.get("width"), 1, 4096),
+         f"width = {model.get('width')!r}"),
+        (isinstance(model.get("state_dict"), dict), "it has no weights (state_dict)"),
+    ]
+    bad = [what for ok, what in problems if not ok]
+    if bad:
+        raise LinefollowError(f"the model's metadata is wrong: {'; '.join(bad)}")
 
 
 def _model_actions(model: dict, sim_cfg: SimConfig) -> SimConfig:

@@ -25,7 +25,8 @@ def _pyplot():
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as fh:
-        rows = list(csv.DictReader(fh))
+        # a row cut short (a run still writing, or killed while writing) is left out
+        rows = [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
     if not rows:
         return {}
     out = {}

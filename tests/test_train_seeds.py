@@ -1,6 +1,12 @@
 """``linefollow train --seeds``: several seeds at once, each the same run as ``--seed S``."""
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import pytest
 
@@ -32,3 +38,42 @@ def test_seeds_train_like_single_runs_and_write_a_summary(tmp_path, capsys, jobs
     assert summary["seeds"] == [1, 2] and [r["exit"] for r in summary["runs"]] == [0, 0]
     assert summary["runs"][0]["records"]["episodes"] == 20
     assert "trained 2 of 2 seeds" in capsys.readouterr().out
+
+
+def _children(pid: int) -> list[int]:
+    out = subprocess.run(["ps", "-o", "pid=", "--ppid", str(pid)], capture_output=True, text=True)
+    return [int(x) for x in out.stdout.split()]
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat")
+    return stat.exists() and stat.read_text().split()[2] != "Z"
+
+
+def test_sigterm_to_several_seeds_saves_the_begun_ones_and_leaves_no_worker(tmp_path):
+    base = tmp_path / "seeds"
+    proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--seeds", "0..5",
+                             "--jobs", "2", "--episodes", "100000000", "--out", str(base)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL))
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(tmp_path.glob(".partial-*")) +
+                                         list(base.glob(".partial-*"))) < 2:
+        time.sleep(0.2)
+    time.sleep(3.0)                     # both workers are learning
+    workers = _children(proc.pid)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=120)
+    assert proc.returncode == 143
+    summary = json.loads((base / "summary.json").read_text())
+    assert summary["interrupted"] is True
+    begun = [r for r in summary["runs"] if r["exit"] is not None]
+    assert 1 <= len(begun) <= 2 and all(r["exit"] == 130 for r in begun)
+    assert all(r["records"]["interrupted"] for r in begun)
+    assert [r["exit"] for r in summary["runs"][len(begun):]] == [None] * (6 - len(begun))
+    time.sleep(1.0)
+    assert workers and not [w for w in workers if _alive(w)]

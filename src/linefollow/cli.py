@@ -347,8 +347,6 @@ def _train_one(args) -> tuple[int, int, str]:
 
 
 def _run_seeds(args) -> int:
-    import concurrent.futures as cf
-    import multiprocessing as mp
     import os
     import time
 
@@ -364,34 +362,90 @@ def _run_seeds(args) -> int:
         runs.append(one)
     t0 = time.perf_counter()
     results: dict[int, tuple[int, str]] = {}
-    if jobs == 1:
-        for one in runs:
-            seed, rc, text = _train_one(one)
-            results[seed] = (rc, text)
-            print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
-    else:
-        ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
-        with cf.ProcessPoolExecutor(jobs, mp_context=ctx) as pool:
-            futures = [pool.submit(_train_one, one) for one in runs]
-            for fut in cf.as_completed(futures):
-                seed, rc, text = fut.result()
-                results[seed] = (rc, text)
-                print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
+
+    def record(seed: int, rc: int | None, text: str) -> None:
+        if rc is None:   # never started: the run was interrupted first
+            return
+        results[seed] = (rc, text)
+        print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
+
+    interrupted = False
+    try:
+        if jobs == 1:
+            for one in runs:
+                record(*_train_one(one))
+                if results[one.seed][0] == 130:   # interrupted (and saved): no further seed
+                    raise KeyboardInterrupt
+        else:
+            _train_in_pool(runs, jobs, record)
+    except KeyboardInterrupt:   # Ctrl-C, SIGTERM, SIGHUP: the seeds begun are saved, no new one
+        interrupted = True
     wall = time.perf_counter() - t0
     summary = {"algo": args.algo, "track": track.name, "seeds": seeds, "jobs": jobs,
-               "wall_time_s": round(wall, 3), "runs": []}
+               "wall_time_s": round(wall, 3), "interrupted": interrupted, "runs": []}
     for seed in seeds:
-        rc, _ = results[seed]
+        rc, _ = results.get(seed, (None, ""))   # None: never started (interrupted before)
         rec_path = base / f"seed{seed}" / "records.json"
         rec = json.loads(rec_path.read_text()) if rc in (0, 130) and rec_path.is_file() else {}
         summary["runs"].append({"seed": seed, "exit": rc, "dir": str(base / f"seed{seed}"),
                                 "records": rec})
     base.mkdir(parents=True, exist_ok=True)
     (base / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    ok = sum(results[s][0] == 0 for s in seeds)
-    print(f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes); "
+    ok = sum(results[s][0] == 0 for s in results)
+    note = f" (interrupted: {len(seeds) - len(results)} not started)" if interrupted else ""
+    print(f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes){note}; "
           f"saved {base}/seed<S>/ and {base}/summary.json")
+    if interrupted:
+        raise KeyboardInterrupt   # main() reports it and exits 130 (or 128 + the signal)
     return 0 if ok == len(seeds) else max(results[s][0] for s in seeds)
+
+
+_STOP_SEEDS = None   # in a --seeds worker: set by the main process when it is interrupted
+
+
+def _seed_worker(stop) -> None:
+    """A --seeds worker: the main process decides when to stop (``stop``, and one SIGTERM to
+    each worker), so a terminal's Ctrl-C to the whole process group cannot interrupt a worker
+    while it saves."""
+    global _STOP_SEEDS
+    _STOP_SEEDS = stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _train_one_unless_stopped(args) -> tuple[int, int | None, str]:
+    if _STOP_SEEDS is not None and _STOP_SEEDS.is_set():   # queued before the interrupt
+        return args.seed, None, ""
+    return _train_one(args)
+
+
+def _train_in_pool(runs: list, jobs: int, record) -> None:
+    import concurrent.futures as cf
+    import multiprocessing as mp
+
+    ctx = mp.get_context("fork" if "fork" in mp.get_all_start_methods() else "spawn")
+    stop = ctx.Event()
+    pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_seed_worker,
+                                  initargs=(stop,))
+    futures = [pool.submit(_train_one_unless_stopped, one) for one in runs]
+    try:
+        for fut in cf.as_completed(futures):
+            record(*fut.result())
+    except KeyboardInterrupt:
+        stop.set()                            # seeds not begun are not begun
+        for fut in futures:
+            fut.cancel()
+        for proc in list(getattr(pool, "_processes", {}).values()):
+            if proc.is_alive():               # seeds training: stop and save (their SIGTERM
+                os.kill(proc.pid, signal.SIGTERM)   # handler is cli.main's, inherited)
+        for fut in futures:
+            if not fut.cancelled():
+                try:
+                    record(*fut.result(timeout=120))
+                except Exception:   # a worker that died: its seed has no result
+                    pass
+        raise
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
 
 
 # -- drive ---------------------------------------------------------------------------------------

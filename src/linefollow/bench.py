@@ -48,7 +48,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                         "(default: 4096; 0 = skip)")
     p.add_argument("--sync-n", type=int_in(0, MAX_N), default=64, metavar="N",
                    help="size of the SyncVectorEnv comparison (default: 64; 0 = skip)")
-    p.add_argument("--sb3-n", type=int, default=1024, metavar="N",
+    p.add_argument("--sb3-n", type=int_in(0, MAX_N), default=1024, metavar="N",
                    help="envs of the SB3 PPO comparison, native vector env vs DummyVecEnv "
                         "(default: 1024; 0 = skip; needs the sb3 extra)")
     p.add_argument("--no-ideal", action="store_true",

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .argtypes import int_in
 from .config import PhysicsConfig, SimConfig
 
 FITTED = ("latency", "wheel_slip", "lateral_friction")
@@ -201,7 +202,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
         p.add_argument(f"--grid-{k.replace('_', '-')}", default=DEFAULT_GRID[k], metavar="G",
                        help=f"values of {k} to try: a,b,c or start:stop:step "
                             f"(default: {DEFAULT_GRID[k]}); one value fixes it")
-    p.add_argument("--qlearning-seeds", type=int, default=5, metavar="S",
+    p.add_argument("--qlearning-seeds", type=int_in(0, 1000), default=5, metavar="S",
                    help="the winner's Q-learning must drive 3 laps for seeds 0..S-1 "
                         "(default: 5; 0 = no such check)")
     p.add_argument("--json", action="store_true", help="print the fit as JSON")

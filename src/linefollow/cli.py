@@ -18,6 +18,7 @@ from pathlib import Path
 
 from . import __version__, argtypes
 from .config import (
+    MAX_DRIVE_TIME_S,
     MAX_SEED,
     ActionConfig,
     CameraConfig,
@@ -465,7 +466,8 @@ def _add_drive(sub) -> None:
     add_track_options(p, default=None)
     p.add_argument("--laps", type=argtypes.int_in(1, MAX_LAPS), default=3,
                    help="laps to drive (default: 3)")
-    p.add_argument("--max-time", type=float, default=None, metavar="S",
+    p.add_argument("--max-time", type=argtypes.float_in(0.0, MAX_DRIVE_TIME_S, lo_open=True),
+                   default=None, metavar="S",
                    help="simulated seconds allowed (default: each lap at half the base speed)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",

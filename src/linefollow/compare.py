@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .argtypes import int_in, seed
+from .argtypes import float_in, int_in, seed
 from .config import PhysicsConfig, SimConfig
 from .errors import LinefollowError
 
@@ -292,7 +292,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="laps per track (default: 3 on one track, 1 per suite track)")
     p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
                    help="hand controller speeds in rad/s (default: the fastest recorded set)")
-    p.add_argument("--pid-speed", type=float, default=None, metavar="W",
+    p.add_argument("--pid-speed", type=float_in(0.0, 1e4), default=None, metavar="W",
                    help="PID base wheel speed in rad/s (default: --speed, 15)")
     p.add_argument("--q-table", type=Path, default=None, metavar="FILE",
                    help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
@@ -304,8 +304,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--drivers", default="hand,pid,q-table,dqn", metavar="LIST",
                    help="drivers to include (default: all available)")
     g = p.add_argument_group("robustness (off by default)")
-    g.add_argument("--line-width", type=float, default=None, metavar="M", help="line width [m]")
-    g.add_argument("--contrast", type=float, default=1.0, metavar="C",
+    g.add_argument("--line-width", type=float_in(1e-3, 1.0), default=None, metavar="M", help="line width [m]")
+    g.add_argument("--contrast", type=float_in(0.0, 1.0), default=1.0, metavar="C",
                    help="line darkness relative to the road, 1 = black (default: 1)")
     g.add_argument("--sweep", action="store_true",
                    help="run every robustness setting at a few levels: a degradation table")

@@ -16,6 +16,8 @@ from .errors import LinefollowError
 
 # The largest seed (numpy's and torch's generators take 64-bit seeds; torch's signed).
 MAX_SEED = 2**63 - 1
+# The longest drive [simulated s] --max-time may ask for (about 2.8 M frames at 14 frames/s).
+MAX_DRIVE_TIME_S = 2e5
 
 
 def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None) -> Any:

@@ -14,7 +14,7 @@ import numpy as np
 
 from .actions import wheel_table
 from .agents.qlearning import QTable
-from .config import SimConfig
+from .config import MAX_DRIVE_TIME_S, SimConfig
 from .errors import LinefollowError
 from .perception import LOST
 from .sim import Frame, Simulator
@@ -100,8 +100,6 @@ class DriveReport:
 # The budget assumes at least this base wheel speed [rad/s]: a policy told to stand still
 # (--speed 0) is stopped by the budget in seconds instead of driving for ever.
 MIN_BUDGET_SPEED = 5.0
-# The longest drive [simulated s] --max-time may ask for (about 2.5 M frames at 14 frames/s).
-MAX_DRIVE_TIME_S = 2e5
 
 
 def default_budget_s(track: Track, laps: int, sim_cfg: SimConfig) -> float:

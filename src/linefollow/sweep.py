@@ -17,6 +17,8 @@ import time
 from pathlib import Path
 
 from . import sweepplan as plan_mod
+from .argtypes import float_in, int_in
+from .argtypes import seed as seed_type
 from .errors import LinefollowError
 
 PLAN = "sweep.json"
@@ -37,14 +39,14 @@ def add_parser(sub, name: str, help_text: str) -> None:
     g.add_argument("--sample", action="append", default=[], metavar="NAME=DIST",
                    help="draw a train option: uniform:LO,HI, loguniform:LO,HI, randint:LO,HI "
                         "(inclusive) or choice:A,B,... (repeatable)")
-    g.add_argument("--num-samples", type=int, default=1, metavar="K",
+    g.add_argument("--num-samples", type=int_in(1, 10**6), default=1, metavar="K",
                    help="draws of the --sample options per grid combination (default: 1)")
-    g.add_argument("--sample-seed", type=int, default=0, metavar="S",
+    g.add_argument("--sample-seed", type=seed_type, default=0, metavar="S",
                    help="seed of the --sample draws (default: 0)")
     g.add_argument("--seeds", default="0", metavar="A..B", help="training seeds (default: 0)")
     g.add_argument("--tracks", default="race_city", metavar="T,...",
                    help="tracks: names, random:SEED, random:A..B (default: race_city)")
-    g.add_argument("--eval-laps", type=int, default=3, metavar="N",
+    g.add_argument("--eval-laps", type=int_in(1, 10_000), default=3, metavar="N",
                    help="laps of each trial's evaluation drive (default: 3)")
     g.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="sweep folder (default: runs/sweep-<algo>)")
@@ -52,9 +54,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="continue the sweep in DIR (Ray Tune's restore); finished trials stay")
     g.add_argument("--address", default=None, metavar="auto|HOST:PORT",
                    help="an existing Ray cluster (default: start an embedded one)")
-    g.add_argument("--cpus-per-trial", type=float, default=1.0, metavar="C",
+    g.add_argument("--cpus-per-trial", type=float_in(0.01, 1024.0), default=1.0, metavar="C",
                    help="CPUs Ray reserves per Tune trial (default: 1)")
-    g.add_argument("--batch", type=int, default=None, metavar="N",
+    g.add_argument("--batch", type=int_in(1, 10**6), default=None, metavar="N",
                    help="trials per Ray Tune trial (default: qlearning 4 Tune trials per CPU "
                         "slot, dqn 1)")
     g.add_argument("--scheduler", choices=["fifo", "asha"], default="fifo",

@@ -117,7 +117,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     lp.add_argument("--out", type=Path, default=None, metavar="DIR",
                     help="run folder: q_table.npy/txt, records.json, episodes.csv, config.json "
                          "(default: runs/ros-qlearning-seed<S>)")
-    lp.add_argument("--log-every", type=int, default=100, metavar="N",
+    lp.add_argument("--log-every", type=argtypes.int_in(0, 10**9), default=100, metavar="N",
                     help="a progress line every N episodes (default: 100; 0: none)")
     lp.add_argument("--tensorboard", action="store_true",
                     help="also write TensorBoard events to DIR/tb/ after learning (about 1 s per "
@@ -144,7 +144,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                          "sim time, free-running in real time without)")
     sp.add_argument("--lockstep", dest="lockstep", action="store_true",
                     help="wait for the command answering each frame")
-    sp.add_argument("--max-frames", type=int, default=0, metavar="N",
+    sp.add_argument("--max-frames", type=argtypes.int_in(0, 10**12), default=0, metavar="N",
                     help="stop after N frames (default: 0, never)")
     _add_ros_names(sp, SIM_PARAMS, _numbers("sim"))
     _common(sp)
@@ -154,7 +154,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     rp = rsub.add_parser("record", help="record camera, commands and odometry with rosbag")
     rp.add_argument("--out", "-O", type=Path, default=Path("linefollow.bag"), metavar="BAG",
                     help="bag file (default: linefollow.bag)")
-    rp.add_argument("--duration", type=float, default=None, metavar="S",
+    rp.add_argument("--duration", type=argtypes.float_in(0.0, 1e7, lo_open=True), default=None, metavar="S",
                     help="stop after S seconds (default: until Ctrl-C)")
     rp.add_argument("topics", nargs="*", default=None, metavar="TOPIC",
                     help="topics (default: camera/image_raw cmd_vel odom in this namespace, "
@@ -173,7 +173,7 @@ def _agent_options(p) -> None:
     p.add_argument("--reset-pose", type=_pose, default=None, metavar="X,Y[,YAW]",
                    help="pose the robot is reset to (default: the track's first start pose; "
                         "race_city: -0.9032014349,-6.22487658223,0 as the original)")
-    p.add_argument("--reset-z", type=float, default=None, metavar="Z",
+    p.add_argument("--reset-z", type=argtypes.float_in(-10.0, 10.0), default=None, metavar="Z",
                    help="reset height (default: -0.0298790967155, the original's)")
     p.add_argument("--markers", action="store_true", default=None,
                    help="publish the track line and the driven path (from odom) as "

@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..argtypes import float_in, int_in
 from ..errors import LinefollowError
 from ..extras import install_hint
 
@@ -38,9 +39,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--cmd-topic", default=None, metavar="T",
                    help="command topic shown beside each frame when present (default: cmd_vel "
                         "in the camera topic's namespace, e.g. /robot1/cmd_vel)")
-    p.add_argument("--limit", type=int, default=0, metavar="N", help="first N frames only")
+    p.add_argument("--limit", type=int_in(0, 10**9), default=0, metavar="N", help="first N frames only")
     p.add_argument("--json", action="store_true", help="one JSON object per frame")
-    p.add_argument("--speed", type=float, default=None, metavar="X",
+    p.add_argument("--speed", type=float_in(0.0, 1e4), default=None, metavar="X",
                    help="base wheel speed of the Q-table's actions [rad/s] (default: 15)")
     p.set_defaults(run=run)
 

@@ -89,3 +89,17 @@ def test_progress_line_shows_return_time_left_and_the_summarys_time(tmp_path, ca
     shown = re.search(r"\| (\d+\.\d\d) s, ", last).group(1)
     summary = re.search(r"in (\d+\.\d\d) s", cap.out).group(1)
     assert shown == summary
+
+
+def test_the_racing_driver_logs_its_generations_with_the_standard_tags(tmp_path):
+    pytest.importorskip("torch")
+    out = tmp_path / "race"
+    assert main(["train", "--preset", "race", "--cem-generations", "3", "--cem-population", "4",
+                 "--cem-tracks", "race_city", "--cem-horizon-s", "1", "--out", str(out),
+                 "--quiet"]) == 0
+    acc = _events(out / TB_DIR)
+    assert {"rollout/ep_rew_mean", "charts/best_return", "charts/SPS"} <= set(acc.Tags()["scalars"])
+    means = acc.Scalars("rollout/ep_rew_mean")
+    gens = (out / "generations.csv").read_text().splitlines()[1:]
+    assert len(means) == 3 == len(gens)
+    assert [round(e.value, 4) for e in means] == [float(g.split(",")[2]) for g in gens]

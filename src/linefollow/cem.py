@@ -275,10 +275,21 @@ def policy_from_model(model: dict, sim_cfg: SimConfig) -> CEMPolicy:
 # -- command line --------------------------------------------------------------------------------
 
 
+def log_generation(metrics, gen: Generation, steps: int, elapsed_s: float) -> None:
+    """One generation in the tags SB3/CleanRL users know: a generation's mean return is the
+    mean episodic return of its candidates, over the robot steps simulated so far."""
+    for tag, value in (("rollout/ep_rew_mean", gen.mean), ("charts/best_return", gen.best),
+                       ("charts/elite_return", gen.elite), ("charts/lost_fraction", gen.lost),
+                       ("charts/sigma", gen.sigma),
+                       ("charts/SPS", steps / elapsed_s if elapsed_s > 0 else 0.0)):
+        metrics.scalar(tag, value, steps)
+
+
 def run_train(args) -> int:
     """``linefollow train --algo cem`` (``--preset race``): learn, then write the run folder."""
     from .cli import config_from_options, sim_config_from_options
     from .dqn import save_model
+    from .metrics import TB_DIR, Metrics
     from .progress import Progress
     from .rundir import RunFolder
 
@@ -290,28 +301,33 @@ def run_train(args) -> int:
     _torch()    # model.pt is a torch file: fail before learning, not after
     out = args.out or f"runs/cem-seed{args.seed}"
     bar = None if args.quiet else Progress(cfg.generations, "train cem")
-
-    def on_generation(gen, res):
-        if bar is not None:
-            bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} m, "
-                                           f"lost {100 * gen.lost:.0f} %")
-
+    config = {"algo": "cem", "track": "race_city", "scale": None, "seed": args.seed,
+              "preset": getattr(args, "preset", None), "cem": asdict(cfg), "sim": asdict(sim_cfg),
+              "version": __version__}
     with RunFolder(out) as run:
+        metrics = Metrics(run.path(TB_DIR), config)
+        t0 = time.perf_counter()
+
+        def on_generation(gen, res):
+            log_generation(metrics, gen, res.steps, time.perf_counter() - t0)
+            if bar is not None:
+                bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} "
+                                               f"m, lost {100 * gen.lost:.0f} %")
+
         result = train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
                            backend=args.backend)
+        metrics.close()
         if bar is not None:
             bar.close()
         save_model(result.model, run.path("model.pt"))
         run.write_text("generations.csv", result.generations_csv())
         run.write_json("records.json", {"algo": "cem", "seed": args.seed, **result.records()})
-        run.write_json("config.json", {"algo": "cem", "track": "race_city", "scale": None,
-                                       "seed": args.seed, "preset": getattr(args, "preset", None),
-                                       "cem": asdict(cfg), "sim": asdict(sim_cfg),
-                                       "version": __version__})
+        run.write_json("config.json", config)
     r = result.records()
     note = " (interrupted: saved what was learned)" if result.interrupted else ""
     print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
           f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){note}; last generation: "
           f"mean return {r['last_mean_return']}, best {r['last_best_return']}")
-    print(f"saved {out}/model.pt, records.json, generations.csv, config.json")
+    print(f"saved {out}/model.pt, records.json, generations.csv, config.json"
+          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
     return 130 if result.interrupted else 0

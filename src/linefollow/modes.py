@@ -208,13 +208,19 @@ class ActionMode:
     @property
     def size(self) -> int:
         """Number of discrete actions."""
-        return int(self.space.n)
+        if not hasattr(self, "_size"):
+            self._size = int(self.space.n)
+        return self._size
 
     def reset(self, idx) -> None:
         """Robots ``idx`` start a new episode."""
 
     def check(self, actions) -> np.ndarray:
         """The N actions as an int64 array; ValueError when one is outside the space."""
+        if (self.n == 1 and isinstance(actions, (int, np.integer))
+                and not isinstance(actions, (bool, np.bool_))
+                and 0 <= actions < self.size):   # one env's step: the common case, kept short
+            return np.array([actions], dtype=np.int64)
         raw = np.asarray(actions)
         if raw.dtype.kind not in "iu" or raw.size != self.n:   # 3.7 is no action: not truncated
             raise ValueError(f"actions must be {self.n} whole number(s) 0-{self.size - 1}, "
@@ -245,6 +251,7 @@ class SteerActions(ActionMode):
         super().__init__(cfg, n)
         self.space = spaces.Discrete(NUM_ACTIONS)
         self.table = wheel_table(self.cfg)
+        self._clamped = np.clip(self.table, 0.0, self.max)   # once, not at every step
 
     def command(self, actions):
         return self.table[actions]
@@ -252,7 +259,7 @@ class SteerActions(ActionMode):
     def wheels(self, actions, stop=None):
         if stop is not None and stop.any():
             actions = np.where(stop, STOP, actions)
-        return np.clip(self.table[actions], 0.0, self.max)
+        return self._clamped[actions]
 
 
 class SteerSpeedActions(ActionMode):

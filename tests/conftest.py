@@ -31,7 +31,9 @@ def trained_q(race_city):
 
 
 @pytest.fixture(autouse=True)
-def _headless(monkeypatch):
+def _headless(monkeypatch, tmp_path):
+    # SB3's default logger makes a folder in the temp dir for every model: keep it in the test's
+    monkeypatch.setenv("SB3_LOGDIR", str(tmp_path / "sb3-log"))
     monkeypatch.setenv("MPLBACKEND", "Agg")
     monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
     monkeypatch.setenv("SDL_AUDIODRIVER", "dummy")

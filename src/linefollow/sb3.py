@@ -297,6 +297,7 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
 
     import linefollow  # noqa: F401  (registers the env)
 
@@ -309,6 +310,8 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
                              n_envs=num_envs, seed=seed))
         venv.reset()
         model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
+        model.set_logger(Logger(None, []))
         t0 = time.perf_counter()
         model.learn(timesteps)
         out[f"{name}_steps_per_s"] = model.num_timesteps / (time.perf_counter() - t0)

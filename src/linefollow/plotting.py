@@ -24,6 +24,9 @@ def _pyplot():
 
 
 def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    """Column name -> values; {} when the file is missing or has no complete row."""
+    if not path.is_file():
+        return {}
     with open(path, newline="") as fh:
         # a row cut short (a run still writing, or killed while writing) is left out
         rows = [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
@@ -45,10 +48,7 @@ def _smooth(v: np.ndarray, k: int) -> np.ndarray:
 
 def plot_learning_curve(run_dir: Path, plt) -> Path | None:
     """Return and laps per episode over environment steps (every learner's episodes.csv)."""
-    path = run_dir / "episodes.csv"
-    if not path.is_file():
-        return None
-    ep = _read_csv(path)
+    ep = _read_csv(run_dir / "episodes.csv")
     if not ep:
         return None
     # x: environment steps when the episode ended (older CSVs: the running sum of steps)
@@ -152,10 +152,7 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
 
     from .driving import along_line
 
-    path = run_dir / "trajectory.csv"
-    if not path.is_file():
-        return None
-    tr = _read_csv(path)
+    tr = _read_csv(run_dir / "trajectory.csv")
     if not tr:
         return None
     track = _run_track(run_dir)

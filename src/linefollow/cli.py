@@ -29,6 +29,7 @@ from .config import (
     SpeedQConfig,
 )
 from .errors import LinefollowError
+from .trials import TABULAR
 
 # name -> (module, one-line help): sub-commands implemented in their own modules. Each module
 # must import nothing heavy at import time (torch, rospy): it is imported to build --help.
@@ -189,7 +190,7 @@ def _run_train(args) -> int:
         return importlib.import_module(".dqn", __package__).run_train(args)
     if args.algo == "cem":
         return importlib.import_module(".cem", __package__).run_train(args)
-    if args.algo not in ("qlearning", "q-speed"):
+    if args.algo not in TABULAR:
         raise LinefollowError(f"--algo {args.algo} is not in this build of linefollow")
     return _run_qlearning(args)
 
@@ -513,8 +514,7 @@ def trained_sim_config(args, trained: dict) -> SimConfig:
 
 def _run_drive(args) -> int:
     from .agents.hand import HandController, HandSpeeds
-    from .agents.qlearning import QTable
-    from .driving import HandPolicy, QTablePolicy, drive
+    from .driving import HandPolicy, drive, model_policy, table_policy
 
     if args.video is not None:
         from .video import check_target
@@ -525,16 +525,10 @@ def _run_drive(args) -> int:
     if args.track is None and trained.get("track"):
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
     track = load_track_from(args)
-    if args.q_table is not None and trained.get("algo") == "q-speed":
-        from .agents import qspeed
-
-        policy = qspeed.load_policy(args.q_table, trained, sim_cfg)
-    elif args.q_table is not None:
-        policy = QTablePolicy(QTable.load(args.q_table), sim_cfg)
+    if args.q_table is not None:
+        policy = table_policy(args.q_table, trained, sim_cfg)
     elif args.model is not None:
-        mod = importlib.import_module(".sb3" if args.model.suffix == ".zip" else ".dqn",
-                                      __package__)
-        policy = mod.load_policy(args.model, sim_cfg)
+        policy = model_policy(args.model, sim_cfg)
     else:
         policy = HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
     traj: list = []

@@ -166,7 +166,7 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
     """name -> a factory of a fresh policy (policies with memory start clean on each track)."""
     from .agents.hand import HandController, HandSpeeds
     from .agents.pid import PIDPolicy
-    from .driving import HandPolicy, QTablePolicy
+    from .driving import HandPolicy, QTablePolicy, model_policy, table_policy
 
     drivers = {}
     if "hand" in which:
@@ -175,33 +175,23 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
     if "pid" in which:
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
     if "q-table" in which:
-        from .agents.qlearning import QTable
-        from .cli import _trained_config
+        if q_table is not None:   # a q-speed table is driven with its own speed states
+            from .cli import _trained_config
 
-        trained = _trained_config(q_table)
-        if q_table is not None and trained.get("algo") == "q-speed":   # its own speed states
-            from .agents import qspeed
-
-            policy_q = qspeed.load_policy(q_table, trained, sim_cfg)
-            drivers["q-speed"] = lambda: qspeed.SpeedQPolicy(policy_q.table,
-                                                              policy_q.learner.cfg, sim_cfg)
+            table_driver = table_policy(q_table, _trained_config(q_table), sim_cfg)
         else:
-            if q_table is not None:
-                table = QTable.load(q_table)
-            else:
-                from .track import race_city
-                from .training import train_qlearning
+            from .track import race_city
+            from .training import train_qlearning
 
-                table = train_qlearning(race_city(), sim_cfg=sim_cfg, seed=q_seed).table
-            drivers["q-table"] = lambda: QTablePolicy(table, sim_cfg)
+            table = train_qlearning(race_city(), sim_cfg=sim_cfg, seed=q_seed).table
+            table_driver = QTablePolicy(table, sim_cfg)
+        # one instance serves every track: drive() resets a policy's memory before it starts
+        drivers["q-speed" if table_driver.name == "q-speed" else "q-table"] = \
+            (lambda p: lambda: p)(table_driver)
     models = [model] if isinstance(model, (str, Path)) else list(model or [])
     if models and "dqn" in which:
-        import importlib
-
         for path in models:
-            sb3 = Path(path).suffix == ".zip"   # a Stable-Baselines3 model, else a model.pt
-            mod = importlib.import_module(".sb3" if sb3 else ".dqn", __package__)
-            policy = mod.load_policy(path, sim_cfg)
+            policy = model_policy(path, sim_cfg)
             name = policy.name if len(models) == 1 else f"{policy.name} {Path(path).parent.name}"
             drivers[name] = (lambda p: lambda: p)(policy)
     return drivers

@@ -44,6 +44,26 @@ class QTablePolicy:
         return self.table_wheels[self.actions(frame.state)]
 
 
+def table_policy(path, trained: dict, sim_cfg: SimConfig):
+    """The greedy policy of a saved Q-table: the speed learner's (its state machine rebuilt) when
+    the run's config.json ``trained`` says q-speed, else the original's."""
+    if trained.get("algo") == "q-speed":
+        from .agents import qspeed
+
+        return qspeed.load_policy(path, trained, sim_cfg)
+    return QTablePolicy(QTable.load(path), sim_cfg)
+
+
+def model_policy(path, sim_cfg: SimConfig):
+    """The greedy policy of a saved network: a Stable-Baselines3 ``.zip``, else a ``model.pt``
+    (DQN or the racing driver; torch is imported only now)."""
+    import importlib
+    from pathlib import Path
+
+    module = ".sb3" if Path(path).suffix == ".zip" else ".dqn"
+    return importlib.import_module(module, __package__).load_policy(path, sim_cfg)
+
+
 class HandPolicy:
     """The original's hand-written ladder controller on the camera row."""
 

@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import LinefollowError
+from .trials import TABULAR  # learners whose trials take a second: batched, reporting once
 
 # Options a sweep sets per trial itself (``--seeds``, ``--tracks``, the trial folder).
 _FIXED = {"seed", "seeds", "jobs", "out", "quiet", "track", "run"}
@@ -177,8 +178,6 @@ def parse_tracks(text: str, scale: float | None) -> list[str]:
     return specs
 
 
-# Learners whose trials take about a second: batched several to a Ray task, reporting once.
-TABULAR = ("qlearning", "q-speed")
 
 
 def trial_args(base: dict, overrides: dict, seed: int, track: str, folder: Path) -> argparse.Namespace:

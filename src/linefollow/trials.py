@@ -14,6 +14,9 @@ from pathlib import Path
 
 from .errors import LinefollowError
 
+# The tabular learners of ``train --algo``: a q_table.npy, driven by ``driving.table_policy``.
+TABULAR = ("qlearning", "q-speed")
+
 
 def train_trial(args) -> tuple[int, str]:
     """``linefollow train`` with ``args`` (its ``--out`` is the folder): (exit code, its output)."""
@@ -31,18 +34,11 @@ def train_trial(args) -> tuple[int, str]:
 
 def policy_of(args, folder: Path, sim_cfg):
     """The greedy policy that ``train`` saved in ``folder`` (Q-table or network)."""
-    if args.algo == "q-speed":   # its own speed states, rebuilt from the run's config.json
-        from .agents import qspeed
+    from .driving import model_policy, table_policy
 
-        return qspeed.load_policy(folder / "q_table.npy", read_json(folder / "config.json"), sim_cfg)
-    if args.algo == "qlearning":
-        from .agents.qlearning import QTable
-        from .driving import QTablePolicy
-
-        return QTablePolicy(QTable.load(folder / "q_table.npy"), sim_cfg)
-    from .dqn import load_policy
-
-    return load_policy(folder / "model.pt", sim_cfg)
+    if args.algo in TABULAR:   # a q-speed table: its speed states too
+        return table_policy(folder / "q_table.npy", read_json(folder / "config.json"), sim_cfg)
+    return model_policy(folder / "model.pt", sim_cfg)
 
 
 def evaluate_trial(args, folder: Path, laps: int) -> dict:

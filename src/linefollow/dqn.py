@@ -41,6 +41,7 @@ INSTALL_HINT = ("DQN needs PyTorch: pip install torch, then " + install_hint("dq
                 + " (torch first: on a machine without a GPU, pip install torch==2.13.0 picks "
                 "the CPU build)")
 MODEL_FORMAT = "linefollow-dqn-1"
+PROGRESS_EVERY = 1000     # environment steps between two progress reports (and wall-curve points)
 
 
 def _torch():
@@ -102,6 +103,7 @@ class DQNResult:
     gradient_steps: int = 0
     wall_time_s: float = 0.0
     interrupted: bool = False
+    wall_curve: list[tuple[int, float]] = field(default_factory=list)   # (steps, wall s)
 
     def records(self) -> dict:
         last = self.episodes[-10:]
@@ -114,10 +116,208 @@ class DQNResult:
             "last10_mean_return": round(float(np.mean([e.ret for e in last])), 2) if last else None,
             "last10_mean_laps": round(float(np.mean([e.laps for e in last])), 2) if last else None,
             "interrupted": self.interrupted,
+            "wall_curve": [list(p) for p in self.wall_curve],
         }
 
     def episodes_csv(self) -> str:
         return csv_text(self.episodes)
+
+
+# -- the algorithm's pieces ----------------------------------------------------------------------
+
+
+class ReplayMemory:
+    """Uniform replay of (s, a, r, s', lost): preallocated arrays, network inputs as uint8 grey
+    levels (a quarter of float32's memory), a ring overwriting the oldest transitions."""
+
+    def __init__(self, capacity: int, n_in: int):
+        self.capacity = capacity
+        self.obs = np.zeros((capacity, n_in), np.uint8)
+        self.next_obs = np.zeros((capacity, n_in), np.uint8)
+        self.actions = np.zeros(capacity, np.int64)
+        self.rewards = np.zeros(capacity, np.float32)
+        self.lost = np.zeros(capacity, np.float32)
+        self.pos = 0
+        self.size = 0
+
+    def add(self, obs, next_obs, actions, rewards, lost) -> None:
+        """Store m transitions at once (m rows in each argument)."""
+        m = len(actions)
+        at = (self.pos + np.arange(m)) % self.capacity
+        self.obs[at] = obs
+        self.next_obs[at] = next_obs
+        self.actions[at] = actions
+        self.rewards[at] = rewards
+        self.lost[at] = lost
+        self.pos = (self.pos + m) % self.capacity
+        self.size = min(self.size + m, self.capacity)
+
+    def sample(self, rng: np.random.Generator, batch: int):
+        """``batch`` transitions drawn uniformly with replacement, as torch tensors (inputs
+        scaled to [0, 1])."""
+        torch = _torch()
+        idx = rng.integers(0, self.size, size=batch)
+        return (_inputs(self.obs[idx]), torch.from_numpy(self.actions[idx]),
+                torch.from_numpy(self.rewards[idx]), _inputs(self.next_obs[idx]),
+                torch.from_numpy(self.lost[idx]))
+
+
+def _inputs(x: np.ndarray):
+    """uint8 grey levels (N, D) -> the network's float input in [0, 1]."""
+    return _torch().from_numpy(x).float().mul_(1.0 / 255.0)
+
+
+class QLearner:
+    """The online and target networks, the optimizer and the loss: what a gradient step needs."""
+
+    def __init__(self, n_in: int, n_out: int, cfg: DQNConfig):
+        torch = _torch()
+        self.cfg = cfg
+        self.q_net = build_qnet(n_in, cfg.hidden_sizes(), n_out)
+        self.target_net = build_qnet(n_in, cfg.hidden_sizes(), n_out)
+        self.target_net.load_state_dict(self.q_net.state_dict())
+        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=cfg.learning_rate)
+        F = torch.nn.functional
+        self.loss_fn = F.smooth_l1_loss if cfg.huber else F.mse_loss
+        self.updates = 0              # gradient steps done
+        self.targets = 0              # target network updates done
+
+    def act(self, x: np.ndarray, epsilon: float, rng: np.random.Generator):
+        """Epsilon-greedy actions of N robots from one batched forward pass; and max_a Q."""
+        with _torch().no_grad():
+            best_q, greedy = self.q_net(_inputs(x)).max(dim=1)
+        n = len(x)
+        explore = rng.random(n) < epsilon
+        random_a = rng.integers(0, self.q_net[-1].out_features, size=n)
+        return np.where(explore, random_a, greedy.numpy()), best_q.numpy()
+
+    def update(self, batch) -> float:
+        """One gradient step on a batch (o, a, r, o2, lost); returns its TD loss."""
+        torch = _torch()
+        o, a, r, o2, lost = batch
+        cfg = self.cfg
+        y = td_targets(self.q_net, self.target_net, o2, r, lost, cfg.gamma, cfg.double)
+        q_sa = self.q_net(o).gather(1, a.unsqueeze(1)).squeeze(1)
+        loss = self.loss_fn(q_sa, y)
+        self.optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        if cfg.grad_clip > 0:
+            torch.nn.utils.clip_grad_norm_(self.q_net.parameters(), cfg.grad_clip)
+        self.optimizer.step()
+        self.updates += 1
+        return loss.detach().item()
+
+    def updates_due(self, step: int) -> int:
+        """Gradient steps owed after ``step`` environment steps: one per ``train_frequency``
+        steps once ``learning_starts`` steps of experience are in."""
+        cfg = self.cfg
+        if step < cfg.learning_starts:
+            return 0
+        return (step - cfg.learning_starts) // cfg.train_frequency - self.updates
+
+    def sync_target(self, step: int) -> None:
+        """Every ``target_update`` environment steps: target = tau online + (1 - tau) target."""
+        if step // self.cfg.target_update <= self.targets:
+            return
+        self.targets = step // self.cfg.target_update
+        tau = self.cfg.tau
+        with _torch().no_grad():
+            for p_t, p in zip(self.target_net.parameters(), self.q_net.parameters()):
+                p_t.mul_(1.0 - tau).add_(p, alpha=tau)
+
+
+class EpisodeLogger:
+    """Per-robot sums of the running episodes; each finished one becomes an ``EpisodeLog`` in
+    the result and in ``metrics`` (episodes.csv, TensorBoard), then goes to ``on_episode``."""
+
+    def __init__(self, n: int, result: DQNResult, metrics: Metrics, on_episode=None):
+        self.result, self.metrics, self.on_episode = result, metrics, on_episode
+        self.ret = np.zeros(n)
+        self.length = np.zeros(n, dtype=np.int64)
+        self.q = np.zeros(n)
+        self.loss = np.zeros(n)
+        self.loss_n = np.zeros(n, dtype=np.int64)
+
+    def steps(self, real: np.ndarray, reward: np.ndarray, best_q: np.ndarray) -> None:
+        """The robots ``real`` made a step (not a reset) with this reward and max Q."""
+        self.ret[real] += reward[real]
+        self.length[real] += 1
+        self.q[real] += best_q[real]
+
+    def td_loss(self, loss: float, step: int, updates: int) -> None:
+        """A gradient step's loss counts for every running episode (TensorBoard: every 100th)."""
+        self.loss += loss
+        self.loss_n += 1
+        if updates % 100 == 0:
+            self.metrics.scalar("losses/td_loss", loss, step)
+
+    def ended(self, terminated, truncated, info, epsilon: float, step: int) -> None:
+        """Log the robots whose episodes ended in this step."""
+        res = self.result
+        for i in np.flatnonzero(terminated | truncated):
+            log = EpisodeLog(
+                len(res.episodes), epsilon, int(self.length[i]), float(self.ret[i]),
+                float(info["progress"][i]), int(info["laps"][i]),
+                "lost" if terminated[i] else "truncated", env=int(i), step=step,
+                loss=float(self.loss[i] / self.loss_n[i]) if self.loss_n[i] else math.nan,
+                mean_max_q=float(self.q[i] / max(self.length[i], 1)))
+            res.episodes.append(log)
+            self.ret[i] = self.length[i] = self.q[i] = self.loss[i] = self.loss_n[i] = 0
+            self.metrics.episode(log)
+            res.steps = step
+            if self.on_episode is not None:
+                self.on_episode(log, res)
+
+
+class WallClock:
+    """Learning wall time: ``charts/SPS`` and ``on_progress`` about every 1000 steps, and the
+    (step, seconds) points of the learning curve against wall time (records.json)."""
+
+    def __init__(self, result: DQNResult, metrics: Metrics, on_progress=None):
+        self.result, self.metrics, self.on_progress = result, metrics, on_progress
+        self.t0 = time.perf_counter()
+        self.next = PROGRESS_EVERY
+
+    def tick(self, step: int) -> None:
+        if step < self.next:
+            return
+        self.next += PROGRESS_EVERY
+        res = self.result
+        res.steps = step
+        res.wall_time_s = time.perf_counter() - self.t0
+        res.wall_curve.append((step, round(res.wall_time_s, 3)))
+        self.metrics.scalar("charts/SPS", step / res.wall_time_s, step)
+        if self.on_progress is not None:
+            self.on_progress(step, res)
+
+    def stop(self, step: int) -> None:
+        self.result.steps = step
+        self.result.wall_time_s = time.perf_counter() - self.t0
+        self.result.wall_curve.append((step, round(self.result.wall_time_s, 3)))
+
+
+def _vector_env(track: Track, cfg: DQNConfig, sim_cfg: SimConfig, backend: str | None):
+    from .env import LineFollowVectorEnv
+
+    return LineFollowVectorEnv(cfg.num_envs, track, obs=cfg.obs, k=cfg.k,
+                               max_steps=cfg.max_steps, random_start=cfg.random_start,
+                               start_lateral=cfg.start_lateral, start_yaw=cfg.start_yaw,
+                               sim_cfg=sim_cfg, backend=backend)
+
+
+def _model(learner: QLearner, envs, track: Track, cfg: DQNConfig, sim_cfg: SimConfig,
+           seed: int) -> dict:
+    """What model.pt holds: the online net's weights and every setting that made it."""
+    net = learner.q_net
+    return {
+        "format": MODEL_FORMAT, "version": __version__,
+        "algo": "double-dqn" if cfg.double else "dqn",
+        "state_dict": {k: v.detach().clone() for k, v in net.state_dict().items()},
+        "n_inputs": net[0].in_features, "n_outputs": net[-1].out_features,
+        "hidden": list(cfg.hidden_sizes()), "obs": cfg.obs, "k": cfg.k,
+        "width": envs.sim.camera.shape[1],
+        "track": track.name, "seed": seed, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
+    }
 
 
 # -- the algorithm -------------------------------------------------------------------------------
@@ -133,153 +333,50 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
     about every 1000 steps; ``metrics`` logs episodes, TD loss and SPS.
     """
     torch = _torch()
-    from .env import LineFollowVectorEnv
-
     sim_cfg = sim_cfg or SimConfig()
     discrete_actions(sim_cfg)
     torch.set_num_threads(cfg.threads)
     torch.manual_seed(seed)
     rng = np.random.default_rng([seed, 1])               # exploration and replay sampling
-    n = cfg.num_envs
-    envs = LineFollowVectorEnv(n, track, obs=cfg.obs, k=cfg.k, max_steps=cfg.max_steps,
-                               random_start=cfg.random_start, start_lateral=cfg.start_lateral,
-                               start_yaw=cfg.start_yaw, sim_cfg=sim_cfg, backend=backend)
-    width = envs.sim.camera.shape[1]
+    envs = _vector_env(track, cfg, sim_cfg, backend)
     seen = envs._fleet.obs
-    n_in, n_out = seen.input_size, envs._fleet.act.size
-    hidden = cfg.hidden_sizes()
-    q_net = build_qnet(n_in, hidden, n_out)
-    target_net = build_qnet(n_in, hidden, n_out)
-    target_net.load_state_dict(q_net.state_dict())
-    optimizer = torch.optim.Adam(q_net.parameters(), lr=cfg.learning_rate)
-    loss_fn = torch.nn.functional.smooth_l1_loss if cfg.huber else torch.nn.functional.mse_loss
-    scale = 1.0 / 255.0
-
-    # replay memory: inputs as uint8 grey levels
-    cap = cfg.buffer_size
-    mem_obs = np.zeros((cap, n_in), np.uint8)
-    mem_next = np.zeros((cap, n_in), np.uint8)
-    mem_act = np.zeros(cap, np.int64)
-    mem_rew = np.zeros(cap, np.float32)
-    mem_lost = np.zeros(cap, np.float32)
-    mem_pos = mem_size = 0
-
-    writer = metrics if metrics is not None else Metrics(None)   # a CSV-only one: no events
+    learner = QLearner(seen.input_size, envs._fleet.act.size, cfg)
+    memory = ReplayMemory(cfg.buffer_size, seen.input_size)
     result = DQNResult(model={})
+    metrics = metrics if metrics is not None else Metrics(None)   # a CSV-only one: no events
+    episodes = EpisodeLogger(cfg.num_envs, result, metrics, on_episode)
+    clock = WallClock(result, metrics, on_progress)
     obs, _ = envs.reset(seed=seed)
     x = seen.encode(obs)
-    resetting = np.zeros(n, dtype=bool)                  # this step only resets (NEXT_STEP)
-    ep_ret = np.zeros(n)
-    ep_len = np.zeros(n, dtype=np.int64)
-    ep_q = np.zeros(n)
-    ep_loss = np.zeros(n)
-    ep_loss_n = np.zeros(n, dtype=np.int64)
+    resetting = np.zeros(cfg.num_envs, dtype=bool)       # this step only resets (NEXT_STEP)
     step = 0
-    updates_done = 0
-    targets_done = 0
-    next_progress = 1000
-    t0 = time.perf_counter()
     try:
         while step < cfg.steps:
-            # act: epsilon-greedy on the online network
             epsilon = cfg.epsilon(step)
-            with torch.no_grad():
-                qv = q_net(torch.from_numpy(x).float().mul_(scale))
-                best_q, greedy = qv.max(dim=1)
-            explore = rng.random(n) < epsilon
-            random_a = rng.integers(0, n_out, size=n)
-            actions = np.where(explore, random_a, greedy.numpy())
+            actions, best_q = learner.act(x, epsilon, rng)
             obs, reward, terminated, truncated, info = envs.step(actions)
             x_next = seen.encode(obs)
-
-            # remember the transitions (not the reset steps of NEXT_STEP autoreset)
-            real = ~resetting
-            m = int(real.sum())
-            pos = (mem_pos + np.arange(m)) % cap
-            mem_obs[pos] = x[real]
-            mem_next[pos] = x_next[real]
-            mem_act[pos] = actions[real]
-            mem_rew[pos] = reward[real] * cfg.reward_scale
-            mem_lost[pos] = terminated[real]             # truncation is not terminal
-            mem_pos = (mem_pos + m) % cap
-            mem_size = min(mem_size + m, cap)
-            step += m
-            ep_ret[real] += reward[real]
-            ep_len[real] += 1
-            ep_q[real] += best_q.numpy()[real]
-
-            # learn: one gradient step per train_frequency environment steps
-            due = (step - cfg.learning_starts) // cfg.train_frequency if step >= cfg.learning_starts else 0
-            while updates_done < due and mem_size >= cfg.batch_size:
-                idx = rng.integers(0, mem_size, size=cfg.batch_size)
-                o = torch.from_numpy(mem_obs[idx]).float().mul_(scale)
-                o2 = torch.from_numpy(mem_next[idx]).float().mul_(scale)
-                a = torch.from_numpy(mem_act[idx])
-                r = torch.from_numpy(mem_rew[idx])
-                lost = torch.from_numpy(mem_lost[idx])
-                y = td_targets(q_net, target_net, o2, r, lost, cfg.gamma, cfg.double)
-                q_sa = q_net(o).gather(1, a.unsqueeze(1)).squeeze(1)
-                loss = loss_fn(q_sa, y)
-                optimizer.zero_grad(set_to_none=True)
-                loss.backward()
-                if cfg.grad_clip > 0:
-                    torch.nn.utils.clip_grad_norm_(q_net.parameters(), cfg.grad_clip)
-                optimizer.step()
-                updates_done += 1
-                lv = loss.detach().item()
-                ep_loss += lv
-                ep_loss_n += 1
-                if updates_done % 100 == 0:
-                    writer.scalar("losses/td_loss", lv, step)
-            result.gradient_steps = updates_done
-
-            # target network
-            if step // cfg.target_update > targets_done:
-                targets_done = step // cfg.target_update
-                with torch.no_grad():
-                    for p_t, p in zip(target_net.parameters(), q_net.parameters()):
-                        p_t.mul_(1.0 - cfg.tau).add_(p, alpha=cfg.tau)
-
-            # episodes that ended: log them
-            done = terminated | truncated
-            if done.any():
-                for i in np.flatnonzero(done):
-                    log = EpisodeLog(
-                        len(result.episodes), epsilon, int(ep_len[i]), float(ep_ret[i]),
-                        float(info["progress"][i]), int(info["laps"][i]),
-                        "lost" if terminated[i] else "truncated", env=int(i), step=step,
-                        loss=float(ep_loss[i] / ep_loss_n[i]) if ep_loss_n[i] else math.nan,
-                        mean_max_q=float(ep_q[i] / max(ep_len[i], 1)))
-                    result.episodes.append(log)
-                    ep_ret[i] = ep_len[i] = ep_q[i] = ep_loss[i] = ep_loss_n[i] = 0
-                    writer.episode(log)
-                    result.steps = step
-                    if on_episode is not None:
-                        on_episode(log, result)
-            resetting = done
+            real = ~resetting                            # a reset step is not a transition
+            memory.add(x[real], x_next[real], actions[real], reward[real] * cfg.reward_scale,
+                       terminated[real])                 # truncation is not terminal
+            step += int(real.sum())
+            episodes.steps(real, reward, best_q)
+            for _ in range(learner.updates_due(step) if memory.size >= cfg.batch_size else 0):
+                loss = learner.update(memory.sample(rng, cfg.batch_size))
+                result.gradient_steps = learner.updates
+                episodes.td_loss(loss, step, learner.updates)
+            learner.sync_target(step)
+            episodes.ended(terminated, truncated, info, epsilon, step)
+            resetting = terminated | truncated
             x = x_next
-            if step >= next_progress:
-                next_progress += 1000
-                result.steps = step
-                result.wall_time_s = time.perf_counter() - t0
-                writer.scalar("charts/SPS", step / result.wall_time_s, step)
-                if on_progress is not None:
-                    on_progress(step, result)
+            clock.tick(step)
     except KeyboardInterrupt:
         result.interrupted = True
-    result.steps = step
-    result.gradient_steps = updates_done
-    result.wall_time_s = time.perf_counter() - t0
-    writer.flush()
+    clock.stop(step)
+    result.gradient_steps = learner.updates
+    metrics.flush()
     envs.close()
-    result.model = {
-        "format": MODEL_FORMAT, "version": __version__,
-        "algo": "double-dqn" if cfg.double else "dqn",
-        "state_dict": {k: v.detach().clone() for k, v in q_net.state_dict().items()},
-        "n_inputs": n_in, "n_outputs": n_out, "hidden": list(hidden), "obs": cfg.obs, "k": cfg.k,
-        "width": width,
-        "track": track.name, "seed": seed, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
-    }
+    result.model = _model(learner, envs, track, cfg, sim_cfg, seed)
     return result
 
 

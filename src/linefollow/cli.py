@@ -153,8 +153,9 @@ def _add_train(sub) -> None:
                    help="with --seeds: processes training at the same time (default: CPUs)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run folder (default: runs/<algo>-<track>-seed<S>)")
-    p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=1, metavar="N",
-                   help="robots learning in parallel on one table (default: 1, the original)")
+    p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=None, metavar="N",
+                   help="robots learning in parallel on one table (default: 1, the original; "
+                        "dqn: DQNConfig's num_envs, 16)")
     p.add_argument("--backend", choices=["numba", "numpy"], default=None,
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
@@ -183,6 +184,8 @@ def _run_train(args) -> int:
 
     presets.apply(args)
     args.algo = args.algo or "qlearning"
+    if args.num_envs is None and args.algo not in ("dqn", "double-dqn"):
+        args.num_envs = 1                            # the DQN's default is its config's
     _refuse_other_learners_options(args)
     if getattr(args, "seeds", None) is not None:
         return _run_seeds(args)

@@ -513,8 +513,8 @@ def config_from_args(args) -> DQNConfig:
     from .cli import config_from_options
 
     cfg = config_from_options(args, DQNConfig, "dqn-")
-    changes = {"double": args.algo == "double-dqn", "num_envs": args.num_envs}
-    for name in ("steps", "obs", "max_steps", "random_start"):
+    changes = {"double": args.algo == "double-dqn"}
+    for name in ("steps", "obs", "max_steps", "random_start", "num_envs"):
         v = getattr(args, name, None)
         if v is not None:
             changes[name] = v
@@ -529,8 +529,6 @@ def run_train(args) -> int:
     from .progress import Progress
     from .rundir import RunFolder
 
-    if args.num_envs < 1:
-        raise LinefollowError("--num-envs must be at least 1")
     cfg = config_from_args(args)
     sim_cfg = sim_config_from_options(args)
     discrete_actions(sim_cfg)

@@ -139,6 +139,11 @@ def test_cli_train_writes_the_run_folder_and_drive_uses_the_model(tmp_path, caps
     assert cfg["dqn"]["max_steps"] == 300
     rec = json.loads((out / "records.json").read_text())
     assert rec["steps"] == 1500 and rec["steps_per_second"] > 0
+    # the learning curve against wall time: (steps, s) from the start to the end of learning
+    curve = np.array(rec["wall_curve"])
+    assert curve[0].tolist() == [0, 0] and curve[-1, 0] == 1500
+    assert (np.diff(curve[:, 0]) > 0).all() and (np.diff(curve[:, 1]) >= 0).all()
+    assert curve[-1, 1] == pytest.approx(rec["learning_time_s"], abs=1e-3)
     capsys.readouterr()
     rc = main(["drive", "--model", str(out / "model.pt"), "--laps", "1", "--max-time", "10",
                "--json"])

@@ -80,3 +80,24 @@ def test_compare_bars_show_their_values(tmp_path, figures):
     texts = {t.get_text() for ax in figures[0].axes for t in ax.texts}
     assert {"88.3", "27.8", "1.17", "0.013", "2", "100", "33.3"} <= texts
     assert np.isfinite([ax.get_ylim()[1] for ax in figures[0].axes]).all()
+
+
+def test_a_run_with_a_wall_curve_gets_a_wall_time_axis(run, figures, tmp_path):
+    import json
+    import shutil
+
+    plotting.plot_learning_curve(run, plotting._pyplot())     # Q-learning: no wall curve
+    dqn_like = tmp_path / "dqn"
+    shutil.copytree(run, dqn_like)
+    steps = plotting._read_csv(run / "episodes.csv")["step"]
+    last = int(steps[-1])
+    (dqn_like / "records.json").write_text(json.dumps(
+        {"wall_curve": [[0, 0.0], [last // 2, 1.0], [last, 4.0]]}))
+    plotting.plot_learning_curve(dqn_like, plotting._pyplot())
+    plain, timed = figures
+    every = lambda fig: [c for a in fig.axes for c in (a, *a.child_axes)]  # noqa: E731
+    assert not any("wall" in a.get_xlabel() for a in every(plain))
+    (wall,) = [a for a in every(timed) if "wall time" in a.get_xlabel()]
+    # the top axis maps steps to seconds through the curve: half the steps took 1 s of 4
+    to_s = wall._functions[0]
+    assert to_s(np.array([last // 2, last])).tolist() == [1.0, 4.0]

@@ -277,11 +277,12 @@ class WallClock:
         self.result, self.metrics, self.on_progress = result, metrics, on_progress
         self.t0 = time.perf_counter()
         self.next = PROGRESS_EVERY
+        result.wall_curve.append((0, 0.0))
 
     def tick(self, step: int) -> None:
         if step < self.next:
             return
-        self.next += PROGRESS_EVERY
+        self.next = (step // PROGRESS_EVERY + 1) * PROGRESS_EVERY   # N robots: steps of N
         res = self.result
         res.steps = step
         res.wall_time_s = time.perf_counter() - self.t0
@@ -291,9 +292,12 @@ class WallClock:
             self.on_progress(step, res)
 
     def stop(self, step: int) -> None:
-        self.result.steps = step
-        self.result.wall_time_s = time.perf_counter() - self.t0
-        self.result.wall_curve.append((step, round(self.result.wall_time_s, 3)))
+        res = self.result
+        res.steps = step
+        res.wall_time_s = time.perf_counter() - self.t0
+        if res.wall_curve[-1][0] == step:            # the last tick was at this very step
+            res.wall_curve.pop()
+        res.wall_curve.append((step, round(res.wall_time_s, 3)))
 
 
 def _vector_env(track: Track, cfg: DQNConfig, sim_cfg: SimConfig, backend: str | None):

@@ -73,12 +73,35 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
         eps.plot(x, ep["epsilon"], color="tab:orange", lw=1, label="epsilon")
         eps.set_ylabel("epsilon", color="tab:orange")
         eps.set_ylim(0, 1.05)
-    top.set_title(f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)")
+    title = f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)"
+    if _wall_axis(top, run_dir) is not None:
+        title += ", top axis: learning wall time"
+    top.set_title(title)
     fig.tight_layout()
     out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _wall_axis(ax, run_dir: Path):
+    """A top x axis in seconds of learning wall time, from the (steps, wall s) points a DQN run
+    keeps in records.json (``wall_curve``); None for runs without them."""
+    try:
+        records = json.loads((run_dir / "records.json").read_text())
+    except (OSError, ValueError):
+        return None
+    curve = records.get("wall_curve") if isinstance(records, dict) else None
+    try:
+        steps, wall = np.asarray(curve, dtype=float).reshape(-1, 2).T
+    except (TypeError, ValueError):
+        return None
+    if len(steps) < 2 or (np.diff(steps) <= 0).any() or (np.diff(wall) < 0).any():
+        return None
+    sec = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps, wall),
+                                               lambda w: np.interp(w, wall, steps)))
+    sec.set_xlabel("learning wall time [s]")
+    return sec
 
 
 def plot_q_table(run_dir: Path, plt) -> Path | None:

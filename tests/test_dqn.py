@@ -57,6 +57,38 @@ def test_double_dqn_targets_use_the_online_net_to_pick_and_the_target_net_to_sco
     assert dqn.td_targets(online, target, s2, r, lost, 0.5, True).tolist() == [1.0, 11.0]
 
 
+def test_replay_memory_adds_many_transitions_at_once_and_overwrites_the_oldest():
+    mem = dqn.ReplayMemory(5, 2)
+    obs = np.arange(14, dtype=np.uint8).reshape(7, 2)
+    mem.add(obs[:3], obs[:3] + 100, np.arange(3), np.arange(3) * 0.5, np.array([0, 1, 0]))
+    assert mem.size == 3 and mem.pos == 3
+    mem.add(obs[3:], obs[3:] + 100, np.arange(3, 7), np.arange(3, 7) * 0.5, np.zeros(4))
+    # 7 transitions into 5 places: 5 and 6 replaced 0 and 1, in the order they came
+    assert mem.size == 5 and mem.pos == 2
+    assert mem.actions.tolist() == [5, 6, 2, 3, 4]
+    assert (mem.obs[0] == obs[5]).all() and (mem.next_obs[1] == obs[6] + 100).all()
+    assert mem.lost.tolist() == [0, 0, 0, 0, 0] and mem.rewards[2] == 1.0
+    o, a, r, o2, lost = mem.sample(np.random.default_rng(0), 64)
+    assert set(a.tolist()) == {2, 3, 4, 5, 6}                  # only what is stored
+    for i in range(64):                                        # rows stay together
+        k = int(a[i])
+        assert torch.allclose(o[i], torch.from_numpy(obs[k]).float() / 255)
+        assert torch.allclose(o2[i], torch.from_numpy(obs[k] + 100).float() / 255)
+        assert r[i] == k * 0.5
+
+
+def test_epsilon_greedy_acts_for_every_robot_from_one_batch():
+    learner = dqn.QLearner(4, 7, DQNConfig(hidden="8"))
+    x = np.random.default_rng(1).integers(0, 256, size=(50, 4)).astype(np.uint8)
+    greedy, best_q = learner.act(x, 0.0, np.random.default_rng(0))
+    with torch.no_grad():
+        q = learner.q_net(torch.from_numpy(x).float() / 255)
+    assert greedy.tolist() == q.argmax(dim=1).tolist()
+    assert np.allclose(best_q, q.max(dim=1).values.numpy())
+    explored, _ = learner.act(x, 1.0, np.random.default_rng(0))
+    assert (explored != greedy).sum() > 20 and set(explored.tolist()) <= set(range(7))
+
+
 def test_short_learning_beats_a_random_policy(race_city, short_run):
     assert not short_run.interrupted and short_run.steps == SHORT.steps
     assert short_run.gradient_steps == SHORT.steps - SHORT.learning_starts

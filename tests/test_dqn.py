@@ -89,6 +89,34 @@ def test_epsilon_greedy_acts_for_every_robot_from_one_batch():
     assert (explored != greedy).sum() > 20 and set(explored.tolist()) <= set(range(7))
 
 
+def test_adam_takes_the_steps_torch_adam_takes():
+    torch.manual_seed(0)
+    ours, ref = torch.nn.Linear(5, 3), torch.nn.Linear(5, 3)
+    ref.load_state_dict(ours.state_dict())
+    opts = dqn.Adam(ours.parameters(), lr=1e-2), torch.optim.Adam(ref.parameters(), lr=1e-2)
+    start = ours.weight.detach().clone()
+    for _ in range(50):
+        x = torch.rand(8, 5)
+        for net, opt in zip((ours, ref), opts):
+            opt.zero_grad()
+            net(x).pow(2).sum().backward()
+            opt.step()
+    assert (ours.weight - start).abs().max() > 0.1                   # it moved
+    for p, q in zip(ours.parameters(), ref.parameters()):
+        assert torch.allclose(p, q, atol=1e-6), (p - q).abs().max()
+
+
+def test_learning_does_not_import_torch_dynamo():
+    """torch.optim would (a second of CPU at start): the learner keeps its own Adam."""
+    code = ("import sys; from linefollow import dqn; from linefollow.config import DQNConfig; "
+            "from linefollow.track import load_track; dqn.train_dqn(load_track('race_city'), "
+            "DQNConfig(steps=300, learning_starts=100, batch_size=32, num_envs=4), seed=0); "
+            "print('torch._dynamo' in sys.modules)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300)
+    assert proc.stdout.strip() == "False", proc.stderr
+
+
 def test_short_learning_beats_a_random_policy(race_city, short_run):
     assert not short_run.interrupted and short_run.steps == SHORT.steps
     assert short_run.gradient_steps == SHORT.steps - SHORT.learning_starts

@@ -167,6 +167,37 @@ def _inputs(x: np.ndarray):
     return _torch().from_numpy(x).float().mul_(1.0 / 255.0)
 
 
+class Adam:
+    """Adam (Kingma and Ba 2015) with torch's defaults (betas 0.9, 0.999, eps 1e-8), written out
+    because ``torch.optim`` imports ``torch._dynamo`` on first use: a second of CPU at start
+    for a learner whose whole budget is a few seconds."""
+
+    def __init__(self, params, lr: float, betas=(0.9, 0.999), eps: float = 1e-8):
+        torch = _torch()
+        self.params = list(params)
+        self.lr, self.betas, self.eps = lr, betas, eps
+        self.m = [torch.zeros_like(p) for p in self.params]     # first moments
+        self.v = [torch.zeros_like(p) for p in self.params]     # second moments
+        self.t = 0
+
+    def zero_grad(self) -> None:
+        for p in self.params:
+            p.grad = None
+
+    def step(self) -> None:
+        b1, b2 = self.betas
+        self.t += 1
+        step_size = self.lr / (1.0 - b1 ** self.t)
+        root_bias2 = math.sqrt(1.0 - b2 ** self.t)
+        with _torch().no_grad():
+            for p, m, v in zip(self.params, self.m, self.v):
+                g = p.grad
+                m.mul_(b1).add_(g, alpha=1.0 - b1)
+                v.mul_(b2).addcmul_(g, g, value=1.0 - b2)
+                denom = v.sqrt().div_(root_bias2).add_(self.eps)
+                p.addcdiv_(m, denom, value=-step_size)
+
+
 class QLearner:
     """The online and target networks, the optimizer and the loss: what a gradient step needs."""
 
@@ -176,7 +207,7 @@ class QLearner:
         self.q_net = build_qnet(n_in, cfg.hidden_sizes(), n_out)
         self.target_net = build_qnet(n_in, cfg.hidden_sizes(), n_out)
         self.target_net.load_state_dict(self.q_net.state_dict())
-        self.optimizer = torch.optim.Adam(self.q_net.parameters(), lr=cfg.learning_rate)
+        self.optimizer = Adam(self.q_net.parameters(), lr=cfg.learning_rate)
         F = torch.nn.functional
         self.loss_fn = F.smooth_l1_loss if cfg.huber else F.mse_loss
         self.updates = 0              # gradient steps done
@@ -199,7 +230,7 @@ class QLearner:
         y = td_targets(self.q_net, self.target_net, o2, r, lost, cfg.gamma, cfg.double)
         q_sa = self.q_net(o).gather(1, a.unsqueeze(1)).squeeze(1)
         loss = self.loss_fn(q_sa, y)
-        self.optimizer.zero_grad(set_to_none=True)
+        self.optimizer.zero_grad()
         loss.backward()
         if cfg.grad_clip > 0:
             torch.nn.utils.clip_grad_norm_(self.q_net.parameters(), cfg.grad_clip)

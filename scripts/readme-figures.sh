@@ -60,15 +60,8 @@ for eps in 2000 6000; do
   cat "$OUT/q-speed-$eps.txt"
 done
 
-say "Double DQN from stacked camera rows, 200k steps: seeds 0-2"
-: > "$OUT/dqn.txt"
-for s in 0 1 2; do
-  TIMEFORMAT="seed $s: %R s wall, %U s user CPU"
-  { time $LF train --algo double-dqn --obs rows --steps 200000 --seed "$s" --out "runs/figures/dqn$s" --quiet > /dev/null; } 2>> "$OUT/dqn.txt"
-  $LF drive --model "runs/figures/dqn$s/model.pt" --laps 3 >> "$OUT/dqn.txt"
-  $LF drive --model "runs/figures/dqn$s/model.pt" --laps 3 --track race_city_inner >> "$OUT/dqn.txt"
-done
-cat "$OUT/dqn.txt"
+say "Double DQN from stacked camera rows, its defaults: seeds 0-2"
+bash scripts/dqn-figures.sh runs/figures | tee "$OUT/dqn.txt"
 
 say "benchmarks"
 $LF bench | tee "$OUT/bench.txt"

@@ -18,7 +18,8 @@ torch = pytest.importorskip("torch")
 
 # A short run that learns something in a few seconds: quick epsilon decay, early learning.
 SHORT = DQNConfig(steps=5000, learning_starts=500, train_frequency=1, target_update=250,
-                  buffer_size=5000, batch_size=64, epsilon_fraction=0.5, max_steps=400)
+                  buffer_size=5000, batch_size=64, epsilon_fraction=0.5, max_steps=400,
+                  num_envs=1)
 
 
 class RandomPolicy:
@@ -197,13 +198,22 @@ def test_cli_train_writes_the_run_folder_and_drive_uses_the_model(tmp_path, caps
     cfg = json.loads((out / "config.json").read_text())
     assert cfg["algo"] == "double-dqn" and cfg["dqn"]["double"] and cfg["dqn"]["k"] == 3
     assert cfg["dqn"]["max_steps"] == 300
+    assert cfg["num_envs"] == cfg["dqn"]["num_envs"] == DQNConfig().num_envs   # its default
     rec = json.loads((out / "records.json").read_text())
-    assert rec["steps"] == 1500 and rec["steps_per_second"] > 0
+    # N robots step together: the last batched step may pass the budget by up to N - 1
+    assert 1500 <= rec["steps"] < 1500 + DQNConfig().num_envs and rec["steps_per_second"] > 0
     # the learning curve against wall time: (steps, s) from the start to the end of learning
     curve = np.array(rec["wall_curve"])
-    assert curve[0].tolist() == [0, 0] and curve[-1, 0] == 1500
+    assert curve[0].tolist() == [0, 0] and curve[-1, 0] == rec["steps"]
     assert (np.diff(curve[:, 0]) > 0).all() and (np.diff(curve[:, 1]) >= 0).all()
     assert curve[-1, 1] == pytest.approx(rec["learning_time_s"], abs=1e-3)
+    # the same seed again: the same model.pt and episodes.csv, byte for byte
+    again = tmp_path / "again"
+    assert main(["train", "--algo", "double-dqn", "--obs", "rows", "--steps", "1500", "--seed",
+                 "1", "--dqn-learning-starts", "500", "--dqn-k", "3", "--max-steps", "300",
+                 "--out", str(again), "--quiet"]) == 0
+    for name in ("model.pt", "episodes.csv"):
+        assert (again / name).read_bytes() == (out / name).read_bytes(), name
     capsys.readouterr()
     rc = main(["drive", "--model", str(out / "model.pt"), "--laps", "1", "--max-time", "10",
                "--json"])
@@ -294,3 +304,11 @@ def test_docs_example_runs(tmp_path, monkeypatch):
                      for ln in code.splitlines())
     monkeypatch.chdir(tmp_path)
     exec(compile(code, str(doc), "exec"), {"__name__": "__main__"})
+
+
+@pytest.mark.slow
+def test_the_defaults_learn_a_driver_that_laps_race_city_three_times(race_city):
+    """Issue 14's pixel learner: ``train --algo double-dqn --obs rows`` with its defaults."""
+    res = dqn.train_dqn(race_city, DQNConfig(), seed=0)
+    rep = drive(race_city, dqn.policy_from_model(res.model), laps=3)
+    assert rep.laps_completed == 3 and rep.line_lost == 0, (rep.laps_completed, rep.line_lost)

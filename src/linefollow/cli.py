@@ -153,23 +153,24 @@ def _add_train(sub) -> None:
                    help="with --seeds: processes training at the same time (default: CPUs)")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="run folder (default: runs/<algo>-<track>-seed<S>)")
+    from .config import DQNConfig
+
     p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=None, metavar="N",
                    help="robots learning in parallel on one table (default: 1, the original; "
-                        "dqn: DQNConfig's num_envs, 16)")
+                        f"dqn: {DQNConfig().num_envs})")
     p.add_argument("--backend", choices=["numba", "numpy"], default=None,
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_config_options(p, QLearningConfig)
     add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
     p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="dqn: learning budget in environment steps (default: 200000)")
+                   help="dqn: learning budget in environment steps (default: "
+                        f"{DQNConfig().steps})")
     from .modes import OBS_MODES
 
     p.add_argument("--obs", choices=list(OBS_MODES), default=None,
                    help="dqn: network input, the last k camera rows, one row, or the line state "
                         "(default: rows)")
-    from .config import DQNConfig
-
     add_config_options(p, DQNConfig, prefix="dqn-",
                        skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
     from .config import CEMConfig

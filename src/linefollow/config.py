@@ -240,12 +240,12 @@ class PhysicsConfig(_Checked):
 class DQNConfig(_Checked):
     """Deep Q-learning from camera rows (DQN / Double DQN, PyTorch; the [dqn] extra)."""
 
-    steps: int = _f(200_000, "learning budget in environment steps (summed over all robots)", 1,
+    steps: int = _f(50_000, "learning budget in environment steps (summed over all robots)", 1,
                     10**10)
     obs: str = _f("rows", "network input: rows (last k camera rows), row (one row) or state "
                   "(one-hot line state)")
     k: int = _f(4, "camera rows stacked in the input (obs rows)", 1, 64)
-    num_envs: int = _f(1, "robots collecting experience in one batched simulator", 1, 4096)
+    num_envs: int = _f(32, "robots collecting experience in one batched simulator", 1, 4096)
     max_steps: int = _f(3500, "steps after which an episode is truncated (not terminal: bootstrapped)",
                         1, 10**9)
     random_start: bool = _f(False, "start each episode at a random one of the track's start poses")
@@ -255,15 +255,16 @@ class DQNConfig(_Checked):
     double: bool = _f(True, "Double DQN: the online net picks the next action, the target net "
                       "scores it (set by --algo)")
     hidden: str = _f("64,64", "hidden layer sizes of the Q-network MLP, comma-separated")
-    learning_rate: float = _f(5e-4, "Adam learning rate", 0.0, 1.0)
+    learning_rate: float = _f(1e-3, "Adam learning rate", 0.0, 1.0)
     buffer_size: int = _f(100_000, "replay memory size [transitions]", 1, 10**8)
-    batch_size: int = _f(128, "transitions per gradient step", 1, 65536)
+    batch_size: int = _f(512, "transitions per gradient step", 1, 65536)
     gamma: float = _f(0.98, "discount factor", 0.0, 1.0)
     reward_scale: float = _f(0.01, "factor on the rewards the network learns (-1000 lost -> -10)",
                              1e-9, 1e9)
     learning_starts: int = _f(2_000, "environment steps of experience before learning starts", 0,
                               10**10)
-    train_frequency: int = _f(4, "environment steps per gradient step", 1, 10**6)
+    train_frequency: int = _f(32, "environment steps per gradient step (summed over all robots: "
+                              "with 32 robots, 32 is one gradient step per batched step)", 1, 10**6)
     target_update: int = _f(1_000, "environment steps between target network updates", 1, 10**9)
     tau: float = _f(1.0, "target update: target = tau * online + (1 - tau) * target (1 = copy)",
                     0.0, 1.0)

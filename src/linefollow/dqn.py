@@ -1,10 +1,13 @@
 """Deep Q-learning (DQN and Double DQN) from stacked camera rows, in PyTorch, CleanRL style.
 
-One algorithm, top to bottom, in ``train_dqn``; every hyperparameter is a field of
-``config.DQNConfig`` (``linefollow train --help`` lists them with their help text).
+One algorithm, top to bottom, in ``train_dqn``, over named pieces: ``ReplayMemory``,
+``QLearner`` (``act``, ``update``, ``sync_target``), ``Adam``, ``EpisodeLogger``, ``WallClock``.
+Every hyperparameter is a field of ``config.DQNConfig`` (``linefollow train --help`` lists them
+with their help text); its defaults were chosen by measurement (docs/env-and-dqn.md).
 
 * Experience: N robots in one batched simulator (``env.LineFollowVectorEnv``, autoreset
-  NEXT_STEP; the step that resets a robot is not a transition and is not stored).
+  NEXT_STEP; the step that resets a robot is not a transition and is not stored), one batched
+  forward pass choosing all N actions.
 * Input: the last k camera rows (grey, column 0 = the robot's left), divided by 255 into [0, 1];
   or one row, or the line state one-hot.
 * Reward: the documented table (0 / -1 / -2 / -3, -1000 lost) times ``reward_scale`` (0.01: the
@@ -104,6 +107,7 @@ class DQNResult:
     wall_time_s: float = 0.0
     interrupted: bool = False
     wall_curve: list[tuple[int, float]] = field(default_factory=list)   # (steps, wall s)
+    q_net: object = None               # the online network while it learns (for callbacks)
 
     def records(self) -> dict:
         last = self.episodes[-10:]
@@ -377,7 +381,7 @@ def train_dqn(track: Track, cfg: DQNConfig = DQNConfig(), sim_cfg: SimConfig | N
     seen = envs._fleet.obs
     learner = QLearner(seen.input_size, envs._fleet.act.size, cfg)
     memory = ReplayMemory(cfg.buffer_size, seen.input_size)
-    result = DQNResult(model={})
+    result = DQNResult(model={}, q_net=learner.q_net)
     metrics = metrics if metrics is not None else Metrics(None)   # a CSV-only one: no events
     episodes = EpisodeLogger(cfg.num_envs, result, metrics, on_episode)
     clock = WallClock(result, metrics, on_progress)

@@ -45,6 +45,7 @@ INSTALL_HINT = ("DQN needs PyTorch: pip install torch, then " + install_hint("dq
                 "the CPU build)")
 MODEL_FORMAT = "linefollow-dqn-1"
 PROGRESS_EVERY = 1000     # environment steps between two progress reports (and wall-curve points)
+TD_LOSS_EVERY = 10        # gradient steps between two losses/td_loss points (1,500 in a run)
 
 
 def _torch():
@@ -280,10 +281,11 @@ class EpisodeLogger:
         self.q[real] += best_q[real]
 
     def td_loss(self, loss: float, step: int, updates: int) -> None:
-        """A gradient step's loss counts for every running episode (TensorBoard: every 100th)."""
+        """A gradient step's loss counts for every running episode (TensorBoard: every
+        ``TD_LOSS_EVERY``-th)."""
         self.loss += loss
         self.loss_n += 1
-        if updates % 100 == 0:
+        if updates % TD_LOSS_EVERY == 0:
             self.metrics.scalar("losses/td_loss", loss, step)
 
     def ended(self, terminated, truncated, info, epsilon: float, step: int) -> None:

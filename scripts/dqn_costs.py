@@ -39,3 +39,17 @@ for n in (1, 32):
     x = np.zeros((n, 200), np.uint8); t0 = time.process_time()
     for _ in range(1000): L.act(x, 0.1, rng)
     print(f"act N={n}: {(time.process_time()-t0)*1e3:.0f} us CPU")
+# dqn.Adam against torch.optim.Adam, the same gradient step otherwise (batch 512)
+for _ in range(2):
+    for name in ("dqn.Adam", "torch.optim.Adam"):
+        L = dqn.QLearner(200, 7, DQNConfig(batch_size=512))
+        if name == "torch.optim.Adam":
+            opt = torch.optim.Adam(L.q_net.parameters(), lr=L.cfg.learning_rate)
+            opt.zero_grad = lambda o=opt: torch.optim.Adam.zero_grad(o, set_to_none=True)
+            L.optimizer = opt
+        for _ in range(10):
+            L.update(m.sample(rng, 512))
+        t0 = time.process_time()
+        for _ in range(200):
+            L.update(m.sample(rng, 512))
+        print(f"{name}: {(time.process_time() - t0) / 200 * 1e3:.2f} ms CPU/update")

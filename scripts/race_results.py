@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow import cli, dqn
+from linefollow import cli, dqn, options
 from linefollow.driving import drive
 from linefollow.limit import lap_limit
 from linefollow.track import load_track
@@ -42,7 +42,7 @@ def one_run(run: Path, friction_circle: bool = False) -> dict:
     argv = ["drive", "--model", str(run / "model.pt")] + (["--friction-circle"] if friction_circle
                                                           else ["--no-friction-circle"])
     args = cli.build_parser().parse_args(argv)
-    sim_cfg = cli.trained_sim_config(args, cli._trained_config(args.model))
+    sim_cfg = options.trained_sim_config(args, options.trained_config(args.model))
     policy = dqn.load_policy(args.model, sim_cfg)
     out = {"run": str(run), "tracks": {}}
     for name in ["race_city"] + HELD_OUT:

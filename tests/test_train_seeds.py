@@ -10,20 +10,20 @@ from pathlib import Path
 
 import pytest
 
-from linefollow import cli
+from linefollow import cli, options
 from linefollow.errors import LinefollowError
 
 
 @pytest.mark.parametrize("text, seeds", [("1..4", [1, 2, 3, 4]), ("1,2,5", [1, 2, 5]),
                                          ("0..2,7", [0, 1, 2, 7]), ("3", [3])])
 def test_seed_lists(text, seeds):
-    assert cli.parse_seeds(text) == seeds
+    assert options.parse_seeds(text) == seeds
 
 
 @pytest.mark.parametrize("text", ["", "a", "3..1", "1,1", "-1", "1..x"])
 def test_bad_seed_lists(text):
     with pytest.raises(LinefollowError):
-        cli.parse_seeds(text)
+        options.parse_seeds(text)
 
 
 @pytest.mark.parametrize("jobs", ["1", "2"])

@@ -195,7 +195,7 @@ def reproduce_command(phys: PhysicsConfig, grid_args: dict[str, str]) -> str:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from .cli import add_config_options
+    from .options import add_config_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     for k in FITTED:
@@ -211,8 +211,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def run(args) -> int:
-    from .cli import config_from_options
     from .errors import LinefollowError
+    from .options import config_from_options
 
     base = SimConfig(physics=config_from_options(args, PhysicsConfig, "", PhysicsConfig()))
     grid_args = {k: getattr(args, "grid_" + k) for k in FITTED}

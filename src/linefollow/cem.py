@@ -153,7 +153,7 @@ class _Course:
         return ret.reshape(pop, -1).mean(axis=1), 1.0 - alive.mean()
 
 
-def _check(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
+def check_config(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
     if sim_cfg.actions.actions != "wheels":
         raise LinefollowError("--algo cem learns wheel speeds: use --actions wheels (as --preset race)")
     if sim_cfg.reward.reward != "progress":
@@ -182,7 +182,7 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
               on_generation=None, backend: str | None = None) -> CEMResult:
     """Learn a driver; Ctrl-C (also from ``on_generation(gen, result)``) keeps what was learned."""
     sim_cfg = sim_cfg or SimConfig()
-    tracks = _check(cfg, sim_cfg)
+    tracks = check_config(cfg, sim_cfg)
     if not tracks:
         raise LinefollowError("--cem-tracks names no track")
     rng = np.random.default_rng([seed, 7])
@@ -272,7 +272,7 @@ def policy_from_model(model: dict, sim_cfg: SimConfig) -> CEMPolicy:
     return CEMPolicy(model, sim_cfg)
 
 
-# -- command line --------------------------------------------------------------------------------
+# -- metrics -----------------------------------------------------------------------------------
 
 
 def log_generation(metrics, gen: Generation, steps: int, elapsed_s: float) -> None:
@@ -284,50 +284,3 @@ def log_generation(metrics, gen: Generation, steps: int, elapsed_s: float) -> No
                        ("charts/SPS", steps / elapsed_s if elapsed_s > 0 else 0.0)):
         metrics.scalar(tag, value, steps)
 
-
-def run_train(args) -> int:
-    """``linefollow train --algo cem`` (``--preset race``): learn, then write the run folder."""
-    from .cli import config_from_options, sim_config_from_options
-    from .dqn import save_model
-    from .metrics import TB_DIR, Metrics
-    from .progress import Progress
-    from .rundir import RunFolder
-
-    cfg = config_from_options(args, CEMConfig, "cem-")
-    sim_cfg = sim_config_from_options(args)
-    _check(cfg, sim_cfg)
-    from .dqn import _torch
-
-    _torch()    # model.pt is a torch file: fail before learning, not after
-    out = args.out or f"runs/cem-seed{args.seed}"
-    bar = None if args.quiet else Progress(cfg.generations, "train cem")
-    config = {"algo": "cem", "track": "race_city", "scale": None, "seed": args.seed,
-              "preset": getattr(args, "preset", None), "cem": asdict(cfg), "sim": asdict(sim_cfg),
-              "version": __version__}
-    with RunFolder(out) as run:
-        metrics = Metrics(run.path(TB_DIR), config)
-        t0 = time.perf_counter()
-
-        def on_generation(gen, res):
-            log_generation(metrics, gen, res.steps, time.perf_counter() - t0)
-            if bar is not None:
-                bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} "
-                                               f"m, lost {100 * gen.lost:.0f} %")
-
-        result = train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
-                           backend=args.backend)
-        metrics.close()
-        if bar is not None:
-            bar.close()
-        save_model(result.model, run.path("model.pt"))
-        run.write_text("generations.csv", result.generations_csv())
-        run.write_json("records.json", {"algo": "cem", "seed": args.seed, **result.records()})
-        run.write_json("config.json", config)
-    r = result.records()
-    note = " (interrupted: saved what was learned)" if result.interrupted else ""
-    print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
-          f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){note}; last generation: "
-          f"mean return {r['last_mean_return']}, best {r['last_best_return']}")
-    print(f"saved {out}/model.pt, records.json, generations.csv, config.json"
-          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
-    return 130 if result.interrupted else 0

@@ -176,9 +176,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
     if "q-table" in which:
         if q_table is not None:   # a q-speed table is driven with its own speed states
-            from .cli import _trained_config
+            from .options import trained_config
 
-            table_driver = table_policy(q_table, _trained_config(q_table), sim_cfg)
+            table_driver = table_policy(q_table, trained_config(q_table), sim_cfg)
         else:
             from .track import race_city
             from .training import train_qlearning
@@ -270,7 +270,7 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from .cli import add_sim_options
+    from .options import add_sim_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     where = p.add_mutually_exclusive_group()
@@ -332,7 +332,7 @@ def command_line(args) -> str:
 
 
 def run(args) -> int:
-    from .cli import sim_config_from_options
+    from .options import sim_config_from_options
     from .track import load_track
 
     sim_cfg = sim_config_from_options(args)

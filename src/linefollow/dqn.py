@@ -16,12 +16,11 @@ One algorithm, top to bottom, in ``train_dqn``; every hyperparameter is a field 
   ``tau`` < 1), Huber loss, Adam, gradient-norm clipping, linear or exponential epsilon.
 
 torch is optional (``pip install -e '.[dqn]'`` from the clone): it is imported only inside
-functions, so ``import linefollow.dqn`` works without it and ``run_train`` says how to install it.
+functions, so ``import linefollow.dqn`` works without it and ``_torch`` says how to install it.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 import time
 from dataclasses import asdict, dataclass, field
@@ -408,81 +407,3 @@ def load_policy(path: str | Path, sim_cfg: SimConfig | None = None):
     """The greedy policy of a ``model.pt`` written by ``linefollow train --algo dqn``."""
     return policy_from_model(load_model(path), sim_cfg)
 
-
-# -- command line --------------------------------------------------------------------------------
-
-
-def config_from_args(args) -> DQNConfig:
-    from .cli import config_from_options
-
-    cfg = config_from_options(args, DQNConfig, "dqn-")
-    changes = {"double": args.algo == "double-dqn", "num_envs": args.num_envs}
-    for name in ("steps", "obs", "max_steps", "random_start"):
-        v = getattr(args, name, None)
-        if v is not None:
-            changes[name] = v
-    return dataclasses.replace(cfg, **changes)
-
-
-def run_train(args) -> int:
-    """``linefollow train --algo dqn|double-dqn``: learn, then write the run folder."""
-    _torch()
-    from .cli import _safe, load_track_from, sim_config_from_options
-    from .metrics import TB_DIR
-    from .progress import Progress
-    from .rundir import RunFolder
-
-    if args.num_envs < 1:
-        raise LinefollowError("--num-envs must be at least 1")
-    cfg = config_from_args(args)
-    sim_cfg = sim_config_from_options(args)
-    discrete_actions(sim_cfg)
-    track = load_track_from(args)
-    out = args.out or Path("runs") / f"{args.algo}-{_safe(track.name)}-seed{args.seed}"
-    bar = None if args.quiet else Progress(cfg.steps, f"train {args.algo}")
-    recent: list[EpisodeLog] = []
-    report = getattr(args, "report_episode", None)   # a sweep trial's Ray Tune report
-
-    def on_episode(log, res):
-        recent.append(log)
-        del recent[:-20]
-        if report is not None:
-            report(log, res)
-
-    def on_progress(step, res):
-        if bar is not None and recent:
-            laps = sum(e.laps for e in recent) / len(recent)
-            steps = sum(e.steps for e in recent) / len(recent)
-            bar.update(step, f"eps {cfg.epsilon(step):.3f} steps/ep {steps:.0f} laps/ep {laps:.1f} "
-                             f"| {step / max(res.wall_time_s, 1e-9):.0f} steps/s",
-                       elapsed=res.wall_time_s, mean_return=metrics.mean_return())
-
-    config = {"algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
-              "num_envs": cfg.num_envs, "dqn": asdict(cfg), "sim": asdict(sim_cfg),
-              "version": __version__}
-    with RunFolder(out) as run:
-        metrics = Metrics(run.path(TB_DIR), config)
-        result = train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
-                           on_progress=on_progress, backend=args.backend, metrics=metrics)
-        metrics.close()
-        if bar is not None:
-            bar.update(result.steps, force=True, elapsed=result.wall_time_s,
-                       mean_return=metrics.mean_return())
-            bar.close()
-        model = dict(result.model, track_spec=args.track, scale=args.scale)
-        save_model(model, run.path("model.pt"))
-        run.write_text("episodes.csv", metrics.csv())
-        records = {"track": track.name, "seed": args.seed, "algo": args.algo,
-                   "num_envs": cfg.num_envs, **result.records()}
-        run.write_json("records.json", records)
-        run.write_json("config.json", config)
-    note = " (interrupted: saved what was learned)" if result.interrupted else ""
-    r = result.records()
-    print(f"learned {r['steps']} steps, {r['episodes']} episodes, {r['gradient_steps']} gradient "
-          f"steps in {r['learning_time_s']:.1f} s ({r['steps_per_second']} steps/s){note}")
-    if r["episodes"]:
-        print(f"last 10 episodes: mean return {r['last10_mean_return']}, "
-              f"mean laps {r['last10_mean_laps']}")
-    print(f"saved {out}/model.pt, records.json, episodes.csv, config.json"
-          + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
-    return 130 if result.interrupted else 0

@@ -57,11 +57,15 @@ def table_policy(path, trained: dict, sim_cfg: SimConfig):
 def model_policy(path, sim_cfg: SimConfig):
     """The greedy policy of a saved network: a Stable-Baselines3 ``.zip``, else a ``model.pt``
     (DQN or the racing driver; torch is imported only now)."""
-    import importlib
     from pathlib import Path
 
-    module = ".sb3" if Path(path).suffix == ".zip" else ".dqn"
-    return importlib.import_module(module, __package__).load_policy(path, sim_cfg)
+    if Path(path).suffix == ".zip":
+        from . import sb3
+
+        return sb3.load_policy(path, sim_cfg)
+    from . import dqn
+
+    return dqn.load_policy(path, sim_cfg)
 
 
 class HandPolicy:

@@ -164,8 +164,8 @@ def plot(prof: Profile, info: dict, path: Path) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from .cli import add_config_options, add_track_options
     from .config import PhysicsConfig
+    from .options import add_config_options, add_track_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     add_track_options(p)
@@ -179,7 +179,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def run(args) -> int:
-    from .cli import load_track_from, sim_config_from_options
+    from .options import load_track_from, sim_config_from_options
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)

@@ -1,7 +1,7 @@
 """``linefollow train --preset NAME``: named sets of train options, each defined here once.
 
 A preset fills in the options the user did not give (explicit options override it); the values
-are the option destinations of ``linefollow train`` (``cli._add_train``).
+are the option destinations of ``linefollow train`` (``commands/train.py``).
 """
 
 from __future__ import annotations

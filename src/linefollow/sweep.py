@@ -69,7 +69,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 def build_plan(args) -> dict:
     """Every configuration and trial of the sweep, checked; JSON (it is saved as sweep.json)."""
-    from .cli import _safe, parse_seeds
+    from .options import parse_seeds, safe_name
 
     if args.track is not None or args.seed is not None or args.jobs is not None:
         raise LinefollowError("a sweep sets the track, seed and jobs itself: use --tracks, --seeds")
@@ -100,7 +100,7 @@ def build_plan(args) -> dict:
         params = {names[d]: v for d, v in overrides.items()}
         out["configs"].append({"index": c, "params": params, "overrides": overrides})
         for track in tracks:
-            short = _safe(Path(track).stem if track.endswith(".png") else track)
+            short = safe_name(Path(track).stem if track.endswith(".png") else track)
             for seed in seeds:
                 trial = f"c{c:03d}-{short}-seed{seed}"
                 ns = plan_mod.trial_args(base, overrides, seed, track, Path(trial))

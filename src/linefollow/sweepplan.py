@@ -27,10 +27,11 @@ _DISTS = ("uniform", "loguniform", "randint", "choice")
 
 def train_parser() -> argparse.ArgumentParser:
     """A fresh copy of the ``linefollow train`` parser (its options are what a sweep can vary)."""
-    from . import cli
+    from .commands import train
+    from .options import Parser
 
-    holder = cli._Parser(prog="linefollow")
-    cli._add_train(holder.add_subparsers(parser_class=cli._Parser))
+    holder = Parser(prog="linefollow")
+    train.add_parser(holder.add_subparsers(parser_class=Parser), "train", "")
     return holder._subparsers._group_actions[0].choices["train"]
 
 
@@ -195,16 +196,16 @@ def trial_args(base: dict, overrides: dict, seed: int, track: str, folder: Path)
 
 def check_trial_config(ns: argparse.Namespace, what: str) -> None:
     """Build every config the trial would build, so an out-of-range value fails here."""
-    from .cli import config_from_options, sim_config_from_options
     from .config import QLearningConfig
+    from .options import config_from_options, sim_config_from_options
 
     try:
         if ns.algo in TABULAR:
             config_from_options(ns, QLearningConfig)
         else:
-            from .dqn import config_from_args
+            from .commands.train import dqn_config
 
-            config_from_args(ns)
+            dqn_config(ns)
         sim_config_from_options(ns)
     except LinefollowError as exc:
         raise LinefollowError(f"{what}: {exc}") from None

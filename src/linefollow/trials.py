@@ -20,12 +20,12 @@ TABULAR = ("qlearning", "q-speed")
 
 def train_trial(args) -> tuple[int, str]:
     """``linefollow train`` with ``args`` (its ``--out`` is the folder): (exit code, its output)."""
-    from .cli import _run_train
+    from .commands.train import run as run_train
 
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         try:
-            rc = _run_train(args)
+            rc = run_train(args)
         except LinefollowError as exc:
             print(f"error: {exc}")
             rc = 2
@@ -43,8 +43,8 @@ def policy_of(args, folder: Path, sim_cfg):
 
 def evaluate_trial(args, folder: Path, laps: int) -> dict:
     """Drive the trained policy on the trial's track as ``linefollow drive`` does: its report."""
-    from .cli import load_track_from, sim_config_from_options
     from .driving import drive
+    from .options import load_track_from, sim_config_from_options
 
     sim_cfg = sim_config_from_options(args)
     rep = drive(load_track_from(args), policy_of(args, folder, sim_cfg), laps=laps, sim_cfg=sim_cfg)

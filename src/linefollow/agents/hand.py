@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import astuple, dataclass
 
 import numpy as np
 
@@ -30,6 +30,14 @@ class HandSpeeds:
             raise ConfigError(f"--hand-speeds {text!r}: expected five non-negative numbers "
                              "biggest,big,middle,small,smallest in rad/s")
         return cls(*vals)
+
+    def text(self) -> str:
+        """The ``--hand-speeds`` form, which ``parse`` reads back."""
+        return ",".join(f"{v:g}" for v in astuple(self))
+
+
+# ``--hand-speeds``'s default (drive, compare, replay): the fastest recorded set that laps.
+DEFAULT_SPEEDS = HandSpeeds().text()
 
 
 # The recorded Gazebo lap times of each speed set (seed-system.md, section 7).

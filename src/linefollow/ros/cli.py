@@ -102,12 +102,12 @@ def _common(p) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from ..cli import _Parser, add_config_options, add_sim_options, add_track_options
     from ..config import QLearningConfig
+    from ..options import Parser, add_config_options, add_sim_options, add_track_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
-                            parser_class=_Parser)
+                            parser_class=Parser)
 
     lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
                          description="Q-learning exactly as `linefollow train`, one step per "
@@ -167,7 +167,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def _agent_options(p) -> None:
-    from ..cli import add_track_options
+    from ..options import add_track_options
 
     add_track_options(p)
     p.add_argument("--reset-pose", type=_pose, default=None, metavar="X,Y[,YAW]",
@@ -272,8 +272,8 @@ def _learn(rospy, args, run, after: list) -> int:
     out = run.out
     from ..actions import wheel_table
     from ..agents.online import OnlineLearner
-    from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
+    from ..options import config_from_options, load_track_from, sim_config_from_options
     from .node import AgentNode, LearnBrain
     from .rosutil import exit_code
 
@@ -355,9 +355,9 @@ def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
 
 
 def _drive_brain(args):
-    from ..cli import _trained_config, trained_sim_config
+    from ..options import trained_config, trained_sim_config
 
-    sim_cfg = trained_sim_config(args, _trained_config(args.q_table or args.model))
+    sim_cfg = trained_sim_config(args, trained_config(args.q_table or args.model))
     if args.q_table is not None:
         from ..actions import wheel_table
         from ..agents.qlearning import QTable
@@ -371,18 +371,14 @@ def _drive_brain(args):
 
 def load_dqn_policy(path: Path, sim_cfg):
     """A model.pt's greedy policy (drive and replay), or one line saying how to install torch."""
-    import importlib
+    from .. import dqn  # torch itself only when the model is read (dqn.load_model)
 
-    try:
-        dqn = importlib.import_module("..dqn", __package__)
-    except ModuleNotFoundError as exc:
-        raise LinefollowError(f"--model needs linefollow.dqn ({exc})") from exc
     return dqn.load_policy(path, sim_cfg)
 
 
 def _run_drive(args) -> int:
     _ros_argv(args)
-    from ..cli import load_track_from
+    from ..options import load_track_from
     from .rosutil import exit_code, forget_private_params, import_rospy, init_node
 
     import_rospy()
@@ -434,7 +430,7 @@ def _sim_options(rospy, args, sim_cfg):
 
 def _run_sim(args) -> int:
     _ros_argv(args)
-    from ..cli import load_track_from, sim_config_from_options
+    from ..options import load_track_from, sim_config_from_options
     from .rosutil import exit_code, forget_private_params, init_node
 
     sim_cfg = sim_config_from_options(args)

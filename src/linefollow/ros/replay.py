@@ -80,12 +80,12 @@ def _model_policy(args):
     """A DQN's wheels for one frame, the way ``ros drive --model`` drives it."""
     import numpy as np
 
-    from ..cli import _trained_config, trained_sim_config
+    from ..options import trained_config, trained_sim_config
     from .cli import load_dqn_policy
     from .node import PolicyBrain
 
     brain = PolicyBrain(load_dqn_policy(args.model,
-                                        trained_sim_config(args, _trained_config(args.model))))
+                                        trained_sim_config(args, trained_config(args.model))))
 
     def act(state, row):
         _, w, _, _ = brain.decide(state, row)

@@ -1,0 +1,184 @@
+"""Command-line options built from the typed config, and the option readers every command shares.
+
+Every command module (``commands/``, ``compare``, ``calibrate``, ``limit``, ``sweep``, ``bench``,
+``ros/cli``) builds its options with these and reads them back through them, so an option means
+the same in every command. This module imports only ``config``, ``track``, ``errors`` and
+``argtypes``: commands import it, never the other way round.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+from pathlib import Path
+
+from .config import (
+    MAX_SEED,
+    ActionConfig,
+    CameraConfig,
+    PhysicsConfig,
+    RewardConfig,
+    SimConfig,
+)
+from .errors import LinefollowError
+
+# Bounds of options that are not config fields: robots in one simulator (memory grows with it), laps
+# of one drive, seeds in one --seeds list.
+MAX_ROBOTS = 65536
+MAX_LAPS = 10_000
+MAX_SEEDS = 100_000
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports a bad option as one line (no usage dump) and exits 2."""
+
+    def error(self, message: str):  # noqa: D401 - argparse API
+        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# -- config <-> options ------------------------------------------------------------------------
+
+
+def add_config_options(parser: argparse.ArgumentParser, cls, prefix: str = "",
+                       skip: tuple[str, ...] = ()) -> None:
+    """One option per field of a config dataclass, with its help text and default."""
+    group = parser.add_argument_group(f"{cls.__name__} ({cls.__doc__.splitlines()[0]})")
+    for f in dataclasses.fields(cls):
+        if f.name in skip or not f.metadata.get("help"):
+            continue
+        opt = "--" + prefix + f.name.replace("_", "-")
+        dest = prefix.replace("-", "_") + f.name
+        default = f.default
+        if isinstance(default, bool):
+            group.add_argument(opt, dest=dest, action=argparse.BooleanOptionalAction, default=None,
+                               help=f"{f.metadata['help']} (default: {default})")
+        else:
+            group.add_argument(opt, dest=dest, type=type(default), default=None, metavar="X",
+                               help=f"{f.metadata['help']} (default: {default:g})"
+                               if isinstance(default, float) else f"{f.metadata['help']} (default: {default})")
+
+
+def config_from_options(args: argparse.Namespace, cls, prefix: str = "", base=None):
+    """The config of ``cls`` with every option the user gave applied over ``base``."""
+    base = base if base is not None else cls()
+    changes = {}
+    for f in dataclasses.fields(cls):
+        v = getattr(args, prefix.replace("-", "_") + f.name, None)
+        if v is not None:
+            changes[f.name] = v
+    return dataclasses.replace(base, **changes)
+
+
+def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:
+    base = base or SimConfig()
+    physics = PhysicsConfig.ideal() if getattr(args, "ideal", False) else base.physics
+    return dataclasses.replace(
+        base,
+        camera=config_from_options(args, CameraConfig, "camera-", base.camera),
+        actions=config_from_options(args, ActionConfig, "", base.actions),
+        physics=config_from_options(args, PhysicsConfig, "", physics),
+        reward=config_from_options(args, RewardConfig, "", base.reward),
+    )
+
+
+def add_sim_options(parser) -> None:
+    add_config_options(parser, ActionConfig)
+    add_config_options(parser, CameraConfig, prefix="camera-")
+    parser.add_argument("--ideal", action="store_true",
+                        help="purely kinematic simulator: every PhysicsConfig effect off "
+                             "(options below still apply on top)")
+    add_config_options(parser, PhysicsConfig)
+    add_config_options(parser, RewardConfig)
+
+
+# -- tracks --------------------------------------------------------------------------------------
+
+
+def add_track_options(parser, default: str | None = "race_city") -> None:
+    parser.add_argument("--track", default=default, metavar="T",
+                        help="race_city, race_city_inner, random:SEED or a PNG drawing "
+                             f"(default: {default or 'the one the table was trained on, else race_city'})")
+    parser.add_argument("--scale", type=float, default=None, metavar="M",
+                        help="metres per pixel of a PNG drawing given as --track")
+
+
+def load_track_from(args, fallback: str = "race_city"):
+    from .track import load_track  # numpy and the drawings: only when a command runs
+
+    return load_track(args.track or fallback, args.scale)
+
+
+def safe_name(name: str) -> str:
+    """``name`` as a folder name: anything but letters, digits and ``-_.`` becomes ``-``."""
+    return "".join(c if c.isalnum() or c in "-_." else "-" for c in name)
+
+
+def parse_seeds(text: str) -> list[int]:
+    """``"1..4"`` -> [1, 2, 3, 4]; ``"1,2,5"``; both mixed (``"1..3,7"``)."""
+    seeds: list[int] = []
+    for part in str(text).split(","):
+        lo, hi = _seed_range(part.strip())
+        if lo is None:
+            continue
+        if len(seeds) + hi - lo + 1 > MAX_SEEDS:
+            raise LinefollowError(f"--seeds lists more than {MAX_SEEDS:,} seeds")
+        seeds.extend(range(lo, hi + 1))
+    if not seeds:
+        raise LinefollowError("--seeds needs at least one seed, each 0 or more")
+    if len(set(seeds)) != len(seeds):
+        raise LinefollowError("--seeds lists a seed twice")
+    return seeds
+
+
+def _seed_range(part: str) -> tuple[int | None, int | None]:
+    """One item of a --seeds list: (first, last), or (None, None) for an empty item."""
+    try:
+        if ".." in part:
+            lo, hi = (int(v) for v in part.split(".."))
+            if hi < lo:
+                raise ValueError
+        elif part:
+            lo = hi = int(part)
+        else:
+            return None, None
+    except ValueError:
+        raise LinefollowError(f"--seeds: {part!r} is not a seed or a range A..B") from None
+    if lo < 0 or hi > MAX_SEED:
+        raise LinefollowError(f"--seeds: each seed must be in [0, {MAX_SEED}]")
+    return lo, hi
+
+
+# -- what a trained policy was trained with -----------------------------------------------------
+
+
+def trained_config(path: Path | None) -> dict:
+    """The config.json that train wrote beside a Q-table or model ({} when there is none); one
+    error line when it is there but unreadable (driving with other settings would be wrong)."""
+    if path is None:
+        return {}
+    cfg = Path(path).parent / "config.json"
+    if not cfg.is_file():
+        return {}
+    try:
+        data = json.loads(cfg.read_text())
+    except (OSError, ValueError) as exc:
+        raise LinefollowError(f"{cfg}: not a readable config.json ({exc}); it says how the policy "
+                              "was trained: fix it, or move it away to use the defaults") from None
+    if not isinstance(data, dict):
+        raise LinefollowError(f"{cfg}: not a linefollow config.json (not an object)")
+    return data
+
+
+def trained_sim_config(args, trained: dict) -> SimConfig:
+    """The options over the speed and camera the policy was trained with (its config.json)."""
+    base = SimConfig()
+    sim = trained.get("sim")
+    if sim is not None:
+        try:
+            base = SimConfig(camera=CameraConfig(**sim["camera"]),
+                             actions=ActionConfig(**sim["actions"]))
+        except (TypeError, KeyError, AttributeError) as exc:   # an unknown or missing key
+            raise LinefollowError(f"the config.json beside the policy has sim settings that are "
+                                  f"not linefollow's ({exc})") from None
+    return sim_config_from_options(args, base)

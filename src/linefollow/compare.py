@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .agents.hand import DEFAULT_SPEEDS
 from .argtypes import float_in, int_in, seed
 from .config import PhysicsConfig, SimConfig
 from .errors import LinefollowError
@@ -160,7 +161,7 @@ class Row:
 DRIVERS = ("hand", "pid", "q-table", "dqn")
 
 
-def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.5",
+def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
                  pid_speed: float | None = None, q_table: Path | None = None, q_seed: int = 0,
                  model: Path | None = None, which=("hand", "pid", "q-table", "dqn")):
     """name -> a factory of a fresh policy (policies with memory start clean on each track)."""
@@ -280,7 +281,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                        help=f"N seeded random tracks never used in training (random:{SUITE_SEED}...)")
     p.add_argument("--laps", type=int_in(1, 10_000), default=None,
                    help="laps per track (default: 3 on one track, 1 per suite track)")
-    p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
+    p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller speeds in rad/s (default: the fastest recorded set)")
     p.add_argument("--pid-speed", type=float_in(0.0, 1e4), default=None, metavar="W",
                    help="PID base wheel speed in rad/s (default: --speed, 15)")

@@ -18,6 +18,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..agents.hand import DEFAULT_SPEEDS
 from ..argtypes import float_in, int_in
 from ..errors import LinefollowError
 from ..extras import install_hint
@@ -32,7 +33,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     src.add_argument("--model", type=Path, metavar="FILE",
                      help="a model.pt from train --algo dqn: its greedy action per frame")
     src.add_argument("--policy", choices=["hand"], help="the original's hand controller")
-    p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
+    p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller wheel speeds in rad/s (default: the fastest recorded set)")
     p.add_argument("--topic", default=None, metavar="T",
                    help="camera topic (default: /camera/image_raw, else the bag's only Image topic)")

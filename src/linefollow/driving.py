@@ -133,6 +133,57 @@ def default_budget_s(track: Track, laps: int, sim_cfg: SimConfig) -> float:
     return min(MAX_DRIVE_TIME_S, max(60.0, laps * track.length / (0.5 * v)))
 
 
+class _Tally:
+    """What one drive adds up frame by frame: squared cross-track error, turn-rate changes, and
+    when the current lap started (reset by a lap and by a loss of the line)."""
+
+    def __init__(self, rep: DriveReport, sim_cfg: SimConfig):
+        self.rep = rep
+        self.r, self.b = sim_cfg.robot.wheel_radius, sim_cfg.robot.wheel_separation
+        self.sq_sum = 0.0
+        self.turn_changes = 0.0
+        self.prev_omega = None
+        self.lap_start_t = 0.0
+        self.laps_since_reset = 0
+
+    def command(self, cmd: np.ndarray) -> None:
+        """A wheel command: how much the turn rate changed since the last one."""
+        omega = self.r * (cmd[0, 0] - cmd[0, 1]) / self.b
+        if self.prev_omega is not None:
+            self.turn_changes += abs(omega - self.prev_omega)
+        self.prev_omega = omega
+
+    def frame(self, sim: Simulator, t: float) -> bool:
+        """After a step at time ``t``: True when the drive has its laps."""
+        rep = self.rep
+        rep.steps += 1
+        self.sq_sum += float(sim.cross_track[0]) ** 2
+        now_laps = int(sim.laps[0])
+        if now_laps > self.laps_since_reset:
+            self.laps_since_reset = now_laps
+            rep.lap_times_s.append(t - self.lap_start_t)
+            self.lap_start_t = t
+            rep.laps_completed += 1
+        return rep.laps_completed >= rep.laps_requested
+
+    def lost(self, sim: Simulator, t: float) -> None:
+        """The line was lost at ``t``: the distance so far counts, lap timing starts again."""
+        self.rep.line_lost += 1
+        self.rep.distance_m += float(sim.odometer[0])
+        self.laps_since_reset = 0
+        self.lap_start_t = t
+        self.prev_omega = None
+
+    def finish(self, sim: Simulator, t: float) -> DriveReport:
+        rep = self.rep
+        rep.distance_m += float(sim.odometer[0])
+        rep.simulated_time_s = t
+        rep.rms_cross_track_mm = 1000.0 * math.sqrt(self.sq_sum / max(rep.steps, 1))
+        rep.mean_speed_m_per_s = rep.distance_m / t if t else 0.0
+        rep.steering_smoothness = self.turn_changes / max(rep.steps - 1, 1)
+        return rep
+
+
 def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
           max_time_s: float | None = None, start: Pose | None = None,
           trajectory: list | None = None) -> DriveReport:
@@ -148,59 +199,32 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
         raise LinefollowError(f"--max-time {max_time_s}: give simulated seconds in "
                               f"(0, {MAX_DRIVE_TIME_S:g}]")
     budget = max_time_s if max_time_s is not None else default_budget_s(track, laps, sim_cfg)
-    max_steps = int(math.ceil(budget / sim.dt))
     poses = [start] if start is not None else None
+    policy_reset = getattr(policy, "reset", lambda: None)   # policies with a memory (rows)
     frame = sim.reset(poses=poses)
-    policy_reset = getattr(policy, "reset", None)   # policies with a memory (stacked rows)
-    if policy_reset is not None:
-        policy_reset()
+    policy_reset()
     from .limit import lap_limit
 
-    rep = DriveReport(track.name, policy.name, laps, limit_lap_s=lap_limit(track, sim_cfg))
-    sq_sum = 0.0
-    lap_start_t = 0.0
-    laps_since_reset = 0
-    prev_omega = None
-    turn_changes = 0.0
-    r, b = sim_cfg.robot.wheel_radius, sim_cfg.robot.wheel_separation
+    tally = _Tally(DriveReport(track.name, policy.name, laps,
+                               limit_lap_s=lap_limit(track, sim_cfg)), sim_cfg)
     t = 0.0
     if trajectory is not None:
         trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
-    for _ in range(max_steps):
+    for _ in range(int(math.ceil(budget / sim.dt))):
         cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
-        omega = r * (cmd[0, 0] - cmd[0, 1]) / b
-        if prev_omega is not None:
-            turn_changes += abs(omega - prev_omega)
-        prev_omega = omega
+        tally.command(cmd)
         frame = sim.step_wheels(cmd)
         t += sim.dt
-        rep.steps += 1
-        sq_sum += float(sim.cross_track[0]) ** 2
+        done = tally.frame(sim, t)
         if trajectory is not None:
             trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
-        now_laps = int(sim.laps[0])
-        if now_laps > laps_since_reset:
-            laps_since_reset = now_laps
-            rep.lap_times_s.append(t - lap_start_t)
-            lap_start_t = t
-            rep.laps_completed += 1
-            if rep.laps_completed >= laps:
-                break
+        if done:
+            break
         if frame.lost[0]:
-            rep.line_lost += 1
-            rep.distance_m += float(sim.odometer[0])
+            tally.lost(sim, t)
             frame = sim.reset(poses=poses)
-            if policy_reset is not None:
-                policy_reset()
-            laps_since_reset = 0
-            lap_start_t = t
-            prev_omega = None
-    rep.distance_m += float(sim.odometer[0])
-    rep.simulated_time_s = t
-    rep.rms_cross_track_mm = 1000.0 * math.sqrt(sq_sum / max(rep.steps, 1))
-    rep.mean_speed_m_per_s = rep.distance_m / t if t else 0.0
-    rep.steering_smoothness = turn_changes / max(rep.steps - 1, 1)
-    return rep
+            policy_reset()
+    return tally.finish(sim, t)
 
 
 def along_line(track: Track, trajectory: list) -> tuple[np.ndarray, np.ndarray]:

@@ -35,10 +35,13 @@ class TrainingRun:
     def write_text(self, name: str, text: str) -> None:
         self.path(name).write_text(text)
 
-    def save(self, records: dict, episodes_csv: str | None = None) -> None:
+    def save(self, records: dict, episodes_csv: str | None = None,
+             config: dict | None = None) -> None:
         """Close the metrics, write episodes.csv (the metrics' episodes unless given; none for
-        a learner without episodes, ``episodes_csv=""``), records.json and config.json, and put
-        the folder in place."""
+        a learner without episodes, ``episodes_csv=""``), records.json and config.json (the
+        one given here, else the one given at the start), and put the folder in place."""
+        if config is not None:
+            self.config = config
         self.metrics.close()
         text = self.metrics.csv() if episodes_csv is None else episodes_csv
         names = ["records.json"] + (["episodes.csv"] if text else []) + ["config.json"]
@@ -55,8 +58,12 @@ class TrainingRun:
         tail = f", {TB_DIR}/" if m.tensorboard else (f"; {m.note}" if m.note else "")
         return f"saved {self.out}/{', '.join(self._files)}{tail}"
 
+    def abort(self) -> None:
+        """Leave the folder as it was (nothing after ``save``)."""
+        self.folder.abort()
+
     def __enter__(self) -> "TrainingRun":
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        self.folder.abort()   # nothing after save; else the stage goes and the folder stays
+        self.abort()   # nothing after save; else the stage goes and the folder stays

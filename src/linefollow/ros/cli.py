@@ -248,9 +248,10 @@ def _markers(rospy, args, track):
 def _run_learn(args) -> int:
     _ros_argv(args)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
-    from ..rundir import RunFolder
+    from ..trainrun import TrainingRun
 
-    run = RunFolder(out)   # checked, staged and locked before any learning (rundir.py's policy)
+    # checked, staged and locked before any learning (rundir.py's policy); its config at the end
+    run = TrainingRun(out, {}, tensorboard=False)
     from .rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
@@ -304,7 +305,7 @@ def _learn(rospy, args, run, after: list) -> int:
     print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
           f"{records['learning_time_s']:.1f} s{note}")
     print(learner.table.to_text(), end="")
-    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    print(run.saved())
     return exit_code(records["interrupted"])
 
 
@@ -328,9 +329,7 @@ def _save_learned(rospy, args, run, learner, node, track, cfgs, wall, interrupte
     with run:
         learner.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", learner.table.to_text())
-        run.write_text("episodes.csv", csv_text(learner.episodes))
-        run.write_json("records.json", records)
-        run.write_json("config.json", {
+        run.save(records, csv_text(learner.episodes), config={
             "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
             "seed": args.seed, "qlearning": dataclasses.asdict(cfg),
             "sim": dataclasses.asdict(sim_cfg), "ros": {

@@ -482,5 +482,17 @@ def test_learn_against_a_free_running_world(ros, tmp_path):
     rec = json.loads((out / "records.json").read_text())
     assert rec["episodes"] == 25 and rec["reset_failures"] == 0
     assert rec["stale_skipped"] >= 25            # at least the settle frame after every reset
-    ends = (out / "episodes.csv").read_text()
-    assert "truncated" in ends or "lost" in ends
+    rows = [line.split(",") for line in (out / "episodes.csv").read_text().splitlines()[1:]]
+    steps = {int(r[2]) for r in rows if r[6] == "truncated"}
+    assert steps == {40}, rows                   # the step limit ended some, each at 40 steps
+    assert max(int(r[2]) for r in rows) <= 40    # and none ran longer
+
+
+def test_synthetic_rows_show_each_line_state_or_refuse_the_width():
+    from linefollow.errors import LinefollowError
+    from linefollow.perception import line_state
+    from linefollow.ros.latency import synthetic_images
+
+    assert [line_state(r) for r in synthetic_images(50)] == list(range(8))
+    with pytest.raises(LinefollowError, match="--width 20: too narrow"):
+        synthetic_images(20)

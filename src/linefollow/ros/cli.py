@@ -102,12 +102,23 @@ def _common(p) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from ..config import QLearningConfig
-    from ..options import Parser, add_config_options, add_sim_options, add_track_options
+    from ..options import Parser
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
                             parser_class=Parser)
+    _add_learn(rsub)
+    _add_drive(rsub)
+    _add_sim(rsub)
+    _add_record(rsub)
+    from .launcher import add_launch_parser
+
+    add_launch_parser(rsub)
+
+
+def _add_learn(rsub) -> None:
+    from ..config import QLearningConfig
+    from ..options import add_config_options, add_sim_options
 
     lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
                          description="Q-learning exactly as `linefollow train`, one step per "
@@ -127,6 +138,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     add_sim_options(lp)
     lp.set_defaults(run=_run_learn)
 
+
+def _add_drive(rsub) -> None:
+    from ..options import add_sim_options
+
     dp = rsub.add_parser("drive", help="drive greedily from a Q-table (or a model) over ROS")
     src = dp.add_mutually_exclusive_group(required=True)
     src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy")
@@ -134,6 +149,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     _agent_options(dp)
     add_sim_options(dp)
     dp.set_defaults(run=_run_drive)
+
+
+def _add_sim(rsub) -> None:
+    from ..options import add_sim_options, add_track_options
 
     sp = rsub.add_parser("sim", help="the simulator as a ROS node in place of the Gazebo world")
     add_track_options(sp)
@@ -151,6 +170,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     add_sim_options(sp)
     sp.set_defaults(run=_run_sim)
 
+
+def _add_record(rsub) -> None:
     rp = rsub.add_parser("record", help="record camera, commands and odometry with rosbag")
     rp.add_argument("--out", "-O", type=Path, default=Path("linefollow.bag"), metavar="BAG",
                     help="bag file (default: linefollow.bag)")
@@ -160,10 +181,6 @@ def add_parser(sub, name: str, help_text: str) -> None:
                     help="topics (default: camera/image_raw cmd_vel odom in this namespace, "
                          "/tf /tf_static)")
     rp.set_defaults(run=_run_record)
-
-    from .launcher import add_launch_parser
-
-    add_launch_parser(rsub)
 
 
 def _agent_options(p) -> None:

@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import LinefollowError
+
 
 def synthetic_images(width: int = 50) -> list[np.ndarray]:
     """(1, W) grey rows, one per line state 0-7: road 74 with a 6-pixel black line (none for 7)."""
@@ -42,7 +44,9 @@ def synthetic_images(width: int = 50) -> list[np.ndarray]:
             if state == 6:
                 lo, hi = width - 2, width
             row[0, lo:hi] = 0
-        assert line_state(row) == state, (state, line_state(row))
+        if line_state(row) != state:   # a row too narrow to draw every state apart
+            raise LinefollowError(f"--width {width}: too narrow for a row of each line state "
+                                  f"(state {state} reads as {line_state(row)})")
         rows.append(row)
     return rows
 
@@ -60,7 +64,6 @@ def distinct_table():
 def run(frames: int = 600, rate_hz: float = 60.0, encoding: str = "rgb8", width: int = 50,
         timeout: float = 120.0) -> dict:
     """Median and 99th percentile [ms] of image -> Twist at ``rate_hz``; see the module doc."""
-    from ..errors import LinefollowError
     from .harness import RosMaster, ros_available
 
     why = ros_available()
@@ -174,7 +177,7 @@ def _malformed(Image):
     return bad
 
 
-def feed_main(argv=None) -> int:
+def _feed_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="python -m linefollow.ros.latency feed")
     src = p.add_mutually_exclusive_group(required=True)
     src.add_argument("--synthetic", action="store_true")
@@ -193,89 +196,117 @@ def feed_main(argv=None) -> int:
     p.add_argument("--idle", type=float, default=0.0,
                    help="then stay silent this long and record the Twists that still come")
     p.add_argument("--out", type=Path, required=True)
-    args = p.parse_args(argv)
+    return p
 
-    from ..perception import line_state
+
+class _Feeder:
+    """Publishes images to the node under test and times the Twist that answers each one."""
+
+    def __init__(self, rospy, args):
+        from geometry_msgs.msg import Twist
+        from sensor_msgs.msg import Image
+
+        self.rospy, self.args, self.Image = rospy, args, Image
+        self.got = threading.Event()
+        self.lock = threading.Lock()
+        self.last: dict = {}
+        self.received: list[tuple[float, tuple]] = []
+        self.pub = rospy.Publisher(args.image_topic, Image, queue_size=None, tcp_nodelay=True)
+        self.sub = rospy.Subscriber(args.cmd_topic, Twist, self._on_twist, queue_size=None,
+                                    tcp_nodelay=True)
+
+    def _on_twist(self, msg) -> None:
+        t = time.perf_counter()
+        with self.lock:
+            tw = (msg.linear.x, msg.linear.y, msg.angular.z)
+            self.received.append((t, tw))
+            self.last["t"], self.last["twist"] = t, tw
+        self.got.set()
+
+    def connected(self, timeout_s: float = 30.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not self._connected() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self._connected()
+
+    def _connected(self) -> bool:
+        return self.pub.get_num_connections() >= 1 and self.sub.get_num_connections() >= 1
+
+    def send(self, img, seq: int):
+        """(time sent, latency in ms or None, the answering Twist or None)."""
+        msg = _image_msg(self.Image, img, self.args.encoding, seq, self.rospy.Time.now())
+        self.got.clear()
+        t0 = time.perf_counter()
+        self.pub.publish(msg)
+        ok = self.got.wait(self.args.answer_timeout)
+        with self.lock:
+            if ok:
+                return t0, (self.last["t"] - t0) * 1000.0, self.last["twist"]
+        return t0, None, None
+
+    def warm_up(self) -> tuple[int, int]:
+        """Connections and caches, not counted: (frames answered, frames sent). Rows that see
+        the line, so that a steering Twist (not the stop a node sends while still starting)
+        shows the node is running."""
+        warm = synthetic_images(50)[:7]
+        answered, seq, streak = 0, 0, 0
+        deadline = time.monotonic() + 30
+        while streak < self.args.warmup and time.monotonic() < deadline:
+            _, lat, tw = self.send(warm[seq % 7], seq)
+            seq += 1
+            answered += lat is not None
+            streak = streak + 1 if tw is not None and any(tw) else 0
+        return answered, seq
+
+    def feed(self, frames: list, seq: int) -> tuple[list, int]:
+        """Each frame at the rate asked for: (its record, malformed images answered)."""
+        from ..perception import line_state
+
+        args = self.args
+        period = 1.0 / args.rate if args.rate > 0 else 0.0
+        bad = _malformed(self.Image)
+        out, malformed_answers = [], 0
+        t_next = time.perf_counter()
+        for i, (name, img) in enumerate(frames):
+            if period:
+                delay = t_next - time.perf_counter()
+                if delay > 0:
+                    time.sleep(delay)
+                t_next += period
+            state = line_state(img)
+            _, lat, tw = self.send(img, seq + i)
+            out.append({"name": name, "state": state, "latency_ms": lat, "twist": tw})
+            if args.malformed_every and (i + 1) % args.malformed_every == 0:
+                self.got.clear()
+                self.pub.publish(bad[(i // args.malformed_every) % len(bad)])
+                malformed_answers += self.got.wait(0.05)
+        return out, malformed_answers
+
+    def idle(self, seconds: float) -> list:
+        """The Twists that still come while no image is sent for ``seconds``."""
+        with self.lock:
+            n0 = len(self.received)
+        time.sleep(seconds)
+        with self.lock:
+            return [tw for _, tw in self.received[n0:]]
+
+
+def feed_main(argv=None) -> int:
+    args = _feed_parser().parse_args(argv)
     from .rosutil import init_node
 
     frames = _load_frames(args)
     rospy = init_node("linefollow_feeder", anonymous=True)
-    from geometry_msgs.msg import Twist
-    from sensor_msgs.msg import Image
-
-    got = threading.Event()
-    last = {}
-    lock = threading.Lock()
-    received: list[tuple[float, tuple]] = []
-
-    def on_twist(msg):
-        t = time.perf_counter()
-        with lock:
-            tw = (msg.linear.x, msg.linear.y, msg.angular.z)
-            received.append((t, tw))
-            last["t"], last["twist"] = t, tw
-        got.set()
-
-    pub = rospy.Publisher(args.image_topic, Image, queue_size=None, tcp_nodelay=True)
-    sub = rospy.Subscriber(args.cmd_topic, Twist, on_twist, queue_size=None, tcp_nodelay=True)
-    deadline = time.monotonic() + 30
-    while (pub.get_num_connections() < 1 or sub.get_num_connections() < 1) \
-            and time.monotonic() < deadline:
-        time.sleep(0.01)
-    if pub.get_num_connections() < 1 or sub.get_num_connections() < 1:
+    feeder = _Feeder(rospy, args)
+    if not feeder.connected():
         print("feeder: the node did not connect", file=sys.stderr)
         return 3
-
-    def send(img, seq):
-        msg = _image_msg(Image, img, args.encoding, seq, rospy.Time.now())
-        got.clear()
-        t0 = time.perf_counter()
-        pub.publish(msg)
-        ok = got.wait(args.answer_timeout)
-        with lock:
-            if ok:
-                return t0, (last["t"] - t0) * 1000.0, last["twist"]
-        return t0, None, None
-
-    # Warm-up (connections, caches): not counted. Rows that see the line, so that a steering
-    # Twist (not the stop a node sends while still starting) shows the node is running.
-    warm = synthetic_images(50)[:7]
-    warm_answered, seq, streak = 0, 0, 0
-    deadline = time.monotonic() + 30
-    while streak < args.warmup and time.monotonic() < deadline:
-        _, lat, tw = send(warm[seq % 7], seq)
-        seq += 1
-        warm_answered += lat is not None
-        streak = streak + 1 if tw is not None and any(tw) else 0
-    period = 1.0 / args.rate if args.rate > 0 else 0.0
-    bad = _malformed(Image)
-    out = []
-    malformed_answers = 0
-    t_next = time.perf_counter()
-    for i, (name, img) in enumerate(frames):
-        if period:
-            delay = t_next - time.perf_counter()
-            if delay > 0:
-                time.sleep(delay)
-            t_next += period
-        state = line_state(img)
-        _, lat, tw = send(img, seq + i)
-        out.append({"name": name, "state": state, "latency_ms": lat, "twist": tw})
-        if args.malformed_every and (i + 1) % args.malformed_every == 0:
-            m = bad[(i // args.malformed_every) % len(bad)]
-            got.clear()
-            pub.publish(m)
-            if got.wait(0.05):
-                malformed_answers += 1
-    idle = []
-    if args.idle > 0:
-        with lock:
-            n0 = len(received)
-        time.sleep(args.idle)
-        with lock:
-            idle = [tw for _, tw in received[n0:]]
+    warm_answered, seq = feeder.warm_up()
+    out, malformed_answers = feeder.feed(frames, seq)
+    idle = feeder.idle(args.idle) if args.idle > 0 else []
+    every = args.malformed_every
     args.out.write_text(json.dumps({"frames": out, "malformed_sent": sum(
-        1 for i in range(len(frames)) if args.malformed_every and (i + 1) % args.malformed_every == 0),
+        1 for i in range(len(frames)) if every and (i + 1) % every == 0),
         "malformed_answered": malformed_answers, "idle_twists": idle,
         "warmup_answered": warm_answered}))
     rospy.signal_shutdown("done")

@@ -4,6 +4,7 @@ import pytest
 from linefollow.actions import REWARDS, STOP, wheel_table
 from linefollow.agents.qlearning import QTable, QTableError
 from linefollow.config import ActionConfig, QLearningConfig
+from linefollow.training import draw
 
 
 def test_wheel_table_is_the_originals():
@@ -39,10 +40,9 @@ def test_greedy_stops_when_lost_and_explores_uniformly():
     t = QTable()
     t.q[3, 4] = 1.0
     assert list(t.greedy(np.array([3, 7]))) == [4, STOP]
-    rng = np.random.default_rng(0)
-    acts = t.act(np.full(7000, 3), 1.0, rng)
+    u, acts = draw(np.random.default_rng(0), 7000)   # what every loop explores with
     counts = np.bincount(acts, minlength=7)
-    assert counts.min() > 850 and acts.max() < 7
+    assert counts.min() > 850 and acts.max() < 7 and 0 <= u.min() and u.max() < 1
 
 
 def test_save_load_round_trip_and_bad_files(tmp_path):

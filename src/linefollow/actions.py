@@ -40,7 +40,3 @@ def wheel_table(cfg: ActionConfig) -> np.ndarray:
         table[6 - a] = (sp - d, sp + d)      # its mirror
     table[STOP] = (0.0, 0.0)
     return table
-
-
-def reward(states: np.ndarray) -> np.ndarray:
-    return REWARDS[states]

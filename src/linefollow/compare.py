@@ -209,7 +209,7 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
     for tr in tracks:
         t = robustness.track(tr)
         for name, factory in drivers.items():
-            # Lap budget: at least half the Q-table's base speed, so slow drivers get their time.
+            # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
             rep = drive(t, factory(), laps=laps, sim_cfg=cfg)
             rows[name].add(rep)
     return [r.metrics() for r in rows.values()]

@@ -60,8 +60,10 @@ class TrainResult:
 DRAW_CHUNK = 4096
 
 
-def _draw(rng: np.random.Generator, count: int,
-          num_actions: int = NUM_ACTIONS) -> tuple[np.ndarray, np.ndarray]:
+def draw(rng: np.random.Generator, count: int,
+         num_actions: int = NUM_ACTIONS) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` exploration numbers: (uniform in [0, 1) against epsilon, a random action).
+    Every form of the Q-learning loop draws them this way, so one seed gives one table."""
     return rng.random(count), rng.integers(0, num_actions, size=count)
 
 
@@ -166,7 +168,7 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task) ->
         active = episode < cfg.episodes
         for i in np.flatnonzero(active & (pos >= avail)):
             count = min(cfg.max_steps - int(sim.steps[i]), DRAW_CHUNK)
-            u[i, :count], k[i, :count] = _draw(rng, count, task.num_actions)
+            u[i, :count], k[i, :count] = draw(rng, count, task.num_actions)
             pos[i], avail[i] = 0, count
         explore = u[rows, pos] < epsilon
         action = np.where(explore, k[rows, pos], table.greedy(state))
@@ -221,7 +223,7 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         end = 0
         while end == 0:
             count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
-            u, k = _draw(rng, count)
+            u, k = draw(rng, count)
             _, end, r, state = _kernels.qlearning_run(
                 table.q, table.alpha, table.gamma, epsilon, u, k, sim.wheels, REWARDS,
                 cfg.max_steps, state, dt, wr, ws, robots, camera, floor, line, image)

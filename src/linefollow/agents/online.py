@@ -35,7 +35,7 @@ import numpy as np
 from ..actions import REWARDS, STOP
 from ..config import QLearningConfig
 from ..perception import LOST
-from ..training import DRAW_CHUNK, Episode, _draw
+from ..training import DRAW_CHUNK, Episode, draw
 from .qlearning import QTable
 
 
@@ -125,7 +125,7 @@ class OnlineLearner:
     def _choose(self, state: int) -> int:
         if self._pos >= len(self._u):
             count = min(self.cfg.max_steps - self._steps, DRAW_CHUNK)
-            self._u, self._k = _draw(self.rng, count)
+            self._u, self._k = draw(self.rng, count)
             self._pos = 0
         u, k = self._u[self._pos], int(self._k[self._pos])
         self._pos += 1

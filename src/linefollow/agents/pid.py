@@ -10,7 +10,7 @@ around a base wheel speed: ``right = base + omega b / (2 r)``, ``left = base - o
 (rad/s, the plugin's convention). With no line in the row it turns at ``max_turn`` towards the
 side the line was last seen on, and the integral is cleared.
 
-The gains are tuned by ``tune`` (``linefollow compare --tune-pid``): a grid over kp and kd
+The gains are tuned by ``tune`` (called from Python; no command runs it): a grid over kp and kd
 (ki = 0, see docs/fidelity.md) on race_city and five seeded random tracks that no evaluation
 suite uses, driving one lap each under the default (calibrated) simulator; the gains that lose
 the line least, then have the least RMS cross-track error, win.

@@ -53,13 +53,6 @@ class QTable:
         best = np.argmax(self.q[np.minimum(states, LOST - 1)], axis=-1)
         return np.where(states == LOST, STOP, best)
 
-    def act(self, states: np.ndarray, epsilon: float, rng: np.random.Generator) -> np.ndarray:
-        """Epsilon-greedy: a uniformly random steering action with probability epsilon."""
-        states = np.asarray(states)
-        explore = rng.random(states.shape) < epsilon
-        random_actions = rng.integers(0, NUM_ACTIONS, size=states.shape)
-        return np.where(explore, random_actions, self.greedy(states))
-
     def update(self, s: np.ndarray, a: np.ndarray, r: np.ndarray, s2: np.ndarray,
                terminal: np.ndarray) -> None:
         """Q[s,a] = (1 - alpha) Q[s,a] + alpha (r + gamma max Q[s']), max Q[s'] = 0 if terminal.

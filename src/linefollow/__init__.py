@@ -14,13 +14,15 @@ def _register() -> None:
         from gymnasium.envs.registration import register, registry
     except ImportError:  # gymnasium is a dependency, but keep `import linefollow` working
         return
+    from .config import STEP_LIMIT
+
     if "linefollow/LineFollow-v0" not in registry:
-        # The step limit is Gymnasium's (max_episode_steps, default 3500 = about three laps):
+        # The step limit is Gymnasium's (max_episode_steps, default config.STEP_LIMIT):
         # gym.make(..., max_episode_steps=M) then ends episodes at M, and make_vec hands M to
         # the vector env. An explicit max_steps=... still limits the env itself.
         register(id="linefollow/LineFollow-v0", entry_point="linefollow.env:LineFollowEnv",
                  vector_entry_point="linefollow.env:LineFollowVectorEnv",
-                 max_episode_steps=3500, kwargs={"max_steps": None})
+                 max_episode_steps=STEP_LIMIT, kwargs={"max_steps": None})
 
 
 _register()

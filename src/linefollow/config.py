@@ -16,6 +16,9 @@ from .errors import LinefollowError
 
 # The largest seed (numpy's and torch's generators take 64-bit seeds; torch's signed).
 MAX_SEED = 2**63 - 1
+# The step limit of an episode (about three laps at 15 rad/s): the learners' --max-steps, the
+# simulator's and the Gymnasium env's default, declared once here.
+STEP_LIMIT = 3500
 # The longest drive [simulated s] --max-time may ask for (about 2.8 M frames at 14 frames/s).
 MAX_DRIVE_TIME_S = 2e5
 
@@ -124,7 +127,7 @@ class QLearningConfig(_Checked):
     epsilon_decay: float = _f(0.001, "per-episode decay rate of epsilon", 0.0, 100.0)
     # The original had no step limit, so a good driver's episode never ended. About three laps of
     # race_city at 15 rad/s (49 m at 0.6 m/s and 14 frames/s = 1143 steps per lap).
-    max_steps: int = _f(3500, "steps after which an episode is truncated", 1, 10**9)
+    max_steps: int = _f(STEP_LIMIT, "steps after which an episode is truncated", 1, 10**9)
     random_start: bool = _f(False, "start each episode at a random one of the original's poses on the line")
 
     def epsilon(self, episode: int) -> float:
@@ -246,7 +249,7 @@ class DQNConfig(_Checked):
                   "(one-hot line state)")
     k: int = _f(4, "camera rows stacked in the input (obs rows)", 1, 64)
     num_envs: int = _f(1, "robots collecting experience in one batched simulator", 1, 4096)
-    max_steps: int = _f(3500, "steps after which an episode is truncated (not terminal: bootstrapped)",
+    max_steps: int = _f(STEP_LIMIT, "steps after which an episode is truncated (not terminal: bootstrapped)",
                         1, 10**9)
     random_start: bool = _f(False, "start each episode at a random one of the track's start poses")
     start_lateral: float = _f(0.03, "start up to this far left or right of the start pose [m]", 0.0,

@@ -25,7 +25,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from . import config, modes
-from .config import SimConfig
+from .config import STEP_LIMIT, SimConfig
 from .modes import OBS_MODES  # noqa: F401 - the public name of the observation modes
 from .sim import Frame, Simulator
 from .track import Pose, Track, load_track
@@ -37,7 +37,7 @@ class _DefaultSteps(int):
     """The default step limit: an int that ``gym.make(..., max_episode_steps=M)`` overrides."""
 
 
-MAX_STEPS = _DefaultSteps(3500)   # about three laps at 15 rad/s
+MAX_STEPS = _DefaultSteps(STEP_LIMIT)   # about three laps at 15 rad/s
 # gymnasium.utils.play: a/d left/right, q/e sharp, w forward, w+a / w+d slightly (noop=3)
 KEYS_TO_ACTION = {("q",): 0, ("a",): 1, ("a", "w"): 2, ("w",): 3, ("d", "w"): 4, ("d",): 5,
                   ("e",): 6}

@@ -22,7 +22,7 @@ import numpy as np
 from . import _kernels, perception, robot
 from .actions import REWARDS, wheel_table
 from .camera import Camera
-from .config import SimConfig
+from .config import STEP_LIMIT, SimConfig
 from .track import BEYOND_ROAD, Pose, Track
 
 
@@ -47,7 +47,7 @@ class Simulator:
     """Kinematic three_pi robots with one-row cameras on a track."""
 
     def __init__(self, track: Track, num_robots: int = 1, cfg: SimConfig | None = None,
-                 max_steps: int | None = 3500, backend: str | None = None):
+                 max_steps: int | None = STEP_LIMIT, backend: str | None = None):
         if num_robots < 1:
             raise ValueError("num_robots must be at least 1")
         if not track.start_poses:

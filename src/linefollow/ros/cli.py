@@ -19,28 +19,7 @@ from pathlib import Path
 
 from .. import argtypes
 from ..errors import LinefollowError
-
-# option -> default (the original's names, relative): also read as private ROS parameters ~name.
-# The numeric ones are typed and checked in params.py.
-AGENT_PARAMS = {
-    "image_topic": "camera/image_raw",
-    "cmd_topic": "cmd_vel",
-    "set_model_state": "gazebo/set_model_state",
-    "model_name": "three_pi",
-    "reference_frame": "world",
-    "twist": "wheels",
-    "reset": "service",
-}
-SIM_PARAMS = {
-    "image_topic": "camera/image_raw",
-    "cmd_topic": "cmd_vel",
-    "odom_topic": "odom",
-    "set_model_state": "gazebo/set_model_state",
-    "reset_world": "gazebo/reset_world",
-    "model_name": "three_pi",
-    "encoding": "rgb8",
-    "twist": "wheels",
-}
+from .params import AGENT_PARAMS, SIM_PARAMS  # the names' defaults; numbers typed there too
 
 
 def _pose(text: str) -> tuple[float, float, float]:

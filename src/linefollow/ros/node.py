@@ -42,27 +42,31 @@ from .convert import (
     row_state,
     yaw_to_quaternion,
 )
+from .params import AGENT_PARAMS, AgentNumbers
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
 
 
+_NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once in params.py
+
+
 @dataclass
 class NodeOptions:
-    image_topic: str = "camera/image_raw"     # relative: resolved in the node's namespace
-    cmd_topic: str = "cmd_vel"
-    set_model_state: str = "gazebo/set_model_state"
-    model_name: str = "three_pi"
-    reference_frame: str = "world"
+    image_topic: str = _NAMES["image_topic"]     # relative: resolved in the node's namespace
+    cmd_topic: str = _NAMES["cmd_topic"]
+    set_model_state: str = _NAMES["set_model_state"]
+    model_name: str = _NAMES["model_name"]
+    reference_frame: str = _NAMES["reference_frame"]
     convention: TwistConvention = field(default_factory=TwistConvention)
-    reset: str = "service"                 # "service" or "none"
-    reset_pose: tuple[float, float, float] = (-0.9032014349, -6.22487658223, 0.0)
+    reset: str = _NAMES["reset"]                 # "service" or "none"
+    reset_pose: tuple[float, float, float] = (-0.9032014349, -6.22487658223, 0.0)  # race_city's
     reset_z: float = RESET_Z
-    watchdog: float = 0.5                  # s without a valid frame -> stop
-    settle_frames: int = 0                 # extra frames skipped after a reset
-    service_timeout: float = 10.0
+    watchdog: float = _NUMBERS.watchdog          # s without a valid frame -> stop
+    settle_frames: int = _NUMBERS.settle_frames  # extra frames skipped after a reset
+    service_timeout: float = _NUMBERS.service_timeout
     reset_at_start: bool = True            # learning: start the first episode from the start pose
     log_every: int = 0                     # learning: a progress line every N episodes (0: none)
-    max_wheel_speed: float = 60.0          # |wheel speed| published at most [rad/s]
+    max_wheel_speed: float = _NUMBERS.max_wheel_speed   # |wheel speed| published at most [rad/s]
 
 
 # -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------

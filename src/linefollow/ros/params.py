@@ -13,6 +13,29 @@ from dataclasses import dataclass
 
 from ..config import ConfigError, PhysicsConfig, _Checked, _f
 
+# option -> default (the original's names, relative so that namespaces work), each also read as
+# the private ROS parameter ~name. The command line (cli.py) and the nodes' options
+# (node.NodeOptions, simnode.SimOptions) take their defaults from here.
+AGENT_PARAMS = {
+    "image_topic": "camera/image_raw",
+    "cmd_topic": "cmd_vel",
+    "set_model_state": "gazebo/set_model_state",
+    "model_name": "three_pi",
+    "reference_frame": "world",
+    "twist": "wheels",
+    "reset": "service",
+}
+SIM_PARAMS = {
+    "image_topic": "camera/image_raw",
+    "cmd_topic": "cmd_vel",
+    "odom_topic": "odom",
+    "set_model_state": "gazebo/set_model_state",
+    "reset_world": "gazebo/reset_world",
+    "model_name": "three_pi",
+    "encoding": "rgb8",
+    "twist": "wheels",
+}
+
 
 def _twist_scale():
     """The field both nodes share (declared once)."""

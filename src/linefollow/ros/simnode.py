@@ -40,26 +40,29 @@ from ..camera import to_rgb
 from ..sim import Simulator
 from ..track import Pose, Track
 from .convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
+from .params import SIM_PARAMS, SimNumbers
+
+_NAMES, _NUMBERS = SIM_PARAMS, SimNumbers()   # the defaults, declared once in params.py
 
 
 @dataclass
 class SimOptions:
-    image_topic: str = "camera/image_raw"       # relative: resolved in the node's namespace
-    cmd_topic: str = "cmd_vel"
-    odom_topic: str = "odom"
-    set_model_state: str = "gazebo/set_model_state"
-    reset_world: str = "gazebo/reset_world"
-    model_name: str = "three_pi"
+    image_topic: str = _NAMES["image_topic"]       # relative: resolved in the node's namespace
+    cmd_topic: str = _NAMES["cmd_topic"]
+    odom_topic: str = _NAMES["odom_topic"]
+    set_model_state: str = _NAMES["set_model_state"]
+    reset_world: str = _NAMES["reset_world"]
+    model_name: str = _NAMES["model_name"]
     frame_prefix: str = ""                      # "robot1/" in namespace /robot1
     camera_frame: str = "camera"
     world_frame: str = "odom"
     base_frame: str = "base_link"
-    encoding: str = "rgb8"
+    encoding: str = _NAMES["encoding"]
     convention: TwistConvention = field(default_factory=TwistConvention)
     sim_time: bool = False
-    real_time_factor: float = 0.0          # with sim time: 0 = as fast as possible
+    real_time_factor: float = _NUMBERS.real_time_factor   # with sim time: 0 = as fast as possible
     lockstep: bool = True
-    lockstep_timeout: float = 1.0
+    lockstep_timeout: float = _NUMBERS.lockstep_timeout
     max_frames: int = 0                    # 0 = until shut down
     spawn: Pose | None = None
 

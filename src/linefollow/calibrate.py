@@ -36,6 +36,7 @@ import numpy as np
 
 from .argtypes import int_in
 from .config import PhysicsConfig, SimConfig
+from .perception import middle_rows
 
 FITTED = ("latency", "wheel_slip", "lateral_friction")
 DEFAULT_GRID = {
@@ -90,10 +91,10 @@ def hand_sets(sim_cfg: SimConfig, max_time_s: float = 120.0, track=None) -> list
     lost = [False] * n
     done = np.zeros(n, dtype=bool)
     wheels = np.zeros((n, 2))
-    row = frame.image.shape[1] // 2
     for step in range(int(math.ceil(max_time_s / sim.dt))):
+        rows = middle_rows(frame.image)
         for i, c in enumerate(ctrls):
-            wheels[i] = c.wheels(frame.image[i:i + 1, row, :])[0] if not done[i] else 0.0
+            wheels[i] = c.wheels(rows[i:i + 1])[0] if not done[i] else 0.0
         frame = sim.step_wheels(wheels)
         t = (step + 1) * sim.dt
         laps = sim.laps

@@ -16,7 +16,7 @@ from .actions import wheel_table
 from .agents.qlearning import QTable
 from .config import MAX_DRIVE_TIME_S, SimConfig
 from .errors import LinefollowError
-from .perception import LOST
+from .perception import LOST, middle_rows
 from .sim import Frame, Simulator
 from .track import Pose, Track
 
@@ -77,8 +77,7 @@ class HandPolicy:
         self.controller = controller
 
     def wheels(self, frame: Frame) -> np.ndarray:
-        img = frame.image
-        return self.controller.wheels(img[:, img.shape[1] // 2, :])
+        return self.controller.wheels(middle_rows(frame.image))
 
 
 @dataclass

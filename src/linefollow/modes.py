@@ -23,7 +23,7 @@ from gymnasium import spaces
 
 from .actions import NUM_ACTIONS, STOP, wheel_table
 from .config import ActionConfig, RewardConfig, SimConfig
-from .perception import NUM_STATES
+from .perception import NUM_STATES, middle_rows
 
 OBS_MODES = ("state", "row", "rows")
 ACTION_MODES = ("steer", "steer-speed", "wheels")
@@ -80,7 +80,7 @@ class Observation:
 
     def row(self, frame) -> np.ndarray:
         """(N, W) grey camera rows: the middle row of each robot's image."""
-        return frame.image[:, frame.image.shape[1] // 2]
+        return middle_rows(frame.image)
 
     # per camera mode
     def camera_space(self) -> spaces.Space:

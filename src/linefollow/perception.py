@@ -41,6 +41,12 @@ class ImageError(LinefollowError):
     """An image that perception cannot read (wrong shape, type or channel count)."""
 
 
+def middle_rows(images: np.ndarray) -> np.ndarray:
+    """(N, W) grey rows: the middle row of each of N simulated camera images (N, H, W), the row
+    the original's perception reads."""
+    return images[:, images.shape[1] // 2]
+
+
 def middle_row(image: np.ndarray) -> np.ndarray:
     """The row perception reads, as (W,) grey or (W, C) colour, from one image of any layout.
 

@@ -49,9 +49,7 @@ class Decision:
 class OnlineLearner:
     def __init__(self, cfg: QLearningConfig = QLearningConfig(), table: QTable | None = None,
                  seed: int = 0):
-        if cfg.episodes < 1 or cfg.max_steps < 1:
-            raise ValueError("episodes and max_steps must be at least 1")
-        self.cfg = cfg
+        self.cfg = cfg   # its ranges (episodes, max_steps >= 1) are QLearningConfig's checks
         self.table = table if table is not None else QTable(alpha=cfg.alpha, gamma=cfg.gamma)
         self.rng = np.random.default_rng(seed)
         self.episodes: list[Episode] = []

@@ -67,8 +67,7 @@ class PIDPolicy:
         return np.where(seen, (centre - (width - 1) / 2.0) / (width / 2.0), 0.0), seen
 
     def wheels(self, frame) -> np.ndarray:
-        img = frame.image
-        e, seen = self.errors(img[:, img.shape[1] // 2, :])
+        e, seen = self.errors(perception.middle_rows(frame.image))
         g = self.gains
         n = len(e)
         if self._prev is None or len(self._prev) != n:

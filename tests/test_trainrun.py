@@ -23,12 +23,16 @@ def test_a_saved_run_holds_the_learners_files_and_the_three_records(tmp_path):
     assert run.saved() == f"saved {out}/table.txt, records.json, episodes.csv, config.json"
 
 
-def test_a_config_given_at_save_and_a_learner_without_episodes(tmp_path):
+def test_a_config_given_at_save_and_a_learner_with_generations_not_episodes(tmp_path):
     out = tmp_path / "run"
     with TrainingRun(out, {}, tensorboard=False) as run:
-        run.save({"generations": 1}, episodes_csv="", config={"algo": "late"})
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "records.json"]
+        run.save({"generations": 1}, "generation,best\n0,1.0\n", config={"algo": "late"},
+                 csv_name="generations.csv")
+    assert sorted(p.name for p in out.iterdir()) == ["config.json", "generations.csv",
+                                                     "records.json"]
     assert json.loads((out / "config.json").read_text()) == {"algo": "late"}
+    assert (out / "generations.csv").read_text() == "generation,best\n0,1.0\n"
+    assert run.saved() == f"saved {out}/records.json, generations.csv, config.json"
 
 
 def test_a_run_that_fails_before_save_leaves_the_old_folder(tmp_path):

@@ -36,17 +36,17 @@ class TrainingRun:
         self.path(name).write_text(text)
 
     def save(self, records: dict, episodes_csv: str | None = None,
-             config: dict | None = None) -> None:
-        """Close the metrics, write episodes.csv (the metrics' episodes unless given; none for
-        a learner without episodes, ``episodes_csv=""``), records.json and config.json (the
-        one given here, else the one given at the start), and put the folder in place."""
+             config: dict | None = None, csv_name: str = "episodes.csv") -> None:
+        """Close the metrics, write records.json, episodes.csv (the metrics' episodes unless
+        given; a learner without episodes gives its own table and ``csv_name``) and
+        config.json (the one given here, else the one given at the start), and put the folder
+        in place."""
         if config is not None:
             self.config = config
         self.metrics.close()
         text = self.metrics.csv() if episodes_csv is None else episodes_csv
-        names = ["records.json"] + (["episodes.csv"] if text else []) + ["config.json"]
-        if text:
-            self.folder.write_text("episodes.csv", text)
+        names = ["records.json", csv_name, "config.json"]
+        self.folder.write_text(csv_name, text)
         self.folder.write_json("records.json", records)
         self.folder.write_json("config.json", self.config)
         self._files += names

@@ -316,8 +316,8 @@ def _run_cem(args) -> int:
         if bar is not None:
             bar.close()
         dqn.save_model(result.model, run.path("model.pt"))
-        run.write_text("generations.csv", result.generations_csv())
-        run.save({"algo": "cem", "seed": args.seed, **result.records()}, episodes_csv="")
+        run.save({"algo": "cem", "seed": args.seed, **result.records()},
+                 result.generations_csv(), csv_name="generations.csv")
     r = result.records()
     print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
           f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){_interrupted_note(result)}; "

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .agents.hand import DEFAULT_SPEEDS
 from .argtypes import float_in, int_in, seed
 from .config import PhysicsConfig, SimConfig
 from .errors import LinefollowError
@@ -160,7 +161,7 @@ class Row:
 DRIVERS = ("hand", "pid", "q-table", "dqn")
 
 
-def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.5",
+def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
                  pid_speed: float | None = None, q_table: Path | None = None, q_seed: int = 0,
                  model: Path | None = None, which=("hand", "pid", "q-table", "dqn")):
     """name -> a factory of a fresh policy (policies with memory start clean on each track)."""
@@ -176,9 +177,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = "33.5,30.1,28.7,27.3,26.
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
     if "q-table" in which:
         if q_table is not None:   # a q-speed table is driven with its own speed states
-            from .cli import _trained_config
+            from .options import trained_config
 
-            table_driver = table_policy(q_table, _trained_config(q_table), sim_cfg)
+            table_driver = table_policy(q_table, trained_config(q_table), sim_cfg)
         else:
             from .track import race_city
             from .training import train_qlearning
@@ -208,7 +209,7 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
     for tr in tracks:
         t = robustness.track(tr)
         for name, factory in drivers.items():
-            # Lap budget: at least half the Q-table's base speed, so slow drivers get their time.
+            # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
             rep = drive(t, factory(), laps=laps, sim_cfg=cfg)
             rows[name].add(rep)
     return [r.metrics() for r in rows.values()]
@@ -270,7 +271,7 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from .cli import add_sim_options
+    from .options import add_sim_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     where = p.add_mutually_exclusive_group()
@@ -280,7 +281,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                        help=f"N seeded random tracks never used in training (random:{SUITE_SEED}...)")
     p.add_argument("--laps", type=int_in(1, 10_000), default=None,
                    help="laps per track (default: 3 on one track, 1 per suite track)")
-    p.add_argument("--hand-speeds", default="33.5,30.1,28.7,27.3,26.5", metavar="B,b,m,s,S",
+    p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller speeds in rad/s (default: the fastest recorded set)")
     p.add_argument("--pid-speed", type=float_in(0.0, 1e4), default=None, metavar="W",
                    help="PID base wheel speed in rad/s (default: --speed, 15)")
@@ -332,7 +333,7 @@ def command_line(args) -> str:
 
 
 def run(args) -> int:
-    from .cli import sim_config_from_options
+    from .options import sim_config_from_options
     from .track import load_track
 
     sim_cfg = sim_config_from_options(args)

@@ -35,7 +35,7 @@ import numpy as np
 from ..actions import REWARDS, STOP
 from ..config import QLearningConfig
 from ..perception import LOST
-from ..training import DRAW_CHUNK, Episode, _draw
+from ..training import DRAW_CHUNK, Episode, draw
 from .qlearning import QTable
 
 
@@ -49,9 +49,7 @@ class Decision:
 class OnlineLearner:
     def __init__(self, cfg: QLearningConfig = QLearningConfig(), table: QTable | None = None,
                  seed: int = 0):
-        if cfg.episodes < 1 or cfg.max_steps < 1:
-            raise ValueError("episodes and max_steps must be at least 1")
-        self.cfg = cfg
+        self.cfg = cfg   # its ranges (episodes, max_steps >= 1) are QLearningConfig's checks
         self.table = table if table is not None else QTable(alpha=cfg.alpha, gamma=cfg.gamma)
         self.rng = np.random.default_rng(seed)
         self.episodes: list[Episode] = []
@@ -125,7 +123,7 @@ class OnlineLearner:
     def _choose(self, state: int) -> int:
         if self._pos >= len(self._u):
             count = min(self.cfg.max_steps - self._steps, DRAW_CHUNK)
-            self._u, self._k = _draw(self.rng, count)
+            self._u, self._k = draw(self.rng, count)
             self._pos = 0
         u, k = self._u[self._pos], int(self._k[self._pos])
         self._pos += 1

@@ -10,7 +10,7 @@ around a base wheel speed: ``right = base + omega b / (2 r)``, ``left = base - o
 (rad/s, the plugin's convention). With no line in the row it turns at ``max_turn`` towards the
 side the line was last seen on, and the integral is cleared.
 
-The gains are tuned by ``tune`` (``linefollow compare --tune-pid``): a grid over kp and kd
+The gains are tuned by ``tune`` (called from Python; no command runs it): a grid over kp and kd
 (ki = 0, see docs/fidelity.md) on race_city and five seeded random tracks that no evaluation
 suite uses, driving one lap each under the default (calibrated) simulator; the gains that lose
 the line least, then have the least RMS cross-track error, win.
@@ -67,8 +67,7 @@ class PIDPolicy:
         return np.where(seen, (centre - (width - 1) / 2.0) / (width / 2.0), 0.0), seen
 
     def wheels(self, frame) -> np.ndarray:
-        img = frame.image
-        e, seen = self.errors(img[:, img.shape[1] // 2, :])
+        e, seen = self.errors(perception.middle_rows(frame.image))
         g = self.gains
         n = len(e)
         if self._prev is None or len(self._prev) != n:

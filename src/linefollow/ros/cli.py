@@ -19,28 +19,7 @@ from pathlib import Path
 
 from .. import argtypes
 from ..errors import LinefollowError
-
-# option -> default (the original's names, relative): also read as private ROS parameters ~name.
-# The numeric ones are typed and checked in params.py.
-AGENT_PARAMS = {
-    "image_topic": "camera/image_raw",
-    "cmd_topic": "cmd_vel",
-    "set_model_state": "gazebo/set_model_state",
-    "model_name": "three_pi",
-    "reference_frame": "world",
-    "twist": "wheels",
-    "reset": "service",
-}
-SIM_PARAMS = {
-    "image_topic": "camera/image_raw",
-    "cmd_topic": "cmd_vel",
-    "odom_topic": "odom",
-    "set_model_state": "gazebo/set_model_state",
-    "reset_world": "gazebo/reset_world",
-    "model_name": "three_pi",
-    "encoding": "rgb8",
-    "twist": "wheels",
-}
+from .params import AGENT_PARAMS, SIM_PARAMS  # the names' defaults; numbers typed there too
 
 
 def _pose(text: str) -> tuple[float, float, float]:
@@ -102,12 +81,23 @@ def _common(p) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from ..cli import _Parser, add_config_options, add_sim_options, add_track_options
-    from ..config import QLearningConfig
+    from ..options import Parser
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
-                            parser_class=_Parser)
+                            parser_class=Parser)
+    _add_learn(rsub)
+    _add_drive(rsub)
+    _add_sim(rsub)
+    _add_record(rsub)
+    from .launcher import add_launch_parser
+
+    add_launch_parser(rsub)
+
+
+def _add_learn(rsub) -> None:
+    from ..config import QLearningConfig
+    from ..options import add_config_options, add_sim_options
 
     lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
                          description="Q-learning exactly as `linefollow train`, one step per "
@@ -127,6 +117,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     add_sim_options(lp)
     lp.set_defaults(run=_run_learn)
 
+
+def _add_drive(rsub) -> None:
+    from ..options import add_sim_options
+
     dp = rsub.add_parser("drive", help="drive greedily from a Q-table (or a model) over ROS")
     src = dp.add_mutually_exclusive_group(required=True)
     src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy")
@@ -134,6 +128,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     _agent_options(dp)
     add_sim_options(dp)
     dp.set_defaults(run=_run_drive)
+
+
+def _add_sim(rsub) -> None:
+    from ..options import add_sim_options, add_track_options
 
     sp = rsub.add_parser("sim", help="the simulator as a ROS node in place of the Gazebo world")
     add_track_options(sp)
@@ -151,6 +149,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     add_sim_options(sp)
     sp.set_defaults(run=_run_sim)
 
+
+def _add_record(rsub) -> None:
     rp = rsub.add_parser("record", help="record camera, commands and odometry with rosbag")
     rp.add_argument("--out", "-O", type=Path, default=Path("linefollow.bag"), metavar="BAG",
                     help="bag file (default: linefollow.bag)")
@@ -161,13 +161,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                          "/tf /tf_static)")
     rp.set_defaults(run=_run_record)
 
-    from .launcher import add_launch_parser
-
-    add_launch_parser(rsub)
-
 
 def _agent_options(p) -> None:
-    from ..cli import add_track_options
+    from ..options import add_track_options
 
     add_track_options(p)
     p.add_argument("--reset-pose", type=_pose, default=None, metavar="X,Y[,YAW]",
@@ -248,9 +244,10 @@ def _markers(rospy, args, track):
 def _run_learn(args) -> int:
     _ros_argv(args)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
-    from ..rundir import RunFolder
+    from ..trainrun import TrainingRun
 
-    run = RunFolder(out)   # checked, staged and locked before any learning (rundir.py's policy)
+    # checked, staged and locked before any learning (rundir.py's policy); its config at the end
+    run = TrainingRun(out, {}, tensorboard=False)
     from .rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
@@ -272,8 +269,8 @@ def _learn(rospy, args, run, after: list) -> int:
     out = run.out
     from ..actions import wheel_table
     from ..agents.online import OnlineLearner
-    from ..cli import config_from_options, load_track_from, sim_config_from_options
     from ..config import QLearningConfig
+    from ..options import config_from_options, load_track_from, sim_config_from_options
     from .node import AgentNode, LearnBrain
     from .rosutil import exit_code
 
@@ -304,7 +301,7 @@ def _learn(rospy, args, run, after: list) -> int:
     print(f"learned {records['episodes']} episodes, {records['steps']} steps over ROS in "
           f"{records['learning_time_s']:.1f} s{note}")
     print(learner.table.to_text(), end="")
-    print(f"saved {out}/q_table.npy, q_table.txt, records.json, episodes.csv, config.json")
+    print(run.saved())
     return exit_code(records["interrupted"])
 
 
@@ -328,9 +325,7 @@ def _save_learned(rospy, args, run, learner, node, track, cfgs, wall, interrupte
     with run:
         learner.table.save(run.path("q_table.npy"))
         run.write_text("q_table.txt", learner.table.to_text())
-        run.write_text("episodes.csv", csv_text(learner.episodes))
-        run.write_json("records.json", records)
-        run.write_json("config.json", {
+        run.save(records, csv_text(learner.episodes), config={
             "algo": "qlearning", "transport": "ros", "track": args.track, "scale": args.scale,
             "seed": args.seed, "qlearning": dataclasses.asdict(cfg),
             "sim": dataclasses.asdict(sim_cfg), "ros": {
@@ -355,9 +350,9 @@ def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
 
 
 def _drive_brain(args):
-    from ..cli import _trained_config, trained_sim_config
+    from ..options import trained_config, trained_sim_config
 
-    sim_cfg = trained_sim_config(args, _trained_config(args.q_table or args.model))
+    sim_cfg = trained_sim_config(args, trained_config(args.q_table or args.model))
     if args.q_table is not None:
         from ..actions import wheel_table
         from ..agents.qlearning import QTable
@@ -371,18 +366,14 @@ def _drive_brain(args):
 
 def load_dqn_policy(path: Path, sim_cfg):
     """A model.pt's greedy policy (drive and replay), or one line saying how to install torch."""
-    import importlib
+    from .. import dqn  # torch itself only when the model is read (dqn.load_model)
 
-    try:
-        dqn = importlib.import_module("..dqn", __package__)
-    except ModuleNotFoundError as exc:
-        raise LinefollowError(f"--model needs linefollow.dqn ({exc})") from exc
     return dqn.load_policy(path, sim_cfg)
 
 
 def _run_drive(args) -> int:
     _ros_argv(args)
-    from ..cli import load_track_from
+    from ..options import load_track_from
     from .rosutil import exit_code, forget_private_params, import_rospy, init_node
 
     import_rospy()
@@ -434,7 +425,7 @@ def _sim_options(rospy, args, sim_cfg):
 
 def _run_sim(args) -> int:
     _ros_argv(args)
-    from ..cli import load_track_from, sim_config_from_options
+    from ..options import load_track_from, sim_config_from_options
     from .rosutil import exit_code, forget_private_params, init_node
 
     sim_cfg = sim_config_from_options(args)

@@ -74,6 +74,8 @@ def test_backends_agree_step_by_step_with_resets(race_city, physics):
 
 
 @needs_numba
+@pytest.mark.skipif(_kernels.THREADS < 2, reason="one numba thread (NUMBA_NUM_THREADS=1): "
+                    "the step is never split over threads")
 def test_backends_agree_at_large_n_on_the_threaded_path(race_city):
     n = 2 * _kernels.PARALLEL_FROM + 3              # split over threads when there are several
     a, b, resets = _run_both(race_city, n, 40, seed=2, threads=True)

@@ -7,19 +7,24 @@ numbers (``tests/test_backends.py`` checks it). numpy alone is the reference; th
 because a step's many small numpy operations cost microseconds each, which dominates at N = 1
 and at large N (``make bench`` shows both).
 
-Arguments travel in tuples, built once by ``Simulator._kernel_args``:
+Arguments travel in named tuples (numba compiles them; the fields are read by name), built once
+by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 
-* ``robots``: x, y, yaw, seg, s_near, progress, cross, odometer, steps (arrays over robots)
-* ``camera``: ground_x, ground_y, hits, row_start, width, bounds, line_max, lost, beyond,
-  scratch (THREADS rows of one int64 per pixel; ``_look`` uses row 0)
-* ``floor``: image, x_min, y_max, texel
-* ``line``: points, seg_dir, seg_len, seg_s, length, max_walk (bound of the projection walk)
+* ``Robots``: the pose and line-tracking arrays over robots and the drivetrain's state
+* ``Drive``: the drivetrain's parameters (``robot.Drivetrain.params``), frame length included
+* ``Eye``: the camera's floor points and perception's constants
+* ``Floor``: the floor texture and where it lies
+* ``Line``: the centreline's segments and the bound of the projection walk
+* ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
+
+A scratch row of one int64 per pixel (one row per thread) is passed beside them.
 """
 
 from __future__ import annotations
 
 import math
 import os
+from collections import namedtuple
 
 import numpy as np
 
@@ -34,31 +39,60 @@ AVAILABLE = numba is not None
 PARALLEL_FROM = 64  # robots per thread at least: ``Simulator`` splits a step over up to THREADS
 THREADS = max(1, numba.config.NUMBA_NUM_THREADS if numba is not None else 1)
 
+# The kernels' arguments by name. Drive is a separate argument, not a field of Robots: numba's
+# parallel loop cannot take a tuple nested in a tuple.
+Robots = namedtuple("Robots", "x y yaw seg s_near progress cross odometer steps "
+                              "buf recv applied w")
+Robots.__doc__ = """Arrays over robots: pose, line tracking (segment hint, arc length of the nearest
+point, progress, cross-track), odometer, steps, and the drivetrain's state (queued commands,
+received command, applied command, wheel speeds; ``robot.Drivetrain``)."""
+Drive = namedtuple("Drive", "dt wheel_radius wheel_separation dynamic k h d rr nbuf p alpha "
+                            "max_dw ground lat gain_r gain_l cap circle")
+Drive.__doc__ = "The drivetrain's parameters, as ``robot.Drivetrain`` names them."
+Eye = namedtuple("Eye", "ground_x ground_y hits row_start width bounds line_max lost beyond")
+Eye.__doc__ = """The camera (floor point of each pixel in the robot frame, rays that hit) and
+perception (the middle row's start and width, state bounds, darkest-line grey, LOST, the grey
+beyond the floor)."""
+Floor = namedtuple("Floor", "image x_min y_max texel")
+Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
+Out = namedtuple("Out", "image state reward lost truncated")
 
-def _robot_step(i, right, left, dt, wheel_radius, wheel_separation, robots, line, move):
-    """Drive robot i for dt at wheel speeds (right, left), then re-project it onto the line."""
+
+def bind(kernel, *args):
+    """The compiled code of ``kernel`` for the types of ``args``, to be called without numba's
+    dispatcher (compiled or loaded from the cache now).
+
+    The dispatcher works out the type of every argument at every call; for named tuples of
+    arrays that costs about 6 us per call, six times one robot's whole step. The caller must
+    pass arguments of the same types (dtype, dimensions, contiguity) at every later call: the
+    compiled code does not check them.
+    """
+    sig = tuple(kernel.typeof_pyval(a) for a in args)
+    kernel.compile(sig)
+    return kernel.overloads[sig].entry_point
+
+
+def _robot_step(i, right, left, robots, drive, line, move):
+    """Drive robot i for a frame at wheel speeds (right, left), then re-project it onto the line."""
     if not move:
         return
-    _drive(i, right, left, dt, wheel_radius, wheel_separation, robots)
+    _drive(i, right, left, robots, drive)
     _project(i, robots, line)
 
 
-def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
-    """robot.body_velocity + robot.integrate for robot i, or robot.Drivetrain.step when dynamic.
-
-    ``robots[9]`` holds the drivetrain's parameters (``Drivetrain.params``), ``robots[10:14]`` its
-    state: queued commands, received command, applied command, wheel speeds.
-    """
-    x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
-    if robots[9][0] != 0:
-        _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots)
+def _drive(i, right, left, robots, drive):
+    """robot.body_velocity + robot.integrate for robot i, or robot.Drivetrain.step when dynamic."""
+    x, y, yaw, odometer, steps = robots.x, robots.y, robots.yaw, robots.odometer, robots.steps
+    if drive.dynamic != 0:
+        _drive_dynamic(i, right, left, robots, drive)
         steps[i] += 1
         return
-    cap = robots[9][13]                 # the saturated motor, as Simulator._drive
+    cap = drive.cap                     # the saturated motor, as Simulator._drive
+    dt = drive.dt
     right = min(max(right, -cap), cap)
     left = min(max(left, -cap), cap)
-    v = wheel_radius * (right + left) / 2.0
-    omega = wheel_radius * (right - left) / wheel_separation
+    v = drive.wheel_radius * (right + left) / 2.0
+    omega = drive.wheel_radius * (right - left) / drive.wheel_separation
     turn = omega * dt
     th = yaw[i]
     th1 = th + turn
@@ -75,20 +109,22 @@ def _drive(i, right, left, dt, wheel_radius, wheel_separation, robots):
     steps[i] += 1
 
 
-def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
+def _drive_dynamic(i, right, left, robots, drive):
     """robot.Drivetrain.step for robot i, operation for operation (steps not incremented).
 
     The pipeline's state lives in locals for the frame. Sub-steps whose wheel speeds, hence
     (v, omega), do not change extend the pending arc; an arc is integrated only when (v, omega)
     changes, and at the end of the frame, as ``Drivetrain.step`` does with its masks.
     """
-    x, y, yaw, odometer, steps = robots[0], robots[1], robots[2], robots[7], robots[8]
-    _, k, h, d, rr, nbuf, p, alpha, max_dw, ground, lat, gain_r, gain_l, cap, circle = robots[9]
-    buf, recv, applied, w = robots[10], robots[11], robots[12], robots[13]
+    x, y, yaw, odometer, steps = robots.x, robots.y, robots.yaw, robots.odometer, robots.steps
+    buf, recv, applied, w = robots.buf, robots.recv, robots.applied, robots.w
+    k, h, d, rr, nbuf, p = drive.k, drive.h, drive.d, drive.rr, drive.nbuf, drive.p
+    alpha, max_dw, ground, lat, cap = drive.alpha, drive.max_dw, drive.ground, drive.lat, drive.cap
+    wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
     m = steps[i]
     slot = m % nbuf
-    buf[i, slot, 0] = min(max(gain_r * right, -cap), cap)
-    buf[i, slot, 1] = min(max(gain_l * left, -cap), cap)
+    buf[i, slot, 0] = min(max(drive.gain_r * right, -cap), cap)
+    buf[i, slot, 1] = min(max(drive.gain_l * left, -cap), cap)
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
@@ -113,7 +149,7 @@ def _drive_dynamic(i, right, left, wheel_radius, wheel_separation, robots):
             continue
         n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
         n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
-        if circle != 0:
+        if drive.circle != 0:
             n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, h)
         w0 = n0
         w1 = n1
@@ -182,14 +218,14 @@ def _project(i, robots, line):
     """Centreline.project's walk from the hint segment, and the progress update of robot i.
 
     From the previous segment, step to the neighbouring segment (forward first, else backward)
-    while it is strictly closer: the nearest point of the line near the hint. ``line[5]`` bounds
-    the steps walked.
+    while it is strictly closer: the nearest point of the line near the hint. ``line.max_walk``
+    bounds the steps walked.
     """
-    x, y, seg, s_near, progress, cross = (robots[0], robots[1], robots[3], robots[4], robots[5],
-                                          robots[6])
-    pts, seg_dir, seg_len, seg_s, length, max_walk = line
-    nx = x[i]
-    ny = y[i]
+    seg, s_near, progress, cross = robots.seg, robots.s_near, robots.progress, robots.cross
+    pts, seg_dir, seg_len, seg_s = line.points, line.seg_dir, line.seg_len, line.seg_s
+    length = line.length
+    nx = robots.x[i]
+    ny = robots.y[i]
     m = pts.shape[0]
     j = seg[i]
     if j < 0 or j >= m:
@@ -207,7 +243,7 @@ def _project(i, robots, line):
         if dp < d:
             j, d, t, step = jp, dp, tp, -1
     if step != 0:
-        for _ in range(max_walk):
+        for _ in range(line.max_walk):
             jc = j + step
             if jc == m:
                 jc = 0
@@ -232,22 +268,18 @@ def _project(i, robots, line):
     seg[i] = j
 
 
-def _look(i, robots, camera, floor, image):
-    """Render robot i's camera into image[i] and return its line state (single-threaded use)."""
-    return _look_into(i, robots, camera, floor, image, camera[9][0])
+def _look(i, robots, eye, floor, image, scratch):
+    """Render robot i's camera into image[i] and return its line state.
 
-
-def _look_into(i, robots, camera, floor, image, scratch):
-    """``_look`` with a scratch row of one int64 per pixel (one per thread).
-
-    Two passes so that the first (pose -> texel index, the arithmetic of ``Floor.sample``) is
-    branch-free and vectorises; the second gathers the texels; the third reads the line state
-    as ``perception.states_from_mask`` does.
+    ``scratch`` is a row of one int64 per pixel (one per thread). Three passes, so that the
+    first (pose -> texel index, the arithmetic of ``Floor.sample``) is branch-free and
+    vectorises; the second gathers the texels; the third reads the line state as
+    ``perception.states_from_mask`` does.
     """
-    x, y, yaw = robots[0], robots[1], robots[2]
-    ground_x, ground_y, hits, row_start, width = camera[0], camera[1], camera[2], camera[3], camera[4]
-    bounds, line_max, lost, beyond = camera[5], camera[6], camera[7], camera[8]
-    tex, x_min, y_max, texel = floor
+    x, y, yaw = robots.x, robots.y, robots.yaw
+    ground_x, ground_y, hits = eye.ground_x, eye.ground_y, eye.hits
+    row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
+    tex, x_min, y_max, texel = floor.image, floor.x_min, floor.y_max, floor.texel
     fh, fw = tex.shape
     fhf = float(fh)
     fwf = float(fw)
@@ -267,7 +299,7 @@ def _look_into(i, robots, camera, floor, image, scratch):
     flat = tex.reshape(fh * fw)
     for p in range(npix):
         k = scratch[p]
-        image[i, p] = flat[k] if k >= 0 else beyond
+        image[i, p] = flat[k] if k >= 0 else eye.beyond
     first = width
     last = -1
     for p in range(width):  # branch-free
@@ -281,63 +313,52 @@ def _look_into(i, robots, camera, floor, image, scratch):
     while st < bounds.shape[0] and middle > bounds[st]:
         st += 1
     if lft >= width * (99.0 / 100.0) or rgt >= width * (99.0 / 100.0):
-        st = lost
+        st = eye.lost
     return st
 
 
-def _step(lo, hi, wheels, dt, wheel_radius, wheel_separation, robots, camera, floor, line,
-          move, image, state, scratch, rewards, max_steps, reward, lost, truncated):
+def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
+          max_steps):
     """One frame for robots lo..hi-1: drive (when ``move``), render, perceive, and the frame's
-    reward, lost and truncated flags (truncated: ``steps >= max_steps`` after a move, not lost).
+    reward, lost and truncated flags into ``out`` (truncated: ``steps >= max_steps`` after a
+    move, not lost).
 
     ``scratch`` is this call's row of int64 per pixel: calls on disjoint ranges with their own
     scratch run concurrently on several threads (the kernels release the GIL).
     """
-    steps = robots[8]
-    lost_state = camera[7]
+    steps = robots.steps
+    image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
     if move:  # two loops: the look loop alone vectorises better
         for i in range(lo, hi):
-            _robot_step(i, wheels[i, 0], wheels[i, 1], dt, wheel_radius, wheel_separation,
-                        robots, line, move)
+            _robot_step(i, wheels[i, 0], wheels[i, 1], robots, drive, line, move)
     for i in range(lo, hi):
-        st = _look_into(i, robots, camera, floor, image, scratch)
+        st = _look(i, robots, eye, floor, image, scratch)
         state[i] = st
         reward[i] = rewards[st]
-        gone = st == lost_state
+        gone = st == eye.lost
         lost[i] = gone
         truncated[i] = move and steps[i] >= max_steps and not gone
 
 
-def _step_threads(parts, wheels, dt, wheel_radius, wheel_separation, robots, camera, floor, line,
-                  move, image, state, scratch, rewards, max_steps, reward, lost, truncated):
-    """``_step`` over ``parts`` equal ranges of robots in parallel (numba's threads).
-
-    numba's parallel loop cannot take a tuple nested in a tuple (the drivetrain's parameters,
-    ``robots[9]``), so the robots tuple is taken apart outside the loop and put together inside.
-    ``Simulator`` uses this only when ``robots`` has that layout.
-    """
+def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
+                  max_steps):
+    """``_step`` over ``parts`` equal ranges of robots in parallel (numba's threads), range k
+    with scratch row k."""
     n = wheels.shape[0]
-    head = robots[:9]
-    params = robots[9]
-    tail = robots[10:]
     for k in numba.prange(parts):
-        rob = head + (params,) + tail
-        step(n * k // parts, n * (k + 1) // parts, wheels, dt, wheel_radius, wheel_separation,
-             rob, camera, floor, line, move, image, state, scratch[k], rewards, max_steps,
-             reward, lost, truncated)
+        step(n * k // parts, n * (k + 1) // parts, wheels, robots, drive, eye, floor, line, move,
+             out, scratch[k], rewards, max_steps)
 
 
-def _look_some(idx, robots, camera, floor, image, state):
+def _look_some(idx, robots, eye, floor, image, state, scratch):
     """Render and perceive only robots ``idx`` (after a reset of some robots)."""
-    row = camera[9][0]
     for k in range(idx.shape[0]):
         i = idx[k]
-        state[i] = _look_into(i, robots, camera, floor, image, row)
+        state[i] = _look(i, robots, eye, floor, image, scratch)
 
 
 def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels, rewards,
-                   max_steps, state0, dt, wheel_radius, wheel_separation, robots, camera,
-                   floor, line, image):
+                   max_steps, state0, robots, drive, eye, floor, line, image, scratch):
     """Robot 0 learns until its line is lost, the step limit, or the random draws run out.
 
     The same algorithm as ``training.train_qlearning`` (its reference): with the draws u, k of
@@ -345,10 +366,10 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
     reward, bootstrapping unless the line was lost. Returns (steps taken, end, summed reward,
     last state); end is 0 when the draws ran out, 1 when lost, 2 when truncated.
     """
-    steps = robots[8]
+    steps = robots.steps
     s = state0
     ret = 0.0
-    lost = camera[7]
+    lost = eye.lost
     for t in range(explore_u.shape[0]):
         if explore_u[t] < epsilon:
             a = random_a[t]
@@ -357,9 +378,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
             for j in range(1, q.shape[1]):
                 if q[s, j] > q[s, a]:
                     a = j
-        _robot_step(0, action_wheels[a, 0], action_wheels[a, 1], dt, wheel_radius,
-                    wheel_separation, robots, line, True)
-        s2 = _look(0, robots, camera, floor, image)
+        _robot_step(0, action_wheels[a, 0], action_wheels[a, 1], robots, drive, line, True)
+        s2 = _look(0, robots, eye, floor, image, scratch)
         r = rewards[s2]
         ret += r
         target = r
@@ -389,7 +409,6 @@ if AVAILABLE:
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
     _project = numba.njit(inline="always", **_opts)(_project)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
-    _look_into = numba.njit(inline="always", **_opts)(_look_into)
     _look = numba.njit(inline="always", **_opts)(_look)
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)

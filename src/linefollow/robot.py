@@ -73,6 +73,7 @@ class Drivetrain:
         import math
 
         self.dynamic = phys.dynamic
+        self.dt = dt
         self.r, self.b = robot_cfg.wheel_radius, robot_cfg.wheel_separation
         self.k = max(1, int(round(dt * phys.substep_rate))) if self.dynamic else 1
         self.h = dt / self.k
@@ -95,12 +96,15 @@ class Drivetrain:
         self.applied = np.zeros((n, 2))          # the command the plugin applies
         self.w = np.zeros((n, 2))                # wheel speeds (right, left) [rad/s]
 
-    def params(self) -> tuple:
-        """The kernel's view: (dynamic, K, h, d, rr, nbuf, P, alpha, max_dw, ground, lat, gains,
-        cap, circle)."""
-        return (1 if self.dynamic else 0, self.k, self.h, self.d, self.rr, self.nbuf, self.p,
-                self.alpha, self.max_dw, self.ground, self.lat, self.gain_r, self.gain_l,
-                self.cap, 1 if self.circle else 0)
+    def params(self):
+        """The kernels' view of these parameters (``_kernels.Drive``, fields named as here)."""
+        from ._kernels import Drive
+
+        return Drive(dt=self.dt, wheel_radius=self.r, wheel_separation=self.b,
+                     dynamic=1 if self.dynamic else 0, k=self.k, h=self.h, d=self.d, rr=self.rr,
+                     nbuf=self.nbuf, p=self.p, alpha=self.alpha, max_dw=self.max_dw,
+                     ground=self.ground, lat=self.lat, gain_r=self.gain_r, gain_l=self.gain_l,
+                     cap=self.cap, circle=1 if self.circle else 0)
 
     def reset(self, idx) -> None:
         """Robots ``idx`` stand still with a stop command everywhere in the pipeline."""

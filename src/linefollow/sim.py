@@ -87,7 +87,8 @@ class Simulator:
         self.drivetrain = robot.Drivetrain(self.cfg.robot, self.physics, self.dt, n)
         # Sensor noise is drawn here, in numpy, for both backends (same draws, same images).
         self.noise_rng = np.random.default_rng(self.physics.noise_seed)
-        self._kargs = self._kernel_args()
+        self._threads_ok = True   # may split a step over threads (sb3.make_vec turns it off)
+        self._kargs = self._kernel_args()   # (robots, drive, eye, floor, line): _kernels' tuples
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -191,8 +192,7 @@ class Simulator:
             image, state = self._view[0].copy(), self._view[1].copy()
             if len(idx):
                 if self.backend == "numba":
-                    _kernels.look_some(idx, self._kargs[3], self._kargs[4], self._kargs[5],
-                                       image.reshape(self.n, -1), state)
+                    self._look_some(np.ascontiguousarray(idx, dtype=np.int64), image, state)
                 else:
                     image[idx], state[idx] = self._render(self.x[idx], self.y[idx], self.yaw[idx])
         elif self.backend == "numba":
@@ -231,51 +231,75 @@ class Simulator:
 
     def _kernel_args(self):
         """The compiled kernels' view of this simulator (arrays shared, updated in place)."""
+        k = _kernels
         cam, floor, line = self.camera, self.track.floor, self.track.line
         h, w = cam.shape
         dtr = self.drivetrain
-        robots = (self.x, self.y, self.yaw, self._seg, self._s, self.progress, self.cross_track,
-                  self.odometer, self.steps, dtr.params(), dtr.buf, dtr.recv, dtr.applied, dtr.w)
-        camera = (cam.ground_x, cam.ground_y, cam.hits.ravel(), (h // 2) * w, w,
-                  w * (perception._BOUNDS_PERCENT / 100.0), int(perception.LINE_MAX),
-                  int(perception.LOST), int(BEYOND_ROAD),
-                  np.empty((_kernels.THREADS, h * w), np.int64))
-        tex = (floor.image, floor.x_min, floor.y_max, floor.texel)
-        # _kernels.step_threads rebuilds the robots tuple around its one nested tuple, robots[9].
-        self._threads_ok = (len(robots) > 9 and isinstance(robots[9], tuple)
-                            and not any(isinstance(r, tuple) for k, r in enumerate(robots) if k != 9))
-        ln = (line.points, line.seg_dir, line.seg_len, line.s, line.length, len(line))
-        return (self.dt, self.cfg.robot.wheel_radius, self.cfg.robot.wheel_separation,
-                robots, camera, tex, ln)
+        robots = k.Robots(x=self.x, y=self.y, yaw=self.yaw, seg=self._seg, s_near=self._s,
+                          progress=self.progress, cross=self.cross_track, odometer=self.odometer,
+                          steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
+                          w=dtr.w)
+        eye = k.Eye(ground_x=cam.ground_x, ground_y=cam.ground_y, hits=cam.hits.ravel(),
+                    row_start=(h // 2) * w, width=w,
+                    bounds=w * (perception._BOUNDS_PERCENT / 100.0),
+                    line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
+                    beyond=int(BEYOND_ROAD))
+        tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
+        ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
+                    length=line.length, max_walk=len(line))
+        self._scratch = np.empty((k.THREADS, h * w), np.int64)   # a row per thread
+        self._pixels = h * w
+        self._kernels: dict = {}                                   # bound kernels by name
+        return robots, dtr.params(), eye, tex, ln
+
+    def _out(self):
+        n = self.n
+        return _kernels.Out(image=np.empty((n, self._pixels), dtype=np.uint8),
+                            state=np.empty(n, dtype=np.int64), reward=np.empty(n),
+                            lost=np.empty(n, dtype=bool), truncated=np.empty(n, dtype=bool))
+
+    def _bound(self, name: str, *args):
+        """Kernel ``name`` bound to this simulator's argument types (``_kernels.bind``): the
+        arrays are the simulator's own, of fixed dtypes, so the types never change."""
+        fn = self._kernels.get(name)
+        if fn is None:
+            fn = self._kernels[name] = _kernels.bind(getattr(_kernels, name), *args)
+        return fn
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["_kernels"] = {}        # compiled entry points do not pickle; bound again on use
+        return state
+
+    def _look_some(self, idx: np.ndarray, image: np.ndarray, state: np.ndarray) -> None:
+        robots, _, eye, floor, _ = self._kargs
+        args = (idx, robots, eye, floor, image.reshape(self.n, -1), state, self._scratch[0])
+        self._bound("look_some", *args)(*args)
 
     def _kernel_step(self, move: bool, wheels, step_taken: bool) -> Frame:
         """The compiled step; from ``PARALLEL_FROM`` robots over numba's threads."""
-        h, w = self.camera.shape
         n = self.n
-        image = np.empty((n, h * w), dtype=np.uint8)
-        state = np.empty(n, dtype=np.int64)
-        reward = np.empty(n)
-        lost = np.empty(n, dtype=bool)
-        truncated = np.empty(n, dtype=bool)
-        limit = self.max_steps if step_taken and self.max_steps is not None else _NO_LIMIT
-        wheels = wheels if move else self._still
-        scratch = self._kargs[4][9]
+        out = self._out()
+        limit = int(self.max_steps) if step_taken and self.max_steps is not None else _NO_LIMIT
+        wheels = np.ascontiguousarray(wheels) if move else self._still
+        scratch = self._scratch
         parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                _kernels.step_threads(parts, wheels, *self._kargs, move, image, state, scratch,
-                                      REWARDS, limit, reward, lost, truncated)
+                args = (parts, wheels, *self._kargs, move, out, scratch, REWARDS, limit)
+                self._bound("step_threads", *args)(*args)
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
         else:
             t0 = time.perf_counter()
-            _kernels.step(0, n, wheels, *self._kargs, move, image, state, scratch[0], REWARDS,
-                          limit, reward, lost, truncated)
+            args = (0, n, wheels, *self._kargs, move, out, scratch[0], REWARDS, limit)
+            self._bound("step", *args)(*args)
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)
-        return Frame(image.reshape(n, h, w), state, reward, lost, truncated)
+        return Frame(out.image.reshape(n, *self.camera.shape), out.state, out.reward, out.lost,
+                     out.truncated)
 
     def _use_threads(self) -> bool:
         """Threads or one loop, whichever the last steps found faster (same results either way).

@@ -204,14 +204,14 @@ def _compile_kernels(sim, table) -> None:
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
     _kernels.qlearning_run(table.q, table.alpha, table.gamma, 1.0, nothing,
                            np.zeros(0, dtype=np.int64), sim.wheels, REWARDS, 1, 3,
-                           *sim._kargs, image)
+                           *sim._kargs, image, sim._scratch[0])
 
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
     """One robot, each episode run inside the compiled kernel: same draws, same numbers."""
     from . import _kernels
 
-    dt, wr, ws, robots, camera, floor, line = sim._kargs
+    robots, drive, eye, floor, line = sim._kargs
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
     for episode in range(cfg.episodes):
         epsilon = cfg.epsilon(episode)
@@ -224,6 +224,6 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
             u, k = _draw(rng, count)
             _, end, r, state = _kernels.qlearning_run(
                 table.q, table.alpha, table.gamma, epsilon, u, k, sim.wheels, REWARDS,
-                cfg.max_steps, state, dt, wr, ws, robots, camera, floor, line, image)
+                cfg.max_steps, state, robots, drive, eye, floor, line, image, sim._scratch[0])
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

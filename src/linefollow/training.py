@@ -213,6 +213,7 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
 
     robots, drive, eye, floor, line = sim._kargs
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
+    run = None   # the kernel bound to these argument types at its first call (_kernels.bind)
     for episode in range(cfg.episodes):
         epsilon = cfg.epsilon(episode)
         frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, 1))
@@ -222,8 +223,10 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         while end == 0:
             count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
             u, k = _draw(rng, count)
-            _, end, r, state = _kernels.qlearning_run(
-                table.q, table.alpha, table.gamma, epsilon, u, k, sim.wheels, REWARDS,
-                cfg.max_steps, state, robots, drive, eye, floor, line, image, sim._scratch[0])
+            args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, REWARDS,
+                    int(cfg.max_steps), state, robots, drive, eye, floor, line, image,
+                    sim._scratch[0])
+            run = run or _kernels.bind(_kernels.qlearning_run, *args)
+            _, end, r, state = run(*args)
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

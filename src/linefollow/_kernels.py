@@ -276,19 +276,23 @@ def _look(i, robots, eye, floor, image, scratch):
     vectorises; the second gathers the texels; the third reads the line state as
     ``perception.states_from_mask`` does.
     """
-    x, y, yaw = robots.x, robots.y, robots.yaw
+    _texel_index(i, robots, eye, floor, scratch)
+    _gather(i, eye, floor, image, scratch)
+    return _line_state(i, eye, image)
+
+
+def _texel_index(i, robots, eye, floor, scratch):
+    """scratch[p]: the floor texel pixel p of robot i sees (row-major), -1 if none."""
     ground_x, ground_y, hits = eye.ground_x, eye.ground_y, eye.hits
-    row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
-    tex, x_min, y_max, texel = floor.image, floor.x_min, floor.y_max, floor.texel
-    fh, fw = tex.shape
+    x_min, y_max, texel = floor.x_min, floor.y_max, floor.texel
+    fh, fw = floor.image.shape
     fhf = float(fh)
     fwf = float(fw)
-    cy = math.cos(yaw[i])
-    sy = math.sin(yaw[i])
-    xi = x[i]
-    yi = y[i]
-    npix = ground_x.shape[0]
-    for p in range(npix):
+    cy = math.cos(robots.yaw[i])
+    sy = math.sin(robots.yaw[i])
+    xi = robots.x[i]
+    yi = robots.y[i]
+    for p in range(ground_x.shape[0]):
         wx = xi + cy * ground_x[p] - sy * ground_y[p]
         wy = yi + sy * ground_x[p] + cy * ground_y[p]
         fc = np.floor((wx - x_min) / texel)
@@ -296,10 +300,20 @@ def _look(i, robots, eye, floor, image, scratch):
         # In float: NaN and far-off positions fail the test, as in Floor.sample.
         inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[p]
         scratch[p] = np.int64(fr) * fw + np.int64(fc) if inside else -1
-    flat = tex.reshape(fh * fw)
-    for p in range(npix):
+
+
+def _gather(i, eye, floor, image, scratch):
+    """image[i]: the texels of scratch, the grey beyond the floor where there is none."""
+    tex = floor.image
+    flat = tex.reshape(tex.shape[0] * tex.shape[1])
+    for p in range(eye.ground_x.shape[0]):
         k = scratch[p]
         image[i, p] = flat[k] if k >= 0 else eye.beyond
+
+
+def _line_state(i, eye, image):
+    """perception.states_from_mask of robot i's middle row."""
+    row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
     first = width
     last = -1
     for p in range(width):  # branch-free
@@ -348,6 +362,16 @@ def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scr
     for k in numba.prange(parts):
         step(n * k // parts, n * (k + 1) // parts, wheels, robots, drive, eye, floor, line, move,
              out, scratch[k], rewards, max_steps)
+
+
+def _step_one(a, table, robots, drive, eye, floor, line, image, scratch, rewards, max_steps):
+    """``_step`` of robot 0 alone at action ``a`` (wheel speeds ``table[a]``), its results as
+    numbers: (state, reward, lost, truncated, progress, cross-track). One env's fast path."""
+    _robot_step(0, table[a, 0], table[a, 1], robots, drive, line, True)
+    st = _look(0, robots, eye, floor, image, scratch)
+    gone = st == eye.lost
+    return (st, rewards[st], gone, robots.steps[0] >= max_steps and not gone, robots.progress[0],
+            robots.cross[0])
 
 
 def _look_some(idx, robots, eye, floor, image, state, scratch):
@@ -409,10 +433,14 @@ if AVAILABLE:
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
     _project = numba.njit(inline="always", **_opts)(_project)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
+    _texel_index = numba.njit(inline="always", **_opts)(_texel_index)
+    _gather = numba.njit(inline="always", **_opts)(_gather)
+    _line_state = numba.njit(inline="always", **_opts)(_line_state)
     _look = numba.njit(inline="always", **_opts)(_look)
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
     look_some = numba.njit(**_opts)(_look_some)
+    step_one = numba.njit(**_opts)(_step_one)
 else:
-    step = step_threads = qlearning_run = look_some = None
+    step = step_threads = qlearning_run = look_some = step_one = None

@@ -30,6 +30,7 @@ from .modes import OBS_MODES  # noqa: F401 - the public name of the observation 
 from .sim import Frame, Simulator
 from .track import Pose, Track, load_track
 
+_INTS = (int, np.int64, np.int32)   # actions the single env's fast path takes (not bool)
 RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
 
 
@@ -284,6 +285,17 @@ class LineFollowEnv(gym.Env):
         self._frame: Frame | None = None
         self._window = None
         self._clock = None
+        self._fast = self._fast_step()
+        self._size = self._fleet.act.size if self._fleet.act.discrete else 0
+
+    def _fast_step(self):
+        """The default modes without rendering: ``Simulator.single_stepper`` (one compiled call
+        per step, no arrays built), else None. The general path gives the same numbers."""
+        f = self._fleet
+        if (self.render_mode is not None or type(f.obs) is not modes.StateObservation
+                or type(f.act) is not modes.SteerActions or type(f.rew) is not modes.TableReward):
+            return None
+        return self.sim.single_stepper(f.act._clamped)
 
     def get_keys_to_action(self) -> dict[tuple[str, ...], int]:
         """Keys for ``gymnasium.utils.play.play(env, noop=3)`` (``KEYS_TO_ACTION``)."""
@@ -300,6 +312,10 @@ class LineFollowEnv(gym.Env):
     def step(self, action):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if (self._fast is not None and type(action) in _INTS and 0 <= action < self._size):
+            st, r, lost, trunc, p, c = self._fast(action)
+            return st, r, lost, trunc, {"progress": p, "laps": math.floor(p / self._fleet.length),
+                                        "cross_track": c}
         try:
             a = self._fleet.act.check(action)
         except ValueError:

@@ -159,6 +159,31 @@ class Simulator:
         self._project()
         return self._observe(step_taken=True)
 
+    def single_stepper(self, table: np.ndarray):
+        """For one robot on the compiled path without sensor noise (else None): a function of an
+        action a that steps robot 0 at wheel speeds ``table[a]`` (clamped as the caller needs) and
+        returns (state, reward, lost, truncated, progress, cross-track) as Python numbers.
+
+        ``step`` gives the same numbers (the same kernel pieces) but builds a ``Frame`` of fresh
+        arrays; this writes the image into one buffer, ``single_image``, and does not update the
+        view ``reset`` copies (with one robot a reset renders it anew). ``LineFollowEnv``'s fast
+        path.
+        """
+        if self.n != 1 or self.backend != "numba" or self.physics.sensor_noise > 0:
+            return None
+        table = np.ascontiguousarray(table, dtype=np.float64)
+        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        self.single_image = np.empty((1, self._pixels), np.uint8)
+        robots, drive, eye, floor, line = self._kargs
+        rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], REWARDS,
+                limit)
+        run = _kernels.bind(_kernels.step_one, 0, table, *rest)
+
+        def step_one(a: int):
+            return run(a, table, *rest)
+
+        return step_one
+
     def _drive(self, wheels: np.ndarray) -> None:
         if self.drivetrain.dynamic:
             self.drivetrain.step(self.x, self.y, self.yaw, self.odometer, self.steps, wheels)

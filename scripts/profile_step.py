@@ -1,0 +1,148 @@
+"""Where the time of one native vector env step goes, in nanoseconds per robot.
+
+    .venv/bin/python scripts/profile_step.py [--n 4096] [--frames 200]
+
+Times, on one thread (numba's compiled kernels called directly), each piece of a frame of N
+robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
+drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
+gather), perception, then the whole compiled step, then the env layers above it (Simulator
+and LineFollowVectorEnv, autoresets included). Each figure is the median of 5 timings of
+``--frames`` frames. Needs numba (the "fast" extra).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import time
+
+import numba
+import numpy as np
+
+from linefollow import _kernels as K
+from linefollow.actions import REWARDS
+from linefollow.env import LineFollowVectorEnv
+from linefollow.sim import Simulator
+from linefollow.track import race_city
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _drive_all(wheels, robots, drive):
+    for i in range(wheels.shape[0]):
+        K._drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _project_all(robots, line):
+    for i in range(robots.x.shape[0]):
+        K._project(i, robots, line)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _index_all(robots, eye, floor, scratch):
+    for i in range(robots.x.shape[0]):
+        K._texel_index(i, robots, eye, floor, scratch)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _index_gather_all(robots, eye, floor, image, scratch):
+    for i in range(robots.x.shape[0]):
+        K._texel_index(i, robots, eye, floor, scratch)
+        K._gather(i, eye, floor, image, scratch)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _state_all(eye, image, state):
+    for i in range(image.shape[0]):
+        state[i] = K._line_state(i, eye, image)
+
+
+def _ns_per_robot(fn, n: int, frames: int) -> float:
+    fn()
+    times = []
+    for _ in range(5):
+        t0 = time.perf_counter()
+        for _ in range(frames):
+            fn()
+        times.append((time.perf_counter() - t0) / frames / n * 1e9)
+    return statistics.median(times)
+
+
+def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]:
+    robots, drive, eye, floor, line = sim._kargs
+    n = sim.n
+    out = sim._out()
+    scratch = sim._scratch[0]
+    saved = [a.copy() for a in robots]
+
+    def restore():   # every timing starts from the same poses (robots stay near the line)
+        for a, b in zip(robots, saved):
+            a[...] = b
+
+    def timed(fn):
+        restore()
+        return _ns_per_robot(fn, n, frames)
+
+    res = {
+        "drivetrain (15 sub-steps, merged arcs)": timed(lambda: _drive_all(wheels, robots, drive)),
+        "projection onto the line": timed(lambda: _project_all(robots, line)),
+        "camera: pose -> texel index": timed(lambda: _index_all(robots, eye, floor, scratch)),
+        "camera: index + texel gather": timed(
+            lambda: _index_gather_all(robots, eye, floor, out.image, scratch)),
+        "perception (line state)": timed(lambda: _state_all(eye, out.image, out.state)),
+    }
+    step = K.bind(K.step, 0, n, wheels, *sim._kargs, True, out, scratch, REWARDS, 3500)
+    res["compiled step, one thread (all of the above)"] = timed(
+        lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, REWARDS, 3500))
+    restore()
+    return res
+
+
+def _layers(n: int, frames: int, rng) -> dict[str, float]:
+    sim = Simulator(race_city(), n)
+    sim._threads_ok = False
+    sim.reset()
+    acts = [rng.integers(0, 7, size=n) for _ in range(16)]
+    k = [0]
+
+    def sim_step():
+        f = sim.step(acts[k[0] % 16])
+        k[0] += 1
+        done = f.lost | f.truncated
+        if done.any():
+            sim.reset(done)
+
+    env = LineFollowVectorEnv(n)
+    env.sim._threads_ok = False
+    env.reset(seed=0)
+
+    def env_step():
+        env.step(acts[k[0] % 16])
+        k[0] += 1
+
+    return {"Simulator.step + resets of lost robots, one thread": _ns_per_robot(sim_step, n, frames),
+            "LineFollowVectorEnv.step (autoreset), one thread": _ns_per_robot(env_step, n, frames)}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=4096)
+    ap.add_argument("--frames", type=int, default=200)
+    args = ap.parse_args()
+    rng = np.random.default_rng(0)
+    sim = Simulator(race_city(), args.n)
+    sim.reset()
+    for _ in range(20):   # a moving fleet: wheels up to speed, commands in the pipeline
+        sim.step(rng.integers(0, 7, size=args.n))
+    wheels = np.ascontiguousarray(sim.wheels[rng.integers(0, 7, size=args.n)])
+    res = _pieces(sim, wheels, args.frames)
+    res.update(_layers(args.n, args.frames, rng))
+    print(f"N = {args.n}, {args.frames} frames, load average {os.getloadavg()}")
+    print("| piece | ns per robot and frame |\n|---|---:|")
+    for what, ns in res.items():
+        print(f"| {what} | {ns:.1f} |")
+
+
+if __name__ == "__main__":
+    main()

@@ -24,6 +24,9 @@ def test_bench_measures_every_figure_side_by_side(results):
     for n in (2, 4):
         assert ("native vector env", n) in rows
         assert ("Simulator core (no env layer)", n) in rows
+    one_core = rows[(bench.ONE_CORE, 4)]           # the largest size, with one numba thread
+    assert one_core["note"] == "NUMBA_NUM_THREADS=1"
+    assert one_core["cartpole"] == rows[("native vector env", 4)]["cartpole"]
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
         assert r["ratio"] == pytest.approx(r["linefollow"] / r["cartpole"])

@@ -224,11 +224,15 @@ def _child(spec_json: str) -> None:
     print(json.dumps({"rate": rate, "peak_rss_mb": _vm_hwm_mb(), "baseline_rss_mb": base}))
 
 
-def _in_child(env_id: str, n: int, seconds: float, repeats: int, ideal: bool = False) -> dict:
+def _in_child(env_id: str, n: int, seconds: float, repeats: int, ideal: bool = False,
+              one_core: bool = False) -> dict:
+    """``_child`` in a fresh process; ``one_core``: with one numba thread (NUMBA_NUM_THREADS=1)."""
     spec = json.dumps({"env": env_id, "n": n, "seconds": seconds, "repeats": repeats,
                        "ideal": ideal})
     code = "import sys, linefollow.bench as b; b._child(sys.argv[1])"
     env = dict(os.environ)
+    if one_core:
+        env["NUMBA_NUM_THREADS"] = "1"
     out = subprocess.run([sys.executable, "-c", code, spec], capture_output=True, text=True,
                          env=env, timeout=600)
     if out.returncode != 0:
@@ -259,6 +263,9 @@ def _load() -> list[float]:
         return []
 
 
+ONE_CORE = "native vector env, one core"
+
+
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
             ros: bool = True, sb3_n: int = 0) -> dict:
@@ -267,72 +274,28 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episode
 
     import linefollow  # noqa: F401  (registers linefollow/LineFollow-v0)
 
-    from . import _kernels
-
     if ENV_ID not in gym.registry:
         raise RuntimeError(f"{ENV_ID} is not registered (linefollow.env missing?)")
     say = log or (lambda msg: None)
-    res: dict = {"command": "linefollow bench " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["bench"] else "",
-                 "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                             "processor": platform.processor() or platform.machine()},
-                 "versions": _versions(), "load_before": _load(),
-                 "backend": "numba" if _kernels.AVAILABLE else "numpy",
-                 "seconds": seconds, "repeats": repeats, "rows": []}
-    rows = res["rows"]
-
-    def row(what: str, n: int, ours: float | None, cartpole: float | None, note: str = "") -> None:
-        r = {"what": what, "n": n, "linefollow": ours, "cartpole": cartpole, "note": note}
-        r["ratio"] = (ours / cartpole) if ours and cartpole else None
-        rows.append(r)
-        say(f"  {what} N={n}: linefollow {_rate(ours)}, CartPole {_rate(cartpole)}")
-
-    say("one env through gymnasium.make ...")
-    ours = _single_env_rate(ENV_ID, seconds, repeats)
-    cp = _single_env_rate(CARTPOLE_ID, seconds, repeats)
-    row("gymnasium.make (default wrappers)", 1, ours, cp)
-    if ideal:
-        row("gymnasium.make, kinematic robot", 1,
-            _single_env_rate(ENV_ID, seconds, repeats, **_ideal_kwargs()), cp,
-            "PhysicsConfig.ideal()")
-    if sync_n:
-        say("SyncVectorEnv ...")
-        row("SyncVectorEnv", sync_n,
-            _vector_env_rate(ENV_ID, sync_n, seconds, repeats, mode="sync"),
-            _vector_env_rate(CARTPOLE_ID, sync_n, seconds, repeats, mode="sync"))
+    res = _header(seconds, repeats)
+    row = _row_adder(res["rows"], say)
+    t = (seconds, repeats)
+    _single_env_rows(row, t, ideal, sync_n, say)
     say("native vector envs ...")
-    mem = None
-    for n in sizes:
-        if n == memory_n:
-            child = _in_child(ENV_ID, n, seconds, repeats)
-            cp_child = _in_child(CARTPOLE_ID, n, seconds, repeats)
-            ours, cp = child["rate"], cp_child["rate"]
-            mem = {"n": n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
-                   "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
-                   "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
-                   "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
-        else:
-            ours = _vector_env_rate(ENV_ID, n, seconds, repeats)
-            cp = _vector_env_rate(CARTPOLE_ID, n, seconds, repeats)
-        row("native vector env", n, ours, cp)
-    if memory_n and mem is None:
-        child = _in_child(ENV_ID, memory_n, seconds, repeats)
-        cp_child = _in_child(CARTPOLE_ID, memory_n, seconds, repeats)
-        mem = {"n": memory_n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
-               "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
-               "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
-               "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
+    res["memory"] = _vector_rows(row, sizes, t, memory_n)
+    say("native vector env on one core (NUMBA_NUM_THREADS=1) ...")
+    n = max(sizes)
+    row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, one_core=True)["rate"],
+        _cartpole_of(res["rows"], n), "NUMBA_NUM_THREADS=1")
     if ideal:
         for n in sizes:
-            cp = next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
             row("native vector env, kinematic robot", n,
-                _vector_env_rate(ENV_ID, n, seconds, repeats, **_ideal_kwargs()), cp,
-                "PhysicsConfig.ideal()")
+                _vector_env_rate(ENV_ID, n, seconds, repeats, **_ideal_kwargs()),
+                _cartpole_of(res["rows"], n), "PhysicsConfig.ideal()")
     say("simulator core ...")
     for n in sizes:
-        cp = next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
-        row("Simulator core (no env layer)", n, _sim_rate(n, seconds, repeats), cp,
-            "default PhysicsConfig")
-    res["memory"] = mem
+        row("Simulator core (no env layer)", n, _sim_rate(n, seconds, repeats),
+            _cartpole_of(res["rows"], n), "default PhysicsConfig")
     say("reset ...")
     res["reset"] = _reset_times(repeats, max(sizes))
     say(f"Q-learning, {episodes} episodes ...")
@@ -345,6 +308,76 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episode
         res["ros_latency"] = _ros_latency()
     res["load_after"] = _load()
     return res
+
+
+def _header(seconds: float, repeats: int) -> dict:
+    """The run's command, machine, versions and load, and an empty list of rows."""
+    from . import _kernels
+
+    command = "linefollow bench " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["bench"] else ""
+    return {"command": command,
+            "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
+                        "processor": platform.processor() or platform.machine()},
+            "versions": _versions(), "load_before": _load(),
+            "backend": "numba" if _kernels.AVAILABLE else "numpy",
+            "seconds": seconds, "repeats": repeats, "rows": []}
+
+
+def _row_adder(rows: list, say):
+    """``row(what, n, ours, cartpole, note)``: one result with its ratio, logged."""
+    def row(what: str, n: int, ours: float | None, cartpole: float | None, note: str = "") -> None:
+        r = {"what": what, "n": n, "linefollow": ours, "cartpole": cartpole, "note": note}
+        r["ratio"] = (ours / cartpole) if ours and cartpole else None
+        rows.append(r)
+        say(f"  {what} N={n}: linefollow {_rate(ours)}, CartPole {_rate(cartpole)}")
+
+    return row
+
+
+def _cartpole_of(rows: list, n: int) -> float:
+    """CartPoleVectorEnv's rate at N = n, measured in this run's native vector env rows."""
+    return next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
+
+
+def _single_env_rows(row, t: tuple, ideal: bool, sync_n: int, say) -> None:
+    """One env through ``gymnasium.make`` (also the kinematic robot), and SyncVectorEnv."""
+    say("one env through gymnasium.make ...")
+    cp = _single_env_rate(CARTPOLE_ID, *t)
+    row("gymnasium.make (default wrappers)", 1, _single_env_rate(ENV_ID, *t), cp)
+    if ideal:
+        row("gymnasium.make, kinematic robot", 1,
+            _single_env_rate(ENV_ID, *t, **_ideal_kwargs()), cp, "PhysicsConfig.ideal()")
+    if sync_n:
+        say("SyncVectorEnv ...")
+        row("SyncVectorEnv", sync_n, _vector_env_rate(ENV_ID, sync_n, *t, mode="sync"),
+            _vector_env_rate(CARTPOLE_ID, sync_n, *t, mode="sync"))
+
+
+def _vector_rows(row, sizes, t: tuple, memory_n: int) -> dict | None:
+    """Native vector envs against CartPoleVectorEnv; N = ``memory_n`` in child processes, whose
+    peak memory is returned (measured separately when ``memory_n`` is not one of the sizes)."""
+    mem = None
+    for n in sizes:
+        if n == memory_n:
+            ours, cp, mem = _memory_pair(n, t)
+        else:
+            ours = _vector_env_rate(ENV_ID, n, *t)
+            cp = _vector_env_rate(CARTPOLE_ID, n, *t)
+        row("native vector env", n, ours, cp)
+    if memory_n and mem is None:
+        mem = _memory_pair(memory_n, t)[2]
+    return mem
+
+
+def _memory_pair(n: int, t: tuple):
+    """Both vector envs at N = n in child processes: (our rate, CartPole's, memory)."""
+    child = _in_child(ENV_ID, n, *t)
+    cp_child = _in_child(CARTPOLE_ID, n, *t)
+    mem = {"n": n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
+           "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
+           "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
+           "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
+    return child["rate"], cp_child["rate"], mem
 
 
 def _reset_times(repeats: int, n: int) -> dict:

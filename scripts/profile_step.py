@@ -7,7 +7,8 @@ robots at random actions on race_city with the default (Gazebo-calibrated) drive
 drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
 gather), perception, then the whole compiled step, then the env layers above it (Simulator
 and LineFollowVectorEnv, autoresets included). Each figure is the median of 5 timings of
-``--frames`` frames. Needs numba (the "fast" extra).
+``--frames`` frames, in CPU time of the thread (``time.thread_time``: time the scheduler
+gives other processes on a loaded machine is not counted). Needs numba (the "fast" extra).
 """
 
 from __future__ import annotations
@@ -62,10 +63,10 @@ def _ns_per_robot(fn, n: int, frames: int) -> float:
     fn()
     times = []
     for _ in range(5):
-        t0 = time.perf_counter()
+        t0 = time.thread_time()
         for _ in range(frames):
             fn()
-        times.append((time.perf_counter() - t0) / frames / n * 1e9)
+        times.append((time.thread_time() - t0) / frames / n * 1e9)
     return statistics.median(times)
 
 

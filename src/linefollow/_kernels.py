@@ -104,7 +104,7 @@ def _drive(i, right, left, robots, drive):
         ny = y[i] - v / omega * (math.cos(th1) - math.cos(th))
     x[i] = nx
     y[i] = ny
-    yaw[i] = (th1 + np.pi) % (2 * np.pi) - np.pi
+    yaw[i] = _wrap(th1)
     odometer[i] += abs(v) * dt
     steps[i] += 1
 
@@ -166,11 +166,21 @@ def _drive_dynamic(i, right, left, robots, drive):
     xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
     x[i] = xi
     y[i] = yi
-    yaw[i] = (th + np.pi) % (2 * np.pi) - np.pi
+    yaw[i] = _wrap(th)
     odometer[i] = odo
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
     w[i, 0], w[i, 1] = w0, w1
+
+
+def _wrap(th):
+    """(th + pi) % (2 pi) - pi, as robot.py wraps a heading, bit for bit: a float % is a
+    library call, and for 0 <= t < 2 pi, t % (2 pi) is t exactly (the usual case: a frame turns
+    little), so it is skipped then."""
+    t = th + np.pi
+    if t >= 0.0 and t < 2 * np.pi:
+        return t - np.pi
+    return t % (2 * np.pi) - np.pi
 
 
 def _grip(o0, o1, w0, w1, ground, wheel_radius, wheel_separation, lat, h):
@@ -314,14 +324,17 @@ def _gather(i, eye, floor, image, scratch):
 def _line_state(i, eye, image):
     """perception.states_from_mask of robot i's middle row."""
     row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
-    first = width
-    last = -1
-    for p in range(width):  # branch-free
-        on = image[i, row_start + p] <= line_max
-        first = min(first, p if on else width)
-        last = p if on else last
-    lft = first
-    rgt = width - 1 - last          # width when there is no line pixel
+    # The first and the last line pixel, each by a scan from its side that stops there: on
+    # the line, the row's outer pixels are road, so this reads fewer pixels than one full pass.
+    lft = 0
+    while lft < width and image[i, row_start + lft] > line_max:
+        lft += 1
+    rgt = 0                         # width when there is no line pixel
+    if lft < width:
+        while image[i, row_start + width - 1 - rgt] > line_max:
+            rgt += 1
+    else:
+        rgt = width
     middle = (lft + (width - rgt)) / 2.0
     st = 0
     while st < bounds.shape[0] and middle > bounds[st]:
@@ -428,6 +441,7 @@ if AVAILABLE:
     _opts = dict(cache=True, nogil=True, _nrt=False)
     _arc = numba.njit(inline="always", **_opts)(_arc)
     _grip = numba.njit(inline="always", **_opts)(_grip)
+    _wrap = numba.njit(inline="always", **_opts)(_wrap)
     _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)

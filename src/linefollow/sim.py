@@ -283,13 +283,13 @@ class Simulator:
                             state=np.empty(n, dtype=np.int64), reward=np.empty(n),
                             lost=np.empty(n, dtype=bool), truncated=np.empty(n, dtype=bool))
 
-    def _bound(self, name: str, *args):
-        """Kernel ``name`` bound to this simulator's argument types (``_kernels.bind``): the
-        arrays are the simulator's own, of fixed dtypes, so the types never change."""
+    def _call(self, name: str, args: tuple):
+        """Kernel ``name`` on ``args``, bound to their types at the first call (``_kernels.bind``):
+        the arrays are the simulator's own, of fixed dtypes, so the types never change."""
         fn = self._kernels.get(name)
         if fn is None:
             fn = self._kernels[name] = _kernels.bind(getattr(_kernels, name), *args)
-        return fn
+        return fn(*args)
 
     def __getstate__(self):
         state = dict(self.__dict__)
@@ -298,8 +298,8 @@ class Simulator:
 
     def _look_some(self, idx: np.ndarray, image: np.ndarray, state: np.ndarray) -> None:
         robots, _, eye, floor, _ = self._kargs
-        args = (idx, robots, eye, floor, image.reshape(self.n, -1), state, self._scratch[0])
-        self._bound("look_some", *args)(*args)
+        self._call("look_some", (idx, robots, eye, floor, image.reshape(self.n, -1), state,
+                                 self._scratch[0]))
 
     def _kernel_step(self, move: bool, wheels, step_taken: bool) -> Frame:
         """The compiled step; from ``PARALLEL_FROM`` robots over numba's threads."""
@@ -312,15 +312,15 @@ class Simulator:
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                args = (parts, wheels, *self._kargs, move, out, scratch, REWARDS, limit)
-                self._bound("step_threads", *args)(*args)
+                self._call("step_threads", (parts, wheels, *self._kargs, move, out, scratch,
+                                            REWARDS, limit))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
         else:
             t0 = time.perf_counter()
-            args = (0, n, wheels, *self._kargs, move, out, scratch[0], REWARDS, limit)
-            self._bound("step", *args)(*args)
+            self._call("step", (0, n, wheels, *self._kargs, move, out, scratch[0], REWARDS,
+                                limit))
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)
         return Frame(out.image.reshape(n, *self.camera.shape), out.state, out.reward, out.lost,

@@ -140,3 +140,15 @@ def test_reset_renders_only_the_reset_robots_but_returns_every_view(race_city):
         assert np.array_equal(frame.state[keep], last.state[keep])
         assert np.array_equal(frame.image[[1, 4]], fresh.image[[1, 4]])
         assert not frame.truncated.any()
+
+
+@needs_numba
+def test_heading_wrap_is_the_numpy_wrap_bit_for_bit():
+    """The kernels' wrap skips the float % in range; robot.py's numpy wrap is the reference."""
+    rng = np.random.default_rng(6)
+    pi = np.pi
+    edges = [pi, -pi, np.nextafter(pi, 0), np.nextafter(-pi, -4), np.nextafter(pi, 4), 0.0, -0.0,
+             2 * pi, -2 * pi, 3 * pi, -3 * pi, 1e-300, 1e6, -1e6]
+    th = np.concatenate([rng.uniform(-7, 7, 20000), edges])
+    fast = np.array([_kernels._wrap(t) for t in th])
+    assert np.array_equal(fast.view(np.int64), ((th + pi) % (2 * pi) - pi).view(np.int64))

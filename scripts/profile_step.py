@@ -78,7 +78,7 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
     saved = [a.copy() for a in robots]
 
     def restore():   # every timing starts from the same poses (robots stay near the line)
-        for a, b in zip(robots, saved):
+        for a, b in zip(robots, saved, strict=True):
             a[...] = b
 
     def timed(fn):

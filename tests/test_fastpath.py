@@ -32,7 +32,7 @@ def test_fast_path_is_taken_and_gives_the_general_paths_results():
     assert inner._fast is not None
     assert sum(len(x) == 2 for x in fast) > 5          # episodes ended (lost or truncated)
     assert len(fast) == len(general)
-    for t, (a, b) in enumerate(zip(fast, general)):
+    for t, (a, b) in enumerate(zip(fast, general, strict=True)):
         assert repr(a) == repr(b), f"entry {t}: {a} != {b}"   # values and Python types
 
 

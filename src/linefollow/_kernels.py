@@ -122,19 +122,15 @@ def _drive_dynamic(i, right, left, robots, drive):
     alpha, max_dw, ground, lat, cap = drive.alpha, drive.max_dw, drive.ground, drive.lat, drive.cap
     wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
     m = steps[i]
-    slot = m % nbuf
-    buf[i, slot, 0] = min(max(drive.gain_r * right, -cap), cap)
-    buf[i, slot, 1] = min(max(drive.gain_l * left, -cap), cap)
+    buf[i, m % nbuf, 0] = min(max(drive.gain_r * right, -cap), cap)
+    buf[i, m % nbuf, 1] = min(max(drive.gain_l * left, -cap), cap)
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
     tick = (p - (m * k) % p) % p       # the first sub-step j with (m k + j) % P == 0
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
-    s0 = math.sin(th)
-    c0 = math.cos(th)
-    pv = 0.0                            # the pending arc: (pv, pw) for cnt sub-steps
-    pw = 0.0
-    cnt = 0
+    s0, c0 = math.sin(th), math.cos(th)
+    pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
     for j in range(k):
         if j == rr and m >= d:
             ds = (m - d) % nbuf

@@ -206,15 +206,16 @@ def _compile_kernels(sim, table) -> None:
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
     _kernels.qlearning_run(table.q, table.alpha, table.gamma, 1.0, nothing,
                            np.zeros(0, dtype=np.int64), sim.wheels, REWARDS, 1, 3,
-                           *sim._kargs, image)
+                           *sim._kargs, image, sim._scratch[0])
 
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
     """One robot, each episode run inside the compiled kernel: same draws, same numbers."""
     from . import _kernels
 
-    dt, wr, ws, robots, camera, floor, line = sim._kargs
+    robots, drive, eye, floor, line = sim._kargs
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
+    run = None   # the kernel bound to these argument types at its first call (_kernels.bind)
     for episode in range(cfg.episodes):
         epsilon = cfg.epsilon(episode)
         frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, 1))
@@ -224,8 +225,10 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         while end == 0:
             count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
             u, k = draw(rng, count)
-            _, end, r, state = _kernels.qlearning_run(
-                table.q, table.alpha, table.gamma, epsilon, u, k, sim.wheels, REWARDS,
-                cfg.max_steps, state, dt, wr, ws, robots, camera, floor, line, image)
+            args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, REWARDS,
+                    int(cfg.max_steps), state, robots, drive, eye, floor, line, image,
+                    sim._scratch[0])
+            run = run or _kernels.bind(_kernels.qlearning_run, *args)
+            _, end, r, state = run(*args)
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

@@ -83,6 +83,14 @@ def test_adapter_info_and_monitor():
         obs, rew, done, infos = venv.step(np.full(3, 3))
     assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
     assert {"progress", "laps", "cross_track"} <= set(infos[0])
+    native = LineFollowVectorEnv(3, obs="state", max_steps=10)   # the same robots, its info
+    native.reset(seed=0)
+    for _ in range(10):
+        _, _, _, _, info = native.step(np.full(3, 3))
+    for i, mine in enumerate(infos):   # the values of the step that ended each episode
+        assert mine["progress"] == info["progress"][i] and mine["laps"] == info["laps"][i]
+        assert mine["cross_track"] == info["cross_track"][i]
+    assert infos[0]["progress"] > 0
     assert torch.get_num_threads() == 1
 
 

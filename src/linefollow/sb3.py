@@ -75,7 +75,7 @@ class LineFollowVecEnv(VecEnv):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         options = self._options[0] if self._options[0] else None
         obs, info = self.envs.reset(seed=seeds, options=options)
-        self.reset_infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
+        self.reset_infos = self._infos(info)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -91,9 +91,7 @@ class LineFollowVecEnv(VecEnv):
             # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
             torch.set_num_threads(self.threads)
         done = terminated | truncated
-        infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
-        for i in range(self.num_envs):
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        infos = self._infos(info, truncated & ~terminated)
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = _pick(obs, i)
@@ -102,10 +100,15 @@ class LineFollowVecEnv(VecEnv):
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
-    def _infos(info: dict, mask: np.ndarray) -> list[dict[str, Any]]:
-        keys = [k for k in info if not k.startswith("_")]
-        columns = [info[k][mask].tolist() for k in keys]
-        return [dict(zip(keys, values)) for values in zip(*columns)]
+    def _infos(info: dict, time_limit: np.ndarray | None = None) -> list[dict[str, Any]]:
+        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``),
+        with ``TimeLimit.truncated`` unless ``None``. A dict display over ``tolist`` columns:
+        ``dict(zip(keys, ...))`` per robot was 30 % of PPO's time at N = 1024 (cProfile)."""
+        cols = (info["progress"].tolist(), info["laps"].tolist(), info["cross_track"].tolist())
+        if time_limit is None:
+            return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
+        return [{"progress": p, "laps": n, "cross_track": c, "TimeLimit.truncated": t}
+                for p, n, c, t in zip(*cols, time_limit.tolist())]
 
     def close(self) -> None:
         self.envs.close()

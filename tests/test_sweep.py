@@ -88,8 +88,14 @@ def test_samples_are_drawn_from_their_seed_within_their_bounds():
 
 def test_batches_cut_qlearning_trials_and_keep_dqn_trials_alone():
     plan = _plan(["--seeds", "0..9"])
-    assert [len(b) for b in sweep.batches(plan, slots=1)] == [3, 3, 3, 1]
+    assert [len(b) for b in sweep.batches(plan, slots=1)] == [4, 2, 2, 1, 1]
     assert sum(sweep.batches(plan, slots=2), []) == plan["trials"]
+    many = _plan(["--seeds", "0..99"])   # big batches first, small ones last, all in order
+    sizes = [len(b) for b in sweep.batches(many, slots=2)]
+    assert sizes == sorted(sizes, reverse=True) and sizes[0] >= 4 * sizes[-1]
+    assert sum(sweep.batches(many, slots=2), []) == many["trials"]
+    fixed = _plan(["--seeds", "0..9", "--batch", "3"])
+    assert [len(b) for b in sweep.batches(fixed, slots=2)] == [3, 3, 3, 1]
     dqn = _plan(["--seeds", "0..3", "--algo", "dqn"])
     assert [len(b) for b in sweep.batches(dqn, slots=1)] == [1, 1, 1, 1]
 

@@ -57,8 +57,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
     g.add_argument("--cpus-per-trial", type=float_in(0.01, 1024.0), default=1.0, metavar="C",
                    help="CPUs Ray reserves per Tune trial (default: 1)")
     g.add_argument("--batch", type=int_in(1, 10**6), default=None, metavar="N",
-                   help="trials per Ray Tune trial (default: qlearning 4 Tune trials per CPU "
-                        "slot, dqn 1)")
+                   help="trials per Ray Tune trial (default: qlearning batches that shrink "
+                        "towards the end, dqn 1)")
     g.add_argument("--scheduler", choices=["fifo", "asha"], default="fifo",
                    help="asha: stop bad DQN trials early (Ray Tune's ASHA; default: fifo)")
     p.set_defaults(run=run, track=None, seed=None, jobs=None)
@@ -116,12 +116,34 @@ def _jsonable(v):
 
 
 def batches(plan: dict, slots: int) -> list[list[dict]]:
-    """The trials cut into Ray Tune trials: DQN one each, Q-learning about 4 per CPU slot."""
+    """The trials cut into Ray Tune trials: DQN one each; Q-learning in batches that shrink
+    towards the end (``_guided_sizes``), or ``--batch`` each."""
     trials = plan["trials"]
-    size = plan["batch"]
-    if size is None:
-        size = 1 if plan["algo"] not in plan_mod.TABULAR else max(1, math.ceil(len(trials) / (4 * slots)))
-    return [trials[i:i + size] for i in range(0, len(trials), size)]
+    if plan["batch"] is not None:
+        sizes = [plan["batch"]] * math.ceil(len(trials) / plan["batch"])
+    elif plan["algo"] not in plan_mod.TABULAR:
+        sizes = [1] * len(trials)
+    else:
+        sizes = _guided_sizes(len(trials), slots)
+    out, start = [], 0
+    for size in sizes:
+        out.append(trials[start:start + size])
+        start += size
+    return [b for b in out if b]
+
+
+def _guided_sizes(n: int, slots: int) -> list[int]:
+    """Batch sizes for n trials on ``slots`` CPU slots: each a third of what is left per slot,
+    but at least n / (16 slots). Big batches first spread Ray's cost per Tune trial; small ones
+    last keep the slots busy to the end (equal batches left one node idle while the other ran
+    the last batch: 12.6 % overhead on two nodes)."""
+    floor = max(1, math.ceil(n / (16 * slots)))
+    sizes, left = [], n
+    while left > 0:
+        size = min(left, max(floor, math.ceil(left / (3 * slots))))
+        sizes.append(size)
+        left -= size
+    return sizes
 
 
 def load_plan(folder: Path) -> dict:

@@ -3,6 +3,8 @@ sweep runs trials on both nodes, each the same bytes as ``linefollow train``; an
 sweep resumes without running a finished trial again."""
 
 import json
+import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -206,6 +208,106 @@ def test_an_interrupted_sweep_resumes_without_running_a_finished_trial_again(clu
     assert not any(out.glob("trials/*/.partial-*"))
     first = np.load(out / "trials" / "c000-race_city-seed0" / "q_table.npy")
     assert first.shape[0] > 0
+
+
+def _events(out: Path, what: str) -> list[list[str]]:
+    """(time, what, trial, node=, pid=) of each events.log line about ``what``."""
+    log = out / "events.log"
+    lines = [ln.split() for ln in log.read_text().splitlines()] if log.exists() else []
+    return [ln for ln in lines if ln[1] == what]
+
+
+def _finished_at(out: Path) -> dict[str, float]:
+    return {f.parent.name: json.loads(f.read_text())["finished_at"]
+            for f in out.glob("trials/*/trial.json")}
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_a_killed_worker_loses_no_finished_trial_and_the_sweep_resumes(cluster, tmp_path):
+    out = tmp_path / "sweep"
+    argv = ["--seeds", "0..9", "--batch", "5", "--address", cluster["address"], "--out", str(out),
+            *LONGER]
+    p = _sweep(argv, cluster["env"])
+    try:
+        _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
+        running = [ln for ln in _events(out, "start") if ln[2] not in _done_lines(out)]
+        assert running, "no trial running to kill"
+        victim, pid = running[-1][2], int(running[-1][4].split("=")[1])
+        before = _finished_at(out)
+        os.kill(pid, signal.SIGKILL)   # that trial's Ray worker, mid-trial, by its pid
+        text, _ = p.communicate(timeout=600)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    # Tune retries the killed worker's batch (max_failures); --resume finishes what is left.
+    q = _sweep(["--resume", str(out), "--address", cluster["address"]], cluster["env"])
+    text2, _ = q.communicate(timeout=600)
+    assert q.returncode == 0, text + text2
+    done = _done_lines(out)
+    assert sorted(done) == sorted(set(done)) and len(done) == 10, "a trial finished twice"
+    assert victim in done and [ln[2] for ln in _events(out, "start")].count(victim) >= 2
+    assert all(_finished_at(out)[name] == t for name, t in before.items()), "a finished trial ran again"
+    assert json.loads((out / "summary.json").read_text())["finished"] == 10
+    assert not any(out.glob("trials/.partial-*")) and not any(out.glob("trials/*/.partial-*"))
+
+
+# A full disk for real, without root: a 16 MB tmpfs in a user and mount namespace of our own
+# (`unshare -rm`), filled up by dd once the sweep's first trial is done; freed, then resumed.
+FULL_DISK = r"""
+set -u
+mount -t tmpfs -o size=16m tmpfs "$MNT" || exit 97
+"$PY" -m linefollow sweep --seeds 0..7 --batch 2 --episodes 300 --max-steps 300 --out "$MNT/s" \
+    >"$RES/out1" 2>"$RES/err1" &
+pid=$!
+while kill -0 $pid 2>/dev/null && ! grep -qs " done " "$MNT/s/events.log"; do sleep 0.05; done
+dd if=/dev/zero of="$MNT/ballast" bs=64k 2>/dev/null
+wait $pid; echo $? >"$RES/rc1"
+cp -a "$MNT/s" "$RES/full"
+rm -f "$MNT/ballast"
+"$PY" -m linefollow sweep --resume "$MNT/s" >"$RES/out2" 2>"$RES/err2"; echo $? >"$RES/rc2"
+cp -a "$MNT/s" "$RES/resumed"
+"""
+
+
+def _can_mount_tmpfs() -> bool:
+    if not shutil.which("unshare"):
+        return False
+    probe = subprocess.run(["unshare", "-rm", "sh", "-c", "mount -t tmpfs -o size=1m tmpfs /mnt"],
+                           capture_output=True, timeout=30)
+    return probe.returncode == 0
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_a_full_disk_keeps_finished_trials_and_the_sweep_resumes(tmp_path):
+    pytest.importorskip("ray.tune")
+    if not _can_mount_tmpfs():
+        pytest.skip("no unprivileged user and mount namespaces here (unshare -rm)")
+    res, mnt = tmp_path / "res", tmp_path / "mnt"
+    res.mkdir()
+    mnt.mkdir()
+    env = {**os.environ, "PY": sys.executable, "MNT": str(mnt), "RES": str(res)}
+    subprocess.run(["unshare", "-rm", "sh", "-c", FULL_DISK], env=env, timeout=900, check=True)
+    err1 = (res / "err1").read_text()
+    assert (res / "rc1").read_text().strip() == "2", (res / "out1").read_text() + err1
+    assert len(err1.strip().splitlines()) == 1, err1
+    assert "no space left" in err1.lower() and "--resume" in err1 and "Traceback" not in err1
+    full = res / "full"
+    kept = [f.parent for f in full.glob("trials/*/trial.json")]
+    assert 1 <= len(kept) < 8
+    for folder in kept:   # every finished trial's folder is complete
+        assert {"q_table.npy", "episodes.csv", "records.json", "drive.json"} <= \
+            {f.name for f in folder.iterdir()}
+    before = _finished_at(full)
+    assert (res / "rc2").read_text().strip() == "0", (res / "out2").read_text() + \
+        (res / "err2").read_text()
+    resumed = res / "resumed"
+    assert json.loads((resumed / "summary.json").read_text())["finished"] == 8
+    assert all(_finished_at(resumed)[name] == t for name, t in before.items())
+    done = _done_lines(resumed)   # (a "done" line may itself have met the full disk)
+    assert sorted(done) == sorted(set(done)), "a trial finished twice"
+    assert not any(resumed.glob("trials/.partial-*"))
 
 
 @pytest.mark.ray

@@ -169,6 +169,15 @@ def need_ray() -> None:
         raise LinefollowError(INSTALL) from None
 
 
+def _disk_full(folder: Path, n: int, why: str, finished: int | None = None) -> None:
+    """One error line for a sweep that ran out of disk: what is kept and how to go on."""
+    if finished is None:
+        finished = sum((folder / "trials" / t["trial"] / "trial.json").exists()
+                       for t in load_plan(folder)["trials"])
+    raise LinefollowError(f"{folder}: {why}; {finished} of {n} trials finished and their "
+                          f"folders are complete: free space, then linefollow sweep --resume {folder}")
+
+
 def run(args) -> int:
     from . import sweepsummary
 
@@ -193,7 +202,14 @@ def run(args) -> int:
           f"{len(plan['seeds'])} seeds = {n} trials -> {folder}/trials/", flush=True)
     started = time.time()
     stats = sweepray.run_on_ray(plan, folder.resolve(), args.address, args.resume is not None)
-    summary = sweepsummary.write(folder, plan, stats, started)
+    try:
+        summary = sweepsummary.write(folder, plan, stats, started)
+    except OSError as exc:
+        if exc.errno not in sweepray.DISK_FULL:
+            raise
+        _disk_full(folder, n, exc.strerror)
+    if any(sweepray.DISK_FULL_MARK in e for e in stats["errors"]):
+        _disk_full(folder, n, "no space left on device", summary["finished"])
     sweepsummary.report(summary, folder)
     for err in stats["errors"][:3]:   # Tune trials that raised: their trials count as not run
         print(f"linefollow sweep: a Ray Tune trial failed: {err}", file=sys.stderr)

@@ -7,6 +7,8 @@ session files in a temporary folder that is removed at the end.
 
 from __future__ import annotations
 
+import errno
+import json
 import logging
 import os
 import secrets
@@ -26,11 +28,21 @@ from .trials import evaluate_trial, read_json, train_trial
 
 # Ray reads these in the driver and in every worker (runtime_env passes them on).
 # RAY_worker_niceness=0: workers run at the driver's priority (Ray's default adds 15, so under
-# `nice` or beside other jobs they would get almost no CPU).
+# `nice` or beside other jobs they would get almost no CPU). TUNE_PRINT_ALL_TRIAL_ERRORS=0: no
+# traceback per failed Tune trial (the sweep says what failed in one line; Tune keeps each
+# traceback in DIR/tune/batch-*/error.txt).
 RAY_ENV = {"RAY_USAGE_STATS_ENABLED": "0", "TUNE_DISABLE_AUTO_CALLBACK_LOGGERS": "1",
            "RAY_CHDIR_TO_TRIAL_DIR": "0", "TUNE_RESULT_BUFFER_LENGTH": "1",
-           "RAY_AIR_NEW_OUTPUT": "0", "RAY_DEDUP_LOGS": "0", "RAY_worker_niceness": "0"}
+           "RAY_AIR_NEW_OUTPUT": "0", "RAY_DEDUP_LOGS": "0", "RAY_worker_niceness": "0",
+           "TUNE_PRINT_ALL_TRIAL_ERRORS": "0"}
 REPORT_EVERY_S = 1.0   # DQN trials: at most one Tune report per second while learning
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
+DISK_FULL_MARK = "no space left for the trial folders"   # how the driver recognises DiskFull
+
+
+class DiskFull(RuntimeError):
+    """A trial could not write into DIR: the disk (or the user's quota) is full. Its folder is
+    not written (``RunFolder`` drops what it staged), so a resumed sweep runs it again."""
 
 
 # -- in the worker: one trial ------------------------------------------------------------------
@@ -105,7 +117,12 @@ def trainable(config: dict) -> None:
     root = Path(config["dir"])
     learning = config["learning_reports"]
     for trial in config["trials"]:
-        info = run_trial(config["spec"], trial, root, learning)
+        try:
+            info = run_trial(config["spec"], trial, root, learning)
+        except OSError as exc:
+            if exc.errno not in DISK_FULL:
+                raise
+            raise DiskFull(f"{DISK_FULL_MARK}: {exc.filename or root}: {exc.strerror}") from None
         laps = info.get("laps_completed")
         if laps is None:
             laps = read_json(root / "trials" / trial["trial"] / "drive.json").get("laps_completed", 0)
@@ -167,10 +184,12 @@ def _tuner(plan: dict, root: Path, slots: int, restore: bool):
     spec = {"base": plan["base"], "eval_laps": plan["eval_laps"]}
     overrides = {c["index"]: c["overrides"] for c in plan["configs"]}
     learning = plan["algo"] not in TABULAR
+    todo = {**plan, "trials": [t for t in plan["trials"]   # a new experiment: what is left
+                               if not read_json(root / "trials" / t["trial"] / "trial.json")]}
     param_space = {"batch": tune.grid_search(
         [{"dir": str(root), "spec": spec, "learning_reports": learning, "max_t": steps,
           "trials": [{**t, "overrides": overrides[t["config"]]} for t in b]}
-         for b in sweep.batches(plan, slots)])}
+         for b in sweep.batches(todo, slots)])}
     fn = tune.with_resources(lambda cfg: trainable(cfg["batch"]), {"cpu": plan["cpus_per_trial"]})
     if restore:
         return tune.Tuner.restore(str(root / "tune"), trainable=fn, resume_errored=True)
@@ -197,6 +216,13 @@ def _remove(folder: Path) -> None:
         time.sleep(0.25)
 
 
+def _error_line(error) -> str:
+    """A failed Tune trial's error in one line: the DiskFull line when it is one (Ray wraps it
+    in a traceback), else the first line."""
+    lines = str(error).splitlines() or [type(error).__name__]
+    return next((ln.strip() for ln in lines if DISK_FULL_MARK in ln), lines[0])
+
+
 def _dirname(trial) -> str:
     return f"batch-{trial.trial_id}"
 
@@ -214,19 +240,68 @@ def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> di
                 os.environ[k] = v
 
 
+def _quiet_tune() -> None:
+    """No log lines of Tune's own in the driver: a failed trial or a state file Tune could not
+    save (a full disk) would each print a traceback; the sweep reports them in one line."""
+    for name in ("ray.tune", "ray.train"):
+        logging.getLogger(name).setLevel(logging.CRITICAL)
+
+
+def _restorable(state: Path) -> bool:
+    """Whether Ray Tune can read back its state in DIR/tune. Tune writes its JSON files in
+    place, so a full disk leaves them cut short (and Tune's restore then loses trials)."""
+    pkl = state / "tuner.pkl"
+    if not pkl.is_file() or pkl.stat().st_size == 0:
+        return False
+    try:
+        for f in state.glob("*.json"):
+            json.loads(f.read_text())
+    except (OSError, ValueError):
+        return False
+    return True
+
+
+def _fresh_start(root: Path) -> None:
+    """Set unreadable Tune state aside (DIR/tune-unreadable): a new Tune experiment then runs
+    the trials that have no trial.json; the trial folders, not Tune, say what is finished."""
+    aside = root / "tune-unreadable"
+    shutil.rmtree(aside, ignore_errors=True)
+    os.replace(root / "tune", aside)
+    print(f"Ray Tune's state in {root / 'tune'} is cut short (a full disk?); it is kept in "
+          f"{aside}, and the unfinished trials run in a new Tune experiment", flush=True)
+
+
 def _run(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
+    if restore and not _restorable(root / "tune"):
+        _fresh_start(root)
+        restore = False
     tmp = _init(address)
+    _quiet_tune()
     try:
         cpus = float(ray.cluster_resources().get("CPU", 1))
         nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
         slots = max(1, int(cpus // plan["cpus_per_trial"]))
         tuner = _tuner(plan, root, slots, restore)
         t0 = time.perf_counter()
-        grid = tuner.fit()
+        try:
+            grid = tuner.fit()
+            errors, count = [_error_line(r.error) for r in grid if r.error is not None], len(grid)
+        except Exception:   # Tune itself stumbled on a full disk (e.g. an empty error pickle)
+            if not _disk_is_full(root):
+                raise
+            errors, count = [f"{DISK_FULL_MARK}: {root}"], 0
         wall = time.perf_counter() - t0
-        errors = [str(r.error).splitlines()[0] for r in grid if r.error is not None]
     finally:
         ray.shutdown()
         _remove(Path(tmp))
     return {"wall_time_s": round(wall, 3), "cluster_cpus": cpus, "nodes": len(nodes),
-            "slots": slots, "tune_trials": len(grid), "errors": errors}
+            "slots": slots, "tune_trials": count, "errors": errors}
+
+
+def _disk_is_full(root: Path) -> bool:
+    """Whether less than 1 MiB is left for DIR (what Tune's own writes need)."""
+    try:
+        st = os.statvfs(root)
+    except OSError:
+        return False
+    return st.f_bavail * st.f_frsize < 1 << 20

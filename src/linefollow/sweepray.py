@@ -184,8 +184,7 @@ def _tuner(plan: dict, root: Path, slots: int, restore: bool):
     spec = {"base": plan["base"], "eval_laps": plan["eval_laps"]}
     overrides = {c["index"]: c["overrides"] for c in plan["configs"]}
     learning = plan["algo"] not in TABULAR
-    todo = {**plan, "trials": [t for t in plan["trials"]   # a new experiment: what is left
-                               if not read_json(root / "trials" / t["trial"] / "trial.json")]}
+    todo = {**plan, "trials": _unfinished(plan, root)}   # a new experiment: what is left
     param_space = {"batch": tune.grid_search(
         [{"dir": str(root), "spec": spec, "learning_reports": learning, "max_t": steps,
           "trials": [{**t, "overrides": overrides[t["config"]]} for t in b]}
@@ -254,7 +253,7 @@ def _restorable(state: Path) -> bool:
     if not pkl.is_file() or pkl.stat().st_size == 0:
         return False
     try:
-        for f in state.glob("*.json"):
+        for f in state.glob("experiment_state-*.json"):   # (basic-variant-state is a pickle)
             json.loads(f.read_text())
     except (OSError, ValueError):
         return False
@@ -271,7 +270,14 @@ def _fresh_start(root: Path) -> None:
           f"{aside}, and the unfinished trials run in a new Tune experiment", flush=True)
 
 
+def _unfinished(plan: dict, root: Path) -> list[dict]:
+    return [t for t in plan["trials"] if not read_json(root / "trials" / t["trial"] / "trial.json")]
+
+
 def _run(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
+    if not _unfinished(plan, root):   # nothing left (Tune's restore of a finished run fails)
+        return {"wall_time_s": 0.0, "cluster_cpus": 0.0, "nodes": 0, "slots": 1,
+                "tune_trials": 0, "errors": []}
     if restore and not _restorable(root / "tune"):
         _fresh_start(root)
         restore = False

@@ -468,9 +468,11 @@ def _ppo_line(ppo: dict | None) -> str:
     if "skipped" in ppo:
         return f"- SB3 PPO: skipped ({ppo['skipped']})\n"
     setup = ", ".join(f"{k} {v}" for k, v in ppo["ppo"].items())
+    rounds = ppo.get("rounds", 1)
     return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {setup}, one torch thread), "
-            f"N = {ppo['num_envs']}, {ppo['timesteps']} steps: native vector env "
-            f"(linefollow.sb3.make_vec) {_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
+            f"N = {ppo['num_envs']}, {ppo['timesteps']} steps, median of {rounds} alternating "
+            f"rounds: native vector env (linefollow.sb3.make_vec) "
+            f"{_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
             f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
 
 

@@ -289,11 +289,12 @@ BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2}
 
 
 def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
-              **env_kwargs) -> dict:
+              rounds: int = 3, **env_kwargs) -> dict:
     """Steps per second of the same PPO (``BENCH_PPO``, one torch thread) learning on this
-    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs, one after the other, for
-    ``timesteps`` (default: two rollouts). Each VecEnv is reset once before the clock starts
-    (numba loads its compiled kernels then)."""
+    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for ``timesteps`` (default:
+    two rollouts), in ``rounds`` alternating rounds (native, dummy, native, ...), so that a
+    change of the machine's load hits both alike; the medians and their ratio. Each VecEnv is
+    reset once before the clock starts (numba loads its compiled kernels then)."""
     timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
     import time
 
@@ -305,19 +306,29 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     import linefollow  # noqa: F401  (registers the env)
 
     kwargs = {"obs": "state", **env_kwargs}
-    out = {"num_envs": num_envs, "timesteps": timesteps, "ppo": dict(BENCH_PPO)}
+    torch.set_num_threads(1)
+    models = {}
     for name in ("native", "dummy"):
-        torch.set_num_threads(1)
         venv = (make_vec(num_envs, **kwargs) if name == "native" else
                 make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
                              n_envs=num_envs, seed=seed))
         venv.reset()
-        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
         # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
-        model.set_logger(Logger(None, []))
-        t0 = time.perf_counter()
-        model.learn(timesteps)
-        out[f"{name}_steps_per_s"] = model.num_timesteps / (time.perf_counter() - t0)
-        venv.close()
+        models[name].set_logger(Logger(None, []))
+    rates: dict[str, list[float]] = {"native": [], "dummy": []}
+    for _ in range(max(1, rounds)):
+        for name, model in models.items():
+            torch.set_num_threads(1)
+            t0 = time.perf_counter()
+            model.learn(timesteps)
+            rates[name].append(model.num_timesteps / (time.perf_counter() - t0))
+    for model in models.values():
+        model.get_env().close()
+    out = {"num_envs": num_envs, "timesteps": timesteps, "rounds": max(1, rounds),
+           "ppo": dict(BENCH_PPO), "native_runs": [round(r) for r in rates["native"]],
+           "dummy_runs": [round(r) for r in rates["dummy"]],
+           "native_steps_per_s": float(np.median(rates["native"])),
+           "dummy_steps_per_s": float(np.median(rates["dummy"]))}
     out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
     return out

@@ -19,8 +19,10 @@ TRACKS400=race_city,race_city_inner,random:1..18
 run() {   # NAME: then the command; the load before and after goes beside its figures
     local name=$1; shift
     echo "load before $name: $(uptime | sed 's/.*load average: //')" >"$OUT/$name.load"
+    local t0; t0=$(date +%s.%N)
     nice -n 10 "$@" >"$OUT/$name.log" 2>&1 || { tail -5 "$OUT/$name.log"; exit 1; }
     echo "load after $name: $(uptime | sed 's/.*load average: //')" >>"$OUT/$name.load"
+    echo "$t0 $(date +%s.%N)" >"$OUT/$name.wall"
 }
 
 mkdir -p "$OUT"
@@ -44,8 +46,10 @@ for name in ("n1", "n2", "s400"):
     r = s["ray"]
     rate[name] = r["trials_per_minute"]
     load = " | ".join((out / f"{name}.load").read_text().split("\n")[:2])
+    t0, t1 = map(float, (out / f"{name}.wall").read_text().split())
     print(f"{name}: {r['trials_run']} trials ({s['finished']} finished) on {r['nodes']} node(s), "
-          f"{r['slots']} slots, {r['tune_trials']} Tune trials: Tune wall {r['wall_time_s']:.1f} s, "
+          f"{r['slots']} slots, {r['tune_trials']} Tune trials: command {t1 - t0:.1f} s (Ray start and "
+          f"stop included), Tune wall {r['wall_time_s']:.1f} s, "
           f"{r['trials_per_minute']} trials/min, trial time {r['trial_time_sum_s']:.1f} s, Ray overhead "
           f"{r['overhead_per_trial_s']:.3f} s per trial = {r['overhead_fraction']:.1%} ({load})")
 if "n1" in rate and "n2" in rate:

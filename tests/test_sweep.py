@@ -233,13 +233,17 @@ def test_a_killed_worker_loses_no_finished_trial_and_the_sweep_resumes(cluster, 
         _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
         running = [ln for ln in _events(out, "start") if ln[2] not in _done_lines(out)]
         assert running, "no trial running to kill"
-        victim, pid = running[-1][2], int(running[-1][4].split("=")[1])
+        pid = running[-1][4]
         before = _finished_at(out)
-        os.kill(pid, signal.SIGKILL)   # that trial's Ray worker, mid-trial, by its pid
+        os.kill(int(pid.split("=")[1]), signal.SIGKILL)   # that trial's Ray worker, by its pid
         text, _ = p.communicate(timeout=600)
     finally:
         if p.poll() is None:
             p.kill()
+    ended = {ln[2] for ln in _events(out, "done") if ln[4] == pid}
+    cut = [ln[2] for ln in _events(out, "start") if ln[4] == pid and ln[2] not in ended]
+    assert len(cut) == 1, "the kill did not cut a trial off"
+    victim = cut[0]
     # Tune retries the killed worker's batch (max_failures); --resume finishes what is left.
     q = _sweep(["--resume", str(out), "--address", cluster["address"]], cluster["env"])
     text2, _ = q.communicate(timeout=600)

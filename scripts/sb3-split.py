@@ -1,0 +1,34 @@
+"""Where the time of the bench's SB3 PPO on make_vec goes: one PPO round (sb3.BENCH_PPO, N =
+1024, 65,536 steps) against the same number of steps of the adapter alone (with VecMonitor) and
+of the native vector env alone, three times each. Run: .venv/bin/python scripts/sb3-split.py"""
+
+import time
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.logger import Logger
+
+from linefollow import sb3
+
+N = 1024
+torch.set_num_threads(1)
+venv = sb3.make_vec(N)
+venv.reset()
+model = PPO("MlpPolicy", venv, seed=0, verbose=0, **sb3.BENCH_PPO)
+model.set_logger(Logger(None, []))
+steps = 2 * sb3.BENCH_PPO["n_steps"]
+actions = np.random.default_rng(0).integers(0, 7, (steps, N))
+model.learn(steps * N)   # warm-up: numba's kernels, torch's first passes
+for _ in range(3):
+    t0 = time.perf_counter()
+    model.learn(steps * N)
+    t1 = time.perf_counter()
+    for a in actions:
+        venv.step(a)
+    t2 = time.perf_counter()
+    for a in actions:
+        venv.venv.envs.step(a)
+    t3 = time.perf_counter()
+    print(f"{steps * N} steps: PPO round {t1 - t0:.3f} s; of it at most: adapter + VecMonitor "
+          f"{t2 - t1:.3f} s, of which the native env {t3 - t2:.3f} s")

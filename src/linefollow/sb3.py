@@ -75,7 +75,7 @@ class LineFollowVecEnv(VecEnv):
         seeds = self._seeds if any(s is not None for s in self._seeds) else None
         options = self._options[0] if self._options[0] else None
         obs, info = self.envs.reset(seed=seeds, options=options)
-        self.reset_infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
+        self.reset_infos = self._infos(info)
         self._reset_seeds()
         self._reset_options()
         return obs
@@ -91,9 +91,7 @@ class LineFollowVecEnv(VecEnv):
             # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
             torch.set_num_threads(self.threads)
         done = terminated | truncated
-        infos = self._infos(info, np.ones(self.num_envs, dtype=bool))
-        for i in range(self.num_envs):
-            infos[i]["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        infos = self._infos(info, truncated & ~terminated)
         if done.any():
             for i in np.flatnonzero(done):
                 infos[i]["terminal_observation"] = _pick(obs, i)
@@ -102,10 +100,15 @@ class LineFollowVecEnv(VecEnv):
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
-    def _infos(info: dict, mask: np.ndarray) -> list[dict[str, Any]]:
-        keys = [k for k in info if not k.startswith("_")]
-        columns = [info[k][mask].tolist() for k in keys]
-        return [dict(zip(keys, values)) for values in zip(*columns)]
+    def _infos(info: dict, time_limit: np.ndarray | None = None) -> list[dict[str, Any]]:
+        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``),
+        with ``TimeLimit.truncated`` unless ``None``. A dict display over ``tolist`` columns:
+        ``dict(zip(keys, ...))`` per robot was 30 % of PPO's time at N = 1024 (cProfile)."""
+        cols = (info["progress"].tolist(), info["laps"].tolist(), info["cross_track"].tolist())
+        if time_limit is None:
+            return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
+        return [{"progress": p, "laps": n, "cross_track": c, "TimeLimit.truncated": t}
+                for p, n, c, t in zip(*cols, time_limit.tolist())]
 
     def close(self) -> None:
         self.envs.close()
@@ -286,11 +289,12 @@ BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2}
 
 
 def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
-              **env_kwargs) -> dict:
+              rounds: int = 3, **env_kwargs) -> dict:
     """Steps per second of the same PPO (``BENCH_PPO``, one torch thread) learning on this
-    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs, one after the other, for
-    ``timesteps`` (default: two rollouts). Each VecEnv is reset once before the clock starts
-    (numba loads its compiled kernels then)."""
+    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for ``timesteps`` (default:
+    two rollouts), in ``rounds`` alternating rounds (native, dummy, native, ...), so that a
+    change of the machine's load hits both alike; the medians and their ratio. Each VecEnv is
+    reset once before the clock starts (numba loads its compiled kernels then)."""
     timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
     import time
 
@@ -302,19 +306,29 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     import linefollow  # noqa: F401  (registers the env)
 
     kwargs = {"obs": "state", **env_kwargs}
-    out = {"num_envs": num_envs, "timesteps": timesteps, "ppo": dict(BENCH_PPO)}
+    torch.set_num_threads(1)
+    models = {}
     for name in ("native", "dummy"):
-        torch.set_num_threads(1)
         venv = (make_vec(num_envs, **kwargs) if name == "native" else
                 make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
                              n_envs=num_envs, seed=seed))
         venv.reset()
-        model = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
         # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
-        model.set_logger(Logger(None, []))
-        t0 = time.perf_counter()
-        model.learn(timesteps)
-        out[f"{name}_steps_per_s"] = model.num_timesteps / (time.perf_counter() - t0)
-        venv.close()
+        models[name].set_logger(Logger(None, []))
+    rates: dict[str, list[float]] = {"native": [], "dummy": []}
+    for _ in range(max(1, rounds)):
+        for name, model in models.items():
+            torch.set_num_threads(1)
+            t0 = time.perf_counter()
+            model.learn(timesteps)
+            rates[name].append(model.num_timesteps / (time.perf_counter() - t0))
+    for model in models.values():
+        model.get_env().close()
+    out = {"num_envs": num_envs, "timesteps": timesteps, "rounds": max(1, rounds),
+           "ppo": dict(BENCH_PPO), "native_runs": [round(r) for r in rates["native"]],
+           "dummy_runs": [round(r) for r in rates["dummy"]],
+           "native_steps_per_s": float(np.median(rates["native"])),
+           "dummy_steps_per_s": float(np.median(rates["dummy"]))}
     out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
     return out

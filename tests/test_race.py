@@ -17,7 +17,7 @@ from .test_cli import assert_one_line_error, run_cli
 pytest.importorskip("torch")
 
 # A short learning: a few small generations on race_city alone.
-SHORT = ["--cem-generations", "6", "--cem-population", "16", "--cem-tracks", "race_city",
+SHORT = ["--cem-generations", "8", "--cem-population", "24", "--cem-tracks", "race_city",
          "--cem-horizon-s", "8", "--cem-starts", "2"]
 
 
@@ -59,9 +59,15 @@ def test_the_run_folder_and_drive_use_the_trained_settings(short_race, capsys):
     assert cfg["sim"]["reward"] == {"reward": "progress", "progress_per_metre": 1.0,
                                     "lost_penalty": 20.0}
     rows = (short_race / "generations.csv").read_text().splitlines()
-    assert rows[0].startswith("generation,best,mean") and len(rows) == 7
+    assert rows[0].startswith("generation,best,mean") and len(rows) == 9
+    from linefollow.metrics import COLUMNS
+
+    eps = (short_race / "episodes.csv").read_text().splitlines()
+    assert eps[0] == ",".join(COLUMNS) and len(eps) == 9      # the shared schema, a generation a row
+    last = dict(zip(COLUMNS, eps[-1].split(",")))
+    assert last["episode"] == "7" and int(last["step"]) > 0 and last["end"] in ("lost", "truncated")
     rec = json.loads((short_race / "records.json").read_text())
-    assert rec["generations"] == 6 and rec["cpu_time_s"] > 0
+    assert rec["generations"] == 8 and rec["cpu_time_s"] > 0
     main(["drive", "--model", str(short_race / "model.pt"), "--laps", "1", "--max-time", "10",
           "--json"])
     rep = json.loads(capsys.readouterr().out)
@@ -168,3 +174,71 @@ def test_double_dqn_learns_with_steer_speed_actions_and_drives_them():
         w = policy.wheels(frame)
         frame = sim.step_wheels(w)
     assert policy.act.name == "steer-speed" and w.shape == (1, 2)
+
+
+def _sim(circle: bool, track=None) -> Simulator:
+    from dataclasses import replace
+
+    cfg = SimConfig(actions=ActionConfig(actions="wheels"))
+    cfg = replace(cfg, physics=replace(cfg.physics, friction_circle=circle))
+    return Simulator(track or race_city(), 1, cfg, max_steps=None)
+
+
+@pytest.mark.parametrize("circle", [False, True])
+def test_the_observation_reads_the_encoders_and_finds_the_grip(circle):
+    from linefollow import modes
+
+    sim = _sim(circle)
+    obs = modes.observation("rows", 1, 50, 4, 60.0)
+    frame = sim.reset()
+    obs.reset(np.arange(1), frame)
+    command = np.array([[20.0, 20.0]])
+    for _ in range(5):
+        frame = sim.step_wheels(command)
+        obs.step(frame, command)
+    np.testing.assert_allclose(obs.wheels, sim.drivetrain.w, rtol=1e-6)
+    if circle:       # the circle lets the wheels gain at most ~1.5 rad/s a frame
+        assert obs.wheels.max() < 10.0 and obs.peak[0] < 0.03
+    else:            # the torque limit: the command is reached within one frame
+        assert obs.wheels.min() == 20.0 and obs.peak[0] == pytest.approx(20.0 / 60.0)
+
+
+def _drive_features(policy, sim, steps):
+    frame = sim.reset()
+    policy.reset()
+    commands = []
+    for _ in range(steps):
+        commands.append(policy.wheels(frame).copy())
+        frame = sim.step_wheels(commands[-1])
+    return cem.features(policy._seen, policy.scale, policy.grip_scale)[0], np.array(commands)
+
+
+def test_the_race_driver_knows_its_grip_and_uses_it(short_race):
+    from linefollow import dqn
+
+    policy = dqn.load_policy(short_race / "model.pt", SimConfig())
+    grip, _ = _drive_features(policy, _sim(False), 10)
+    no_grip, _ = _drive_features(policy, _sim(True), 10)
+    assert grip[-1] == 1.0 and no_grip[-1] < 0.3          # the last input: the grip found
+    # the same view and wheel speeds, only the grip differs: the network answers differently
+    other = grip.copy()
+    other[-1] = no_grip[-1]
+    out = cem.wheel_command(policy.net, np.stack([grip, other])[None], policy.scale)[0]
+    assert not np.allclose(out[0], out[1])
+
+
+def test_the_race_driver_cannot_be_fooled_by_the_map_pose(short_race):
+    """The same course moved 8 m across the map: the same view, the same commands."""
+    from linefollow import dqn
+    from linefollow.track import Centreline, Pose, Track, render_floor
+
+    def course(dx, dy):
+        phi = np.arange(628) * (2 * np.pi / 628)
+        line = Centreline(np.stack([dx + 1.0 * np.cos(phi), dy + 1.0 * np.sin(phi)], axis=1))
+        floor = render_floor([(line, 0.069)], line, 1.12, 0.02)
+        return Track("circle", line, 0.069, floor, [Pose(dx + 1.0, dy, np.pi / 2)])
+
+    policy = dqn.load_policy(short_race / "model.pt", SimConfig())
+    here, a = _drive_features(policy, _sim(False, course(0.0, 0.0)), 40)
+    there, b = _drive_features(policy, _sim(False, course(8.0, -4.0)), 40)
+    assert np.array_equal(a, b) and np.array_equal(here, there) and a.max() > 0

@@ -1,16 +1,24 @@
 """A learned racing driver: the cross-entropy method on a small network, wheel speeds out.
 
-The driver sees what the robot knows: the last k camera rows and the two wheel speeds it
-commanded last (``modes.observation("rows", ..., wheel_max)``), never its map pose. A fixed first
-stage reads each row as perception does (line pixels <= 50) and keeps where the line is (its
-centre, -1 left .. 1 right) and how wide it looks; a tanh MLP turns these 2k + 2 numbers into a
-speed (a sigmoid of the wheel-speed cap) and a turn (right = speed (1 + turn), left = speed
-(1 - turn), tanh), clamped to [0, max_wheel_speed] by ``actions="wheels"``.
+The driver sees what the robot knows: the last k camera rows, the two wheel speeds its encoders
+read and the grip it has found since it started (``modes.observation("rows", ..., wheel_max)``:
+``wheels`` and ``peak``), never its map pose. A fixed first stage reads each row as perception
+does (line pixels <= 50) and keeps where the line is (its centre, -1 left .. 1 right) and how
+wide it looks; a tanh MLP turns these 2k + 3 numbers into a speed (a sigmoid of the wheel-speed
+cap) and a turn (right = speed (1 + turn), left = speed (1 - turn), tanh), clamped to
+[0, max_wheel_speed] by ``actions="wheels"``.
+
+Why the grip input: the camera sees the line only about 0.33 m ahead. Without the friction
+circle a driver can brake from 2 m/s in that distance; with it (mu g = 0.785 m/s^2) it cannot,
+so it has to drive slowly everywhere. One network does both only if it knows which physics it
+is in, and its encoders tell it: from rest the wheels reach a command within a frame at the
+torque limit, but gain at most about 1.5 rad/s a frame under the circle (``modes.Observation``).
 
 Learning (``train_cem``) is policy search by the cross-entropy method: each generation draws a
 population of weight vectors around a Gaussian (mirrored pairs), drives every one of them from the
 same random points of every training track for ``horizon_s`` simulated seconds (one batched
-simulator per track, all candidates at once), scores each by its return under
+simulator per track and physics, all candidates at once; with ``both_physics`` each start is
+driven without and with the friction circle), scores each by its return under
 ``reward="progress"`` (metres along the line, ``lost_penalty`` when the line is lost, which ends
 its episode), and refits the Gaussian to the best ``elite_fraction`` (log-rank weights). The
 model is the final mean. Everything is drawn from one numpy Generator seeded by ``seed``.
@@ -19,7 +27,7 @@ model is the final mean. Everything is drawn from one numpy Generator seeded by 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
 
@@ -29,21 +37,28 @@ from .errors import LinefollowError
 from .sim import Simulator
 from .track import Pose, Track, load_track
 
-MODEL_FORMAT = "linefollow-cem-1"
+MODEL_FORMAT = "linefollow-cem-2"    # 2: encoder wheel speeds and the grip input
 
 
 # -- the network ---------------------------------------------------------------------------------
 
 
-def features(stack: np.ndarray, wheels: np.ndarray, wheel_max: float) -> np.ndarray:
-    """(N, 2k + 2): line centre (-1 .. 1, 0 when none) and width (x 4, fraction of the row) of
-    each of the k rows (N, k, W), then the wheel speeds / max."""
+def features(obs: modes.RowsObservation, wheel_max: float, grip_scale: float) -> np.ndarray:
+    """(N, 2k + 3): line centre (-1 .. 1, 0 when none) and width (x 4, fraction of the row) of
+    each of the k rows (N, k, W), the encoders' wheel speeds / max, the grip found
+    min(1, peak / grip_scale)."""
+    stack = obs.stack
     width = stack.shape[-1]
     left, right = perception.edges(perception.segment(stack))
     seen = left < width
     centre = np.where(seen, (left + (width - right)) / width - 1.0, 0.0)
     wide = np.where(seen, (width - right - left) / width, 0.0) * 4.0
-    return np.concatenate([centre, wide, wheels / wheel_max], axis=1)
+    grip = np.minimum(obs.peak / grip_scale, 1.0)[:, None]
+    return np.concatenate([centre, wide, obs.wheels / wheel_max, grip], axis=1)
+
+
+def n_inputs(k: int) -> int:
+    return 2 * k + 3
 
 
 def shapes(n_in: int, hidden: int) -> list[tuple[int, ...]]:
@@ -85,6 +100,10 @@ class Generation:
     elite: float           # mean return of the elite
     sigma: float           # mean standard deviation of the search distribution afterwards
     lost: float            # fraction of episodes that lost the line
+    steps: float = 0.0     # mean steps of an episode (until the line was lost or the horizon)
+    progress: float = 0.0  # mean metres along the line of an episode
+    laps: int = 0          # the most whole laps of an episode
+    robot_steps: int = 0   # robot steps simulated when the generation ended
 
 
 @dataclass
@@ -110,15 +129,38 @@ class CEMResult:
                  for g in self.generations]
         return "\n".join(rows) + "\n"
 
+    def episodes_csv(self) -> str:
+        """The shared ``episodes.csv`` schema (metrics.py), one row per generation: its episodes'
+        mean (return, steps, progress), the most laps of one, ``end`` lost when most of them
+        lost the line, ``epsilon`` the search's mean standard deviation (CEM's exploration),
+        ``step`` the robot steps simulated so far."""
+        from .metrics import EpisodeRow, csv_text
+
+        return csv_text([EpisodeRow(g.generation, g.sigma, int(round(g.steps)), g.mean, g.progress,
+                                    g.laps, "lost" if g.lost > 0.5 else "truncated", 0,
+                                    g.robot_steps) for g in self.generations])
+
+
+@dataclass
+class _Outcome:
+    """One course's episodes: each candidate's mean return, each episode's end."""
+
+    score: np.ndarray      # (pop,)
+    lost: np.ndarray       # (n,) bool
+    steps: np.ndarray      # (n,) steps driven
+    progress: np.ndarray   # (n,) metres along the line
+    laps: np.ndarray       # (n,)
+
 
 class _Course:
     """One training track: a batched simulator for all candidates x starts."""
 
-    def __init__(self, track: Track, count: int, sim_cfg: SimConfig, k: int, backend):
+    def __init__(self, track: Track, count: int, sim_cfg: SimConfig, cfg: CEMConfig, backend):
         self.track = track
         self.sim = Simulator(track, count, sim_cfg, max_steps=None, backend=backend)
         w = self.sim.camera.shape[1]
-        self.obs = modes.observation("rows", count, w, k, sim_cfg.physics.max_wheel_speed)
+        self.grip_scale = cfg.grip_scale
+        self.obs = modes.observation("rows", count, w, cfg.k, sim_cfg.physics.max_wheel_speed)
         self.act = modes.action_mode(sim_cfg, count)
         self.reward = modes.reward_mode(sim_cfg.reward, count)
 
@@ -130,8 +172,8 @@ class _Course:
             out.append(Pose(float(xy[0]), float(xy[1]), float(yaw), "random"))
         return out
 
-    def returns(self, net, pop: int, poses: list[Pose], steps: int, n_in: int):
-        """(pop,) mean return over the poses, and the fraction of episodes lost."""
+    def returns(self, net, pop: int, poses: list[Pose], steps: int, n_in: int) -> _Outcome:
+        """Every candidate driven from every pose for up to ``steps`` steps."""
         n = self.sim.n
         idx = np.arange(n)
         frame = self.sim.reset(idx, [poses[j % len(poses)] for j in range(n)])
@@ -140,17 +182,20 @@ class _Course:
         self.obs.reset(idx, frame)
         wmax = self.act.max
         alive = np.ones(n, dtype=bool)
-        ret = np.zeros(n)
+        ret, driven, progress = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)
         for _ in range(steps):
-            x = features(self.obs.stack, self.obs.wheels, wmax).reshape(pop, -1, n_in)
+            x = features(self.obs, wmax, self.grip_scale).reshape(pop, -1, n_in)
             wheels = self.act.wheels(wheel_command(net, x, wmax).reshape(n, 2), ~alive)
             frame = self.sim.step_wheels(wheels)
             self.obs.step(frame, wheels)
             ret += np.where(alive, self.reward.rewards(frame, self.sim), 0.0)
+            driven += alive
+            progress = np.where(alive, self.sim.progress, progress)
             alive &= ~frame.lost
             if not alive.any():
                 break
-        return ret.reshape(pop, -1).mean(axis=1), 1.0 - alive.mean()
+        laps = np.floor(np.maximum(progress, 0.0) / self.track.length)
+        return _Outcome(ret.reshape(pop, -1).mean(axis=1), ~alive, driven, progress, laps)
 
 
 def _check(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
@@ -178,6 +223,58 @@ def track_names(text: str) -> list[str]:
     return names
 
 
+def _physics(sim_cfg: SimConfig, both: bool) -> list[SimConfig]:
+    """The simulator settings every start is driven in: the circle off and on, or as given."""
+    if not both:
+        return [sim_cfg]
+    return [replace(sim_cfg, physics=replace(sim_cfg.physics, friction_circle=c))
+            for c in (False, True)]
+
+
+class _Search:
+    """The Gaussian over weight vectors and its refit to the elite (log-rank weights)."""
+
+    def __init__(self, cfg: CEMConfig, dim: int):
+        self.cfg = cfg
+        self.mean, self.sigma = np.zeros(dim), np.full(dim, cfg.sigma_init)
+        self.n_elite = max(1, int(round(cfg.elite_fraction * cfg.population)))
+        w = np.log(self.n_elite + 0.5) - np.log(np.arange(1, self.n_elite + 1))
+        self.weights = w / w.sum()
+
+    def sample(self, rng: np.random.Generator) -> np.ndarray:
+        eps = rng.standard_normal((self.cfg.population // 2, len(self.mean)))
+        return np.concatenate([self.mean + self.sigma * eps, self.mean - self.sigma * eps])
+
+    def refit(self, theta: np.ndarray, score: np.ndarray) -> None:
+        c = self.cfg
+        elite = theta[np.argsort(-score, kind="stable")[:self.n_elite]]
+        self.sigma = (np.sqrt(self.weights @ (elite - self.mean) ** 2) * (1 - c.sigma_keep)
+                      + c.sigma_keep * self.sigma + c.sigma_floor)
+        self.mean = self.weights @ elite
+
+
+def _generation(g: int, search: _Search, courses, rng, steps: int, result: CEMResult,
+                n_in: int) -> Generation:
+    """Draw a population, drive it on every course (the same starts in each physics), refit."""
+    cfg = search.cfg
+    pop = cfg.population
+    theta = search.sample(rng)
+    net = unpack(theta, n_in, cfg.hidden)
+    outs = []
+    for same_track in courses:
+        poses = same_track[0].poses(rng, cfg.starts)
+        outs += [c.returns(net, pop, poses, steps, n_in) for c in same_track]
+    score = np.mean([o.score for o in outs], axis=0)
+    result.steps += steps * pop * cfg.starts * len(outs)
+    search.refit(theta, score)
+    cat = {k: np.concatenate([getattr(o, k) for o in outs]) for k in ("lost", "steps",
+                                                                     "progress", "laps")}
+    return Generation(g, float(score.max()), float(score.mean()),
+                      float(np.sort(score)[-search.n_elite:].mean()), float(search.sigma.mean()),
+                      float(cat["lost"].mean()), float(cat["steps"].mean()),
+                      float(cat["progress"].mean()), int(cat["laps"].max()), result.steps)
+
+
 def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, seed: int = 0,
               on_generation=None, backend: str | None = None) -> CEMResult:
     """Learn a driver; Ctrl-C (also from ``on_generation(gen, result)``) keeps what was learned."""
@@ -186,41 +283,24 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
     if not tracks:
         raise LinefollowError("--cem-tracks names no track")
     rng = np.random.default_rng([seed, 7])
-    pop, n_in = cfg.population, 2 * cfg.k + 2
-    dim = n_weights(n_in, cfg.hidden)
-    courses = [_Course(t, pop * cfg.starts, sim_cfg, cfg.k, backend) for t in tracks]
+    n_in = n_inputs(cfg.k)
+    count = cfg.population * cfg.starts
+    courses = [[_Course(t, count, p, cfg, backend) for p in _physics(sim_cfg, cfg.both_physics)]
+               for t in tracks]
     steps = max(1, int(round(cfg.horizon_s * sim_cfg.camera.rate)))
-    mean, sigma = np.zeros(dim), np.full(dim, cfg.sigma_init)
-    n_elite = max(1, int(round(cfg.elite_fraction * pop)))
-    weights = np.log(n_elite + 0.5) - np.log(np.arange(1, n_elite + 1))
-    weights /= weights.sum()
+    search = _Search(cfg, n_weights(n_in, cfg.hidden))
     result = CEMResult(model={})
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         for g in range(cfg.generations):
-            eps = rng.standard_normal((pop // 2, dim))
-            theta = np.concatenate([mean + sigma * eps, mean - sigma * eps])
-            net = unpack(theta, n_in, cfg.hidden)
-            score, lost = np.zeros(pop), 0.0
-            for c in courses:
-                r, l = c.returns(net, pop, c.poses(rng, cfg.starts), steps, n_in)
-                score += r / len(courses)
-                lost += l / len(courses)
-            result.steps += steps * pop * cfg.starts * len(courses)
-            elite = theta[np.argsort(-score, kind="stable")[:n_elite]]
-            sigma = (np.sqrt(weights @ (elite - mean) ** 2) * (1 - cfg.sigma_keep)
-                     + cfg.sigma_keep * sigma + cfg.sigma_floor)
-            mean = weights @ elite
-            result.generations.append(Generation(g, float(score.max()), float(score.mean()),
-                                                 float(np.sort(score)[-n_elite:].mean()),
-                                                 float(sigma.mean()), float(lost)))
-            result.model = _model(mean, cfg, sim_cfg, seed, n_in)
+            result.generations.append(_generation(g, search, courses, rng, steps, result, n_in))
+            result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
             if on_generation is not None:
                 on_generation(result.generations[-1], result)
     except KeyboardInterrupt:
         result.interrupted = True
     if not result.model:
-        result.model = _model(mean, cfg, sim_cfg, seed, n_in)
+        result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
     result.wall_time_s = time.perf_counter() - t0
     result.cpu_time_s = time.process_time() - c0
     return result
@@ -242,8 +322,9 @@ class CEMPolicy:
         self.name = name
         self.k, self.hidden, self.n_in = int(model["k"]), int(model["hidden"]), int(model["n_inputs"])
         theta = np.asarray(model["weights"], dtype=np.float64)
-        if theta.shape != (n_weights(self.n_in, self.hidden),) or self.n_in != 2 * self.k + 2:
+        if theta.shape != (n_weights(self.n_in, self.hidden),) or self.n_in != n_inputs(self.k):
             raise LinefollowError("model weights do not fit its network")
+        self.grip_scale = float(model["cem"]["grip_scale"])
         self.net = unpack(theta[None], self.n_in, self.hidden)
         self.sim_cfg = sim_cfg
         # the network's scale is the cap it learned with; the simulator's own cap clamps on top
@@ -263,7 +344,7 @@ class CEMPolicy:
             self._seen.reset(np.arange(n), frame)
         else:
             self._seen.step(frame, self._last)
-        x = features(self._seen.stack, self._seen.wheels, self.scale)[None]
+        x = features(self._seen, self.scale, self.grip_scale)[None]
         self._last = self.act.wheels(wheel_command(self.net, x, self.scale)[0])
         return self._last
 
@@ -321,6 +402,7 @@ def run_train(args) -> int:
             bar.close()
         save_model(result.model, run.path("model.pt"))
         run.write_text("generations.csv", result.generations_csv())
+        run.write_text("episodes.csv", result.episodes_csv())
         run.write_json("records.json", {"algo": "cem", "seed": args.seed, **result.records()})
         run.write_json("config.json", config)
     r = result.records()
@@ -328,6 +410,6 @@ def run_train(args) -> int:
     print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
           f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){note}; last generation: "
           f"mean return {r['last_mean_return']}, best {r['last_best_return']}")
-    print(f"saved {out}/model.pt, records.json, generations.csv, config.json"
+    print(f"saved {out}/model.pt, records.json, generations.csv, episodes.csv, config.json"
           + (f", {TB_DIR}/" if metrics.tensorboard else f"; {metrics.note}"))
     return 130 if result.interrupted else 0

@@ -326,3 +326,10 @@ class CEMConfig(_Checked):
                      "for a range (every generation drives from random points of each)")
     starts: int = _f(2, "random starting points per track and generation", 1, 10**4)
     horizon_s: float = _f(20.0, "simulated seconds of each episode", 0.1, 1e5)
+    # One network for both physics: it can tell them apart only if it has driven in both.
+    both_physics: bool = _f(True, "every candidate drives each start twice, without and with the "
+                            "friction circle, scored on the mean of both (else only in the "
+                            "physics of the simulator options)")
+    grip_scale: float = _f(0.1, "the network's grip input is min(1, peak / this): peak the largest "
+                           "change of the mean wheel speed its encoders saw between two frames, a "
+                           "fraction of the cap (the circle allows about 0.025)", 1e-6, 1.0)

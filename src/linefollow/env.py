@@ -227,7 +227,8 @@ class LineFollowEnv(gym.Env):
     the base speed). ``actions="wheels"``: ``Box(0, max_wheel_speed, (2,))``, the (right, left)
     wheel speeds. Commands are clamped to [0, ``max_wheel_speed``]. When speed is learned
     (steer-speed, wheels) the observation is a Dict: ``camera`` (below) and ``wheels``, the two
-    wheel speeds commanded in the last step (0 after a reset). All modes: modes.py.
+    wheel speeds the encoders read after the last step (the command for a kinematic robot; 0
+    after a reset). All modes: modes.py.
 
     ## Observation Space
 

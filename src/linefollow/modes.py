@@ -7,8 +7,11 @@ its table.
 
 * Observations (``obs``): ``state`` (the line state 0-7), ``row`` (the raw camera row),
   ``rows`` (the last k raw rows). When the action mode learns speed, the observation is a Dict of
-  that camera part and ``wheels``: the two wheel speeds the robot commanded last (what the robot
-  itself knows of its speed; never its map pose).
+  that camera part and ``wheels``: the two wheel speeds its encoders read (``Frame.wheel_speeds``;
+  the command where nothing measures them) -- what the robot itself knows of its speed, never its
+  map pose. Beside it each Observation keeps ``peak``, the largest change of the mean wheel speed
+  its encoders saw between two frames since the episode began (a fraction of the cap): the grip
+  the robot has found (see ``Observation.step``).
 * Actions (``ActionConfig.actions``): ``steer`` (the original's 7 at the fixed base speed),
   ``steer-speed`` (7 steering x 3 speed changes), ``wheels`` (a Box of both wheel speeds).
   Every command is clamped to ``[0, PhysicsConfig.max_wheel_speed]``.
@@ -48,6 +51,7 @@ class Observation:
         self.n, self.width, self.k = n, width, k
         self.wheel_max = wheel_max
         self.wheels = np.zeros((n, 2), np.float32)
+        self.peak = np.zeros(n)
         self.frame = None
         camera = self.camera_space()
         self.space = camera if wheel_max is None else spaces.Dict(
@@ -57,11 +61,23 @@ class Observation:
     def reset(self, idx, frame) -> None:
         self.frame = frame
         self.wheels[idx] = 0.0
+        self.peak[idx] = 0.0
 
     def step(self, frame, wheels: np.ndarray) -> None:
+        """``wheels``: the speeds commanded in the step, used only when the frame has no
+        encoder reading.
+
+        ``peak`` tells the physics apart: without the friction circle the wheels reach a command
+        at the torque limit (about 28 m/s^2 at the ground, tens of rad/s in one frame), with it
+        no faster than mu g (about 1.5 rad/s a frame), so one start from rest shows which it is,
+        and a driver can keep it in mind for the rest of the episode.
+        """
         self.frame = frame
         if self.wheel_max is not None:
-            self.wheels[:] = wheels
+            new = wheels if frame.wheel_speeds is None else frame.wheel_speeds
+            change = np.abs(new.mean(axis=1) - self.wheels.mean(axis=1)) / self.wheel_max
+            np.maximum(self.peak, change, out=self.peak)
+            self.wheels[:] = new
 
     def batch(self):
         cam = self.camera_batch()

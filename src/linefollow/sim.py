@@ -35,6 +35,10 @@ class Frame:
     reward: np.ndarray      # (N,) float64 reward of the new state
     lost: np.ndarray        # (N,) bool, line lost: the episode terminates
     truncated: np.ndarray   # (N,) bool, step limit reached (and line not lost)
+    # (N, 2) wheel speeds the encoders read after the step (right, left) [rad/s]; None where
+    # nothing measures them (a kinematic robot, a ROS camera frame): the command is then all
+    # the robot knows of its speed (modes.Observation).
+    wheel_speeds: np.ndarray | None = None
 
 
 _NO_LIMIT = np.iinfo(np.int64).max
@@ -209,7 +213,7 @@ class Simulator:
             truncated = (self.steps >= self.max_steps) & ~lost
         else:
             truncated = np.zeros(self.n, dtype=bool)
-        return Frame(image, state, REWARDS[state], lost, truncated)
+        return Frame(image, state, REWARDS[state], lost, truncated, self._encoders())
 
     def _render(self, x, y, yaw):
         """The numpy path: camera images and line states of robots at poses (x, y, yaw)."""
@@ -275,7 +279,11 @@ class Simulator:
                           limit, reward, lost, truncated)
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)
-        return Frame(image.reshape(n, h, w), state, reward, lost, truncated)
+        return Frame(image.reshape(n, h, w), state, reward, lost, truncated, self._encoders())
+
+    def _encoders(self) -> np.ndarray | None:
+        """What the wheel encoders read now (a copy: the drivetrain updates its array in place)."""
+        return self.drivetrain.w.copy() if self.drivetrain.dynamic else None
 
     def _use_threads(self) -> bool:
         """Threads or one loop, whichever the last steps found faster (same results either way).

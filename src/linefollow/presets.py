@@ -12,15 +12,12 @@ from .errors import LinefollowError
 PRESETS: dict[str, tuple[str, dict]] = {
     "original": ("today's default, the original's tabular Q-learning at the fixed 15 rad/s",
                  {"algo": "qlearning"}),
-    "race": ("the recommended learned racing driver: the cross-entropy method on camera rows and "
-             "wheel speeds, wheel speeds out, with the --cem-* defaults (trained on race_city "
-             "and random tracks, never the held-out random:9000-9019)",
+    "race": ("the recommended learned racing driver: the cross-entropy method on camera rows, the "
+             "wheel speeds its encoders read and the grip it has found, wheel speeds out, with the "
+             "--cem-* defaults (every start driven without and with the friction circle, so one "
+             "model laps in both physics; trained on race_city and random tracks, never the "
+             "held-out random:9000-9019)",
              {"algo": "cem", "actions": "wheels", "reward": "progress", "lost_penalty": 20.0}),
-    # The same learner in the friction-circle physics: it cannot brake hard and pivot, so it
-    # laps with the circle on and off, slower (README, "Learning to drive fast").
-    "race-grip": ("the racing driver learned with the friction circle on",
-                  {"algo": "cem", "actions": "wheels", "reward": "progress", "lost_penalty": 20.0,
-                   "friction_circle": True}),
     "speed4": ("the original's speed learner Speed_4", {"algo": "q-speed"}),
 }
 

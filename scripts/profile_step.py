@@ -22,7 +22,6 @@ import numba
 import numpy as np
 
 from linefollow import _kernels as K
-from linefollow.actions import REWARDS
 from linefollow.env import LineFollowVectorEnv
 from linefollow.sim import Simulator
 from linefollow.track import race_city
@@ -93,9 +92,9 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
             lambda: _index_gather_all(robots, eye, floor, out.image, scratch)),
         "perception (line state)": timed(lambda: _state_all(eye, out.image, out.state)),
     }
-    step = K.bind(K.step, 0, n, wheels, *sim._kargs, True, out, scratch, REWARDS, 3500)
+    step = K.bind(K.step, 0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500)
     res["compiled step, one thread (all of the above)"] = timed(
-        lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, REWARDS, 3500))
+        lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500))
     restore()
     return res
 

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from linefollow.actions import REWARDS, STOP, wheel_table
+from linefollow.actions import STOP, wheel_table
 from linefollow.agents.qlearning import QTable, QTableError
-from linefollow.config import ActionConfig, QLearningConfig
+from linefollow.config import ActionConfig, ConfigError, QLearningConfig, RewardConfig, SimConfig
 from linefollow.training import draw
 
 
@@ -15,7 +15,7 @@ def test_wheel_table_is_the_originals():
     assert t[3] == pytest.approx((15, 15))
     assert t[6] == pytest.approx((15 - 15 / 7, 15 + 15 / 7))
     assert t[STOP] == pytest.approx((0, 0))
-    assert list(REWARDS) == [-3, -2, -1, 0, -1, -2, -3, -1000]
+    assert list(RewardConfig().table()) == [-3, -2, -1, 0, -1, -2, -3, -1000]
 
 
 def test_epsilon_schedule_is_per_episode_and_documented():
@@ -72,3 +72,28 @@ def test_text_form_names_states_and_marks_the_best_action():
     t.q[3, 3] = 5.0
     text = t.to_text()
     assert "3 middle" in text and "5.000*" in text and "sharp right" in text
+
+
+def test_line_rewards_are_config_the_simulator_and_learner_read():
+    """The reward table is a config field: the simulator's frames carry it, a bad one is refused."""
+    from linefollow.sim import Simulator
+    from linefollow.track import load_track
+
+    track = load_track("race_city")
+    flat = SimConfig(reward=RewardConfig(line_rewards="1,2,3,4,5,6,7,-50"))
+    frame = Simulator(track, 1, flat).reset()
+    assert frame.reward[0] == float(frame.state[0]) + 1.0
+    for bad in ("1,2,3", "a,b,c,d,e,f,g,h", "0,0,0,0,0,0,0,inf"):
+        with pytest.raises(ConfigError, match="line-rewards"):
+            RewardConfig(line_rewards=bad)
+
+
+def test_line_rewards_change_what_q_learning_learns(tmp_path):
+    from linefollow.cli import main
+
+    for name, extra in (("a", []), ("b", ["--line-rewards", "0,0,0,0,0,0,0,-1000"])):
+        assert main(["train", "--episodes", "30", "--seed", "0", "--quiet",
+                     "--out", str(tmp_path / name), *extra]) == 0
+    a = np.load(tmp_path / "a" / "q_table.npy")
+    b = np.load(tmp_path / "b" / "q_table.npy")
+    assert not np.array_equal(a, b)

@@ -27,7 +27,6 @@ NUM_ACTIONS = 7          # learnable steering actions
 STOP = 7
 ACTION_NAMES = ("sharp left", "left", "slightly left", "forward", "slightly right", "right",
                 "sharp right", "stop")
-REWARDS = np.array([-3.0, -2.0, -1.0, 0.0, -1.0, -2.0, -3.0, -1000.0])
 
 
 def wheel_table(cfg: ActionConfig) -> np.ndarray:

@@ -114,6 +114,7 @@ class CEMResult:
     wall_time_s: float = 0.0
     cpu_time_s: float = 0.0
     interrupted: bool = False
+    selection: dict | None = None  # which of the last means was kept (train_cem's _select)
 
     def records(self) -> dict:
         last = self.generations[-1] if self.generations else None
@@ -121,7 +122,7 @@ class CEMResult:
                 "steps": self.steps, "generations": len(self.generations),
                 "last_mean_return": round(last.mean, 3) if last else None,
                 "last_best_return": round(last.best, 3) if last else None,
-                "interrupted": self.interrupted}
+                "interrupted": self.interrupted, "selection": self.selection}
 
     def generations_csv(self) -> str:
         rows = ["generation,best,mean,elite,sigma,lost"]
@@ -291,12 +292,16 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
     search = _Search(cfg, n_weights(n_in, cfg.hidden))
     result = CEMResult(model={})
     t0, c0 = time.perf_counter(), time.process_time()
+    means: list[tuple[int, np.ndarray]] = []       # (generation, mean) of the last cfg.select
     try:
         for g in range(cfg.generations):
             result.generations.append(_generation(g, search, courses, rng, steps, result, n_in))
             result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
+            means = (means + [(g, search.mean.copy())])[-cfg.select:] if cfg.select else []
             if on_generation is not None:
                 on_generation(result.generations[-1], result)
+        if means:
+            result.model, result.selection = _select(means, tracks[0], cfg, sim_cfg, seed, n_in)
     except KeyboardInterrupt:
         result.interrupted = True
     if not result.model:
@@ -304,6 +309,28 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
     result.wall_time_s = time.perf_counter() - t0
     result.cpu_time_s = time.process_time() - c0
     return result
+
+
+def _select(means, track: Track, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, n_in: int):
+    """(model, what was checked): the fastest of the last means that drives 3 clean laps of
+    ``track`` in every training physics, its slowest lap counted; else the last mean."""
+    from .driving import drive
+
+    checked, best = [], None
+    for g, mean in means:
+        model = _model(mean, cfg, sim_cfg, seed, n_in)
+        laps = []
+        for phys_cfg in _physics(sim_cfg, cfg.both_physics):
+            rep = drive(track, policy_from_model(model, phys_cfg), laps=3, sim_cfg=phys_cfg)
+            clean = rep.laps_completed == 3 and rep.line_lost == 0
+            laps.append(max(rep.lap_times_s) if clean else None)
+        checked.append({"generation": g, "slowest_lap_s": laps})
+        if None not in laps and (best is None or laps[0] < best[0]):
+            best = (laps[0], g, model)
+    chosen = best[1] if best else means[-1][0]
+    model = best[2] if best else _model(means[-1][1], cfg, sim_cfg, seed, n_in)
+    return model, {"track": track.name, "chosen_generation": chosen, "clean": best is not None,
+                   "checked": checked}
 
 
 def _model(mean: np.ndarray, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, n_in: int) -> dict:

@@ -108,12 +108,30 @@ class RewardConfig(_Checked):
                      "(metres along the line per step, a penalty for losing the line)")
     progress_per_metre: float = _f(1.0, "progress: reward per metre along the line", 0.0, 1e9)
     lost_penalty: float = _f(10.0, "progress: penalty for losing the line", 0.0, 1e9)
+    # The original's line rewards (reinf_matrix_4.py): 0 for the middle, -1/-2/-3 further out,
+    # -1000 for the lost line (state 7).
+    line_rewards: str = _f("-3,-2,-1,0,-1,-2,-3,-1000", "table: the reward of each line state "
+                           "0-7 (7 = line lost), comma-separated")
 
     def __post_init__(self) -> None:
         super().__post_init__()
         from .modes import check_names
 
         check_names(reward=self)
+        self.table()
+
+    def table(self):
+        """The line rewards as the (8,) array the simulator and the learners index by state."""
+        import numpy as np
+
+        try:
+            values = np.array([float(v) for v in self.line_rewards.split(",")])
+        except ValueError:
+            values = np.zeros(0)
+        if values.shape != (8,) or not np.isfinite(values).all():
+            raise ConfigError(f"line-rewards = {self.line_rewards!r}: give 8 finite numbers, "
+                              "comma-separated (line states 0-7)")
+        return values
 
 
 @dataclass(frozen=True)
@@ -337,3 +355,9 @@ class CEMConfig(_Checked):
     grip_scale: float = _f(0.1, "the network's grip input is min(1, peak / this): peak the largest "
                            "change of the mean wheel speed its encoders saw between two frames, a "
                            "fraction of the cap (the circle allows about 0.025)", 1e-6, 1.0)
+    # A generation's mean can lose the line once where its neighbours do not; a check drive of
+    # the first training track picks among the last means (held-out tracks stay unseen).
+    select: int = _f(10, "the last K generations' means each drive 3 laps of the first training "
+                     "track in every physics of the training; the model is the fastest of those "
+                     "that lap with no line lost in all of them (0 or none clean: the last mean)",
+                     0, 10**6)

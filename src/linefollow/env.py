@@ -156,9 +156,7 @@ class _Fleet:
         return self.obs.batch()
 
     def info(self, i: int) -> dict[str, Any]:
-        p = float(self.sim.progress[i])
-        return {"progress": p, "laps": math.floor(p / self.length),
-                "cross_track": float(self.sim.cross_track[i])}
+        return step_info(float(self.sim.progress[i]), float(self.sim.cross_track[i]), self.length)
 
     def infos(self, mask: np.ndarray) -> dict[str, Any]:
         """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks."""
@@ -315,18 +313,14 @@ class LineFollowEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if (self._fast is not None and type(action) in _INTS and 0 <= action < self._size):
             st, r, lost, trunc, p, c = self._fast(action)
-            return st, r, lost, trunc, {"progress": p, "laps": math.floor(p / self._fleet.length),
-                                        "cross_track": c}
+            return st, r, lost, trunc, step_info(p, c, self._fleet.length)
         try:
             a = self._fleet.act.check(action)
         except ValueError:
             raise ValueError(f"action must be in {self.action_space}, not {action!r}") from None
         frame, reward = self._fleet.step(a)
         self._frame = frame
-        sim = self.sim
-        p = float(sim.progress[0])
-        info = {"progress": p, "laps": math.floor(p / self._fleet.length),
-                "cross_track": float(sim.cross_track[0])}
+        info = self._fleet.info(0)
         if self.render_mode == "human":
             self.render()
         return (self._fleet.obs.single(0), float(reward[0]), bool(frame.lost[0]),
@@ -475,3 +469,8 @@ class LineFollowVectorEnv(VectorEnv):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         return tuple(self._fleet.draw(i, self._frame) for i in range(self.num_envs))
+
+
+def step_info(progress: float, cross_track: float, length: float) -> dict[str, Any]:
+    """The single env's info: metres along the line, whole laps, cross-track error [m]."""
+    return {"progress": progress, "laps": math.floor(progress / length), "cross_track": cross_track}

@@ -357,7 +357,7 @@ class RewardMode:
 
 
 class TableReward(RewardMode):
-    """The original's: the reward of the new line state (actions.REWARDS)."""
+    """The original's: the reward of the new line state (RewardConfig.line_rewards)."""
 
     def rewards(self, frame, sim):
         return frame.reward

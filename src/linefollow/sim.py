@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import _kernels, perception, robot
-from .actions import REWARDS, wheel_table
+from .actions import wheel_table
 from .camera import Camera
 from .config import STEP_LIMIT, SimConfig
 from .track import BEYOND_ROAD, Pose, Track
@@ -61,6 +61,7 @@ class Simulator:
         self.n = num_robots
         self.camera = Camera(self.cfg.camera)
         self.wheels = wheel_table(self.cfg.actions)
+        self.rewards = self.cfg.reward.table()     # the line reward of each state
         self.dt = 1.0 / self.cfg.camera.rate
         self.max_steps = max_steps
         if backend is None:
@@ -179,7 +180,7 @@ class Simulator:
         limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
         self.single_image = np.empty((1, self._pixels), np.uint8)
         robots, drive, eye, floor, line = self._kargs
-        rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], REWARDS,
+        rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], self.rewards,
                 limit)
         run = _kernels.bind(_kernels.step_one, 0, table, *rest)
 
@@ -238,19 +239,19 @@ class Simulator:
             truncated = (self.steps >= self.max_steps) & ~lost
         else:
             truncated = np.zeros(self.n, dtype=bool)
-        return Frame(image, state, REWARDS[state], lost, truncated, self._encoders())
+        return Frame(image, state, self.rewards[state], lost, truncated, self._encoders())
 
     def _render(self, x, y, yaw):
         """The numpy path: camera images and line states of robots at poses (x, y, yaw)."""
         image = self.camera.render(self.track.floor, x, y, yaw)
-        row = image[:, image.shape[1] // 2, :]
+        row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
 
     def _add_noise(self, image: np.ndarray):
         """Gaussian grey-level noise on every pixel (rounded, clipped), and the states it gives."""
         noise = self.noise_rng.standard_normal(image.shape) * self.physics.sensor_noise
         image = np.clip(np.rint(image + noise), 0, 255).astype(np.uint8)
-        row = image[:, image.shape[1] // 2, :]
+        row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
 
     @property
@@ -317,13 +318,13 @@ class Simulator:
             try:
                 t0 = time.perf_counter()
                 self._call("step_threads", (parts, wheels, *self._kargs, move, out, scratch,
-                                            REWARDS, limit))
+                                            self.rewards, limit))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
         else:
             t0 = time.perf_counter()
-            self._call("step", (0, n, wheels, *self._kargs, move, out, scratch[0], REWARDS,
+            self._call("step", (0, n, wheels, *self._kargs, move, out, scratch[0], self.rewards,
                                 limit))
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)

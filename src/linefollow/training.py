@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .actions import NUM_ACTIONS, REWARDS, STOP
+from .actions import NUM_ACTIONS, STOP
 from .agents.qlearning import QTable
 from .config import QLearningConfig, SimConfig
 from .metrics import EpisodeRow as Episode  # one episodes.csv schema for every learner
@@ -205,7 +205,7 @@ def _compile_kernels(sim, table) -> None:
     nothing = np.zeros(0)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
     _kernels.qlearning_run(table.q, table.alpha, table.gamma, 1.0, nothing,
-                           np.zeros(0, dtype=np.int64), sim.wheels, REWARDS, 1, 3,
+                           np.zeros(0, dtype=np.int64), sim.wheels, sim.rewards, 1, 3,
                            *sim._kargs, image, sim._scratch[0])
 
 
@@ -225,7 +225,7 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         while end == 0:
             count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
             u, k = draw(rng, count)
-            args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, REWARDS,
+            args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, sim.rewards,
                     int(cfg.max_steps), state, robots, drive, eye, floor, line, image,
                     sim._scratch[0])
             run = run or _kernels.bind(_kernels.qlearning_run, *args)

@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..actions import REWARDS, STOP
-from ..config import QLearningConfig
+from ..actions import STOP
+from ..config import QLearningConfig, RewardConfig
 from ..perception import LOST
 from ..training import DRAW_CHUNK, Episode, draw
 from .qlearning import QTable
@@ -48,8 +48,9 @@ class Decision:
 
 class OnlineLearner:
     def __init__(self, cfg: QLearningConfig = QLearningConfig(), table: QTable | None = None,
-                 seed: int = 0):
+                 seed: int = 0, reward: RewardConfig | None = None):
         self.cfg = cfg   # its ranges (episodes, max_steps >= 1) are QLearningConfig's checks
+        self.rewards = (reward or RewardConfig()).table()
         self.table = table if table is not None else QTable(alpha=cfg.alpha, gamma=cfg.gamma)
         self.rng = np.random.default_rng(seed)
         self.episodes: list[Episode] = []
@@ -91,7 +92,7 @@ class OnlineLearner:
             self._start()
             return Decision(self._choose(state))
         s, a = self._prev
-        r = float(REWARDS[state])
+        r = float(self.rewards[state])
         lost = state == LOST
         self.table.update(np.array([s]), np.array([a]), np.array([r]), np.array([state]),
                           np.array([lost]))

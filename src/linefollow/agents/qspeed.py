@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..actions import ACTION_NAMES, REWARDS, wheel_table
+from ..actions import ACTION_NAMES, wheel_table
 from ..config import SimConfig, SpeedQConfig
 from ..errors import LinefollowError
 from ..perception import LOST as LINE_LOST
@@ -118,6 +118,7 @@ class SpeedLearner:
         self.cfg = cfg
         unit = dataclasses.replace(sim_cfg.actions, speed=1.0)
         self.unit = wheel_table(unit)             # wheel speeds of the steering actions at 1 rad/s
+        self.rewards = sim_cfg.reward.table()
         self.speed = np.full(n, cfg.low)
         self.steer = np.full(n, 3, dtype=np.int64)
         self.poses = start_poses(track) if track is not None else []
@@ -158,7 +159,7 @@ class SpeedLearner:
         s = self.states(frame.state)
         bins = np.where(s < LOST, s // STEER, 0).astype(np.float64)
         speed_r = np.where(self.speed > 0, bins, self.cfg.stopped_reward)
-        reward = self.cfg.line_weight * REWARDS[frame.state] + self.cfg.speed_weight * speed_r
+        reward = self.cfg.line_weight * self.rewards[frame.state] + self.cfg.speed_weight * speed_r
         return s, reward, frame.lost
 
 

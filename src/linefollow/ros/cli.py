@@ -278,7 +278,7 @@ def _learn(rospy, args, run, after: list) -> int:
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
     opts = _node_options(rospy, args, track, sim_cfg.robot)
-    learner = OnlineLearner(cfg, seed=args.seed)
+    learner = OnlineLearner(cfg, seed=args.seed, reward=sim_cfg.reward)
     node = AgentNode(rospy, opts, LearnBrain(learner, wheel_table(sim_cfg.actions)), args.stats)
     markers = _markers(rospy, args, track)   # noqa: F841 (publishes from its own callbacks)
     t0 = time.perf_counter()

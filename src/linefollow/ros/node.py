@@ -111,11 +111,10 @@ class PolicyBrain:
         self.policy = policy
 
     def decide(self, state: int, row: np.ndarray):
-        from ..actions import REWARDS
         from ..sim import Frame
 
         grey = row_grey(row)
-        frame = Frame(grey[None, None, :], np.array([state]), REWARDS[[state]],
+        frame = Frame(grey[None, None, :], np.array([state]), np.zeros(1),
                       np.array([state == LOST]), np.array([False]))
         w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
         return -1, w, ("lost" if state == LOST else None), False

@@ -242,3 +242,33 @@ def test_the_race_driver_cannot_be_fooled_by_the_map_pose(short_race):
     here, a = _drive_features(policy, _sim(False, course(0.0, 0.0)), 40)
     there, b = _drive_features(policy, _sim(False, course(8.0, -4.0)), 40)
     assert np.array_equal(a, b) and np.array_equal(here, there) and a.max() > 0
+
+
+def test_the_kept_model_is_the_fastest_clean_one_of_the_last_means(monkeypatch):
+    """cem._select: of the last means, the fastest whose check drive laps clean in every physics;
+    when none does, the last mean."""
+    from types import SimpleNamespace
+
+    from linefollow import driving
+
+    cfg, sim_cfg = CEMConfig(hidden=2), SimConfig(actions=ActionConfig(actions="wheels"))
+    n_in = cem.n_inputs(cfg.k)
+    dim = cem.n_weights(n_in, cfg.hidden)
+    means = [(g, np.full(dim, float(g))) for g in range(3)]
+
+    def fake_drive(track, policy, laps, sim_cfg):
+        g = int(policy.net[0].flat[0])          # which mean drives
+        circle = sim_cfg.physics.friction_circle
+        lost = 1 if (g == 2 and circle) else 0  # the fastest one loses the line with the circle
+        return SimpleNamespace(laps_completed=3, line_lost=lost, lap_times_s=[35.0 - g] * 3)
+
+    monkeypatch.setattr(driving, "drive", fake_drive)
+    model, sel = cem._select(means, race_city(), cfg, sim_cfg, 0, n_in)
+    assert (sel["chosen_generation"], sel["clean"]) == (1, True)
+    assert model["weights"][0] == 1.0
+    assert [c["slowest_lap_s"] for c in sel["checked"]] == [[35.0, 35.0], [34.0, 34.0], [33.0, None]]
+
+    monkeypatch.setattr(driving, "drive", lambda track, policy, laps, sim_cfg: SimpleNamespace(
+        laps_completed=2, line_lost=0, lap_times_s=[30.0, 30.0]))
+    model, sel = cem._select(means, race_city(), cfg, sim_cfg, 0, n_in)
+    assert (sel["chosen_generation"], sel["clean"], model["weights"][0]) == (2, False, 2.0)

@@ -57,7 +57,8 @@ def test_the_run_folder_and_drive_use_the_trained_settings(short_race, capsys):
     cfg = json.loads((short_race / "config.json").read_text())
     assert cfg["preset"] == "race" and cfg["sim"]["actions"]["actions"] == "wheels"
     assert cfg["sim"]["reward"] == {"reward": "progress", "progress_per_metre": 1.0,
-                                    "lost_penalty": 20.0}
+                                    "lost_penalty": 20.0,
+                                    "line_rewards": RewardConfig().line_rewards}
     rows = (short_race / "generations.csv").read_text().splitlines()
     assert rows[0].startswith("generation,best,mean") and len(rows) == 9
     from linefollow.metrics import COLUMNS

@@ -27,6 +27,7 @@ model is the final mean. Everything is drawn from one numpy Generator seeded by 
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import asdict, dataclass, field, replace
 
 import numpy as np
@@ -292,12 +293,12 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
     search = _Search(cfg, n_weights(n_in, cfg.hidden))
     result = CEMResult(model={})
     t0, c0 = time.perf_counter(), time.process_time()
-    means: list[tuple[int, np.ndarray]] = []       # (generation, mean) of the last cfg.select
+    means: deque = deque(maxlen=cfg.select)         # (generation, mean) of the last cfg.select
     try:
         for g in range(cfg.generations):
             result.generations.append(_generation(g, search, courses, rng, steps, result, n_in))
             result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
-            means = (means + [(g, search.mean.copy())])[-cfg.select:] if cfg.select else []
+            means.append((g, search.mean.copy()))
             if on_generation is not None:
                 on_generation(result.generations[-1], result)
         if means:
@@ -318,7 +319,7 @@ def _select(means, track: Track, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, 
 
     checked, best = [], None
     for g, mean in means:
-        model = _model(mean, cfg, sim_cfg, seed, n_in)
+        model = _model(mean, cfg, sim_cfg, seed, n_in)   # after the loop: the last mean's
         laps = []
         for phys_cfg in _physics(sim_cfg, cfg.both_physics):
             rep = drive(track, policy_from_model(model, phys_cfg), laps=3, sim_cfg=phys_cfg)
@@ -327,8 +328,7 @@ def _select(means, track: Track, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, 
         checked.append({"generation": g, "slowest_lap_s": laps})
         if None not in laps and (best is None or laps[0] < best[0]):
             best = (laps[0], g, model)
-    chosen = best[1] if best else means[-1][0]
-    model = best[2] if best else _model(means[-1][1], cfg, sim_cfg, seed, n_in)
+    chosen, model = (best[1], best[2]) if best else (g, model)
     return model, {"track": track.name, "chosen_generation": chosen, "clean": best is not None,
                    "checked": checked}
 

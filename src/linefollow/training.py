@@ -211,11 +211,8 @@ def _compile_kernels(sim, table) -> None:
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
     """One robot, each episode run inside the compiled kernel: same draws, same numbers."""
-    from . import _kernels
-
     robots, drive, eye, floor, line = sim._kargs
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
-    run = None   # the kernel bound to these argument types at its first call (_kernels.bind)
     for episode in range(cfg.episodes):
         epsilon = cfg.epsilon(episode)
         frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, 1))
@@ -228,7 +225,6 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
             args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, sim.rewards,
                     int(cfg.max_steps), state, robots, drive, eye, floor, line, image,
                     sim._scratch[0])
-            run = run or _kernels.bind(_kernels.qlearning_run, *args)
-            _, end, r, state = run(*args)
+            _, end, r, state = sim._call("qlearning_run", args)   # bound once per simulator
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

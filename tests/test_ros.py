@@ -123,6 +123,21 @@ def test_image_conversion_and_malformed_images():
         assert exc.value.kind == kind
 
 
+def test_wheel_velocities_from_joint_states_and_malformed_ones():
+    from types import SimpleNamespace as Msg
+
+    from linefollow.ros.convert import MalformedJointState, wheel_velocities
+    from linefollow.ros.params import WHEEL_JOINTS
+
+    msg = Msg(name=["caster", "left_wheel_joint", "right_wheel_joint"], velocity=[9.0, 2.5, 3.5])
+    assert wheel_velocities(msg, WHEEL_JOINTS).tolist() == [3.5, 2.5]     # (right, left)
+    for bad in (Msg(name=["left_wheel_joint"], velocity=[1.0]),
+                Msg(name=list(WHEEL_JOINTS), velocity=[1.0]),
+                Msg(name=list(WHEEL_JOINTS), velocity=[1.0, float("nan")])):
+        with pytest.raises(MalformedJointState):
+            wheel_velocities(bad, WHEEL_JOINTS)
+
+
 def test_twist_conventions():
     from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
 
@@ -496,3 +511,58 @@ def test_synthetic_rows_show_each_line_state_or_refuse_the_width():
     assert [line_state(r) for r in synthetic_images(50)] == list(range(8))
     with pytest.raises(LinefollowError, match="--width 20: too narrow"):
         synthetic_images(20)
+
+
+def _cem_reference(model: Path, frames: int, sim_cfg, encoders: bool):
+    """The final pose of ``frames`` frames of ``model`` driven in-process as ``ros drive
+    --reset none`` drives it (a stop on the lost state), with or without encoder readings."""
+    from linefollow import dqn
+    from linefollow.perception import LOST
+    from linefollow.sim import Simulator
+    from linefollow.track import race_city
+
+    policy = dqn.load_policy(model, sim_cfg)
+    sim = Simulator(race_city(), 1, sim_cfg, max_steps=None)
+    frame = sim.reset()
+    for _ in range(frames - 1):
+        if not encoders:
+            frame.wheel_speeds = None
+        cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
+        frame = sim.step_wheels(np.zeros((1, 2)) if frame.state[0] == LOST else cmd)
+    return [float(sim.x[0]), float(sim.y[0]), float(sim.yaw[0])]
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_drive_gives_the_race_model_the_encoders_of_each_frame(ros, tmp_path):
+    """`ros sim` publishes sensor_msgs/JointState before each frame; `ros drive --model` hands
+    a model that reads encoders the reading of that frame: in lock-step the robot ends exactly
+    where the in-process drive with encoders ends it (with the friction circle, where encoders
+    and commands differ most), not where a drive on its commands alone does."""
+    pytest.importorskip("torch")
+    from linefollow.cli import main
+    from linefollow.config import PhysicsConfig, SimConfig
+
+    run = tmp_path / "race"
+    assert main(["train", "--preset", "race", "--seed", "0", "--out", str(run), "--quiet",
+                 "--cem-generations", "3", "--cem-population", "8", "--cem-tracks", "race_city",
+                 "--cem-horizon-s", "3", "--cem-circle-horizon-s", "3", "--cem-select", "0"]) == 0
+    frames = 120
+    stats = tmp_path / "sim.json"
+    sim = ros.spawn(["ros", "sim", "--use-sim-time", "--friction-circle", "--max-frames",
+                     str(frames), "--stats", str(stats)], "sim-enc")
+    node_stats = tmp_path / "node.json"
+    node = ros.spawn(["ros", "drive", "--use-sim-time", "--model", str(run / "model.pt"),
+                      "--friction-circle", "--reset", "none", "--stats", str(node_stats)],
+                     "drive-enc")
+    assert _wait(sim, 120, ros, "ros sim") == 0, ros.output(sim)[-3000:]
+    ros.stop(node)
+    s, n = json.loads(stats.read_text()), json.loads(node_stats.read_text())
+    assert s["lockstep_timeouts"] == 0 and s["frames"] == frames, s
+    assert n["joint_states"] >= frames - 1 and n["malformed_joint_states"] == 0, n
+    sim_cfg = SimConfig(physics=PhysicsConfig(friction_circle=True))
+    with_enc = _cem_reference(run / "model.pt", frames, sim_cfg, encoders=True)
+    without = _cem_reference(run / "model.pt", frames, sim_cfg, encoders=False)
+    assert s["final_pose"] == with_enc
+    assert with_enc != without

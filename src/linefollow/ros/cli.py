@@ -41,6 +41,9 @@ def _add_ros_names(p, names: dict, numbers) -> None:
         "image_topic": "camera topic, sensor_msgs/Image rgb8/bgr8/mono8 of any size",
         "cmd_topic": "geometry_msgs/Twist command topic",
         "odom_topic": "nav_msgs/Odometry ground-truth pose topic",
+        "joint_states_topic": "sensor_msgs/JointState topic of the wheel encoders (velocities of "
+                              "right_wheel_joint and left_wheel_joint, rad/s): the sim publishes "
+                              "it before each frame; drive gives it to models that read encoders",
         "set_model_state": "gazebo_msgs/SetModelState service that resets the robot",
         "reset_world": "std_srvs/Empty service: back to the spawn pose",
         "model_name": "Gazebo model name of the robot",
@@ -218,7 +221,7 @@ def _node_options(rospy, args, track, robot_cfg):
              if k != "twist"}
     opts = NodeOptions(
         **{k: names[k] for k in ("image_topic", "cmd_topic", "set_model_state", "model_name",
-                                 "reference_frame", "reset")},
+                                 "reference_frame", "reset", "joint_states_topic")},
         convention=_convention(rospy, args, robot_cfg, nums.twist_scale),
         reset_pose=tuple(as_number("reset_pose", v, float) for v in pose),
         reset_z=as_number("reset_z", param(rospy, "reset_z", args.reset_z, RESET_Z), float),
@@ -416,7 +419,7 @@ def _sim_options(rospy, args, sim_cfg):
         raise LinefollowError(f"encoding must be rgb8 or mono8, not {names['encoding']!r}")
     return SimOptions(
         **{k: names[k] for k in ("image_topic", "cmd_topic", "odom_topic", "set_model_state",
-                                 "reset_world", "model_name", "encoding")},
+                                 "reset_world", "model_name", "encoding", "joint_states_topic")},
         convention=_convention(rospy, args, sim_cfg.robot, nums.twist_scale),
         sim_time=sim_time, real_time_factor=nums.real_time_factor,
         lockstep=lockstep, lockstep_timeout=nums.lockstep_timeout, frame_prefix=frame_prefix(rospy),

@@ -2,6 +2,8 @@
 
 * :func:`image_row` turns a ``sensor_msgs/Image`` (any object with its fields: rospy's class,
   rosbags' dataclass, a test double) into the row perception reads, validating everything;
+* :func:`wheel_velocities` reads the two wheel joints' velocities from a
+  ``sensor_msgs/JointState`` (what Gazebo's joint state publisher sends, and ``ros sim``);
 * :class:`TwistConvention` maps wheel speeds to a ``geometry_msgs/Twist``'s numbers and back:
   ``wheels`` is the original motor plugin's (``linear.x`` = right wheel, ``linear.y`` = left wheel,
   rad/s), ``diff-drive`` the standard one (``linear.x`` m/s forward, ``angular.z`` rad/s CCW).
@@ -60,6 +62,25 @@ def image_row(msg) -> np.ndarray:
         return row
     row = row.reshape(w, channels)
     return row[:, list(order)]
+
+
+class MalformedJointState(ValueError):
+    """A JointState without finite velocities of both wheel joints."""
+
+
+def wheel_velocities(msg, joints: tuple[str, str]) -> np.ndarray:
+    """(right, left) in rad/s: the velocities of ``joints`` in a JointState message."""
+    names = [str(n) for n in msg.name]
+    velocity = list(msg.velocity)
+    if len(velocity) != len(names):
+        raise MalformedJointState(f"{len(names)} joint names but {len(velocity)} velocities")
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise MalformedJointState(f"no joint {', '.join(missing)} (names: {names})")
+    out = np.array([velocity[names.index(j)] for j in joints], dtype=np.float64)
+    if not np.isfinite(out).all():
+        raise MalformedJointState(f"non-finite wheel velocities {out.tolist()}")
+    return out
 
 
 def row_state(row: np.ndarray) -> int:

@@ -4,7 +4,10 @@ A thin adapter over the core. Per new camera frame (``sensor_msgs/Image``, subsc
 ``queue_size=1``, ``tcp_nodelay``): ``convert.image_row`` + ``perception`` give the line state,
 the brain (``agents.online.OnlineLearner`` when learning, ``QTable.greedy`` or a DQN policy when
 driving) the action, ``actions.wheel_table`` its wheel speeds, and one ``geometry_msgs/Twist`` is
-published in the configured convention. Exactly one Twist answers each well-formed frame (a
+published in the configured convention. A model that reads the wheel encoders (the racing
+driver) gets the last ``sensor_msgs/JointState`` on ``joint_states`` (``Encoders``: the reading of
+that very frame when the simulator stamps both alike; without any, its own commands stand in, as
+in-process). Exactly one Twist answers each well-formed frame (a
 stop while the node is still starting or already done), so a lock-step simulator
 (``linefollow ros sim``) can step on it.
 
@@ -36,13 +39,15 @@ import numpy as np
 from ..perception import LOST
 from .convert import (
     MalformedImage,
+    MalformedJointState,
     TwistConvention,
     image_row,
     row_grey,
     row_state,
+    wheel_velocities,
     yaw_to_quaternion,
 )
-from .params import AGENT_PARAMS, AgentNumbers
+from .params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
 
@@ -59,6 +64,7 @@ class NodeOptions:
     reference_frame: str = _NAMES["reference_frame"]
     convention: TwistConvention = field(default_factory=TwistConvention)
     reset: str = _NAMES["reset"]                 # "service" or "none"
+    joint_states_topic: str = _NAMES["joint_states_topic"]
     reset_pose: tuple[float, float, float] = (-0.9032014349, -6.22487658223, 0.0)  # race_city's
     reset_z: float = RESET_Z
     watchdog: float = _NUMBERS.watchdog          # s without a valid frame -> stop
@@ -79,7 +85,7 @@ class LearnBrain:
         self.learner = learner
         self.wheels = wheels
 
-    def decide(self, state: int, row: np.ndarray):
+    def decide(self, state: int, row: np.ndarray, encoders=None):
         d = self.learner.step(state)
         return d.action, self.wheels[d.action], d.end, d.waiting
 
@@ -96,28 +102,62 @@ class GreedyBrain:
         self.table = table
         self.wheels = wheels
 
-    def decide(self, state: int, row: np.ndarray):
+    def decide(self, state: int, row: np.ndarray, encoders=None):
         a = int(self.table.greedy(np.array([state]))[0])
         return a, self.wheels[a], ("lost" if state == LOST else None), False
 
 
 class PolicyBrain:
-    """Any ``driving.Policy`` (e.g. a DQN from ``dqn.load_policy``): it sees a one-robot Frame."""
+    """Any ``driving.Policy`` (e.g. a DQN from ``dqn.load_policy``): it sees a one-robot Frame,
+    with the wheel encoders' last reading (``encoders``, (right, left) rad/s) when there is one."""
 
     mode = "drive"
     done = False
+    reads_encoders = True
 
     def __init__(self, policy):
         self.policy = policy
 
-    def decide(self, state: int, row: np.ndarray):
+    def decide(self, state: int, row: np.ndarray, encoders=None):
         from ..sim import Frame
 
         grey = row_grey(row)
         frame = Frame(grey[None, None, :], np.array([state]), np.zeros(1),
-                      np.array([state == LOST]), np.array([False]))
+                      np.array([state == LOST]), np.array([False]),
+                      None if encoders is None else np.asarray(encoders, np.float64)[None])
         w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
         return -1, w, ("lost" if state == LOST else None), False
+
+
+class Encoders:
+    """The wheel speeds the encoders last reported (``sensor_msgs/JointState``).
+
+    A simulator that stamps them like the camera frames and sends them first (``ros sim``) is
+    waited for, up to ``wait_s``, so that a frame is decided on its own reading, as in-process
+    (``Frame.wheel_speeds``): once a reading came with the stamp of its frame, the next frames
+    wait for theirs. Encoders on their own clock (a real robot, Gazebo's publisher at its own
+    rate) are never waited for: the last reading is used.
+    """
+
+    def __init__(self, wait_s: float = 0.05):
+        self.cond = threading.Condition()
+        self.wait_s = wait_s
+        self.speeds: np.ndarray | None = None
+        self.stamp = -1.0
+        self.synced = False
+
+    def update(self, speeds: np.ndarray, stamp: float) -> None:
+        with self.cond:
+            self.speeds, self.stamp = speeds, stamp
+            self.cond.notify_all()
+
+    def at(self, stamp: float) -> np.ndarray | None:
+        """The reading for the frame stamped ``stamp`` (None before the first one)."""
+        with self.cond:
+            if self.synced and self.stamp < stamp:
+                self.cond.wait_for(lambda: self.stamp >= stamp, timeout=self.wait_s)
+            self.synced = self.stamp == stamp
+            return None if self.speeds is None else self.speeds.copy()
 
 
 # -- the node --------------------------------------------------------------------------------------
@@ -126,7 +166,7 @@ class PolicyBrain:
 class AgentNode:
     def __init__(self, rospy, opts: NodeOptions, brain, stats_path=None):
         from geometry_msgs.msg import Twist
-        from sensor_msgs.msg import Image
+        from sensor_msgs.msg import Image, JointState
 
         self.rospy = rospy
         self.opts = opts
@@ -138,7 +178,8 @@ class AgentNode:
         self.ready = False
         self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
                        "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0,
-                       "clock_jumps": 0, "clamped": 0}
+                       "clock_jumps": 0, "clamped": 0, "joint_states": 0,
+                       "malformed_joint_states": 0}
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
@@ -151,8 +192,11 @@ class AgentNode:
         self.t0_wall = time.perf_counter()
         self.t0_ros = None
         self.pub = rospy.Publisher(opts.cmd_topic, Twist, queue_size=None, tcp_nodelay=True)
+        self.encoders = Encoders()
         self.sub = rospy.Subscriber(opts.image_topic, Image, self._on_image, queue_size=1,
                                     tcp_nodelay=True, buff_size=2 ** 24)
+        self.joint_sub = rospy.Subscriber(opts.joint_states_topic, JointState, self._on_joints,
+                                          queue_size=1, tcp_nodelay=True)
 
     # -- startup -----------------------------------------------------------------------------
 
@@ -199,6 +243,22 @@ class AgentNode:
             self._logged.add(key)
             self.rospy.logwarn(text + " (logged once)")
 
+    def _on_joints(self, msg) -> None:
+        try:
+            speeds = wheel_velocities(msg, WHEEL_JOINTS)
+            stamp = msg.header.stamp.to_sec()
+        except (MalformedJointState, AttributeError, TypeError, ValueError) as exc:
+            self.counts["malformed_joint_states"] += 1
+            self._log_once("joint_states", f"skipping malformed joint states on "
+                           f"{self.opts.joint_states_topic}: {exc}")
+            return
+        self.counts["joint_states"] += 1
+        self.encoders.update(speeds, stamp)
+
+    def _encoders(self, stamp: float) -> np.ndarray | None:
+        """The encoders' reading for this frame, for a brain that reads them."""
+        return self.encoders.at(stamp) if getattr(self.brain, "reads_encoders", False) else None
+
     def _on_image(self, msg) -> None:
         t_in = time.perf_counter()
         try:
@@ -240,7 +300,7 @@ class AgentNode:
                 return
             self._last_stamp = max(self._last_stamp, stamp)
             state = row_state(row)
-            action, wheels, end, waiting = self.brain.decide(state, row)
+            action, wheels, end, waiting = self.brain.decide(state, row, self._encoders(stamp))
             if end is not None or waiting:
                 if end is not None:
                     self.counts["episodes_ended"] += 1

@@ -24,6 +24,7 @@ AGENT_PARAMS = {
     "reference_frame": "world",
     "twist": "wheels",
     "reset": "service",
+    "joint_states_topic": "joint_states",
 }
 SIM_PARAMS = {
     "image_topic": "camera/image_raw",
@@ -34,7 +35,11 @@ SIM_PARAMS = {
     "model_name": "three_pi",
     "encoding": "rgb8",
     "twist": "wheels",
+    "joint_states_topic": "joint_states",
 }
+# The wheel joints in sensor_msgs/JointState (right, left), as a Gazebo joint state publisher
+# names them for this robot.
+WHEEL_JOINTS = ("right_wheel_joint", "left_wheel_joint")
 
 
 def _twist_scale():

@@ -12,6 +12,9 @@ Gazebo world.
   track's frame, child ``base_link``) and as TF: ``odom -> base_link`` on ``/tf`` with every
   frame, ``base_link -> camera`` (the camera's pose and pitch from ``CameraConfig``) once on the
   latched ``/tf_static`` (``tfmsgs.py``);
+* publishes the wheel encoders on ``/joint_states`` (``sensor_msgs/JointState``, velocities of
+  ``right_wheel_joint`` and ``left_wheel_joint`` in rad/s, ``Frame.wheel_speeds``) just before
+  each frame, with the frame's stamp;
 * every name is relative, so in a namespace (``ROS_NAMESPACE=robot1``) the topics and services are
   ``/robot1/camera/image_raw`` and so on, and the frames get the prefix ``robot1/``;
 * with ``/use_sim_time`` (``--use-sim-time``, or set by the launch file) it publishes ``/clock``
@@ -40,7 +43,7 @@ from ..camera import to_rgb
 from ..sim import Simulator
 from ..track import Pose, Track
 from .convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
-from .params import SIM_PARAMS, SimNumbers
+from .params import SIM_PARAMS, WHEEL_JOINTS, SimNumbers
 
 _NAMES, _NUMBERS = SIM_PARAMS, SimNumbers()   # the defaults, declared once in params.py
 
@@ -50,6 +53,7 @@ class SimOptions:
     image_topic: str = _NAMES["image_topic"]       # relative: resolved in the node's namespace
     cmd_topic: str = _NAMES["cmd_topic"]
     odom_topic: str = _NAMES["odom_topic"]
+    joint_states_topic: str = _NAMES["joint_states_topic"]
     set_model_state: str = _NAMES["set_model_state"]
     reset_world: str = _NAMES["reset_world"]
     model_name: str = _NAMES["model_name"]
@@ -71,7 +75,7 @@ class SimNode:
     def __init__(self, rospy, track: Track, sim_cfg, opts: SimOptions, stats_path=None):
         from geometry_msgs.msg import Twist
         from nav_msgs.msg import Odometry
-        from sensor_msgs.msg import Image
+        from sensor_msgs.msg import Image, JointState
         from std_srvs.srv import Empty, EmptyResponse
 
         from .gazebo_msgs.srv import SetModelState
@@ -92,6 +96,7 @@ class SimNode:
         self.counts = {"frames": 0, "commands": 0, "lockstep_timeouts": 0, "resets": 0,
                        "refused_resets": 0}
         self._Image, self._Odometry, self._EmptyResponse = Image, Odometry, EmptyResponse
+        self._JointState = JointState
         self.frame = self.sim.reset(poses=[self.spawn])
         self.clock_pub = None
         if opts.sim_time:
@@ -101,6 +106,8 @@ class SimNode:
             self.clock_pub = rospy.Publisher("/clock", Clock, queue_size=None, tcp_nodelay=True)
         self.image_pub = rospy.Publisher(opts.image_topic, Image, queue_size=None, tcp_nodelay=True)
         self.odom_pub = rospy.Publisher(opts.odom_topic, Odometry, queue_size=None, tcp_nodelay=True)
+        self.joint_pub = rospy.Publisher(opts.joint_states_topic, JointState, queue_size=None,
+                                         tcp_nodelay=True)
         from .tfmsgs import TfPublisher
 
         self.tf = TfPublisher(rospy, sim_cfg.camera, opts.frame_prefix + opts.world_frame,
@@ -165,6 +172,15 @@ class SimNode:
             msg.data = grey.tobytes()
         return msg
 
+    def _joint_msg(self, frame, stamp, seq: int):
+        """The wheel encoders of ``frame`` (the commanded speeds when the drivetrain is ideal)."""
+        wheels = frame.wheel_speeds[0] if frame.wheel_speeds is not None else self.cmd[0]
+        msg = self._JointState()
+        msg.header.seq, msg.header.stamp, msg.header.frame_id = seq, stamp, self.tf.base
+        msg.name = list(WHEEL_JOINTS)
+        msg.velocity = [float(wheels[0]), float(wheels[1])]
+        return msg
+
     def _odom_msg(self, stamp, seq: int):
         sim = self.sim
         msg = self._Odometry()
@@ -208,7 +224,10 @@ class SimNode:
                     frame = self.frame
                     seen = self.cmd_count
                     odom = self._odom_msg(stamp, k)
+                    joints = self._joint_msg(frame, stamp, k)
                 self.tf.publish(odom)
+                # the encoders before the frame: a node reading both has them when the frame comes
+                self.joint_pub.publish(joints)
                 self.image_pub.publish(self._image_msg(frame, stamp, k))
                 self.odom_pub.publish(odom)
                 self.counts["frames"] += 1
@@ -250,5 +269,6 @@ class SimNode:
 
     def write_stats(self) -> None:
         if self.stats_path:
+            pose = [float(self.sim.x[0]), float(self.sim.y[0]), float(self.sim.yaw[0])]
             with open(self.stats_path, "w") as fh:
-                json.dump(self.counts, fh, indent=2)
+                json.dump({**self.counts, "final_pose": pose}, fh, indent=2)

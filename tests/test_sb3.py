@@ -170,3 +170,30 @@ def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
     text = bench.table(dict(base, sb3_ppo=res))
     assert "SB3 PPO" in text and "DummyVecEnv" in text and f"{res['ratio']:.1f} x" in text
     assert "median of 3 alternating rounds" in text
+
+
+def test_batch_monitor_equals_sb3s_vecmonitor():
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from linefollow.sb3 import BatchMonitor
+
+    kw = dict(obs="state", max_steps=15, random_start=True, start_yaw=0.6)
+    sb3s, mine = (cls(make_vec(num_envs=6, monitor=False, **kw)) for cls in (VecMonitor, BatchMonitor))
+    assert isinstance(make_vec(num_envs=2), BatchMonitor)
+    for venv in (sb3s, mine):
+        venv.seed(5)
+        venv.reset()
+    actions = np.random.default_rng(2).integers(0, 7, size=(60, 6))
+    for a in actions:
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = sb3s.step(a), mine.step(a)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        for x, y in zip(i1, i2):
+            assert x.keys() == y.keys()
+            for key in x.keys() - {"episode", "terminal_observation"}:
+                assert x[key] == y[key]
+            if "episode" in x:
+                ex, ey = x["episode"], y["episode"]
+                assert ex["r"] == ey["r"] and ex["l"] == ey["l"] and type(ex["r"]) is type(ey["r"])
+    assert mine.episode_count == sb3s.episode_count > 10       # many ends, of both kinds
+    assert np.array_equal(mine.episode_returns, sb3s.episode_returns)
+    assert np.array_equal(mine.episode_lengths, sb3s.episode_lengths)

@@ -5,9 +5,10 @@ driving a saved SB3 model (the ``sb3`` extra).
 simulator) as an SB3 ``VecEnv``, so ``PPO("MlpPolicy", linefollow.sb3.make_vec(num_envs=16))``
 learns without DummyVecEnv's one-env-at-a-time loop. SB3's conventions hold: a finished
 sub-env is reset in the same step, its last observation is ``info["terminal_observation"]``,
-``info["TimeLimit.truncated"]`` marks a step-limit end; ``VecMonitor`` adds ``info["episode"]``
-(SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets torch to one thread (``threads=``): on a
-small MLP more threads only wait for each other, and on a busy machine they cost many times over.
+``info["TimeLimit.truncated"]`` marks a step-limit end; ``BatchMonitor`` (SB3's ``VecMonitor``
+on arrays) adds ``info["episode"]`` (SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets
+torch to one thread (``threads=``): on a small MLP more threads only wait for each other, and
+on a busy machine they cost many times over.
 
 Camera rows for a CNN: ``RowsExtractor`` is a features extractor that reads the ``obs="rows"``
 observation as k grey rows (k channels of a 1-D image 50 pixels wide) through two 1-D
@@ -23,6 +24,7 @@ class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
 from __future__ import annotations
 
 import json
+import time
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -132,10 +134,40 @@ class LineFollowVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+class BatchMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` with its per-step work on arrays: the same ``info["episode"]``
+    (``r``, ``l``, ``t``), the same copies, its log file, but a Python loop only over the robots
+    that finished (VecMonitor visits all N every step: 7 % of the adapter's step at N = 1024)."""
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.episode_returns += rewards
+        self.episode_lengths += 1
+        done = np.flatnonzero(dones)
+        if not len(done):
+            return obs, rewards, dones, infos
+        new_infos = list(infos)
+        t = round(time.time() - self.t_start, 6)
+        for i in done.tolist():
+            info = infos[i].copy()
+            episode = {"r": self.episode_returns[i], "l": self.episode_lengths[i], "t": t}
+            for key in self.info_keywords:
+                episode[key] = info[key]
+            info["episode"] = episode
+            if self.results_writer:
+                self.results_writer.write_row(episode)
+            new_infos[i] = info
+        self.episode_count += len(done)
+        self.episode_returns[done] = 0
+        self.episode_lengths[done] = 0
+        return obs, rewards, dones, new_infos
+
+
 def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
              **env_kwargs) -> VecEnv:
-    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``VecMonitor`` around it
-    unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s (track, obs, k, ...).
+    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``BatchMonitor``, a
+    ``VecMonitor``, around it unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s
+    (track, obs, k, ...).
     ``threads``: torch's CPU threads (default 1; None leaves torch's setting alone)."""
     if threads is not None:
         torch.set_num_threads(int(threads))
@@ -145,7 +177,7 @@ def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
         # between them each step made the threaded step 30 x slower than the plain loop here
         envs.sim._threads_ok = False
     venv: VecEnv = LineFollowVecEnv(envs, None if threads is None else int(threads))
-    return VecMonitor(venv) if monitor else venv
+    return BatchMonitor(venv) if monitor else venv
 
 
 # -- camera rows into a CNN ------------------------------------------------------------------
@@ -296,8 +328,6 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     change of the machine's load hits both alike; the medians and their ratio. Each VecEnv is
     reset once before the clock starts (numba loads its compiled kernels then)."""
     timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
-    import time
-
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env

@@ -3,6 +3,7 @@ and terminal_observation), PPO trains on it, the rows recipe works, drive/compar
 
 from __future__ import annotations
 
+import copy
 import json
 import zipfile
 
@@ -197,3 +198,32 @@ def test_batch_monitor_equals_sb3s_vecmonitor():
     assert mine.episode_count == sb3s.episode_count > 10       # many ends, of both kinds
     assert np.array_equal(mine.episode_returns, sb3s.episode_returns)
     assert np.array_equal(mine.episode_lengths, sb3s.episode_lengths)
+
+
+@pytest.mark.slow
+def test_the_bench_ppo_setup_learns_to_follow_the_line(tmp_path, capsys):
+    """The bench's PPO is one to learn with, not only to time: after 32 of its rollouts (1 M
+    steps) on make_vec(1024) its own sampled episodes keep the line several times longer than
+    the untrained policy's, and its greedy policy laps race_city, which the untrained one
+    cannot (it loses the line again and again)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+
+    from linefollow.sb3 import BENCH_PPO
+
+    rollout = BENCH_PPO["n_steps"] * 1024
+    model = PPO("MlpPolicy", make_vec(num_envs=1024, obs="state"), seed=0, verbose=0,
+                **copy.deepcopy(BENCH_PPO))
+    model.set_logger(Logger(None, []))
+    model.save(tmp_path / "untrained.zip")
+    model.learn(rollout)                 # the episodes of the first rollout: the untrained policy
+    assert np.mean([e["l"] for e in model.ep_info_buffer]) < 60
+    model.learn(31 * rollout, reset_num_timesteps=False)
+    assert np.mean([e["l"] for e in model.ep_info_buffer]) > 150     # the last 100 episodes
+    model.save(tmp_path / "trained.zip")
+    drives = {}
+    for name in ("untrained", "trained"):
+        main(["drive", "--model", str(tmp_path / f"{name}.zip"), "--laps", "1", "--json"])
+        drives[name] = json.loads(capsys.readouterr().out)
+    assert drives["untrained"]["line_lost"] > 10 and drives["untrained"]["laps_completed"] == 0
+    assert drives["trained"]["line_lost"] == 0 and drives["trained"]["laps_completed"] == 1

@@ -500,7 +500,9 @@ def _ppo_line(ppo: dict | None) -> str:
         return ""
     if "skipped" in ppo:
         return f"- SB3 PPO: skipped ({ppo['skipped']})\n"
-    setup = ", ".join(f"{k} {v}" for k, v in ppo["ppo"].items())
+    kw = ppo["ppo"]
+    setup = ", ".join(f"{k} {v}" for k, v in {**kw, **kw.get("policy_kwargs", {})}.items()
+                      if k != "policy_kwargs")      # net_arch [] beside the rest
     rounds = ppo.get("rounds", 1)
     return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {setup}, one torch thread), "
             f"N = {ppo['num_envs']}, {ppo['timesteps']} steps, median of {rounds} alternating "

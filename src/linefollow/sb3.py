@@ -23,6 +23,7 @@ class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 import zipfile
@@ -315,19 +316,25 @@ def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
 
 # -- benchmark ---------------------------------------------------------------------------------
 
-# One PPO for both rows, set up as for many parallel envs (a big rollout, few large
-# minibatches): then the rollout, which is where the two VecEnvs differ, is what costs.
-BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2}
+# One PPO for both rows, set up as for many parallel envs (docs/toolchain.md has the measures):
+# a big rollout (N x 32 steps), four minibatches, 2 epochs, so few gradient steps per sample and
+# hence a learning rate above SB3's 3e-4 (with it, 2 M steps left every action probability at
+# 0.14-0.17, near uniform); and for obs="state", a one-hot of 8 line states, no hidden layers:
+# a linear layer on a one-hot is a table of logits (and of values), which can hold any policy
+# over the 8 states, as Q-learning's table does.
+BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2, "learning_rate": 0.01,
+             "policy_kwargs": {"net_arch": []}}
 
 
 def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
-              rounds: int = 3, **env_kwargs) -> dict:
-    """Steps per second of the same PPO (``BENCH_PPO``, one torch thread) learning on this
-    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for ``timesteps`` (default:
-    two rollouts), in ``rounds`` alternating rounds (native, dummy, native, ...), so that a
-    change of the machine's load hits both alike; the medians and their ratio. Each VecEnv is
-    reset once before the clock starts (numba loads its compiled kernels then)."""
-    timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
+              rounds: int = 3, ppo: dict | None = None, **env_kwargs) -> dict:
+    """Steps per second of the same PPO (``ppo``, default ``BENCH_PPO``; one torch thread)
+    learning on this adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for
+    ``timesteps`` (default: two rollouts), in ``rounds`` alternating rounds (native, dummy,
+    native, ...), so that a change of the machine's load hits both alike; the medians and their
+    ratio. Each VecEnv is reset once before the clock starts (numba loads its kernels then)."""
+    setup = copy.deepcopy(BENCH_PPO if ppo is None else ppo)
+    timesteps = timesteps or 2 * setup["n_steps"] * num_envs
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
@@ -343,7 +350,7 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
                 make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
                              n_envs=num_envs, seed=seed))
         venv.reset()
-        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **copy.deepcopy(setup))
         # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
         models[name].set_logger(Logger(None, []))
     rates: dict[str, list[float]] = {"native": [], "dummy": []}
@@ -356,7 +363,7 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     for model in models.values():
         model.get_env().close()
     out = {"num_envs": num_envs, "timesteps": timesteps, "rounds": max(1, rounds),
-           "ppo": dict(BENCH_PPO), "native_runs": [round(r) for r in rates["native"]],
+           "ppo": setup, "native_runs": [round(r) for r in rates["native"]],
            "dummy_runs": [round(r) for r in rates["dummy"]],
            "native_steps_per_s": float(np.median(rates["native"])),
            "dummy_steps_per_s": float(np.median(rates["dummy"]))}

@@ -1,7 +1,12 @@
 """Where the time of the bench's SB3 PPO on make_vec goes: one PPO round (sb3.BENCH_PPO, N =
-1024, 65,536 steps) against the same number of steps of the adapter alone (with VecMonitor) and
-of the native vector env alone, three times each. Run: .venv/bin/python scripts/sb3-split.py"""
+1024, 65,536 steps) against the same number of steps of the adapter alone (with its
+BatchMonitor) and of the native vector env alone, three times each; what is left of a round is
+SB3's and torch's, the same on DummyVecEnv. A JSON argument replaces BENCH_PPO, e.g. SB3's own
+network and learning rate: '{"n_steps": 32, "batch_size": 8192, "n_epochs": 2}'.
+Run: .venv/bin/python scripts/sb3-split.py [SETUP]"""
 
+import json
+import sys
 import time
 
 import numpy as np
@@ -15,9 +20,10 @@ N = 1024
 torch.set_num_threads(1)
 venv = sb3.make_vec(N)
 venv.reset()
-model = PPO("MlpPolicy", venv, seed=0, verbose=0, **sb3.BENCH_PPO)
+setup = json.loads(sys.argv[1]) if len(sys.argv) > 1 else sb3.BENCH_PPO
+model = PPO("MlpPolicy", venv, seed=0, verbose=0, **setup)
 model.set_logger(Logger(None, []))
-steps = 2 * sb3.BENCH_PPO["n_steps"]
+steps = 2 * setup["n_steps"]
 actions = np.random.default_rng(0).integers(0, 7, (steps, N))
 model.learn(steps * N)   # warm-up: numba's kernels, torch's first passes
 for _ in range(3):
@@ -30,5 +36,6 @@ for _ in range(3):
     for a in actions:
         venv.venv.envs.step(a)
     t3 = time.perf_counter()
-    print(f"{steps * N} steps: PPO round {t1 - t0:.3f} s; of it at most: adapter + VecMonitor "
-          f"{t2 - t1:.3f} s, of which the native env {t3 - t2:.3f} s")
+    print(f"{steps * N} steps: PPO round {t1 - t0:.3f} s; of it at most: adapter + BatchMonitor "
+          f"{t2 - t1:.3f} s, of which the native env {t3 - t2:.3f} s; SB3 + torch "
+          f"{(t1 - t0) - (t2 - t1):.3f} s")

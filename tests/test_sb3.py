@@ -80,15 +80,19 @@ def test_adapter_info_and_monitor():
     venv.seed(0)
     obs = venv.reset()
     assert obs.shape == (3,)
-    for _ in range(10):
-        obs, rew, done, infos = venv.step(np.full(3, 3))
-    assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
-    assert {"progress", "laps", "cross_track"} <= set(infos[0])
     native = LineFollowVectorEnv(3, obs="state", max_steps=10)   # the same robots, its info
     native.reset(seed=0)
-    for _ in range(10):
+    for t in range(10):
+        obs, rew, done, infos = venv.step(np.full(3, 3))
         _, _, _, _, info = native.step(np.full(3, 3))
+        for key in ("progress", "laps", "cross_track"):    # every robot's, every step
+            assert np.array_equal(venv.step_info[key], info[key])
+        if t < 9:                  # mid-episode: what SB3 reads every step, nothing more
+            assert not done.any() and all(i == {"TimeLimit.truncated": False} for i in infos)
+    assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
+    assert {"progress", "laps", "cross_track", "terminal_observation"} <= set(infos[0])
     for i, mine in enumerate(infos):   # the values of the step that ended each episode
+        assert type(mine["progress"]) is float and type(mine["laps"]) is int
         assert mine["progress"] == info["progress"][i] and mine["laps"] == info["laps"][i]
         assert mine["cross_track"] == info["cross_track"][i]
     assert infos[0]["progress"] > 0

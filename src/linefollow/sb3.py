@@ -62,11 +62,15 @@ def _merge(obs, new, mask: np.ndarray):
 
 
 class LineFollowVecEnv(VecEnv):
-    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
+    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style).
+    ``infos[i]`` holds ``TimeLimit.truncated`` every step and, when robot i's episode ended,
+    its last ``progress``, ``laps``, ``cross_track`` and ``terminal_observation``; every
+    robot's values of the last step are the native env's arrays in ``step_info``."""
 
     def __init__(self, envs: LineFollowVectorEnv, threads: int | None = None):
         self.envs = envs          # before VecEnv.__init__, which asks get_attr("render_mode")
         self.threads = threads
+        self.step_info: dict[str, np.ndarray] = {}
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
         space = envs.single_action_space
         self._discrete = isinstance(space, spaces.Discrete)
@@ -94,24 +98,25 @@ class LineFollowVecEnv(VecEnv):
             # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
             torch.set_num_threads(self.threads)
         done = terminated | truncated
-        infos = self._infos(info, truncated & ~terminated)
+        self.step_info = info
+        # SB3 reads TimeLimit.truncated every step (DummyVecEnv sets it for every env) and the
+        # rest only at an episode's end: per-step dicts of every key made the bench's PPO round
+        # 14 % slower (0.306 s against 0.268 s, docs/toolchain.md)
+        infos = [{"TimeLimit.truncated": t} for t in (truncated & ~terminated).tolist()]
         if done.any():
-            for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = _pick(obs, i)
+            for i in np.flatnonzero(done).tolist():
+                infos[i].update(progress=float(info["progress"][i]), laps=int(info["laps"][i]),
+                                cross_track=float(info["cross_track"][i]),
+                                terminal_observation=_pick(obs, i))
             self.envs.restart(done)
             obs = _merge(obs, self.envs._fleet.observations(), done)
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
-    def _infos(info: dict, time_limit: np.ndarray | None = None) -> list[dict[str, Any]]:
-        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``),
-        with ``TimeLimit.truncated`` unless ``None``. A dict display over ``tolist`` columns:
-        ``dict(zip(keys, ...))`` per robot was 30 % of PPO's time at N = 1024 (cProfile)."""
+    def _infos(info: dict) -> list[dict[str, Any]]:
+        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``)."""
         cols = (info["progress"].tolist(), info["laps"].tolist(), info["cross_track"].tolist())
-        if time_limit is None:
-            return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
-        return [{"progress": p, "laps": n, "cross_track": c, "TimeLimit.truncated": t}
-                for p, n, c, t in zip(*cols, time_limit.tolist())]
+        return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
 
     def close(self) -> None:
         self.envs.close()
@@ -138,7 +143,7 @@ class LineFollowVecEnv(VecEnv):
 class BatchMonitor(VecMonitor):
     """SB3's ``VecMonitor`` with its per-step work on arrays: the same ``info["episode"]``
     (``r``, ``l``, ``t``), the same copies, its log file, but a Python loop only over the robots
-    that finished (VecMonitor visits all N every step: 7 % of the adapter's step at N = 1024)."""
+    that finished (VecMonitor visits all N robots every step)."""
 
     def step_wait(self):
         obs, rewards, dones, infos = self.venv.step_wait()

@@ -168,13 +168,13 @@ def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
     res = bench._sb3_ppo(4)
     assert res["num_envs"] == 4 and res["timesteps"] == 256
     assert res["native_steps_per_s"] > 0 and res["dummy_steps_per_s"] > 0
-    assert len(res["native_runs"]) == len(res["dummy_runs"]) == res["rounds"] == 3
+    assert len(res["native_runs"]) == len(res["dummy_runs"]) == res["rounds"] == 5
     assert res["native_steps_per_s"] == pytest.approx(float(np.median(res["native_runs"])), rel=1e-3)
     base = {"rows": [], "versions": {}, "machine": {"cpus": 1, "processor": "x"},
             "load_before": [0.0], "backend": "numba"}
     text = bench.table(dict(base, sb3_ppo=res))
     assert "SB3 PPO" in text and "DummyVecEnv" in text and f"{res['ratio']:.1f} x" in text
-    assert "median of 3 alternating rounds" in text
+    assert "median of 5 alternating rounds" in text
 
 
 def test_batch_monitor_equals_sb3s_vecmonitor():

@@ -332,12 +332,12 @@ BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2, "learning_rate": 
 
 
 def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
-              rounds: int = 3, ppo: dict | None = None, **env_kwargs) -> dict:
+              rounds: int = 5, ppo: dict | None = None, **env_kwargs) -> dict:
     """Steps per second of the same PPO (``ppo``, default ``BENCH_PPO``; one torch thread)
     learning on this adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for
     ``timesteps`` (default: two rollouts), in ``rounds`` alternating rounds (native, dummy,
-    native, ...), so that a change of the machine's load hits both alike; the medians and their
-    ratio. Each VecEnv is reset once before the clock starts (numba loads its kernels then)."""
+    native, ...), so that a change of the machine's load hits both alike, after one untimed
+    round of each; the medians and their ratio."""
     setup = copy.deepcopy(BENCH_PPO if ppo is None else ppo)
     timesteps = timesteps or 2 * setup["n_steps"] * num_envs
     import gymnasium as gym
@@ -354,10 +354,12 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
         venv = (make_vec(num_envs, **kwargs) if name == "native" else
                 make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
                              n_envs=num_envs, seed=seed))
-        venv.reset()
         models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **copy.deepcopy(setup))
         # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
         models[name].set_logger(Logger(None, []))
+        # an untimed round of each first: numba loads its kernels, torch makes its first
+        # passes, SB3 allocates its buffers
+        models[name].learn(timesteps)
     rates: dict[str, list[float]] = {"native": [], "dummy": []}
     for _ in range(max(1, rounds)):
         for name, model in models.items():

@@ -231,3 +231,17 @@ def test_the_bench_ppo_setup_learns_to_follow_the_line(tmp_path, capsys):
         drives[name] = json.loads(capsys.readouterr().out)
     assert drives["untrained"]["line_lost"] > 10 and drives["untrained"]["laps_completed"] == 0
     assert drives["trained"]["line_lost"] == 0 and drives["trained"]["laps_completed"] == 1
+
+
+def test_the_info_of_a_running_robot_is_read_only():
+    venv = make_vec(num_envs=3, obs="state", max_steps=10)
+    venv.reset()
+    _, _, done, infos = venv.step(np.full(3, 3))
+    assert not done.any() and infos[0] == {"TimeLimit.truncated": False}
+    with pytest.raises(TypeError, match="read-only"):
+        infos[0]["mine"] = 1
+    with pytest.raises(TypeError, match="read-only"):
+        infos[1].update(mine=1)
+    mine = infos[2].copy()
+    mine["mine"] = 1                  # a copy is the user's
+    assert type(mine) is dict and infos[2] == {"TimeLimit.truncated": False}

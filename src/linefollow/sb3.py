@@ -61,6 +61,20 @@ def _merge(obs, new, mask: np.ndarray):
     return obs
 
 
+class _ReadOnlyInfo(dict):
+    """A dict that refuses changes: the one info shared by every robot whose episode goes on
+    (``copy()`` gives a plain dict to change)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("this info is shared by every running robot and read-only: copy() it")
+
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = _refuse
+    __ior__ = _refuse
+
+
+_GOING_ON = _ReadOnlyInfo({"TimeLimit.truncated": False})
+
+
 class LineFollowVecEnv(VecEnv):
     """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style).
     ``infos[i]`` holds ``TimeLimit.truncated`` every step and, when robot i's episode ended,
@@ -101,13 +115,16 @@ class LineFollowVecEnv(VecEnv):
         self.step_info = info
         # SB3 reads TimeLimit.truncated every step (DummyVecEnv sets it for every env) and the
         # rest only at an episode's end: per-step dicts of every key made the bench's PPO round
-        # 14 % slower (0.306 s against 0.268 s, docs/toolchain.md)
-        infos = [{"TimeLimit.truncated": t} for t in (truncated & ~terminated).tolist()]
+        # 14 % slower (0.306 s against 0.268 s, docs/toolchain.md); a robot whose episode goes
+        # on gets the one read-only dict that says so
+        infos: list[dict[str, Any]] = [_GOING_ON] * self.num_envs
         if done.any():
+            time_limit = truncated & ~terminated
             for i in np.flatnonzero(done).tolist():
-                infos[i].update(progress=float(info["progress"][i]), laps=int(info["laps"][i]),
-                                cross_track=float(info["cross_track"][i]),
-                                terminal_observation=_pick(obs, i))
+                infos[i] = {"TimeLimit.truncated": bool(time_limit[i]),
+                            "progress": float(info["progress"][i]), "laps": int(info["laps"][i]),
+                            "cross_track": float(info["cross_track"][i]),
+                            "terminal_observation": _pick(obs, i)}
             self.envs.restart(done)
             obs = _merge(obs, self.envs._fleet.observations(), done)
         return obs, reward.astype(np.float32), done, infos

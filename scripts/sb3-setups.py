@@ -23,5 +23,6 @@ for _ in range(int(sys.argv[1]) if len(sys.argv) > 1 else 2):
         rounds = ", ".join(f"{n / 1e3:.1f} k / {d / 1e3:.1f} k"
                            for n, d in zip(r["native_runs"], r["dummy_runs"]))
         print(f"{name}: native {r['native_steps_per_s'] / 1e3:.1f} k, DummyVecEnv "
-              f"{r['dummy_steps_per_s'] / 1e3:.1f} k steps/s, {r['ratio']:.2f} x (rounds {rounds}; "
+              f"{r['dummy_steps_per_s'] / 1e3:.1f} k steps/s, {r['ratio']:.2f} x, round by round "
+              f"{', '.join(f'{x:.2f}' for x in r['round_ratios'])} x (rounds {rounds}; "
               f"load {load:.2f} before, {os.getloadavg()[0]:.2f} after)", flush=True)

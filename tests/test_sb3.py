@@ -174,7 +174,8 @@ def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
             "load_before": [0.0], "backend": "numba"}
     text = bench.table(dict(base, sb3_ppo=res))
     assert "SB3 PPO" in text and "DummyVecEnv" in text and f"{res['ratio']:.1f} x" in text
-    assert "median of 5 alternating rounds" in text
+    assert "median of 5 alternating rounds" in text and "round by round: " in text
+    assert len(res["round_ratios"]) == 5
 
 
 def test_batch_monitor_equals_sb3s_vecmonitor():

@@ -508,7 +508,9 @@ def _ppo_line(ppo: dict | None) -> str:
             f"N = {ppo['num_envs']}, {ppo['timesteps']} steps, median of {rounds} alternating "
             f"rounds: native vector env (linefollow.sb3.make_vec) "
             f"{_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
-            f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
+            f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x"
+            + (" (round by round: " + ", ".join(f"{r:.1f}" for r in ppo["round_ratios"]) + " x)"
+               if ppo.get("round_ratios") else "") + "\n")
 
 
 def run(args) -> int:

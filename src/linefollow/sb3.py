@@ -392,4 +392,6 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
            "native_steps_per_s": float(np.median(rates["native"])),
            "dummy_steps_per_s": float(np.median(rates["dummy"]))}
     out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
+    # each round's pair ran back to back: its ratio holds when the machine's load drifts
+    out["round_ratios"] = [n / d for n, d in zip(rates["native"], rates["dummy"])]
     return out

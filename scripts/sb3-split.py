@@ -2,10 +2,13 @@
 1024, 65,536 steps) against the same number of steps of the adapter alone (with its
 BatchMonitor) and of the native vector env alone, three times each; what is left of a round is
 SB3's and torch's, the same on DummyVecEnv. A JSON argument replaces BENCH_PPO, e.g. SB3's own
-network and learning rate: '{"n_steps": 32, "batch_size": 8192, "n_epochs": 2}'.
-Run: .venv/bin/python scripts/sb3-split.py [SETUP]"""
+network and learning rate: '{"n_steps": 32, "batch_size": 8192, "n_epochs": 2}'. With
+--profile: then cProfile of one more round (by own time, and by cumulative time).
+Run: .venv/bin/python scripts/sb3-split.py [SETUP] [--profile]"""
 
+import cProfile
 import json
+import pstats
 import sys
 import time
 
@@ -20,7 +23,8 @@ N = 1024
 torch.set_num_threads(1)
 venv = sb3.make_vec(N)
 venv.reset()
-setup = json.loads(sys.argv[1]) if len(sys.argv) > 1 else sb3.BENCH_PPO
+args = [a for a in sys.argv[1:] if a != "--profile"]
+setup = json.loads(args[0]) if args else sb3.BENCH_PPO
 model = PPO("MlpPolicy", venv, seed=0, verbose=0, **setup)
 model.set_logger(Logger(None, []))
 steps = 2 * setup["n_steps"]
@@ -39,3 +43,8 @@ for _ in range(3):
     print(f"{steps * N} steps: PPO round {t1 - t0:.3f} s; of it at most: adapter + BatchMonitor "
           f"{t2 - t1:.3f} s, of which the native env {t3 - t2:.3f} s; SB3 + torch "
           f"{(t1 - t0) - (t2 - t1):.3f} s")
+if "--profile" in sys.argv:
+    profile = cProfile.Profile()
+    profile.runcall(model.learn, steps * N)
+    pstats.Stats(profile).sort_stats("tottime").print_stats(25)
+    pstats.Stats(profile).sort_stats("cumulative").print_stats(40)

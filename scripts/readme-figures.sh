@@ -66,6 +66,12 @@ bash scripts/dqn-figures.sh runs/figures | tee "$OUT/dqn.txt"
 say "benchmarks"
 $LF bench | tee "$OUT/bench.txt"
 
+say "SB3: the bench's PPO before and after (ratios), and that it learns (docs/toolchain.md)"
+.venv/bin/python scripts/sb3-setups.py 1 2>/dev/null | tee "$OUT/sb3-setups.txt"
+.venv/bin/python scripts/sb3-learn.py 1048576 runs/figures/ppo_bench.zip 2>/dev/null \
+  | tee "$OUT/sb3-learn.txt"
+$LF drive --model runs/figures/ppo_bench.zip --laps 3 | tee -a "$OUT/sb3-learn.txt"
+
 say "learning over ROS: ros sim + ros learn, 2000 episodes (needs make ros-deps)"
 if command -v roscore > /dev/null; then
   export ROS_HOME=$(mktemp -d) ROS_LOG_DIR=$(mktemp -d) ROS_IP=127.0.0.1

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import copy
 import json
+import pickle
 import zipfile
 
 import numpy as np
@@ -243,6 +244,8 @@ def test_the_info_of_a_running_robot_is_read_only():
         infos[0]["mine"] = 1
     with pytest.raises(TypeError, match="read-only"):
         infos[1].update(mine=1)
-    mine = infos[2].copy()
-    mine["mine"] = 1                  # a copy is the user's
-    assert type(mine) is dict and infos[2] == {"TimeLimit.truncated": False}
+    for mine in (infos[2].copy(), copy.copy(infos[2]), copy.deepcopy(infos[2]),
+                 pickle.loads(pickle.dumps(infos[2]))):
+        mine["mine"] = 1              # a copy is the user's
+        assert type(mine) is dict
+    assert infos[2] == {"TimeLimit.truncated": False}

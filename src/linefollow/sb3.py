@@ -71,6 +71,9 @@ class _ReadOnlyInfo(dict):
     __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = _refuse
     __ior__ = _refuse
 
+    def __reduce__(self):     # copy, deepcopy and pickle give a plain dict
+        return dict, (dict(self),)
+
 
 _GOING_ON = _ReadOnlyInfo({"TimeLimit.truncated": False})
 

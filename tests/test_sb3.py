@@ -3,7 +3,9 @@ and terminal_observation), PPO trains on it, the rows recipe works, drive/compar
 
 from __future__ import annotations
 
+import copy
 import json
+import pickle
 import zipfile
 
 import numpy as np
@@ -79,15 +81,19 @@ def test_adapter_info_and_monitor():
     venv.seed(0)
     obs = venv.reset()
     assert obs.shape == (3,)
-    for _ in range(10):
-        obs, rew, done, infos = venv.step(np.full(3, 3))
-    assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
-    assert {"progress", "laps", "cross_track"} <= set(infos[0])
     native = LineFollowVectorEnv(3, obs="state", max_steps=10)   # the same robots, its info
     native.reset(seed=0)
-    for _ in range(10):
+    for t in range(10):
+        obs, rew, done, infos = venv.step(np.full(3, 3))
         _, _, _, _, info = native.step(np.full(3, 3))
+        for key in ("progress", "laps", "cross_track"):    # every robot's, every step
+            assert np.array_equal(venv.step_info[key], info[key])
+        if t < 9:                  # mid-episode: what SB3 reads every step, nothing more
+            assert not done.any() and all(i == {"TimeLimit.truncated": False} for i in infos)
+    assert done.all() and all("episode" in i and i["TimeLimit.truncated"] for i in infos)
+    assert {"progress", "laps", "cross_track", "terminal_observation"} <= set(infos[0])
     for i, mine in enumerate(infos):   # the values of the step that ended each episode
+        assert type(mine["progress"]) is float and type(mine["laps"]) is int
         assert mine["progress"] == info["progress"][i] and mine["laps"] == info["laps"][i]
         assert mine["cross_track"] == info["cross_track"][i]
     assert infos[0]["progress"] > 0
@@ -163,10 +169,83 @@ def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
     res = bench._sb3_ppo(4)
     assert res["num_envs"] == 4 and res["timesteps"] == 256
     assert res["native_steps_per_s"] > 0 and res["dummy_steps_per_s"] > 0
-    assert len(res["native_runs"]) == len(res["dummy_runs"]) == res["rounds"] == 3
+    assert len(res["native_runs"]) == len(res["dummy_runs"]) == res["rounds"] == 5
     assert res["native_steps_per_s"] == pytest.approx(float(np.median(res["native_runs"])), rel=1e-3)
     base = {"rows": [], "versions": {}, "machine": {"cpus": 1, "processor": "x"},
             "load_before": [0.0], "backend": "numba"}
     text = bench.table(dict(base, sb3_ppo=res))
     assert "SB3 PPO" in text and "DummyVecEnv" in text and f"{res['ratio']:.1f} x" in text
-    assert "median of 3 alternating rounds" in text
+    assert "median of 5 alternating rounds" in text and "round by round: " in text
+    assert len(res["round_ratios"]) == 5
+
+
+def test_batch_monitor_equals_sb3s_vecmonitor():
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from linefollow.sb3 import BatchMonitor
+
+    kw = dict(obs="state", max_steps=15, random_start=True, start_yaw=0.6)
+    sb3s, mine = (cls(make_vec(num_envs=6, monitor=False, **kw)) for cls in (VecMonitor, BatchMonitor))
+    assert isinstance(make_vec(num_envs=2), BatchMonitor)
+    for venv in (sb3s, mine):
+        venv.seed(5)
+        venv.reset()
+    actions = np.random.default_rng(2).integers(0, 7, size=(60, 6))
+    for a in actions:
+        (o1, r1, d1, i1), (o2, r2, d2, i2) = sb3s.step(a), mine.step(a)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        for x, y in zip(i1, i2):
+            assert x.keys() == y.keys()
+            for key in x.keys() - {"episode", "terminal_observation"}:
+                assert x[key] == y[key]
+            if "episode" in x:
+                ex, ey = x["episode"], y["episode"]
+                assert ex["r"] == ey["r"] and ex["l"] == ey["l"] and type(ex["r"]) is type(ey["r"])
+    assert mine.episode_count == sb3s.episode_count > 10       # many ends, of both kinds
+    assert np.array_equal(mine.episode_returns, sb3s.episode_returns)
+    assert np.array_equal(mine.episode_lengths, sb3s.episode_lengths)
+
+
+@pytest.mark.slow
+def test_the_bench_ppo_setup_learns_to_follow_the_line(tmp_path, capsys):
+    """The bench's PPO is one to learn with, not only to time: after 32 of its rollouts (1 M
+    steps) on make_vec(1024) its own sampled episodes keep the line several times longer than
+    the untrained policy's, and its greedy policy laps race_city, which the untrained one
+    cannot (it loses the line again and again)."""
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.logger import Logger
+
+    from linefollow.sb3 import BENCH_PPO
+
+    rollout = BENCH_PPO["n_steps"] * 1024
+    model = PPO("MlpPolicy", make_vec(num_envs=1024, obs="state"), seed=0, verbose=0,
+                **copy.deepcopy(BENCH_PPO))
+    model.set_logger(Logger(None, []))
+    model.save(tmp_path / "untrained.zip")
+    model.learn(rollout)                 # the episodes of the first rollout: the untrained policy
+    assert np.mean([e["l"] for e in model.ep_info_buffer]) < 60
+    model.learn(31 * rollout, reset_num_timesteps=False)
+    assert np.mean([e["l"] for e in model.ep_info_buffer]) > 150     # the last 100 episodes
+    model.save(tmp_path / "trained.zip")
+    drives = {}
+    for name in ("untrained", "trained"):
+        main(["drive", "--model", str(tmp_path / f"{name}.zip"), "--laps", "1", "--json"])
+        drives[name] = json.loads(capsys.readouterr().out)
+    assert drives["untrained"]["line_lost"] > 10 and drives["untrained"]["laps_completed"] == 0
+    assert drives["trained"]["line_lost"] == 0 and drives["trained"]["laps_completed"] == 1
+
+
+def test_the_info_of_a_running_robot_is_read_only():
+    venv = make_vec(num_envs=3, obs="state", max_steps=10)
+    venv.reset()
+    _, _, done, infos = venv.step(np.full(3, 3))
+    assert not done.any() and infos[0] == {"TimeLimit.truncated": False}
+    with pytest.raises(TypeError, match="read-only"):
+        infos[0]["mine"] = 1
+    with pytest.raises(TypeError, match="read-only"):
+        infos[1].update(mine=1)
+    for mine in (infos[2].copy(), copy.copy(infos[2]), copy.deepcopy(infos[2]),
+                 pickle.loads(pickle.dumps(infos[2]))):
+        mine["mine"] = 1              # a copy is the user's
+        assert type(mine) is dict
+    assert infos[2] == {"TimeLimit.truncated": False}

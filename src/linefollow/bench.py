@@ -500,13 +500,17 @@ def _ppo_line(ppo: dict | None) -> str:
         return ""
     if "skipped" in ppo:
         return f"- SB3 PPO: skipped ({ppo['skipped']})\n"
-    setup = ", ".join(f"{k} {v}" for k, v in ppo["ppo"].items())
+    kw = ppo["ppo"]
+    setup = ", ".join(f"{k} {v}" for k, v in {**kw, **kw.get("policy_kwargs", {})}.items()
+                      if k != "policy_kwargs")      # net_arch [] beside the rest
     rounds = ppo.get("rounds", 1)
     return (f"- SB3 PPO (\"MlpPolicy\", obs=\"state\", {setup}, one torch thread), "
             f"N = {ppo['num_envs']}, {ppo['timesteps']} steps, median of {rounds} alternating "
             f"rounds: native vector env (linefollow.sb3.make_vec) "
             f"{_rate(ppo['native_steps_per_s'])} steps/s, DummyVecEnv "
-            f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x\n")
+            f"{_rate(ppo['dummy_steps_per_s'])} steps/s: {ppo['ratio']:.1f} x"
+            + (" (round by round: " + ", ".join(f"{r:.1f}" for r in ppo["round_ratios"]) + " x)"
+               if ppo.get("round_ratios") else "") + "\n")
 
 
 def run(args) -> int:

@@ -5,9 +5,10 @@ driving a saved SB3 model (the ``sb3`` extra).
 simulator) as an SB3 ``VecEnv``, so ``PPO("MlpPolicy", linefollow.sb3.make_vec(num_envs=16))``
 learns without DummyVecEnv's one-env-at-a-time loop. SB3's conventions hold: a finished
 sub-env is reset in the same step, its last observation is ``info["terminal_observation"]``,
-``info["TimeLimit.truncated"]`` marks a step-limit end; ``VecMonitor`` adds ``info["episode"]``
-(SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets torch to one thread (``threads=``): on a
-small MLP more threads only wait for each other, and on a busy machine they cost many times over.
+``info["TimeLimit.truncated"]`` marks a step-limit end; ``BatchMonitor`` (SB3's ``VecMonitor``
+on arrays) adds ``info["episode"]`` (SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets
+torch to one thread (``threads=``): on a small MLP more threads only wait for each other, and
+on a busy machine they cost many times over.
 
 Camera rows for a CNN: ``RowsExtractor`` is a features extractor that reads the ``obs="rows"``
 observation as k grey rows (k channels of a 1-D image 50 pixels wide) through two 1-D
@@ -22,7 +23,9 @@ class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
 
 from __future__ import annotations
 
+import copy
 import json
+import time
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -58,12 +61,33 @@ def _merge(obs, new, mask: np.ndarray):
     return obs
 
 
+class _ReadOnlyInfo(dict):
+    """A dict that refuses changes: the one info shared by every robot whose episode goes on
+    (``copy()`` gives a plain dict to change)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("this info is shared by every running robot and read-only: copy() it")
+
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = _refuse
+    __ior__ = _refuse
+
+    def __reduce__(self):     # copy, deepcopy and pickle give a plain dict
+        return dict, (dict(self),)
+
+
+_GOING_ON = _ReadOnlyInfo({"TimeLimit.truncated": False})
+
+
 class LineFollowVecEnv(VecEnv):
-    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style)."""
+    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style).
+    ``infos[i]`` holds ``TimeLimit.truncated`` every step and, when robot i's episode ended,
+    its last ``progress``, ``laps``, ``cross_track`` and ``terminal_observation``; every
+    robot's values of the last step are the native env's arrays in ``step_info``."""
 
     def __init__(self, envs: LineFollowVectorEnv, threads: int | None = None):
         self.envs = envs          # before VecEnv.__init__, which asks get_attr("render_mode")
         self.threads = threads
+        self.step_info: dict[str, np.ndarray] = {}
         super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
         space = envs.single_action_space
         self._discrete = isinstance(space, spaces.Discrete)
@@ -91,24 +115,28 @@ class LineFollowVecEnv(VecEnv):
             # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
             torch.set_num_threads(self.threads)
         done = terminated | truncated
-        infos = self._infos(info, truncated & ~terminated)
+        self.step_info = info
+        # SB3 reads TimeLimit.truncated every step (DummyVecEnv sets it for every env) and the
+        # rest only at an episode's end: per-step dicts of every key made the bench's PPO round
+        # 14 % slower (0.306 s against 0.268 s, docs/toolchain.md); a robot whose episode goes
+        # on gets the one read-only dict that says so
+        infos: list[dict[str, Any]] = [_GOING_ON] * self.num_envs
         if done.any():
-            for i in np.flatnonzero(done):
-                infos[i]["terminal_observation"] = _pick(obs, i)
+            time_limit = truncated & ~terminated
+            for i in np.flatnonzero(done).tolist():
+                infos[i] = {"TimeLimit.truncated": bool(time_limit[i]),
+                            "progress": float(info["progress"][i]), "laps": int(info["laps"][i]),
+                            "cross_track": float(info["cross_track"][i]),
+                            "terminal_observation": _pick(obs, i)}
             self.envs.restart(done)
             obs = _merge(obs, self.envs._fleet.observations(), done)
         return obs, reward.astype(np.float32), done, infos
 
     @staticmethod
-    def _infos(info: dict, time_limit: np.ndarray | None = None) -> list[dict[str, Any]]:
-        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``),
-        with ``TimeLimit.truncated`` unless ``None``. A dict display over ``tolist`` columns:
-        ``dict(zip(keys, ...))`` per robot was 30 % of PPO's time at N = 1024 (cProfile)."""
+    def _infos(info: dict) -> list[dict[str, Any]]:
+        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``)."""
         cols = (info["progress"].tolist(), info["laps"].tolist(), info["cross_track"].tolist())
-        if time_limit is None:
-            return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
-        return [{"progress": p, "laps": n, "cross_track": c, "TimeLimit.truncated": t}
-                for p, n, c, t in zip(*cols, time_limit.tolist())]
+        return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
 
     def close(self) -> None:
         self.envs.close()
@@ -132,10 +160,40 @@ class LineFollowVecEnv(VecEnv):
         return [False for _ in self._get_indices(indices)]
 
 
+class BatchMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` with its per-step work on arrays: the same ``info["episode"]``
+    (``r``, ``l``, ``t``), the same copies, its log file, but a Python loop only over the robots
+    that finished (VecMonitor visits all N robots every step)."""
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.episode_returns += rewards
+        self.episode_lengths += 1
+        done = np.flatnonzero(dones)
+        if not len(done):
+            return obs, rewards, dones, infos
+        new_infos = list(infos)
+        t = round(time.time() - self.t_start, 6)
+        for i in done.tolist():
+            info = infos[i].copy()
+            episode = {"r": self.episode_returns[i], "l": self.episode_lengths[i], "t": t}
+            for key in self.info_keywords:
+                episode[key] = info[key]
+            info["episode"] = episode
+            if self.results_writer:
+                self.results_writer.write_row(episode)
+            new_infos[i] = info
+        self.episode_count += len(done)
+        self.episode_returns[done] = 0
+        self.episode_lengths[done] = 0
+        return obs, rewards, dones, new_infos
+
+
 def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
              **env_kwargs) -> VecEnv:
-    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``VecMonitor`` around it
-    unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s (track, obs, k, ...).
+    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``BatchMonitor``, a
+    ``VecMonitor``, around it unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s
+    (track, obs, k, ...).
     ``threads``: torch's CPU threads (default 1; None leaves torch's setting alone)."""
     if threads is not None:
         torch.set_num_threads(int(threads))
@@ -145,7 +203,7 @@ def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
         # between them each step made the threaded step 30 x slower than the plain loop here
         envs.sim._threads_ok = False
     venv: VecEnv = LineFollowVecEnv(envs, None if threads is None else int(threads))
-    return VecMonitor(venv) if monitor else venv
+    return BatchMonitor(venv) if monitor else venv
 
 
 # -- camera rows into a CNN ------------------------------------------------------------------
@@ -283,21 +341,25 @@ def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
 
 # -- benchmark ---------------------------------------------------------------------------------
 
-# One PPO for both rows, set up as for many parallel envs (a big rollout, few large
-# minibatches): then the rollout, which is where the two VecEnvs differ, is what costs.
-BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2}
+# One PPO for both rows, set up as for many parallel envs (docs/toolchain.md has the measures):
+# a big rollout (N x 32 steps), four minibatches, 2 epochs, so few gradient steps per sample and
+# hence a learning rate above SB3's 3e-4 (with it, 2 M steps left every action probability at
+# 0.14-0.17, near uniform); and for obs="state", a one-hot of 8 line states, no hidden layers:
+# a linear layer on a one-hot is a table of logits (and of values), which can hold any policy
+# over the 8 states, as Q-learning's table does.
+BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2, "learning_rate": 0.01,
+             "policy_kwargs": {"net_arch": []}}
 
 
 def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
-              rounds: int = 3, **env_kwargs) -> dict:
-    """Steps per second of the same PPO (``BENCH_PPO``, one torch thread) learning on this
-    adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for ``timesteps`` (default:
-    two rollouts), in ``rounds`` alternating rounds (native, dummy, native, ...), so that a
-    change of the machine's load hits both alike; the medians and their ratio. Each VecEnv is
-    reset once before the clock starts (numba loads its compiled kernels then)."""
-    timesteps = timesteps or 2 * BENCH_PPO["n_steps"] * num_envs
-    import time
-
+              rounds: int = 5, ppo: dict | None = None, **env_kwargs) -> dict:
+    """Steps per second of the same PPO (``ppo``, default ``BENCH_PPO``; one torch thread)
+    learning on this adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for
+    ``timesteps`` (default: two rollouts), in ``rounds`` alternating rounds (native, dummy,
+    native, ...), so that a change of the machine's load hits both alike, after one untimed
+    round of each; the medians and their ratio."""
+    setup = copy.deepcopy(BENCH_PPO if ppo is None else ppo)
+    timesteps = timesteps or 2 * setup["n_steps"] * num_envs
     import gymnasium as gym
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
@@ -312,10 +374,12 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
         venv = (make_vec(num_envs, **kwargs) if name == "native" else
                 make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
                              n_envs=num_envs, seed=seed))
-        venv.reset()
-        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **BENCH_PPO)
+        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **copy.deepcopy(setup))
         # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
         models[name].set_logger(Logger(None, []))
+        # an untimed round of each first: numba loads its kernels, torch makes its first
+        # passes, SB3 allocates its buffers
+        models[name].learn(timesteps)
     rates: dict[str, list[float]] = {"native": [], "dummy": []}
     for _ in range(max(1, rounds)):
         for name, model in models.items():
@@ -326,9 +390,11 @@ def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
     for model in models.values():
         model.get_env().close()
     out = {"num_envs": num_envs, "timesteps": timesteps, "rounds": max(1, rounds),
-           "ppo": dict(BENCH_PPO), "native_runs": [round(r) for r in rates["native"]],
+           "ppo": setup, "native_runs": [round(r) for r in rates["native"]],
            "dummy_runs": [round(r) for r in rates["dummy"]],
            "native_steps_per_s": float(np.median(rates["native"])),
            "dummy_steps_per_s": float(np.median(rates["dummy"]))}
     out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
+    # each round's pair ran back to back: its ratio holds when the machine's load drifts
+    out["round_ratios"] = [n / d for n, d in zip(rates["native"], rates["dummy"])]
     return out

@@ -6,7 +6,8 @@ Times, on one thread (numba's compiled kernels called directly), each piece of a
 robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
 drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
 gather), perception, then the whole compiled step, then the env layers above it (Simulator
-and LineFollowVectorEnv, autoresets included). Each figure is the median of 5 timings of
+and LineFollowVectorEnv, autoresets included: its fused step, in one compiled call with the
+autoreset, and the general path that other modes take). Each figure is the median of 5 timings of
 ``--frames`` frames, in CPU time of the thread (``time.thread_time``: time the scheduler
 gives other processes on a loaded machine is not counted). Needs numba (the "fast" extra).
 """
@@ -113,16 +114,20 @@ def _layers(n: int, frames: int, rng) -> dict[str, float]:
         if done.any():
             sim.reset(done)
 
-    env = LineFollowVectorEnv(n)
-    env.sim._threads_ok = False
-    env.reset(seed=0)
+    res = {"Simulator.step + resets of lost robots, one thread": _ns_per_robot(sim_step, n, frames)}
+    for fused, what in ((True, "fused"), (False, "general path")):
+        env = LineFollowVectorEnv(n)
+        env.sim._threads_ok = False
+        env._fused = fused      # the general path: what modes other than the defaults take
+        env.reset(seed=0)
 
-    def env_step():
-        env.step(acts[k[0] % 16])
-        k[0] += 1
+        def env_step(env=env):
+            env.step(acts[k[0] % 16])
+            k[0] += 1
 
-    return {"Simulator.step + resets of lost robots, one thread": _ns_per_robot(sim_step, n, frames),
-            "LineFollowVectorEnv.step (autoreset), one thread": _ns_per_robot(env_step, n, frames)}
+        res[f"LineFollowVectorEnv.step (autoreset, {what}), one thread"] = _ns_per_robot(
+            env_step, n, frames)
+    return res
 
 
 def main() -> None:

@@ -52,3 +52,61 @@ def test_fast_path_refuses_actions_outside_the_space():
     for bad in (7, -1, True):
         with pytest.raises(ValueError):
             env.step(bad)
+
+
+# -- the vector env: step and autoreset in one compiled call -------------------------------------
+
+
+def _vector_log(fused: bool, n: int, steps: int, **kwargs):
+    from linefollow.env import LineFollowVectorEnv
+
+    env = LineFollowVectorEnv(n, **kwargs)
+    if not fused:
+        env._fused = False
+    out = [env.reset(seed=5)]
+    rng = np.random.default_rng(2)
+    for _ in range(steps):
+        out.append(env.step(rng.integers(0, 7, size=n)))
+    sim = env.sim
+    out.append((sim.x, sim.y, sim.yaw, sim.progress, sim.odometer, sim.steps, sim.drivetrain.w,
+                sim.drivetrain.buf, sim._seg))
+    return out, env
+
+
+def _same(a, b) -> bool:
+    """Equal types, shapes, dtypes and bytes, through dicts and tuples."""
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    a, b = np.asarray(a), np.asarray(b)
+    return a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+@needs_numba
+@pytest.mark.parametrize("n, kwargs", [(7, {}), (7, {"obs": "rows", "max_steps": 25}),
+                                       (300, {"max_steps": 40}),
+                                       (9, {"reward": "progress", "obs": "row"})])
+def test_vector_fused_step_gives_the_general_paths_results(n, kwargs):
+    """Every observation, reward, flag and info, and the final poses and drivetrains, byte for
+    byte; N = 300 takes the threaded kernel."""
+    fused, env = _vector_log(True, n, 300, **kwargs)
+    general, _ = _vector_log(False, n, 300, **kwargs)
+    numpy_path, _ = _vector_log(True, n, 300, backend="numpy", **kwargs)
+    assert env._fused
+    ends = sum(int(s[2].sum() + s[3].sum()) for s in fused[1:-1])
+    assert ends > n                                   # many autoresets happened
+    for t, (a, b, c) in enumerate(zip(fused, general, numpy_path, strict=True)):
+        assert _same(a, b), f"entry {t}: the fused step differs from the general path"
+        assert _same(a, c), f"entry {t}: the fused step differs from the numpy backend"
+
+
+@needs_numba
+@pytest.mark.parametrize("kwargs", [{"actions": "steer-speed"}, {"random_start": True},
+                                    {"start_lateral": 0.01}, {"render_mode": "rgb_array"},
+                                    {"backend": "numpy"}])
+def test_other_vector_modes_take_the_general_path(kwargs):
+    from linefollow.env import LineFollowVectorEnv
+
+    assert LineFollowVectorEnv(3)._fused
+    assert not LineFollowVectorEnv(3, **kwargs)._fused

@@ -16,6 +16,8 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Floor``: the floor texture and where it lies
 * ``Line``: the centreline's segments and the bound of the projection walk
 * ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
+* ``Start``: the default start pose and its projection onto the line (the vector env's
+  autoreset, ``step_auto``)
 
 A scratch row of one int64 per pixel (one row per thread) is passed beside them.
 """
@@ -56,6 +58,8 @@ beyond the floor)."""
 Floor = namedtuple("Floor", "image x_min y_max texel")
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
+Start = namedtuple("Start", "x y yaw s_near cross seg")
+Start.__doc__ = """A start pose and where it lies on the line (``Simulator.reset``'s projection)."""
 
 
 def bind(kernel, *args):
@@ -363,6 +367,69 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
         truncated[i] = move and steps[i] >= max_steps and not gone
 
 
+def _restart(i, start, robots):
+    """``Simulator.reset`` of robot i at ``start``: steps, progress and odometer 0, the
+    drivetrain at rest (``robot.Drivetrain.reset``), the start's projection onto the line."""
+    robots.x[i] = start.x
+    robots.y[i] = start.y
+    robots.yaw[i] = start.yaw
+    robots.steps[i] = 0
+    robots.progress[i] = 0.0
+    robots.odometer[i] = 0.0
+    buf = robots.buf
+    for j in range(buf.shape[1]):
+        buf[i, j, 0] = 0.0
+        buf[i, j, 1] = 0.0
+    for arr in (robots.recv, robots.applied, robots.w):
+        arr[i, 0] = 0.0
+        arr[i, 1] = 0.0
+    robots.s_near[i] = start.s_near
+    robots.cross[i] = start.cross
+    robots.seg[i] = start.seg
+
+
+def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, line, out,
+               scratch, rewards, max_steps):
+    """The vector env's step with its autoreset (NEXT_STEP) for robots lo..hi-1: robots
+    ``again`` (their episode ended in the last step) are reset at ``start``, the others drive
+    at wheel speeds ``table[actions[i]]``; then all are rendered and perceived as ``_step``
+    does. A reset robot's reward is 0, and it is neither lost nor truncated.
+
+    The same numbers as ``_step`` with every robot driving (the reset ones at the stop
+    command), followed by ``Simulator.reset`` of the reset ones: a reset overwrites all the
+    state a drive changes, so their drive is skipped.
+    """
+    steps = robots.steps
+    image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
+    for i in range(lo, hi):
+        if again[i]:
+            _restart(i, start, robots)
+        else:
+            a = actions[i]
+            _robot_step(i, table[a, 0], table[a, 1], robots, drive, line, True)
+    for i in range(lo, hi):
+        st = _look(i, robots, eye, floor, image, scratch)
+        state[i] = st
+        if again[i]:
+            reward[i] = 0.0
+            lost[i] = False
+            truncated[i] = False
+        else:
+            reward[i] = rewards[st]
+            gone = st == eye.lost
+            lost[i] = gone
+            truncated[i] = steps[i] >= max_steps and not gone
+
+
+def _step_auto_threads(parts, actions, again, table, start, robots, drive, eye, floor, line, out,
+                       scratch, rewards, max_steps):
+    """``_step_auto`` over ``parts`` equal ranges of robots in parallel, as ``_step_threads``."""
+    n = actions.shape[0]
+    for k in numba.prange(parts):
+        step_auto(n * k // parts, n * (k + 1) // parts, actions, again, table, start, robots,
+                  drive, eye, floor, line, out, scratch[k], rewards, max_steps)
+
+
 def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
                   max_steps):
     """``_step`` over ``parts`` equal ranges of robots in parallel (numba's threads), range k
@@ -449,8 +516,12 @@ if AVAILABLE:
     _look = numba.njit(inline="always", **_opts)(_look)
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
+    _restart = numba.njit(inline="always", **_opts)(_restart)
+    step_auto = numba.njit(**_opts)(_step_auto)
+    step_auto_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_auto_threads)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
     look_some = numba.njit(**_opts)(_look_some)
     step_one = numba.njit(**_opts)(_step_one)
 else:
     step = step_threads = qlearning_run = look_some = step_one = None
+    step_auto = step_auto_threads = None

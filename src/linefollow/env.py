@@ -126,6 +126,31 @@ class _Fleet:
         """Whether every episode starts at the track's default start (no random draw)."""
         return not self.random_start and self.start_lateral <= 0 and self.start_yaw <= 0
 
+    @property
+    def fused_autoreset(self) -> bool:
+        """Whether ``step_autoreset`` can do a vector env step: the compiled backend without
+        sensor noise, the steering table, the default start, no trails to draw and no encoder
+        reading in the observation."""
+        sim = self.sim
+        return (sim.backend == "numba" and sim.physics.sensor_noise <= 0 and self.fixed_start
+                and type(self.act) is modes.SteerActions and self.trails is None
+                and self.obs.wheel_max is None)
+
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray):
+        """``step(actions, again)`` followed by ``reset`` of robots ``again`` at the default
+        start, in one compiled call (``Simulator.step_autoreset``; only when
+        ``fused_autoreset``): (frame, rewards), a reset robot's reward 0."""
+        frame = self.sim.step_autoreset(actions, again, self.act._clamped)
+        self.obs.step(frame, None)      # no wheel speeds: the observation reads none
+        reward = self.rew.rewards(frame, self.sim)
+        if again.any():
+            idx = np.flatnonzero(again)
+            self.act.reset(idx)
+            self.rew.reset(idx, self.sim)
+            self.obs.reset(idx, frame)
+            reward[again] = 0.0
+        return frame, reward
+
     def reset(self, idx, poses: list[Pose] | None) -> Frame:
         """Reset robots ``idx`` to ``poses`` (None: the default start, as ``start_pose`` gives
         when ``fixed_start``; the simulator caches its projection)."""
@@ -394,6 +419,8 @@ class LineFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._frame: Frame | None = None
+        self._fused = self._fleet.fused_autoreset   # step and autoreset in one compiled call
+        self._all = np.ones(num_envs, dtype=bool)
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
@@ -434,6 +461,12 @@ class LineFollowVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = self._fleet.act.check(actions)
         again = self._autoreset      # these robots stand still and are reset below
+        if self._fused:              # the same numbers in one compiled call
+            frame, reward = self._fleet.step_autoreset(actions, again)
+            self._frame = frame
+            self._autoreset = frame.lost | frame.truncated
+            return (self._fleet.observations(), reward, frame.lost, frame.truncated,
+                    self._fleet.infos(self._all))
         frame, reward = self._fleet.step(actions, again)
         reward = reward.copy()
         terminated = frame.lost.copy()

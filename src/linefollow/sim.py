@@ -94,6 +94,7 @@ class Simulator:
         self.noise_rng = np.random.default_rng(self.physics.noise_seed)
         self._threads_ok = True   # may split a step over threads (sb3.make_vec turns it off)
         self._kargs = self._kernel_args()   # (robots, drive, eye, floor, line): _kernels' tuples
+        self._start = None   # _kernels.Start of the default start, made at the first autoreset
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -163,6 +164,32 @@ class Simulator:
         self._drive(wheels)
         self._project()
         return self._observe(step_taken=True)
+
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, table: np.ndarray) -> Frame:
+        """One frame of the vector env's autoreset (NEXT_STEP) in one compiled call: robots
+        ``again`` back at the track's default start, as ``reset(again)`` puts them, the others
+        driven at wheel speeds ``table[actions]`` (checked int64 actions, clamped table).
+
+        The same numbers as ``step_wheels`` with the reset robots at the stop command followed
+        by ``reset(again)`` (a reset overwrites everything their drive changed), except that a
+        reset robot's reward is 0 and its lost and truncated flags are False, as the env's
+        autoreset step reports them. Numba backend without sensor noise only.
+        """
+        if self.backend != "numba" or self.physics.sensor_noise > 0:
+            raise ValueError("step_autoreset needs the numba backend without sensor noise")
+        if self._start is None:
+            p = self.track.start_poses[0]
+            s, d, seg = self._locate(p.x, p.y, 1)
+            self._start = _kernels.Start(x=float(p.x), y=float(p.y), yaw=float(p.yaw),
+                                         s_near=float(s), cross=float(d), seg=int(seg))
+        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        out = self._out()
+        table = np.ascontiguousarray(table, dtype=np.float64)
+        self._dispatch("step_auto", (actions, again, table, self._start, *self._kargs, out),
+                       (self.rewards, limit))
+        frame = self._frame_of(out)
+        self._view = (frame.image, frame.state)
+        return frame
 
     def single_stepper(self, table: np.ndarray):
         """For one robot on the compiled path without sensor noise (else None): a function of an
@@ -307,29 +334,36 @@ class Simulator:
                                  self._scratch[0]))
 
     def _kernel_step(self, move: bool, wheels, step_taken: bool) -> Frame:
-        """The compiled step; from ``PARALLEL_FROM`` robots over numba's threads."""
-        n = self.n
+        """The compiled step of all robots."""
         out = self._out()
         limit = int(self.max_steps) if step_taken and self.max_steps is not None else _NO_LIMIT
         wheels = np.ascontiguousarray(wheels) if move else self._still
+        self._dispatch("step", (wheels, *self._kargs, move, out), (self.rewards, limit))
+        return self._frame_of(out)
+
+    def _dispatch(self, name: str, head: tuple, tail: tuple) -> None:
+        """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, *tail); from
+        ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, *tail) over numba's
+        threads instead, when the last steps found that faster."""
+        n = self.n
         scratch = self._scratch
         parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                self._call("step_threads", (parts, wheels, *self._kargs, move, out, scratch,
-                                            self.rewards, limit))
+                self._call(name + "_threads", (parts, *head, scratch, *tail))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
         else:
             t0 = time.perf_counter()
-            self._call("step", (0, n, wheels, *self._kargs, move, out, scratch[0], self.rewards,
-                                limit))
+            self._call(name, (0, n, *head, scratch[0], *tail))
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)
-        return Frame(out.image.reshape(n, *self.camera.shape), out.state, out.reward, out.lost,
-                     out.truncated, self._encoders())
+
+    def _frame_of(self, out) -> Frame:
+        return Frame(out.image.reshape(self.n, *self.camera.shape), out.state, out.reward,
+                     out.lost, out.truncated, self._encoders())
 
     def _encoders(self) -> np.ndarray | None:
         """What the wheel encoders read now (a copy: the drivetrain updates its array in place)."""

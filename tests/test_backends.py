@@ -61,6 +61,8 @@ PHYSICS = {
     "capped": PhysicsConfig(max_wheel_speed=16.0),
     "ideal-capped": dataclasses.replace(PhysicsConfig.ideal(), max_wheel_speed=16.0),
     "friction-circle": PhysicsConfig(friction_circle=True, max_wheel_speed=16.5),
+    # commands 2 frames and 9 sub-steps late (a queue of 3), a motor lag, the plugin at 25 Hz
+    "latency": PhysicsConfig(latency=0.186, motor_time_constant=0.02, plugin_rate=25.0),
 }
 
 

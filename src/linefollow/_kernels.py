@@ -126,18 +126,25 @@ def _drive_dynamic(i, right, left, robots, drive):
     alpha, max_dw, ground, lat, cap = drive.alpha, drive.max_dw, drive.ground, drive.lat, drive.cap
     wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
     m = steps[i]
-    buf[i, m % nbuf, 0] = min(max(drive.gain_r * right, -cap), cap)
-    buf[i, m % nbuf, 1] = min(max(drive.gain_l * left, -cap), cap)
+    # Integer division is the slowest operation here: one m % nbuf, and the others from it.
+    mb = m % nbuf if nbuf > 1 else 0
+    buf[i, mb, 0] = min(max(drive.gain_r * right, -cap), cap)
+    buf[i, mb, 1] = min(max(drive.gain_l * left, -cap), cap)
+    if nbuf == d + 1:                   # robot.Drivetrain's: (m - d) % nbuf is (mb + 1) % nbuf
+        ds = mb + 1 if mb + 1 < nbuf else 0
+    else:
+        ds = (m - d) % nbuf
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
-    tick = (p - (m * k) % p) % p       # the first sub-step j with (m k + j) % P == 0
+    tick = p - (m * k) % p              # the first sub-step j with (m k + j) % P == 0
+    if tick == p:
+        tick = 0
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
     s0, c0 = math.sin(th), math.cos(th)
     pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
     for j in range(k):
         if j == rr and m >= d:
-            ds = (m - d) % nbuf
             r0 = buf[i, ds, 0]
             r1 = buf[i, ds, 1]
         if j == tick:

@@ -331,17 +331,19 @@ def _gather(i, eye, floor, image, scratch):
 def _line_state(i, eye, image):
     """perception.states_from_mask of robot i's middle row."""
     row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
-    # The first and the last line pixel, each by a scan from its side that stops there: on
-    # the line, the row's outer pixels are road, so this reads fewer pixels than one full pass.
-    lft = 0
-    while lft < width and image[i, row_start + lft] > line_max:
-        lft += 1
-    rgt = 0                         # width when there is no line pixel
-    if lft < width:
-        while image[i, row_start + width - 1 - rgt] > line_max:
-            rgt += 1
-    else:
-        rgt = width
+    # The first and the last line pixel as a min and a max over the row: a loop without
+    # branches that vectorises, over a slice of the row (indices from 0: numba adds no
+    # negative-index fix-up, which stopped the vectorising). 40 -> 27 ns per robot; a scan
+    # from each side that stops at the line took 37 ns on the slice.
+    first = width
+    last = -1
+    row = image[i, row_start:row_start + width]
+    for q in range(width):
+        on = row[q] <= line_max
+        first = min(first, q if on else width)
+        last = max(last, q if on else -1)
+    lft = first                     # pixels left of the line (width when there is no line)
+    rgt = width - 1 - last          # and right of it (width when there is no line)
     middle = (lft + (width - rgt)) / 2.0
     st = 0
     while st < bounds.shape[0] and middle > bounds[st]:

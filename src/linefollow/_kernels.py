@@ -323,7 +323,7 @@ def _gather(i, eye, floor, image, scratch):
     """image[i]: the texels of scratch, the grey beyond the floor where there is none."""
     tex = floor.image
     flat = tex.reshape(tex.shape[0] * tex.shape[1])
-    for p in range(eye.ground_x.shape[0]):
+    for p in range(image.shape[1]):
         k = scratch[p]
         image[i, p] = flat[k] if k >= 0 else eye.beyond
 

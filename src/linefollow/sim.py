@@ -296,7 +296,12 @@ class Simulator:
                           progress=self.progress, cross=self.cross_track, odometer=self.odometer,
                           steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
                           w=dtr.w)
-        eye = k.Eye(ground_x=cam.ground_x, ground_y=cam.ground_y, hits=cam.hits.ravel(),
+        # Pixels padded to a multiple of 4 that hit nothing: the texel index pass then runs in
+        # whole AVX2 vectors, without a scalar remainder (its entries beyond the image unread).
+        pad = -(h * w) % 4
+        eye = k.Eye(ground_x=np.append(cam.ground_x, np.zeros(pad)),
+                    ground_y=np.append(cam.ground_y, np.zeros(pad)),
+                    hits=np.append(cam.hits.ravel(), np.zeros(pad, bool)),
                     row_start=(h // 2) * w, width=w,
                     bounds=w * (perception._BOUNDS_PERCENT / 100.0),
                     line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
@@ -304,7 +309,7 @@ class Simulator:
         tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))
-        self._scratch = np.empty((k.THREADS, h * w), np.int64)   # a row per thread
+        self._scratch = np.empty((k.THREADS, h * w + pad), np.int64)   # a row per thread
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln

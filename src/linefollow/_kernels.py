@@ -143,8 +143,10 @@ def _drive_dynamic(i, right, left, robots, drive):
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
     s0, c0 = math.sin(th), math.cos(th)
     pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
-    for j in range(k):
-        if j == rr and m >= d:
+    read = rr if m >= d else k          # the sub-step that receives a queued command
+    j = 0
+    while j < k:
+        if j == read:
             r0 = buf[i, ds, 0]
             r1 = buf[i, ds, 1]
         if j == tick:
@@ -152,7 +154,12 @@ def _drive_dynamic(i, right, left, robots, drive):
             a1 = r1
             tick += p
         if a0 == w0 and a1 == w1 and j > 0:
-            cnt += 1                    # wheels unchanged: (v, omega) unchanged
+            # Wheels at the applied command: (v, omega) stays until the next read or tick.
+            nxt = min(tick, k)
+            if j < read < nxt:
+                nxt = read
+            cnt += nxt - j
+            j = nxt
             continue
         n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
         n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
@@ -170,6 +177,7 @@ def _drive_dynamic(i, right, left, robots, drive):
         pv = v
         pw = omega
         cnt += 1
+        j += 1
     xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
     x[i] = xi
     y[i] = yi

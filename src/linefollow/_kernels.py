@@ -122,24 +122,14 @@ def _drive_dynamic(i, right, left, robots, drive):
     """
     x, y, yaw, odometer, steps = robots.x, robots.y, robots.yaw, robots.odometer, robots.steps
     buf, recv, applied, w = robots.buf, robots.recv, robots.applied, robots.w
-    k, h, d, rr, nbuf, p = drive.k, drive.h, drive.d, drive.rr, drive.nbuf, drive.p
-    alpha, max_dw, ground, lat, cap = drive.alpha, drive.max_dw, drive.ground, drive.lat, drive.cap
-    wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
+    k, h, d, rr, nbuf, p, cap = drive.k, drive.h, drive.d, drive.rr, drive.nbuf, drive.p, drive.cap
     m = steps[i]
-    # Integer division is the slowest operation here: one m % nbuf, and the others from it.
-    mb = m % nbuf if nbuf > 1 else 0
+    mb, ds, tick = _slots(m, nbuf, d, k, p)
     buf[i, mb, 0] = min(max(drive.gain_r * right, -cap), cap)
     buf[i, mb, 1] = min(max(drive.gain_l * left, -cap), cap)
-    if nbuf == d + 1:                   # robot.Drivetrain's: (m - d) % nbuf is (mb + 1) % nbuf
-        ds = mb + 1 if mb + 1 < nbuf else 0
-    else:
-        ds = (m - d) % nbuf
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
-    tick = p - (m * k) % p              # the first sub-step j with (m k + j) % P == 0
-    if tick == p:
-        tick = 0
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
     s0, c0 = math.sin(th), math.cos(th)
     pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
@@ -161,16 +151,7 @@ def _drive_dynamic(i, right, left, robots, drive):
             cnt += nxt - j
             j = nxt
             continue
-        n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
-        n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
-        if drive.circle != 0:
-            n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, h)
-        w0 = n0
-        w1 = n1
-        v = ground * (wheel_radius * (w0 + w1) / 2.0)
-        omega = ground * (wheel_radius * (w0 - w1) / wheel_separation)
-        if abs(v * omega) > lat:
-            omega = math.copysign(lat / abs(v), omega)
+        w0, w1, v, omega = _wheel_substep(w0, w1, a0, a1, drive)
         if j > 0 and (v != pv or omega != pw):
             xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
             cnt = 0
@@ -186,6 +167,39 @@ def _drive_dynamic(i, right, left, robots, drive):
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
     w[i, 0], w[i, 1] = w0, w1
+
+
+def _wheel_substep(w0, w1, a0, a1, drive):
+    """One sub-step of the wheels (w0, w1) towards the applied command (a0, a1), torque-limited
+    (and within the friction circle), as robot.py: the new wheels and the body's (v, omega)."""
+    alpha, max_dw, ground, lat = drive.alpha, drive.max_dw, drive.ground, drive.lat
+    wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
+    n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)
+    n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
+    if drive.circle != 0:
+        n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, drive.h)
+    v = ground * (wheel_radius * (n0 + n1) / 2.0)
+    omega = ground * (wheel_radius * (n0 - n1) / wheel_separation)
+    if abs(v * omega) > lat:
+        omega = math.copysign(lat / abs(v), omega)
+    return n0, n1, v, omega
+
+
+def _slots(m, nbuf, d, k, p):
+    """Frame m's queue slots and first plugin tick: (m % nbuf where its command is queued,
+    (m - d) % nbuf where the command it receives waits, the first sub-step j with
+    (m k + j) % p == 0). Integer division is the slowest operation of the drivetrain: one
+    m % nbuf, and the read slot from it (robot.Drivetrain's queue has nbuf = d + 1 slots, so
+    (m - d) % nbuf is (m % nbuf + 1) % nbuf)."""
+    mb = m % nbuf if nbuf > 1 else 0
+    if nbuf == d + 1:
+        ds = mb + 1 if mb + 1 < nbuf else 0
+    else:
+        ds = (m - d) % nbuf
+    tick = p - (m * k) % p
+    if tick == p:
+        tick = 0
+    return mb, ds, tick
 
 
 def _wrap(th):
@@ -522,6 +536,8 @@ if AVAILABLE:
     _arc = numba.njit(inline="always", **_opts)(_arc)
     _grip = numba.njit(inline="always", **_opts)(_grip)
     _wrap = numba.njit(inline="always", **_opts)(_wrap)
+    _slots = numba.njit(inline="always", **_opts)(_slots)
+    _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
     _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)

@@ -183,13 +183,19 @@ class _Fleet:
     def info(self, i: int) -> dict[str, Any]:
         return step_info(float(self.sim.progress[i]), float(self.sim.cross_track[i]), self.length)
 
-    def infos(self, mask: np.ndarray) -> dict[str, Any]:
-        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks."""
+    def infos(self, mask: np.ndarray | None) -> dict[str, Any]:
+        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks (None: every
+        robot, the same arrays without the masking)."""
         sim = self.sim
-        prog = np.where(mask, sim.progress, 0.0)
-        return {"progress": prog, "_progress": mask.copy(),
-                "laps": np.floor(prog / self.length).astype(np.int64), "_laps": mask.copy(),
-                "cross_track": np.where(mask, sim.cross_track, 0.0), "_cross_track": mask.copy()}
+        if mask is None:
+            mask = np.ones(self.n, dtype=bool)
+            prog, cross = sim.progress.copy(), sim.cross_track.copy()
+        else:
+            prog = np.where(mask, sim.progress, 0.0)
+            cross = np.where(mask, sim.cross_track, 0.0)
+        laps = np.floor(prog / self.length).astype(np.int64)
+        return {"progress": prog, "_progress": mask, "laps": laps, "_laps": mask.copy(),
+                "cross_track": cross, "_cross_track": mask.copy()}
 
     # -- rendering ---------------------------------------------------------------------------
 
@@ -420,7 +426,6 @@ class LineFollowVectorEnv(VectorEnv):
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._frame: Frame | None = None
         self._fused = self._fleet.fused_autoreset   # step and autoreset in one compiled call
-        self._all = np.ones(num_envs, dtype=bool)
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
@@ -466,7 +471,7 @@ class LineFollowVectorEnv(VectorEnv):
             self._frame = frame
             self._autoreset = frame.lost | frame.truncated
             return (self._fleet.observations(), reward, frame.lost, frame.truncated,
-                    self._fleet.infos(self._all))
+                    self._fleet.infos(None))
         frame, reward = self._fleet.step(actions, again)
         reward = reward.copy()
         terminated = frame.lost.copy()
@@ -479,7 +484,7 @@ class LineFollowVectorEnv(VectorEnv):
         self._frame = frame
         self._autoreset = terminated | truncated
         return (self._fleet.observations(), reward, terminated, truncated,
-                self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
+                self._fleet.infos(None))
 
     def restart(self, mask: np.ndarray) -> Frame:
         """Reset the masked sub-envs to new start poses now, as an autoreset does (each from

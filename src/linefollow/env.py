@@ -390,7 +390,9 @@ class LineFollowVectorEnv(VectorEnv):
     (``reset(seed=s)`` seeds sub-env i with s + i). Autoreset mode NEXT_STEP: the step after a
     sub-env ended resets it (its action is ignored; reward 0, not terminated or truncated).
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-envs. ``info`` holds
-    arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks.
+    arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks. With the steering
+    actions, the default start, no rendering and the numba backend, a step and its autoreset
+    are one compiled call (the same results as the general path).
 
     Args:
         num_envs: number of robots (sub-envs).

@@ -6,6 +6,7 @@ import pytest
 
 import linefollow  # noqa: F401  (registers the env)
 from linefollow import _kernels
+from linefollow.config import PhysicsConfig, SimConfig
 
 needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 
@@ -86,7 +87,10 @@ def _same(a, b) -> bool:
 @needs_numba
 @pytest.mark.parametrize("n, kwargs", [(7, {}), (7, {"obs": "rows", "max_steps": 25}),
                                        (300, {"max_steps": 40}),
-                                       (9, {"reward": "progress", "obs": "row"})])
+                                       (9, {"reward": "progress", "obs": "row"}),
+                                       (300, {"obs": "rows", "start_lateral": 0.03,
+                                              "start_yaw": 0.1, "max_steps": 30}),
+                                       (8, {"random_start": True, "max_steps": 20})])
 def test_vector_fused_step_gives_the_general_paths_results(n, kwargs):
     """Every observation, reward, flag and info, and the final poses and drivetrains, byte for
     byte; N = 300 takes the threaded kernel."""
@@ -102,9 +106,9 @@ def test_vector_fused_step_gives_the_general_paths_results(n, kwargs):
 
 
 @needs_numba
-@pytest.mark.parametrize("kwargs", [{"actions": "steer-speed"}, {"random_start": True},
-                                    {"start_lateral": 0.01}, {"render_mode": "rgb_array"},
-                                    {"backend": "numpy"}])
+@pytest.mark.parametrize("kwargs", [{"actions": "steer-speed"}, {"actions": "wheels"},
+                                    {"render_mode": "rgb_array"}, {"backend": "numpy"},
+                                    {"sim_cfg": SimConfig(physics=PhysicsConfig(sensor_noise=2.0))}])
 def test_other_vector_modes_take_the_general_path(kwargs):
     from linefollow.env import LineFollowVectorEnv
 

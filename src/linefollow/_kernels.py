@@ -16,7 +16,7 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Floor``: the floor texture and where it lies
 * ``Line``: the centreline's segments and the bound of the projection walk
 * ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
-* ``Start``: the default start pose and its projection onto the line (the vector env's
+* ``Start``: the start pose of each robot and its projection onto the line (the vector env's
   autoreset, ``step_auto``)
 
 A scratch row of one int64 per pixel (one row per thread) is passed beside them.
@@ -59,7 +59,8 @@ Floor = namedtuple("Floor", "image x_min y_max texel")
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
 Start = namedtuple("Start", "x y yaw s_near cross seg")
-Start.__doc__ = """A start pose and where it lies on the line (``Simulator.reset``'s projection)."""
+Start.__doc__ = """Arrays over robots: the pose each robot restarts at and where it lies on the line
+(``Simulator.reset``'s projection), read for the robots ``step_auto`` resets."""
 
 
 def bind(kernel, *args):
@@ -399,11 +400,12 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
 
 
 def _restart(i, start, robots):
-    """``Simulator.reset`` of robot i at ``start``: steps, progress and odometer 0, the
-    drivetrain at rest (``robot.Drivetrain.reset``), the start's projection onto the line."""
-    robots.x[i] = start.x
-    robots.y[i] = start.y
-    robots.yaw[i] = start.yaw
+    """``Simulator.reset`` of robot i at its start (``start``'s entry i): steps, progress and
+    odometer 0, the drivetrain at rest (``robot.Drivetrain.reset``), the start's projection
+    onto the line."""
+    robots.x[i] = start.x[i]
+    robots.y[i] = start.y[i]
+    robots.yaw[i] = start.yaw[i]
     robots.steps[i] = 0
     robots.progress[i] = 0.0
     robots.odometer[i] = 0.0
@@ -414,15 +416,15 @@ def _restart(i, start, robots):
     for arr in (robots.recv, robots.applied, robots.w):
         arr[i, 0] = 0.0
         arr[i, 1] = 0.0
-    robots.s_near[i] = start.s_near
-    robots.cross[i] = start.cross
-    robots.seg[i] = start.seg
+    robots.s_near[i] = start.s_near[i]
+    robots.cross[i] = start.cross[i]
+    robots.seg[i] = start.seg[i]
 
 
 def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, line, out,
                scratch, rewards, max_steps):
     """The vector env's step with its autoreset (NEXT_STEP) for robots lo..hi-1: robots
-    ``again`` (their episode ended in the last step) are reset at ``start``, the others drive
+    ``again`` (their episode ended in the last step) are reset at their ``start``, the others drive
     at wheel speeds ``table[actions[i]]``; then all are rendered and perceived as ``_step``
     does. A reset robot's reward is 0, and it is neither lost nor truncated.
 

@@ -129,22 +129,22 @@ class _Fleet:
     @property
     def fused_autoreset(self) -> bool:
         """Whether ``step_autoreset`` can do a vector env step: the compiled backend without
-        sensor noise, the steering table, the default start, no trails to draw and no encoder
-        reading in the observation."""
+        sensor noise, the steering table, no trails to draw and no encoder reading in the
+        observation."""
         sim = self.sim
-        return (sim.backend == "numba" and sim.physics.sensor_noise <= 0 and self.fixed_start
+        return (sim.backend == "numba" and sim.physics.sensor_noise <= 0
                 and type(self.act) is modes.SteerActions and self.trails is None
                 and self.obs.wheel_max is None)
 
-    def step_autoreset(self, actions: np.ndarray, again: np.ndarray):
-        """``step(actions, again)`` followed by ``reset`` of robots ``again`` at the default
-        start, in one compiled call (``Simulator.step_autoreset``; only when
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, idx: np.ndarray,
+                       poses: list[Pose] | None):
+        """``step(actions, again)`` followed by ``reset(idx, poses)`` of robots ``again``
+        (indices ``idx``), in one compiled call (``Simulator.step_autoreset``; only when
         ``fused_autoreset``): (frame, rewards), a reset robot's reward 0."""
-        frame = self.sim.step_autoreset(actions, again, self.act._clamped)
+        frame = self.sim.step_autoreset(actions, again, self.act._clamped, idx, poses)
         self.obs.step(frame, None)      # no wheel speeds: the observation reads none
         reward = self.rew.rewards(frame, self.sim)
-        if again.any():
-            idx = np.flatnonzero(again)
+        if len(idx):
             self.act.reset(idx)
             self.rew.reset(idx, self.sim)
             self.obs.reset(idx, frame)
@@ -391,8 +391,8 @@ class LineFollowVectorEnv(VectorEnv):
     sub-env ended resets it (its action is ignored; reward 0, not terminated or truncated).
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-envs. ``info`` holds
     arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks. With the steering
-    actions, the default start, no rendering and the numba backend, a step and its autoreset
-    are one compiled call (the same results as the general path).
+    actions, no rendering and the numba backend, a step and its autoreset are one compiled call
+    (the same results as the general path).
 
     Args:
         num_envs: number of robots (sub-envs).
@@ -469,7 +469,8 @@ class LineFollowVectorEnv(VectorEnv):
         actions = self._fleet.act.check(actions)
         again = self._autoreset      # these robots stand still and are reset below
         if self._fused:              # the same numbers in one compiled call
-            frame, reward = self._fleet.step_autoreset(actions, again)
+            idx = np.flatnonzero(again)
+            frame, reward = self._fleet.step_autoreset(actions, again, idx, self._starts(idx))
             self._frame = frame
             self._autoreset = frame.lost | frame.truncated
             return (self._fleet.observations(), reward, frame.lost, frame.truncated,
@@ -488,16 +489,19 @@ class LineFollowVectorEnv(VectorEnv):
         return (self._fleet.observations(), reward, terminated, truncated,
                 self._fleet.infos(None))
 
+    def _starts(self, idx: np.ndarray) -> list[Pose] | None:
+        """The new start poses of sub-envs ``idx`` at an autoreset, each from its own generator
+        in this order; None for the default start (no draw)."""
+        if self._fleet.fixed_start or not len(idx):
+            return None
+        return [self._fleet.start_pose(self._rng(int(i)), None) for i in idx]
+
     def restart(self, mask: np.ndarray) -> Frame:
         """Reset the masked sub-envs to new start poses now, as an autoreset does (each from
         its own generator; the default start needs no draw and no new projection). For
         same-step autoreset (``sb3.LineFollowVecEnv``); returns the frame of all robots."""
         idx = np.flatnonzero(mask)
-        if self._fleet.fixed_start:
-            frame = self._fleet.reset(idx, None)
-        else:
-            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
-                                            for i in idx])
+        frame = self._fleet.reset(idx, self._starts(idx))
         self._frame = frame
         self._autoreset = self._autoreset & ~mask      # a new array: step() holds the old one
         return frame

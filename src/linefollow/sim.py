@@ -94,7 +94,7 @@ class Simulator:
         self.noise_rng = np.random.default_rng(self.physics.noise_seed)
         self._threads_ok = True   # may split a step over threads (sb3.make_vec turns it off)
         self._kargs = self._kernel_args()   # (robots, drive, eye, floor, line): _kernels' tuples
-        self._start = None   # _kernels.Start of the default start, made at the first autoreset
+        self._starts = None   # _kernels.Start: where step_autoreset restarts each robot
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -111,15 +111,7 @@ class Simulator:
         else:
             which = np.asarray(which)
             idx = np.flatnonzero(which) if which.dtype == bool else which.astype(np.int64).ravel()
-        if poses is None:
-            p = self.track.start_poses[0]
-            xs, ys, yaws = p.x, p.y, p.yaw
-        else:
-            if len(poses) != len(idx):
-                raise ValueError(f"{len(idx)} robots to reset but {len(poses)} poses")
-            xs = np.array([p.x for p in poses], dtype=np.float64)
-            ys = np.array([p.y for p in poses], dtype=np.float64)
-            yaws = np.array([p.yaw for p in poses], dtype=np.float64)
+        xs, ys, yaws = self._start_arrays(poses, len(idx))
         self.x[idx] = xs
         self.y[idx] = ys
         self.yaw[idx] = yaws
@@ -165,31 +157,53 @@ class Simulator:
         self._project()
         return self._observe(step_taken=True)
 
-    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, table: np.ndarray) -> Frame:
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, table: np.ndarray,
+                       idx: np.ndarray, poses: list[Pose] | None = None) -> Frame:
         """One frame of the vector env's autoreset (NEXT_STEP) in one compiled call: robots
-        ``again`` back at the track's default start, as ``reset(again)`` puts them, the others
-        driven at wheel speeds ``table[actions]`` (checked int64 actions, clamped table).
+        ``again`` (indices ``idx``) back at ``poses``, or the track's default start without
+        them, as ``reset(idx, poses)`` puts them; the others driven at wheel speeds
+        ``table[actions]`` (checked int64 actions, clamped table).
 
         The same numbers as ``step_wheels`` with the reset robots at the stop command followed
-        by ``reset(again)`` (a reset overwrites everything their drive changed), except that a
-        reset robot's reward is 0 and its lost and truncated flags are False, as the env's
-        autoreset step reports them. Numba backend without sensor noise only.
+        by ``reset(idx, poses)`` (a reset overwrites everything their drive changed), except
+        that a reset robot's reward is 0 and its lost and truncated flags are False, as the
+        env's autoreset step reports them. Numba backend without sensor noise only.
         """
         if self.backend != "numba" or self.physics.sensor_noise > 0:
             raise ValueError("step_autoreset needs the numba backend without sensor noise")
-        if self._start is None:
-            p = self.track.start_poses[0]
-            s, d, seg = self._locate(p.x, p.y, 1)
-            self._start = _kernels.Start(x=float(p.x), y=float(p.y), yaw=float(p.yaw),
-                                         s_near=float(s), cross=float(d), seg=int(seg))
+        if self._starts is None:
+            n = self.n
+            self._starts = _kernels.Start(x=np.zeros(n), y=np.zeros(n), yaw=np.zeros(n),
+                                          s_near=np.zeros(n), cross=np.zeros(n),
+                                          seg=np.zeros(n, dtype=np.int64))
+        if len(idx):
+            self._set_starts(idx, poses)
         limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
         out = self._out()
         table = np.ascontiguousarray(table, dtype=np.float64)
-        self._dispatch("step_auto", (actions, again, table, self._start, *self._kargs, out),
+        self._dispatch("step_auto", (actions, again, table, self._starts, *self._kargs, out),
                        (self.rewards, limit))
         frame = self._frame_of(out)
         self._view = (frame.image, frame.state)
         return frame
+
+    def _set_starts(self, idx: np.ndarray, poses: list[Pose] | None) -> None:
+        """Where robots ``idx`` restart in ``step_autoreset``, and its projection (as ``reset``)."""
+        xs, ys, yaws = self._start_arrays(poses, len(idx))
+        st = self._starts
+        st.x[idx], st.y[idx], st.yaw[idx] = xs, ys, yaws
+        st.s_near[idx], st.cross[idx], st.seg[idx] = self._locate(xs, ys, len(idx))
+
+    def _start_arrays(self, poses: list[Pose] | None, count: int):
+        """(x, y, yaw) of ``poses`` as arrays (as ``reset`` builds them), or of the default start."""
+        if poses is None:
+            p = self.track.start_poses[0]
+            return p.x, p.y, p.yaw
+        if len(poses) != count:
+            raise ValueError(f"{count} robots to reset but {len(poses)} poses")
+        return (np.array([p.x for p in poses], dtype=np.float64),
+                np.array([p.y for p in poses], dtype=np.float64),
+                np.array([p.yaw for p in poses], dtype=np.float64))
 
     def single_stepper(self, table: np.ndarray):
         """For one robot on the compiled path without sensor noise (else None): a function of an

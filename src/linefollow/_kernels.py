@@ -16,6 +16,8 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Floor``: the floor texture and where it lies
 * ``Line``: the centreline's segments and the bound of the projection walk
 * ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
+* ``Start``: the start pose of each robot and its projection onto the line (the vector env's
+  autoreset, ``step_auto``)
 
 A scratch row of one int64 per pixel (one row per thread) is passed beside them.
 """
@@ -56,6 +58,9 @@ beyond the floor)."""
 Floor = namedtuple("Floor", "image x_min y_max texel")
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
+Start = namedtuple("Start", "x y yaw s_near cross seg")
+Start.__doc__ = """Arrays over robots: the pose each robot restarts at and where it lies on the line
+(``Simulator.reset``'s projection), read for the robots ``step_auto`` resets."""
 
 
 def bind(kernel, *args):
@@ -118,22 +123,21 @@ def _drive_dynamic(i, right, left, robots, drive):
     """
     x, y, yaw, odometer, steps = robots.x, robots.y, robots.yaw, robots.odometer, robots.steps
     buf, recv, applied, w = robots.buf, robots.recv, robots.applied, robots.w
-    k, h, d, rr, nbuf, p = drive.k, drive.h, drive.d, drive.rr, drive.nbuf, drive.p
-    alpha, max_dw, ground, lat, cap = drive.alpha, drive.max_dw, drive.ground, drive.lat, drive.cap
-    wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
+    k, h, d, rr, nbuf, p, cap = drive.k, drive.h, drive.d, drive.rr, drive.nbuf, drive.p, drive.cap
     m = steps[i]
-    buf[i, m % nbuf, 0] = min(max(drive.gain_r * right, -cap), cap)
-    buf[i, m % nbuf, 1] = min(max(drive.gain_l * left, -cap), cap)
+    mb, ds, tick = _slots(m, nbuf, d, k, p)
+    buf[i, mb, 0] = min(max(drive.gain_r * right, -cap), cap)
+    buf[i, mb, 1] = min(max(drive.gain_l * left, -cap), cap)
     r0, r1 = recv[i, 0], recv[i, 1]
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
-    tick = (p - (m * k) % p) % p       # the first sub-step j with (m k + j) % P == 0
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
     s0, c0 = math.sin(th), math.cos(th)
     pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
-    for j in range(k):
-        if j == rr and m >= d:
-            ds = (m - d) % nbuf
+    read = rr if m >= d else k          # the sub-step that receives a queued command
+    j = 0
+    while j < k:
+        if j == read:
             r0 = buf[i, ds, 0]
             r1 = buf[i, ds, 1]
         if j == tick:
@@ -141,24 +145,21 @@ def _drive_dynamic(i, right, left, robots, drive):
             a1 = r1
             tick += p
         if a0 == w0 and a1 == w1 and j > 0:
-            cnt += 1                    # wheels unchanged: (v, omega) unchanged
+            # Wheels at the applied command: (v, omega) stays until the next read or tick.
+            nxt = min(tick, k)
+            if j < read < nxt:
+                nxt = read
+            cnt += nxt - j
+            j = nxt
             continue
-        n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)   # torque-limited, as robot.py
-        n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
-        if drive.circle != 0:
-            n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, h)
-        w0 = n0
-        w1 = n1
-        v = ground * (wheel_radius * (w0 + w1) / 2.0)
-        omega = ground * (wheel_radius * (w0 - w1) / wheel_separation)
-        if abs(v * omega) > lat:
-            omega = math.copysign(lat / abs(v), omega)
+        w0, w1, v, omega = _wheel_substep(w0, w1, a0, a1, drive)
         if j > 0 and (v != pv or omega != pw):
             xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
             cnt = 0
         pv = v
         pw = omega
         cnt += 1
+        j += 1
     xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
     x[i] = xi
     y[i] = yi
@@ -167,6 +168,39 @@ def _drive_dynamic(i, right, left, robots, drive):
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
     w[i, 0], w[i, 1] = w0, w1
+
+
+def _wheel_substep(w0, w1, a0, a1, drive):
+    """One sub-step of the wheels (w0, w1) towards the applied command (a0, a1), torque-limited
+    (and within the friction circle), as robot.py: the new wheels and the body's (v, omega)."""
+    alpha, max_dw, ground, lat = drive.alpha, drive.max_dw, drive.ground, drive.lat
+    wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
+    n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)
+    n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
+    if drive.circle != 0:
+        n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, drive.h)
+    v = ground * (wheel_radius * (n0 + n1) / 2.0)
+    omega = ground * (wheel_radius * (n0 - n1) / wheel_separation)
+    if abs(v * omega) > lat:
+        omega = math.copysign(lat / abs(v), omega)
+    return n0, n1, v, omega
+
+
+def _slots(m, nbuf, d, k, p):
+    """Frame m's queue slots and first plugin tick: (m % nbuf where its command is queued,
+    (m - d) % nbuf where the command it receives waits, the first sub-step j with
+    (m k + j) % p == 0). Integer division is the slowest operation of the drivetrain: one
+    m % nbuf, and the read slot from it (robot.Drivetrain's queue has nbuf = d + 1 slots, so
+    (m - d) % nbuf is (m % nbuf + 1) % nbuf)."""
+    mb = m % nbuf if nbuf > 1 else 0
+    if nbuf == d + 1:
+        ds = mb + 1 if mb + 1 < nbuf else 0
+    else:
+        ds = (m - d) % nbuf
+    tick = p - (m * k) % p
+    if tick == p:
+        tick = 0
+    return mb, ds, tick
 
 
 def _wrap(th):
@@ -312,7 +346,7 @@ def _gather(i, eye, floor, image, scratch):
     """image[i]: the texels of scratch, the grey beyond the floor where there is none."""
     tex = floor.image
     flat = tex.reshape(tex.shape[0] * tex.shape[1])
-    for p in range(eye.ground_x.shape[0]):
+    for p in range(image.shape[1]):
         k = scratch[p]
         image[i, p] = flat[k] if k >= 0 else eye.beyond
 
@@ -320,17 +354,19 @@ def _gather(i, eye, floor, image, scratch):
 def _line_state(i, eye, image):
     """perception.states_from_mask of robot i's middle row."""
     row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
-    # The first and the last line pixel, each by a scan from its side that stops there: on
-    # the line, the row's outer pixels are road, so this reads fewer pixels than one full pass.
-    lft = 0
-    while lft < width and image[i, row_start + lft] > line_max:
-        lft += 1
-    rgt = 0                         # width when there is no line pixel
-    if lft < width:
-        while image[i, row_start + width - 1 - rgt] > line_max:
-            rgt += 1
-    else:
-        rgt = width
+    # The first and the last line pixel as a min and a max over the row: a loop without
+    # branches that vectorises, over a slice of the row (indices from 0: numba adds no
+    # negative-index fix-up, which stopped the vectorising). 40 -> 27 ns per robot; a scan
+    # from each side that stops at the line took 37 ns on the slice.
+    first = width
+    last = -1
+    row = image[i, row_start:row_start + width]
+    for q in range(width):
+        on = row[q] <= line_max
+        first = min(first, q if on else width)
+        last = max(last, q if on else -1)
+    lft = first                     # pixels left of the line (width when there is no line)
+    rgt = width - 1 - last          # and right of it (width when there is no line)
     middle = (lft + (width - rgt)) / 2.0
     st = 0
     while st < bounds.shape[0] and middle > bounds[st]:
@@ -361,6 +397,70 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
         gone = st == eye.lost
         lost[i] = gone
         truncated[i] = move and steps[i] >= max_steps and not gone
+
+
+def _restart(i, start, robots):
+    """``Simulator.reset`` of robot i at its start (``start``'s entry i): steps, progress and
+    odometer 0, the drivetrain at rest (``robot.Drivetrain.reset``), the start's projection
+    onto the line."""
+    robots.x[i] = start.x[i]
+    robots.y[i] = start.y[i]
+    robots.yaw[i] = start.yaw[i]
+    robots.steps[i] = 0
+    robots.progress[i] = 0.0
+    robots.odometer[i] = 0.0
+    buf = robots.buf
+    for j in range(buf.shape[1]):
+        buf[i, j, 0] = 0.0
+        buf[i, j, 1] = 0.0
+    for arr in (robots.recv, robots.applied, robots.w):
+        arr[i, 0] = 0.0
+        arr[i, 1] = 0.0
+    robots.s_near[i] = start.s_near[i]
+    robots.cross[i] = start.cross[i]
+    robots.seg[i] = start.seg[i]
+
+
+def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, line, out,
+               scratch, rewards, max_steps):
+    """The vector env's step with its autoreset (NEXT_STEP) for robots lo..hi-1: robots
+    ``again`` (their episode ended in the last step) are reset at their ``start``, the others drive
+    at wheel speeds ``table[actions[i]]``; then all are rendered and perceived as ``_step``
+    does. A reset robot's reward is 0, and it is neither lost nor truncated.
+
+    The same numbers as ``_step`` with every robot driving (the reset ones at the stop
+    command), followed by ``Simulator.reset`` of the reset ones: a reset overwrites all the
+    state a drive changes, so their drive is skipped.
+    """
+    steps = robots.steps
+    image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
+    for i in range(lo, hi):
+        if again[i]:
+            _restart(i, start, robots)
+        else:
+            a = actions[i]
+            _robot_step(i, table[a, 0], table[a, 1], robots, drive, line, True)
+    for i in range(lo, hi):
+        st = _look(i, robots, eye, floor, image, scratch)
+        state[i] = st
+        if again[i]:
+            reward[i] = 0.0
+            lost[i] = False
+            truncated[i] = False
+        else:
+            reward[i] = rewards[st]
+            gone = st == eye.lost
+            lost[i] = gone
+            truncated[i] = steps[i] >= max_steps and not gone
+
+
+def _step_auto_threads(parts, actions, again, table, start, robots, drive, eye, floor, line, out,
+                       scratch, rewards, max_steps):
+    """``_step_auto`` over ``parts`` equal ranges of robots in parallel, as ``_step_threads``."""
+    n = actions.shape[0]
+    for k in numba.prange(parts):
+        step_auto(n * k // parts, n * (k + 1) // parts, actions, again, table, start, robots,
+                  drive, eye, floor, line, out, scratch[k], rewards, max_steps)
 
 
 def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
@@ -438,6 +538,8 @@ if AVAILABLE:
     _arc = numba.njit(inline="always", **_opts)(_arc)
     _grip = numba.njit(inline="always", **_opts)(_grip)
     _wrap = numba.njit(inline="always", **_opts)(_wrap)
+    _slots = numba.njit(inline="always", **_opts)(_slots)
+    _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
     _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
@@ -449,8 +551,12 @@ if AVAILABLE:
     _look = numba.njit(inline="always", **_opts)(_look)
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
+    _restart = numba.njit(inline="always", **_opts)(_restart)
+    step_auto = numba.njit(**_opts)(_step_auto)
+    step_auto_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_auto_threads)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
     look_some = numba.njit(**_opts)(_look_some)
     step_one = numba.njit(**_opts)(_step_one)
 else:
     step = step_threads = qlearning_run = look_some = step_one = None
+    step_auto = step_auto_threads = None

@@ -126,6 +126,31 @@ class _Fleet:
         """Whether every episode starts at the track's default start (no random draw)."""
         return not self.random_start and self.start_lateral <= 0 and self.start_yaw <= 0
 
+    @property
+    def fused_autoreset(self) -> bool:
+        """Whether ``step_autoreset`` can do a vector env step: the compiled backend without
+        sensor noise, the steering table, no trails to draw and no encoder reading in the
+        observation."""
+        sim = self.sim
+        return (sim.backend == "numba" and sim.physics.sensor_noise <= 0
+                and type(self.act) is modes.SteerActions and self.trails is None
+                and self.obs.wheel_max is None)
+
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, idx: np.ndarray,
+                       poses: list[Pose] | None):
+        """``step(actions, again)`` followed by ``reset(idx, poses)`` of robots ``again``
+        (indices ``idx``), in one compiled call (``Simulator.step_autoreset``; only when
+        ``fused_autoreset``): (frame, rewards), a reset robot's reward 0."""
+        frame = self.sim.step_autoreset(actions, again, self.act._clamped, idx, poses)
+        self.obs.step(frame, None)      # no wheel speeds: the observation reads none
+        reward = self.rew.rewards(frame, self.sim)
+        if len(idx):
+            self.act.reset(idx)
+            self.rew.reset(idx, self.sim)
+            self.obs.reset(idx, frame)
+            reward[again] = 0.0
+        return frame, reward
+
     def reset(self, idx, poses: list[Pose] | None) -> Frame:
         """Reset robots ``idx`` to ``poses`` (None: the default start, as ``start_pose`` gives
         when ``fixed_start``; the simulator caches its projection)."""
@@ -158,13 +183,19 @@ class _Fleet:
     def info(self, i: int) -> dict[str, Any]:
         return step_info(float(self.sim.progress[i]), float(self.sim.cross_track[i]), self.length)
 
-    def infos(self, mask: np.ndarray) -> dict[str, Any]:
-        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks."""
+    def infos(self, mask: np.ndarray | None) -> dict[str, Any]:
+        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks (None: every
+        robot, the same arrays without the masking)."""
         sim = self.sim
-        prog = np.where(mask, sim.progress, 0.0)
-        return {"progress": prog, "_progress": mask.copy(),
-                "laps": np.floor(prog / self.length).astype(np.int64), "_laps": mask.copy(),
-                "cross_track": np.where(mask, sim.cross_track, 0.0), "_cross_track": mask.copy()}
+        if mask is None:
+            mask = np.ones(self.n, dtype=bool)
+            prog, cross = sim.progress.copy(), sim.cross_track.copy()
+        else:
+            prog = np.where(mask, sim.progress, 0.0)
+            cross = np.where(mask, sim.cross_track, 0.0)
+        laps = np.floor(prog / self.length).astype(np.int64)
+        return {"progress": prog, "_progress": mask, "laps": laps, "_laps": mask.copy(),
+                "cross_track": cross, "_cross_track": mask.copy()}
 
     # -- rendering ---------------------------------------------------------------------------
 
@@ -359,7 +390,9 @@ class LineFollowVectorEnv(VectorEnv):
     (``reset(seed=s)`` seeds sub-env i with s + i). Autoreset mode NEXT_STEP: the step after a
     sub-env ended resets it (its action is ignored; reward 0, not terminated or truncated).
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-envs. ``info`` holds
-    arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks.
+    arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks. With the steering
+    actions, no rendering and the numba backend, a step and its autoreset are one compiled call
+    (the same results as the general path).
 
     Args:
         num_envs: number of robots (sub-envs).
@@ -394,6 +427,7 @@ class LineFollowVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * num_envs
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._frame: Frame | None = None
+        self._fused = self._fleet.fused_autoreset   # step and autoreset in one compiled call
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
@@ -434,6 +468,13 @@ class LineFollowVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded("call reset() before step()")
         actions = self._fleet.act.check(actions)
         again = self._autoreset      # these robots stand still and are reset below
+        if self._fused:              # the same numbers in one compiled call
+            idx = np.flatnonzero(again)
+            frame, reward = self._fleet.step_autoreset(actions, again, idx, self._starts(idx))
+            self._frame = frame
+            self._autoreset = frame.lost | frame.truncated
+            return (self._fleet.observations(), reward, frame.lost, frame.truncated,
+                    self._fleet.infos(None))
         frame, reward = self._fleet.step(actions, again)
         reward = reward.copy()
         terminated = frame.lost.copy()
@@ -446,18 +487,21 @@ class LineFollowVectorEnv(VectorEnv):
         self._frame = frame
         self._autoreset = terminated | truncated
         return (self._fleet.observations(), reward, terminated, truncated,
-                self._fleet.infos(np.ones(self.num_envs, dtype=bool)))
+                self._fleet.infos(None))
+
+    def _starts(self, idx: np.ndarray) -> list[Pose] | None:
+        """The new start poses of sub-envs ``idx`` at an autoreset, each from its own generator
+        in this order; None for the default start (no draw)."""
+        if self._fleet.fixed_start or not len(idx):
+            return None
+        return [self._fleet.start_pose(self._rng(int(i)), None) for i in idx]
 
     def restart(self, mask: np.ndarray) -> Frame:
         """Reset the masked sub-envs to new start poses now, as an autoreset does (each from
         its own generator; the default start needs no draw and no new projection). For
         same-step autoreset (``sb3.LineFollowVecEnv``); returns the frame of all robots."""
         idx = np.flatnonzero(mask)
-        if self._fleet.fixed_start:
-            frame = self._fleet.reset(idx, None)
-        else:
-            frame = self._fleet.reset(idx, [self._fleet.start_pose(self._rng(int(i)), None)
-                                            for i in idx])
+        frame = self._fleet.reset(idx, self._starts(idx))
         self._frame = frame
         self._autoreset = self._autoreset & ~mask      # a new array: step() holds the old one
         return frame

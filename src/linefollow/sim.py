@@ -94,6 +94,7 @@ class Simulator:
         self.noise_rng = np.random.default_rng(self.physics.noise_seed)
         self._threads_ok = True   # may split a step over threads (sb3.make_vec turns it off)
         self._kargs = self._kernel_args()   # (robots, drive, eye, floor, line): _kernels' tuples
+        self._starts = None   # _kernels.Start: where step_autoreset restarts each robot
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -110,15 +111,7 @@ class Simulator:
         else:
             which = np.asarray(which)
             idx = np.flatnonzero(which) if which.dtype == bool else which.astype(np.int64).ravel()
-        if poses is None:
-            p = self.track.start_poses[0]
-            xs, ys, yaws = p.x, p.y, p.yaw
-        else:
-            if len(poses) != len(idx):
-                raise ValueError(f"{len(idx)} robots to reset but {len(poses)} poses")
-            xs = np.array([p.x for p in poses], dtype=np.float64)
-            ys = np.array([p.y for p in poses], dtype=np.float64)
-            yaws = np.array([p.yaw for p in poses], dtype=np.float64)
+        xs, ys, yaws = self._start_arrays(poses, len(idx))
         self.x[idx] = xs
         self.y[idx] = ys
         self.yaw[idx] = yaws
@@ -163,6 +156,54 @@ class Simulator:
         self._drive(wheels)
         self._project()
         return self._observe(step_taken=True)
+
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, table: np.ndarray,
+                       idx: np.ndarray, poses: list[Pose] | None = None) -> Frame:
+        """One frame of the vector env's autoreset (NEXT_STEP) in one compiled call: robots
+        ``again`` (indices ``idx``) back at ``poses``, or the track's default start without
+        them, as ``reset(idx, poses)`` puts them; the others driven at wheel speeds
+        ``table[actions]`` (checked int64 actions, clamped table).
+
+        The same numbers as ``step_wheels`` with the reset robots at the stop command followed
+        by ``reset(idx, poses)`` (a reset overwrites everything their drive changed), except
+        that a reset robot's reward is 0 and its lost and truncated flags are False, as the
+        env's autoreset step reports them. Numba backend without sensor noise only.
+        """
+        if self.backend != "numba" or self.physics.sensor_noise > 0:
+            raise ValueError("step_autoreset needs the numba backend without sensor noise")
+        if self._starts is None:
+            n = self.n
+            self._starts = _kernels.Start(x=np.zeros(n), y=np.zeros(n), yaw=np.zeros(n),
+                                          s_near=np.zeros(n), cross=np.zeros(n),
+                                          seg=np.zeros(n, dtype=np.int64))
+        if len(idx):
+            self._set_starts(idx, poses)
+        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        out = self._out()
+        table = np.ascontiguousarray(table, dtype=np.float64)
+        self._dispatch("step_auto", (actions, again, table, self._starts, *self._kargs, out),
+                       (self.rewards, limit))
+        frame = self._frame_of(out)
+        self._view = (frame.image, frame.state)
+        return frame
+
+    def _set_starts(self, idx: np.ndarray, poses: list[Pose] | None) -> None:
+        """Where robots ``idx`` restart in ``step_autoreset``, and its projection (as ``reset``)."""
+        xs, ys, yaws = self._start_arrays(poses, len(idx))
+        st = self._starts
+        st.x[idx], st.y[idx], st.yaw[idx] = xs, ys, yaws
+        st.s_near[idx], st.cross[idx], st.seg[idx] = self._locate(xs, ys, len(idx))
+
+    def _start_arrays(self, poses: list[Pose] | None, count: int):
+        """(x, y, yaw) of ``poses`` as arrays (as ``reset`` builds them), or of the default start."""
+        if poses is None:
+            p = self.track.start_poses[0]
+            return p.x, p.y, p.yaw
+        if len(poses) != count:
+            raise ValueError(f"{count} robots to reset but {len(poses)} poses")
+        return (np.array([p.x for p in poses], dtype=np.float64),
+                np.array([p.y for p in poses], dtype=np.float64),
+                np.array([p.yaw for p in poses], dtype=np.float64))
 
     def single_stepper(self, table: np.ndarray):
         """For one robot on the compiled path without sensor noise (else None): a function of an
@@ -269,7 +310,12 @@ class Simulator:
                           progress=self.progress, cross=self.cross_track, odometer=self.odometer,
                           steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
                           w=dtr.w)
-        eye = k.Eye(ground_x=cam.ground_x, ground_y=cam.ground_y, hits=cam.hits.ravel(),
+        # Pixels padded to a multiple of 4 that hit nothing: the texel index pass then runs in
+        # whole AVX2 vectors, without a scalar remainder (its entries beyond the image unread).
+        pad = -(h * w) % 4
+        eye = k.Eye(ground_x=np.append(cam.ground_x, np.zeros(pad)),
+                    ground_y=np.append(cam.ground_y, np.zeros(pad)),
+                    hits=np.append(cam.hits.ravel(), np.zeros(pad, bool)),
                     row_start=(h // 2) * w, width=w,
                     bounds=w * (perception._BOUNDS_PERCENT / 100.0),
                     line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
@@ -277,7 +323,7 @@ class Simulator:
         tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))
-        self._scratch = np.empty((k.THREADS, h * w), np.int64)   # a row per thread
+        self._scratch = np.empty((k.THREADS, h * w + pad), np.int64)   # a row per thread
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln
@@ -307,29 +353,36 @@ class Simulator:
                                  self._scratch[0]))
 
     def _kernel_step(self, move: bool, wheels, step_taken: bool) -> Frame:
-        """The compiled step; from ``PARALLEL_FROM`` robots over numba's threads."""
-        n = self.n
+        """The compiled step of all robots."""
         out = self._out()
         limit = int(self.max_steps) if step_taken and self.max_steps is not None else _NO_LIMIT
         wheels = np.ascontiguousarray(wheels) if move else self._still
+        self._dispatch("step", (wheels, *self._kargs, move, out), (self.rewards, limit))
+        return self._frame_of(out)
+
+    def _dispatch(self, name: str, head: tuple, tail: tuple) -> None:
+        """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, *tail); from
+        ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, *tail) over numba's
+        threads instead, when the last steps found that faster."""
+        n = self.n
         scratch = self._scratch
         parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                self._call("step_threads", (parts, wheels, *self._kargs, move, out, scratch,
-                                            self.rewards, limit))
+                self._call(name + "_threads", (parts, *head, scratch, *tail))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
         else:
             t0 = time.perf_counter()
-            self._call("step", (0, n, wheels, *self._kargs, move, out, scratch[0], self.rewards,
-                                limit))
+            self._call(name, (0, n, *head, scratch[0], *tail))
             if parts >= 2:
                 self._clock(0, time.perf_counter() - t0)
-        return Frame(out.image.reshape(n, *self.camera.shape), out.state, out.reward, out.lost,
-                     out.truncated, self._encoders())
+
+    def _frame_of(self, out) -> Frame:
+        return Frame(out.image.reshape(self.n, *self.camera.shape), out.state, out.reward,
+                     out.lost, out.truncated, self._encoders())
 
     def _encoders(self) -> np.ndarray | None:
         """What the wheel encoders read now (a copy: the drivetrain updates its array in place)."""

@@ -108,3 +108,31 @@ def test_fixed_speed_drivers_with_the_friction_circle_as_documented(race_city, t
     third = drive(race_city, HandPolicy(HandController(RECORDED[2][0])), laps=1,
                   max_time_s=120, sim_cfg=cfg)
     assert third.line_lost >= 1
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+@pytest.mark.parametrize("latency", [None, 0.15])    # calibrated; two frames in the pipeline
+def test_a_rolling_start_is_a_robot_that_has_been_driving_straight(race_city, backend, latency):
+    """``reset(speeds=...)``: the encoders read the speed at once and the robot keeps it,
+    moving as far in a frame as one that drove straight at that command until steady."""
+    pytest.importorskip("numba") if backend == "numba" else None
+    phys = PhysicsConfig(friction_circle=True)
+    phys = phys if latency is None else dataclasses.replace(phys, latency=latency)
+    steady = _sim(race_city, phys, backend)
+    for _ in range(40):
+        steady.step_wheels(np.array([[30.0, 30.0]]))
+    rolling = _sim(race_city, phys, backend)
+    start = race_city.start_poses[0]
+    frame = rolling.reset(poses=[start], speeds=np.array([30.0]))
+    assert frame.wheel_speeds[0].tolist() == [30.0, 30.0]
+    x0, y0 = rolling.x[0], rolling.y[0]
+    sx, sy = steady.x[0], steady.y[0]
+    frame = rolling.step_wheels(np.array([[30.0, 30.0]]))
+    steady.step_wheels(np.array([[30.0, 30.0]]))
+    assert frame.wheel_speeds[0].tolist() == [30.0, 30.0]
+    moved = np.hypot(rolling.x[0] - x0, rolling.y[0] - y0)
+    assert moved == pytest.approx(np.hypot(steady.x[0] - sx, steady.y[0] - sy), rel=1e-9)
+    assert moved == pytest.approx(rolling.drivetrain.ground * rolling.drivetrain.r * 30.0
+                                  * rolling.dt, rel=1e-9)
+    # and a reset without speeds stands still again
+    assert rolling.reset().wheel_speeds[0].tolist() == [0.0, 0.0]

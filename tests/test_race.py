@@ -18,7 +18,7 @@ pytest.importorskip("torch")
 
 # A short learning: a few small generations on race_city alone.
 SHORT = ["--cem-generations", "8", "--cem-population", "24", "--cem-tracks", "race_city",
-         "--cem-horizon-s", "8", "--cem-starts", "2"]
+         "--cem-horizon-s", "8", "--cem-circle-horizon-s", "8", "--cem-starts", "2"]
 
 
 @pytest.fixture(scope="module")
@@ -273,3 +273,19 @@ def test_the_kept_model_is_the_fastest_clean_one_of_the_last_means(monkeypatch):
         laps_completed=2, line_lost=0, lap_times_s=[30.0, 30.0]))
     model, sel = cem._select(means, race_city(), cfg, sim_cfg, 0, n_in)
     assert (sel["chosen_generation"], sel["clean"], model["weights"][0]) == (2, False, 2.0)
+
+
+def test_half_the_starts_roll_and_the_driver_reads_their_speed():
+    """cem._rolling_speeds: the first half of the starts from rest, the others rolling at up to
+    ``rolling`` of the cap; a rolling start's encoders are what the observation starts from."""
+    from linefollow import modes
+
+    rng = np.random.default_rng(0)
+    speeds = cem._rolling_speeds(rng, CEMConfig(starts=6, rolling=0.5), 60.0)
+    assert (speeds[:3] == 0.0).all() and (speeds[3:] > 0.0).all() and (speeds <= 30.0).all()
+    assert (cem._rolling_speeds(rng, CEMConfig(starts=6, rolling=0.0), 60.0) == 0.0).all()
+    sim = _sim(True)
+    frame = sim.reset(poses=[sim.track.start_poses[0]], speeds=speeds[3:4])
+    obs = modes.observation("rows", 1, 50, 4, 60.0)
+    obs.reset(np.arange(1), frame)
+    assert obs.wheels[0].tolist() == pytest.approx([speeds[3]] * 2) and obs.peak[0] == 0.0

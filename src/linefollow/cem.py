@@ -18,10 +18,13 @@ Learning (``train_cem``) is policy search by the cross-entropy method: each gene
 population of weight vectors around a Gaussian (mirrored pairs), drives every one of them from the
 same random points of every training track for ``horizon_s`` simulated seconds (one batched
 simulator per track and physics, all candidates at once; with ``both_physics`` each start is
-driven without and with the friction circle), scores each by its return under
-``reward="progress"`` (metres along the line, ``lost_penalty`` when the line is lost, which ends
-its episode), and refits the Gaussian to the best ``elite_fraction`` (log-rank weights). The
-model is the final mean. Everything is drawn from one numpy Generator seeded by ``seed``.
+driven without and with the friction circle; under the circle half of the starts roll at a
+random speed and episodes last ``circle_horizon_s``, see ``_rolling_speeds``), scores each by
+its return under ``reward="progress"`` (metres along the line, ``lost_penalty`` when the line
+is lost, which ends its episode), and refits the Gaussian to the best ``elite_fraction``
+(log-rank weights). The model is the fastest of the last ``select`` means that laps the first
+training track clean in every physics (``_select``). Everything is drawn from one numpy
+Generator seeded by ``seed``.
 """
 
 from __future__ import annotations
@@ -44,10 +47,11 @@ MODEL_FORMAT = "linefollow-cem-2"    # 2: encoder wheel speeds and the grip inpu
 # -- the network ---------------------------------------------------------------------------------
 
 
-def features(obs: modes.RowsObservation, wheel_max: float, grip_scale: float) -> np.ndarray:
-    """(N, 2k + 3): line centre (-1 .. 1, 0 when none) and width (x 4, fraction of the row) of
-    each of the k rows (N, k, W), the encoders' wheel speeds / max, the grip found
-    min(1, peak / grip_scale)."""
+def features(obs: modes.RowsObservation, wheel_max: float, grip_scale: float,
+             speed_input: bool = True) -> np.ndarray:
+    """(N, 2k + 3), or (N, 2k + 1) without ``speed_input``: line centre (-1 .. 1, 0 when none)
+    and width (x 4, fraction of the row) of each of the k rows (N, k, W), the encoders' wheel
+    speeds / max, the grip found min(1, peak / grip_scale)."""
     stack = obs.stack
     width = stack.shape[-1]
     left, right = perception.edges(perception.segment(stack))
@@ -55,11 +59,12 @@ def features(obs: modes.RowsObservation, wheel_max: float, grip_scale: float) ->
     centre = np.where(seen, (left + (width - right)) / width - 1.0, 0.0)
     wide = np.where(seen, (width - right - left) / width, 0.0) * 4.0
     grip = np.minimum(obs.peak / grip_scale, 1.0)[:, None]
-    return np.concatenate([centre, wide, obs.wheels / wheel_max, grip], axis=1)
+    speed = obs.wheels / wheel_max if speed_input else np.zeros((len(grip), 0))
+    return np.concatenate([centre, wide, speed, grip], axis=1)
 
 
-def n_inputs(k: int) -> int:
-    return 2 * k + 3
+def n_inputs(k: int, speed_input: bool = True) -> int:
+    return 2 * k + (3 if speed_input else 1)
 
 
 def shapes(n_in: int, hidden: int) -> list[tuple[int, ...]]:
@@ -162,9 +167,16 @@ class _Course:
         self.sim = Simulator(track, count, sim_cfg, max_steps=None, backend=backend)
         w = self.sim.camera.shape[1]
         self.grip_scale = cfg.grip_scale
+        self.speed_input = cfg.speed_input
         self.obs = modes.observation("rows", count, w, cfg.k, sim_cfg.physics.max_wheel_speed)
         self.act = modes.action_mode(sim_cfg, count)
         self.reward = modes.reward_mode(sim_cfg.reward, count)
+        # rolling starts, and longer episodes, only where the grip is limited (_rolling_speeds)
+        self.rolls = sim_cfg.physics.friction_circle
+        horizon = cfg.circle_horizon_s if self.rolls else cfg.horizon_s
+        self.steps = max(1, int(round(horizon * sim_cfg.camera.rate)))
+        # returns per simulated time of the base horizon: each physics weighs the same
+        self.weight = max(1, int(round(cfg.horizon_s * sim_cfg.camera.rate))) / self.steps
 
     def poses(self, rng: np.random.Generator, starts: int) -> list[Pose]:
         """Random points of the line, heading along it."""
@@ -174,19 +186,21 @@ class _Course:
             out.append(Pose(float(xy[0]), float(xy[1]), float(yaw), "random"))
         return out
 
-    def returns(self, net, pop: int, poses: list[Pose], steps: int, n_in: int) -> _Outcome:
-        """Every candidate driven from every pose for up to ``steps`` steps."""
+    def returns(self, net, pop: int, poses: list[Pose], speeds: np.ndarray, n_in: int) -> _Outcome:
+        """Every candidate driven from every pose, rolling at its speed (rad/s), for up to
+        ``self.steps`` steps; the score is its mean return x ``self.weight``."""
         n = self.sim.n
         idx = np.arange(n)
-        frame = self.sim.reset(idx, [poses[j % len(poses)] for j in range(n)])
+        frame = self.sim.reset(idx, [poses[j % len(poses)] for j in range(n)],
+                               speeds[idx % len(poses)] if self.rolls else None)
         self.act.reset(idx)
         self.reward.reset(idx, self.sim)
         self.obs.reset(idx, frame)
         wmax = self.act.max
         alive = np.ones(n, dtype=bool)
         ret, driven, progress = np.zeros(n), np.zeros(n, dtype=np.int64), np.zeros(n)
-        for _ in range(steps):
-            x = features(self.obs, wmax, self.grip_scale).reshape(pop, -1, n_in)
+        for _ in range(self.steps):
+            x = features(self.obs, wmax, self.grip_scale, self.speed_input).reshape(pop, -1, n_in)
             wheels = self.act.wheels(wheel_command(net, x, wmax).reshape(n, 2), ~alive)
             frame = self.sim.step_wheels(wheels)
             self.obs.step(frame, wheels)
@@ -197,7 +211,7 @@ class _Course:
             if not alive.any():
                 break
         laps = np.floor(np.maximum(progress, 0.0) / self.track.length)
-        return _Outcome(ret.reshape(pop, -1).mean(axis=1), ~alive, driven, progress, laps)
+        return _Outcome(ret.reshape(pop, -1).mean(axis=1) * self.weight, ~alive, driven, progress, laps)
 
 
 def check_config(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
@@ -255,7 +269,25 @@ class _Search:
         self.mean = self.weights @ elite
 
 
-def _generation(g: int, search: _Search, courses, rng, steps: int, result: CEMResult,
+def _rolling_speeds(rng: np.random.Generator, cfg: CEMConfig, cap: float) -> np.ndarray:
+    """The wheel speed (rad/s) each start begins with under the friction circle: the first half
+    of the starts from rest, the others rolling at a uniform random fraction up to
+    ``cfg.rolling`` of the cap.
+
+    Why: under the circle the wheels gain speed slowly, so from rest a driver reaches in one
+    episode only the speeds of its first seconds; a network that feeds its own wheel speeds
+    back can creep faster over laps (seed 1 without rolling starts did, from 1.03 to 1.24 m/s
+    on one straight by its second lap, and lost the line in the next corner). Rolling starts
+    up to 80 % of the cap (1.78 m/s, where no corner can be taken) put it in those states, and
+    only a driver that slows down from them keeps the line. Without the circle the wheels
+    follow a command within a frame, so there is no such speed, and a rolling start there
+    would hide the grip the first frames show."""
+    rolling = np.arange(cfg.starts) >= (cfg.starts + 1) // 2
+    draw = rng.uniform(0.0, cfg.rolling, size=cfg.starts) * cap
+    return np.where(rolling, draw, 0.0)
+
+
+def _generation(g: int, search: _Search, courses, rng, result: CEMResult,
                 n_in: int) -> Generation:
     """Draw a population, drive it on every course (the same starts in each physics), refit."""
     cfg = search.cfg
@@ -265,9 +297,10 @@ def _generation(g: int, search: _Search, courses, rng, steps: int, result: CEMRe
     outs = []
     for same_track in courses:
         poses = same_track[0].poses(rng, cfg.starts)
-        outs += [c.returns(net, pop, poses, steps, n_in) for c in same_track]
+        speeds = _rolling_speeds(rng, cfg, same_track[0].act.max)
+        outs += [c.returns(net, pop, poses, speeds, n_in) for c in same_track]
+        result.steps += sum(c.steps for c in same_track) * pop * cfg.starts
     score = np.mean([o.score for o in outs], axis=0)
-    result.steps += steps * pop * cfg.starts * len(outs)
     search.refit(theta, score)
     cat = {k: np.concatenate([getattr(o, k) for o in outs]) for k in ("lost", "steps",
                                                                      "progress", "laps")}
@@ -285,18 +318,17 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
     if not tracks:
         raise LinefollowError("--cem-tracks names no track")
     rng = np.random.default_rng([seed, 7])
-    n_in = n_inputs(cfg.k)
+    n_in = n_inputs(cfg.k, cfg.speed_input)
     count = cfg.population * cfg.starts
     courses = [[_Course(t, count, p, cfg, backend) for p in _physics(sim_cfg, cfg.both_physics)]
                for t in tracks]
-    steps = max(1, int(round(cfg.horizon_s * sim_cfg.camera.rate)))
     search = _Search(cfg, n_weights(n_in, cfg.hidden))
     result = CEMResult(model={})
     t0, c0 = time.perf_counter(), time.process_time()
     means: deque = deque(maxlen=cfg.select)         # (generation, mean) of the last cfg.select
     try:
         for g in range(cfg.generations):
-            result.generations.append(_generation(g, search, courses, rng, steps, result, n_in))
+            result.generations.append(_generation(g, search, courses, rng, result, n_in))
             result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
             means.append((g, search.mean.copy()))
             if on_generation is not None:
@@ -349,9 +381,11 @@ class CEMPolicy:
         self.name = name
         self.k, self.hidden, self.n_in = int(model["k"]), int(model["hidden"]), int(model["n_inputs"])
         theta = np.asarray(model["weights"], dtype=np.float64)
-        if theta.shape != (n_weights(self.n_in, self.hidden),) or self.n_in != n_inputs(self.k):
-            raise LinefollowError("model weights do not fit its network")
         self.grip_scale = float(model["cem"]["grip_scale"])
+        self.speed_input = bool(model["cem"].get("speed_input", True))
+        if theta.shape != (n_weights(self.n_in, self.hidden),) or \
+                self.n_in != n_inputs(self.k, self.speed_input):
+            raise LinefollowError("model weights do not fit its network")
         self.net = unpack(theta[None], self.n_in, self.hidden)
         self.sim_cfg = sim_cfg
         # the network's scale is the cap it learned with; the simulator's own cap clamps on top
@@ -371,7 +405,7 @@ class CEMPolicy:
             self._seen.reset(np.arange(n), frame)
         else:
             self._seen.step(frame, self._last)
-        x = features(self._seen, self.scale, self.grip_scale)[None]
+        x = features(self._seen, self.scale, self.grip_scale, self.speed_input)[None]
         self._last = self.act.wheels(wheel_command(self.net, x, self.scale)[0])
         return self._last
 

@@ -347,7 +347,14 @@ class CEMConfig(_Checked):
     tracks: str = _f("race_city,random:1001..1012", "training tracks, comma-separated, random:A..B "
                      "for a range (every generation drives from random points of each)")
     starts: int = _f(2, "random starting points per track and generation", 1, 10**4)
+    rolling: float = _f(0.8, "with the friction circle, the second half of the starts begin "
+                        "rolling straight ahead at a random wheel speed up to this fraction of "
+                        "the cap (0: all from rest)", 0.0, 1.0)
     horizon_s: float = _f(20.0, "simulated seconds of each episode", 0.1, 1e5)
+    # Under the circle a driver's speed can creep up over laps: longer episodes show where to.
+    circle_horizon_s: float = _f(80.0, "simulated seconds of each episode with the friction "
+                                 "circle (returns weighed per --cem-horizon-s, so both physics "
+                                 "count alike)", 0.1, 1e5)
     # One network for both physics: it can tell them apart only if it has driven in both.
     both_physics: bool = _f(True, "every candidate drives each start twice, without and with the "
                             "friction circle, scored on the mean of both (else only in the "
@@ -355,6 +362,8 @@ class CEMConfig(_Checked):
     grip_scale: float = _f(0.1, "the network's grip input is min(1, peak / this): peak the largest "
                            "change of the mean wheel speed its encoders saw between two frames, a "
                            "fraction of the cap (the circle allows about 0.025)", 1e-6, 1.0)
+    speed_input: bool = _f(True, "the network sees the encoders' wheel speeds (else only the "
+                           "grip they found)")
     # A generation's mean can lose the line once where its neighbours do not; a check drive of
     # the first training track picks among the last means (held-out tracks stay unseen).
     select: int = _f(10, "the last K generations' means each drive 3 laps of the first training "

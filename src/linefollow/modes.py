@@ -60,7 +60,7 @@ class Observation:
 
     def reset(self, idx, frame) -> None:
         self.frame = frame
-        self.wheels[idx] = 0.0
+        self.wheels[idx] = 0.0 if frame.wheel_speeds is None else frame.wheel_speeds[idx]
         self.peak[idx] = 0.0
 
     def step(self, frame, wheels: np.ndarray) -> None:

@@ -106,12 +106,16 @@ class Drivetrain:
                      ground=self.ground, lat=self.lat, gain_r=self.gain_r, gain_l=self.gain_l,
                      cap=self.cap, circle=1 if self.circle else 0)
 
-    def reset(self, idx) -> None:
-        """Robots ``idx`` stand still with a stop command everywhere in the pipeline."""
+    def reset(self, idx, speeds: np.ndarray | None = None) -> None:
+        """Robots ``idx`` stand still with a stop command everywhere in the pipeline; with
+        ``speeds`` (one per robot, rad/s) they roll straight ahead instead, both wheels at that
+        speed, the plugin applying it, as after a long straight. (The pipeline's slots are read
+        only once written after the reset.)"""
+        w = 0.0 if speeds is None else np.asarray(speeds, dtype=np.float64).reshape(-1, 1)
         self.buf[idx] = 0.0
-        self.recv[idx] = 0.0
-        self.applied[idx] = 0.0
-        self.w[idx] = 0.0
+        self.recv[idx] = w
+        self.applied[idx] = w
+        self.w[idx] = w
 
     def step(self, x, y, yaw, odometer, steps, wheels) -> None:
         """One frame for all robots at commands ``wheels`` (N, 2); updates the arrays in place."""

@@ -98,8 +98,11 @@ class Simulator:
 
     # -- poses -------------------------------------------------------------------------------
 
-    def reset(self, which: np.ndarray | None = None, poses: list[Pose] | None = None) -> Frame:
-        """Put robots ``which`` (bool mask or indices; all when None) at ``poses``.
+    def reset(self, which: np.ndarray | None = None, poses: list[Pose] | None = None,
+              speeds: np.ndarray | None = None) -> Frame:
+        """Put robots ``which`` (bool mask or indices; all when None) at ``poses``, standing
+        still, or with ``speeds`` (rad/s, one per reset robot) rolling straight ahead at that
+        wheel speed (``robot.Drivetrain.reset``; the dynamic drivetrain only).
 
         Without poses every robot starts at the track's default start (its first start pose).
         Returns the frame the reset robots now see. Only they are rendered: the other robots'
@@ -118,7 +121,7 @@ class Simulator:
         self.steps[idx] = 0
         self.progress[idx] = 0.0
         self.odometer[idx] = 0.0
-        self.drivetrain.reset(idx)
+        self.drivetrain.reset(idx, speeds)
         self._s[idx], self.cross_track[idx], self._seg[idx] = self._locate(xs, ys, len(idx))
         return self._observe(step_taken=False, move=False, idx=idx)
 

@@ -339,3 +339,31 @@ def test_without_ray_the_error_says_how_to_install_it(tmp_path, capsys, monkeypa
     err = capsys.readouterr().err
     assert "pip install -e '.[sweep]'" in err and len(err.strip().splitlines()) == 1
     assert not (tmp_path / "s").exists()
+
+
+def test_a_trial_restored_without_its_config_runs_nothing(monkeypatch):
+    """After a full disk Tune can restore a trial without its config: it must not fail the
+    resume (KeyError 'batch'); run_on_ray then runs what the trial folders say is left."""
+    sweepray = pytest.importorskip("linefollow.sweepray")
+    ran = []
+    monkeypatch.setattr(sweepray, "trainable", ran.append)
+    assert sweepray.batch_trainable({}) is None and ran == []
+    sweepray.batch_trainable({"batch": {"trials": []}})
+    assert ran == [{"trials": []}]
+
+
+def test_a_restore_that_left_trials_behind_runs_them_afresh(monkeypatch, tmp_path):
+    sweepray = pytest.importorskip("linefollow.sweepray")
+    calls, left = [], [["t1"], []]            # unfinished before the restore's end, after
+    stats = {"wall_time_s": 1.0, "cluster_cpus": 2.0, "nodes": 1, "slots": 2, "tune_trials": 1,
+             "errors": []}
+
+    def fake_run(plan, root, address, restore):
+        calls.append(restore)
+        return dict(stats)
+
+    monkeypatch.setattr(sweepray, "_run", fake_run)
+    monkeypatch.setattr(sweepray, "_unfinished", lambda plan, root: left.pop(0))
+    monkeypatch.setattr(sweepray, "_fresh_start", lambda root: calls.append("aside"))
+    out = sweepray.run_on_ray({}, tmp_path, None, True)
+    assert calls == [True, "aside", False] and out["wall_time_s"] == 2.0

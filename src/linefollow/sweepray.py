@@ -132,6 +132,14 @@ def trainable(config: dict) -> None:
                      "node_id": info.get("node_id", "")})
 
 
+def batch_trainable(config: dict) -> None:
+    """Tune's entry point: the batch of sweep trials in ``config["batch"]``. A trial that Tune
+    restores without its config (its state cut short by a full disk) runs nothing: the trial
+    folders say what is left, and ``run_on_ray`` runs that afresh."""
+    if "batch" in config:
+        trainable(config["batch"])
+
+
 class Progress(tune.Callback):
     """One readable line per finished trial (Tune's own table is switched off)."""
 
@@ -189,7 +197,7 @@ def _tuner(plan: dict, root: Path, slots: int, restore: bool):
         [{"dir": str(root), "spec": spec, "learning_reports": learning, "max_t": steps,
           "trials": [{**t, "overrides": overrides[t["config"]]} for t in b]}
          for b in sweep.batches(todo, slots)])}
-    fn = tune.with_resources(lambda cfg: trainable(cfg["batch"]), {"cpu": plan["cpus_per_trial"]})
+    fn = tune.with_resources(batch_trainable, {"cpu": plan["cpus_per_trial"]})
     if restore:
         return tune.Tuner.restore(str(root / "tune"), trainable=fn, resume_errored=True)
     scheduler = None
@@ -230,7 +238,14 @@ def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> di
     """Run (or resume) the sweep's Tune experiment: timing figures of this session."""
     saved_env = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH", "RAY_TMPDIR")}
     try:
-        return _run(plan, root, address, restore)
+        stats = _run(plan, root, address, restore)
+        if restore and not stats["errors"] and _unfinished(plan, root):
+            # Tune's restore came back without some trials: run the rest in a new experiment
+            _fresh_start(root)
+            again = _run(plan, root, address, False)
+            again["wall_time_s"] = round(again["wall_time_s"] + stats["wall_time_s"], 3)
+            stats = again
+        return stats
     finally:
         for k, v in saved_env.items():
             if v is None:

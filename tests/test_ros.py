@@ -566,3 +566,23 @@ def test_drive_gives_the_race_model_the_encoders_of_each_frame(ros, tmp_path):
     without = _cem_reference(run / "model.pt", frames, sim_cfg, encoders=False)
     assert s["final_pose"] == with_enc
     assert with_enc != without
+
+
+def test_encoders_wait_for_a_frame_s_own_reading_once_stamps_match():
+    """node.Encoders: a reading stamped like its frame -- even one that comes after the frame
+    -- makes later frames wait for theirs; readings on their own clock are never waited for."""
+    import threading
+
+    from linefollow.ros.node import Encoders
+
+    enc = Encoders(wait_s=5.0)
+    assert enc.at(0.0) is None                     # nothing yet, no wait
+    enc.update(np.array([1.0, 1.0]), 0.0)          # frame 0's reading, after frame 0
+    later = threading.Timer(0.05, enc.update, (np.array([2.0, 2.0]), 0.1))
+    later.start()
+    assert enc.at(0.1).tolist() == [2.0, 2.0]      # waited for frame 1's own reading
+    other = Encoders(wait_s=5.0)
+    other.update(np.array([3.0, 3.0]), 0.013)      # its own clock
+    t0 = time.perf_counter()
+    assert other.at(0.1).tolist() == [3.0, 3.0] and other.at(0.2).tolist() == [3.0, 3.0]
+    assert time.perf_counter() - t0 < 1.0          # never waited its 5 s

@@ -132,11 +132,12 @@ class PolicyBrain:
 class Encoders:
     """The wheel speeds the encoders last reported (``sensor_msgs/JointState``).
 
-    A simulator that stamps them like the camera frames and sends them first (``ros sim``) is
-    waited for, up to ``wait_s``, so that a frame is decided on its own reading, as in-process
-    (``Frame.wheel_speeds``): once a reading came with the stamp of its frame, the next frames
-    wait for theirs. Encoders on their own clock (a real robot, Gazebo's publisher at its own
-    rate) are never waited for: the last reading is used.
+    A simulator that stamps them like the camera frames (``ros sim``, which sends them just
+    before each frame) is waited for, up to ``wait_s``, so that a frame is decided on its own
+    reading, as in-process (``Frame.wheel_speeds``): once a reading has come with the stamp of
+    a frame (before or after that frame), later frames wait for theirs. Encoders on their own
+    clock (a real robot, Gazebo's publisher at its own rate) are not waited for: the last
+    reading is used.
     """
 
     def __init__(self, wait_s: float = 0.05):
@@ -144,16 +145,19 @@ class Encoders:
         self.wait_s = wait_s
         self.speeds: np.ndarray | None = None
         self.stamp = -1.0
+        self.frame_stamp = None   # the stamp of the last frame that asked
         self.synced = False
 
     def update(self, speeds: np.ndarray, stamp: float) -> None:
         with self.cond:
             self.speeds, self.stamp = speeds, stamp
+            self.synced = self.synced or stamp == self.frame_stamp
             self.cond.notify_all()
 
     def at(self, stamp: float) -> np.ndarray | None:
         """The reading for the frame stamped ``stamp`` (None before the first one)."""
         with self.cond:
+            self.frame_stamp = stamp
             if self.synced and self.stamp < stamp:
                 self.cond.wait_for(lambda: self.stamp >= stamp, timeout=self.wait_s)
             self.synced = self.stamp == stamp

@@ -513,9 +513,10 @@ def test_synthetic_rows_show_each_line_state_or_refuse_the_width():
         synthetic_images(20)
 
 
-def _cem_reference(model: Path, frames: int, sim_cfg, encoders: bool):
+def _cem_reference(model: Path, frames: int, sim_cfg, encoders: bool, starting: int = 0):
     """The final pose of ``frames`` frames of ``model`` driven in-process as ``ros drive
-    --reset none`` drives it (a stop on the lost state), with or without encoder readings."""
+    --reset none`` drives it (a stop on the lost state), with or without encoder readings;
+    the first ``starting`` frames came while the node was starting and got a stop."""
     from linefollow import dqn
     from linefollow.perception import LOST
     from linefollow.sim import Simulator
@@ -524,7 +525,9 @@ def _cem_reference(model: Path, frames: int, sim_cfg, encoders: bool):
     policy = dqn.load_policy(model, sim_cfg)
     sim = Simulator(race_city(), 1, sim_cfg, max_steps=None)
     frame = sim.reset()
-    for _ in range(frames - 1):
+    for _ in range(starting):
+        frame = sim.step_wheels(np.zeros((1, 2)))
+    for _ in range(frames - 1 - starting):
         if not encoders:
             frame.wheel_speeds = None
         cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
@@ -562,8 +565,10 @@ def test_drive_gives_the_race_model_the_encoders_of_each_frame(ros, tmp_path):
     assert s["lockstep_timeouts"] == 0 and s["frames"] == frames, s
     assert n["joint_states"] >= frames - 1 and n["malformed_joint_states"] == 0, n
     sim_cfg = SimConfig(physics=PhysicsConfig(friction_circle=True))
-    with_enc = _cem_reference(run / "model.pt", frames, sim_cfg, encoders=True)
-    without = _cem_reference(run / "model.pt", frames, sim_cfg, encoders=False)
+    # frames that came before the node was ready were answered with a stop (node.py)
+    starting = n["not_ready"]
+    with_enc = _cem_reference(run / "model.pt", frames, sim_cfg, True, starting)
+    without = _cem_reference(run / "model.pt", frames, sim_cfg, False, starting)
     assert s["final_pose"] == with_enc
     assert with_enc != without
 

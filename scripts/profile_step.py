@@ -49,8 +49,8 @@ def _index_all(robots, eye, floor, scratch):
 @numba.njit(cache=False, nogil=True, _nrt=False)
 def _index_gather_all(robots, eye, floor, image, scratch):
     for i in range(robots.x.shape[0]):
-        K._texel_index(i, robots, eye, floor, scratch)
-        K._gather(i, eye, floor, image, scratch)
+        whole = K._texel_index(i, robots, eye, floor, scratch)
+        K._gather(i, eye, floor, image, scratch, whole)
 
 
 @numba.njit(cache=False, nogil=True, _nrt=False)

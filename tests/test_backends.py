@@ -85,10 +85,11 @@ def test_backends_agree_at_large_n_on_the_threaded_path(race_city):
 
 
 @needs_numba
-def test_backends_agree_on_another_track_and_camera(race_city):
+@pytest.mark.parametrize("width", [31, 300])   # 300: the line state counts in int64
+def test_backends_agree_on_another_track_and_camera(race_city, width):
     from linefollow.config import CameraConfig
 
-    cfg = SimConfig(camera=CameraConfig(width=31, height=3), physics=PhysicsConfig.ideal())
+    cfg = SimConfig(camera=CameraConfig(width=width, height=3), physics=PhysicsConfig.ideal())
     _run_both(race_city_inner(), 5, 200, cfg, seed=3)
 
 
@@ -154,3 +155,33 @@ def test_heading_wrap_is_the_numpy_wrap_bit_for_bit():
     th = np.concatenate([rng.uniform(-7, 7, 20000), edges])
     fast = np.array([_kernels._wrap(t) for t in th])
     assert np.array_equal(fast.view(np.int64), ((th + pi) % (2 * pi) - pi).view(np.int64))
+
+
+@needs_numba
+@pytest.mark.parametrize("width", [50, 300])
+def test_backends_agree_where_rows_leave_the_floor_or_miss_it(race_city, width):
+    """The compiled renderer's per-pixel path (rows that cross the texture's edge or have
+    pixels that hit nothing) and, at 300 pixels, its int64 line state, against numpy's."""
+    from linefollow.config import CameraConfig
+
+    from linefollow.track import Floor
+
+    cfg = SimConfig(camera=CameraConfig(width=width, height=3, clip_far=0.5, hfov=2.0))
+    # A floor of 1 m x 1 m of random greys around the start, the rest of the world beyond it.
+    start = race_city.start_poses[0]
+    grey = np.random.default_rng(4).integers(0, 178, (200, 200)).astype(np.uint8)
+    floor = Floor(grey, start.x - 0.5, start.y + 0.5, 0.005)
+    track = dataclasses.replace(race_city, floor=floor)
+    a = Simulator(track, 6, cfg, backend="numpy")
+    b = Simulator(track, 6, cfg, backend="numba")
+    poses = [Pose(start.x, start.y, 0.0), Pose(start.x + 0.3, start.y, 0.5),
+             Pose(start.x - 0.1, start.y + 0.1, 2.4), Pose(start.x - 0.2, start.y + 0.05, 1.57),
+             Pose(start.x, start.y - 0.1, -1.6), Pose(start.x + 0.1, start.y - 0.1, 3.0)]
+    fa, fb = a.reset(None, poses), b.reset(None, poses)
+    _same(a, b, fa, fb, "reset at the edges")
+    on_floor = (fa.image.reshape(6, -1) != 178).sum(axis=1)
+    assert on_floor[0] == a.camera.hits.sum()               # robot 0: only the clipped rays miss
+    assert (0 < on_floor[1:4]).all() and (on_floor[1:4] < on_floor[0]).all()  # rows cross the edge
+    for t in range(5):
+        act = np.full(6, 3)
+        _same(a, b, a.step(act), b.step(act), f"step {t}")

@@ -48,3 +48,22 @@ def test_camera_options_out_of_range_are_rejected():
         CameraConfig(width=0)
     with pytest.raises(ConfigError, match="rate"):
         CameraConfig(rate=-1.0)
+
+
+def test_the_rows_stepped_floor_points_are_the_rays_intersections():
+    """``Camera`` steps along each row from its first pixel: the floor points are those of the
+    pinhole's rays (to rounding), and the footprint stays the original's."""
+    import math
+
+    cfg = CameraConfig(width=64, height=5)
+    cam = Camera(cfg)
+    f = (cfg.width / 2) / math.tan(cfg.hfov / 2)
+    u = (np.arange(cfg.width) + 0.5 - cfg.width / 2) / f
+    v = (cfg.height / 2 - np.arange(cfg.height) - 0.5) / f
+    cp, sp = math.cos(cfg.pitch), math.sin(cfg.pitch)
+    rz = -sp + v * cp
+    t = cfg.height_above_ground / -rz
+    gx = cfg.forward_of_axle + t * (cp + v * sp)
+    gy = -t[:, None] * u[None, :]
+    assert np.allclose(cam.ground_x.reshape(cam.shape), gx[:, None], rtol=0, atol=1e-15)
+    assert np.allclose(cam.ground_y.reshape(cam.shape), gy, rtol=0, atol=1e-15)

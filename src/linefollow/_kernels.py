@@ -51,10 +51,12 @@ received command, applied command, wheel speeds; ``robot.Drivetrain``)."""
 Drive = namedtuple("Drive", "dt wheel_radius wheel_separation dynamic k h d rr nbuf p alpha "
                             "max_dw ground lat gain_r gain_l cap circle")
 Drive.__doc__ = "The drivetrain's parameters, as ``robot.Drivetrain`` names them."
-Eye = namedtuple("Eye", "ground_x ground_y hits row_start width bounds line_max lost beyond")
-Eye.__doc__ = """The camera (floor point of each pixel in the robot frame, rays that hit) and
+Eye = namedtuple("Eye", "row_x row_y0 row_dy row_all_hit hits row_start width bounds line_max "
+                        "lost beyond index")
+Eye.__doc__ = """The camera (``Camera.row_x``, ``row_y0``, ``row_dy``: where each image row meets the
+floor in the robot frame; rows whose pixels all hit the floor, pixels that hit) and
 perception (the middle row's start and width, state bounds, darkest-line grey, LOST, the grey
-beyond the floor)."""
+beyond the floor, the numbers 0-255 as uint8)."""
 Floor = namedtuple("Floor", "image x_min y_max texel")
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
@@ -312,18 +314,23 @@ def _look(i, robots, eye, floor, image, scratch):
     """Render robot i's camera into image[i] and return its line state.
 
     ``scratch`` is a row of one int64 per pixel (one per thread). Three passes, so that the
-    first (pose -> texel index, the arithmetic of ``Floor.sample``) is branch-free and
+    first (pose -> texel index, the arithmetic of ``Camera.render``) has no branch and
     vectorises; the second gathers the texels; the third reads the line state as
     ``perception.states_from_mask`` does.
     """
-    _texel_index(i, robots, eye, floor, scratch)
-    _gather(i, eye, floor, image, scratch)
+    whole = _texel_index(i, robots, eye, floor, scratch)
+    _gather(i, eye, floor, image, scratch, whole)
     return _line_state(i, eye, image)
 
 
 def _texel_index(i, robots, eye, floor, scratch):
-    """scratch[p]: the floor texel pixel p of robot i sees (row-major), -1 if none."""
-    ground_x, ground_y, hits = eye.ground_x, eye.ground_y, eye.hits
+    """scratch[p]: the floor texel pixel p of robot i sees (row-major), -1 if none; whether
+    every pixel sees one.
+
+    As ``Camera.render``: each image row's texel coordinates step from its first pixel's. When
+    both ends of a row lie on the texture, so does every pixel between them (the coordinates are
+    monotone along the row), and the pass needs no per-pixel test.
+    """
     x_min, y_max, texel = floor.x_min, floor.y_max, floor.texel
     fh, fw = floor.image.shape
     fhf = float(fh)
@@ -332,20 +339,49 @@ def _texel_index(i, robots, eye, floor, scratch):
     sy = math.sin(robots.yaw[i])
     xi = robots.x[i]
     yi = robots.y[i]
-    for p in range(ground_x.shape[0]):
-        wx = xi + cy * ground_x[p] - sy * ground_y[p]
-        wy = yi + sy * ground_x[p] + cy * ground_y[p]
-        fc = np.floor((wx - x_min) / texel)
-        fr = np.floor((y_max - wy) / texel)
-        # In float: NaN and far-off positions fail the test, as in Floor.sample.
-        inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[p]
-        scratch[p] = np.int64(fr) * fw + np.int64(fc) if inside else -1
+    width = eye.width
+    last = float(width - 1)
+    whole = True
+    for r in range(eye.row_x.shape[0]):
+        gx, gy0, dy = eye.row_x[r], eye.row_y0[r], eye.row_dy[r]
+        col0 = (xi + cy * gx - sy * gy0 - x_min) / texel
+        row0 = (y_max - (yi + sy * gx + cy * gy0)) / texel
+        dc = (-sy * dy) / texel
+        dr = (-cy * dy) / texel
+        c_a, c_b = np.floor(col0), np.floor(col0 + last * dc)
+        r_a, r_b = np.floor(row0), np.floor(row0 + last * dr)
+        base = r * width
+        if (eye.row_all_hit[r] and min(c_a, c_b) >= 0.0 and max(c_a, c_b) < fwf
+                and min(r_a, r_b) >= 0.0 and max(r_a, r_b) < fhf):
+            for p in range(width):
+                scratch[base + p] = np.int64(np.floor(row0 + p * dr) * fwf
+                                             + np.floor(col0 + p * dc))
+        else:
+            _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch)
+            whole = False
+    return whole
 
 
-def _gather(i, eye, floor, image, scratch):
-    """image[i]: the texels of scratch, the grey beyond the floor where there is none."""
+def _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch):
+    """One row of ``_texel_index`` that leaves the texture or has pixels that hit nothing:
+    each pixel tested (in float: NaN and far-off positions fail, as in ``Floor.texels``)."""
+    hits = eye.hits
+    for p in range(eye.width):
+        fc = np.floor(col0 + p * dc)
+        fr = np.floor(row0 + p * dr)
+        inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[base + p]
+        scratch[base + p] = np.int64(fr * fwf + fc) if inside else -1
+
+
+def _gather(i, eye, floor, image, scratch, whole):
+    """image[i]: the texels of scratch, the grey beyond the floor where there is none (no test
+    when the ``whole`` row lies on the floor)."""
     tex = floor.image
     flat = tex.reshape(tex.shape[0] * tex.shape[1])
+    if whole:
+        for p in range(image.shape[1]):
+            image[i, p] = flat[scratch[p]]
+        return
     for p in range(image.shape[1]):
         k = scratch[p]
         image[i, p] = flat[k] if k >= 0 else eye.beyond
@@ -353,27 +389,36 @@ def _gather(i, eye, floor, image, scratch):
 
 def _line_state(i, eye, image):
     """perception.states_from_mask of robot i's middle row."""
-    row_start, width, bounds, line_max = eye.row_start, eye.width, eye.bounds, eye.line_max
-    # The first and the last line pixel as a min and a max over the row: a loop without
-    # branches that vectorises, over a slice of the row (indices from 0: numba adds no
-    # negative-index fix-up, which stopped the vectorising). 40 -> 27 ns per robot; a scan
-    # from each side that stops at the line took 37 ns on the slice.
-    first = width
-    last = -1
+    row_start, width, bounds = eye.row_start, eye.width, eye.bounds
+    # The first line pixel and one past the last as a min and a max over the row, in uint8
+    # (``eye.index``: 0, 1, ... 255, so that the loop needs no widening: 32 pixels a vector),
+    # over a slice of the row (indices from 0: numba adds no negative-index fix-up, which stops
+    # the vectorising); the state as the number of bounds below the middle, without branches.
+    # 35 -> 15 ns per robot. Cameras over 255 pixels wide count in int64.
     row = image[i, row_start:row_start + width]
-    for q in range(width):
-        on = row[q] <= line_max
-        first = min(first, q if on else width)
-        last = max(last, q if on else -1)
-    lft = first                     # pixels left of the line (width when there is no line)
-    rgt = width - 1 - last          # and right of it (width when there is no line)
+    if width < 256:
+        idx, line_max = eye.index, np.uint8(eye.line_max)
+        first, past = np.uint8(width), np.uint8(0)
+        none_first, none_past = first, past
+        for q in range(width):
+            on = row[q] <= line_max
+            first = min(first, idx[q] if on else none_first)
+            past = max(past, idx[q + 1] if on else none_past)
+        lft = int(first)            # pixels left of the line (width when there is no line)
+        rgt = width - int(past)     # and right of it (width when there is no line)
+    else:
+        lft, last = width, -1
+        for q in range(width):
+            on = row[q] <= eye.line_max
+            lft = min(lft, q if on else width)
+            last = max(last, q if on else -1)
+        rgt = width - 1 - last
     middle = (lft + (width - rgt)) / 2.0
     st = 0
-    while st < bounds.shape[0] and middle > bounds[st]:
-        st += 1
-    if lft >= width * (99.0 / 100.0) or rgt >= width * (99.0 / 100.0):
-        st = eye.lost
-    return st
+    for b in range(bounds.shape[0]):
+        st += middle > bounds[b]
+    edge = width * (99.0 / 100.0)
+    return eye.lost if (lft >= edge) | (rgt >= edge) else st
 
 
 def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
@@ -545,6 +590,7 @@ if AVAILABLE:
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
     _project = numba.njit(inline="always", **_opts)(_project)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
+    _texel_index_tested = numba.njit(inline="always", **_opts)(_texel_index_tested)
     _texel_index = numba.njit(inline="always", **_opts)(_texel_index)
     _gather = numba.njit(inline="always", **_opts)(_gather)
     _line_state = numba.njit(inline="always", **_opts)(_line_state)

@@ -35,8 +35,20 @@ class Camera:
         t = np.where(rz < 0, cfg.height_above_ground / np.maximum(-rz, 1e-12), np.inf)
         rng = t * np.sqrt(rx * rx + ry * ry + rz * rz)  # distance along the ray
         self.hits = (rng >= cfg.clip_near) & (rng <= cfg.clip_far)
-        self.ground_x = np.where(self.hits, cfg.forward_of_axle + t * rx, 0.0).ravel()
-        self.ground_y = np.where(self.hits, t * ry, 0.0).ravel()
+        # Without roll, image row r meets the floor on a line parallel to the axle, one distance
+        # ahead, at evenly spaced points: pixel p of row r sees (row_x[r], row_y0[r] + p row_dy[r]).
+        # Renderers step along the row from these three numbers (the ray of each pixel is not
+        # intersected again), so both backends compute the same floats.
+        t_row = np.where(self.hits.any(axis=1), t[:, 0], 0.0)
+        self.row_x = np.where(t_row > 0, cfg.forward_of_axle + t_row * rx[:, 0], 0.0)
+        self.row_y0 = -t_row * u[0]
+        self.row_dy = -t_row / f
+        self.row_all_hit = self.hits.all(axis=1)
+        pixel = np.arange(cfg.width, dtype=np.float64)
+        self.ground_x = np.where(self.hits, self.row_x[:, None], 0.0).ravel()
+        self.ground_y = np.where(self.hits, self.row_y0[:, None] + pixel * self.row_dy[:, None],
+                                 0.0).ravel()
+        self._pixel = pixel
         self._hits_flat = self.hits.ravel()
 
     @property
@@ -53,11 +65,15 @@ class Camera:
                 "metres_per_pixel": per_pixel}
 
     def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        """Grey images (N, height, width) uint8 of robots at poses (N,)."""
-        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        wx = x[:, None] + c * self.ground_x - s * self.ground_y
-        wy = y[:, None] + s * self.ground_x + c * self.ground_y
-        grey = floor.sample(wx, wy)
+        """Grey images (N, height, width) uint8 of robots at poses (N,): each row stepped from
+        its first pixel's texel coordinates (``_kernels._texel_index`` computes the same)."""
+        c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
+        gx, gy0, dy = self.row_x[:, None], self.row_y0[:, None], self.row_dy[:, None]
+        col0 = (x[:, None, None] + c * gx - s * gy0 - floor.x_min) / floor.texel
+        row0 = (floor.y_max - (y[:, None, None] + s * gx + c * gy0)) / floor.texel
+        col = np.floor(col0 + self._pixel * ((-s * dy) / floor.texel))
+        row = np.floor(row0 + self._pixel * ((-c * dy) / floor.texel))
+        grey = floor.texels(row.reshape(len(x), -1), col.reshape(len(x), -1))
         if not self._hits_flat.all():
             grey = np.where(self._hits_flat, grey, np.uint8(BEYOND_ROAD))
         return grey.reshape(len(x), *self.shape)

@@ -313,20 +313,16 @@ class Simulator:
                           progress=self.progress, cross=self.cross_track, odometer=self.odometer,
                           steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
                           w=dtr.w)
-        # Pixels padded to a multiple of 4 that hit nothing: the texel index pass then runs in
-        # whole AVX2 vectors, without a scalar remainder (its entries beyond the image unread).
-        pad = -(h * w) % 4
-        eye = k.Eye(ground_x=np.append(cam.ground_x, np.zeros(pad)),
-                    ground_y=np.append(cam.ground_y, np.zeros(pad)),
-                    hits=np.append(cam.hits.ravel(), np.zeros(pad, bool)),
+        eye = k.Eye(row_x=cam.row_x, row_y0=cam.row_y0, row_dy=cam.row_dy,
+                    row_all_hit=cam.row_all_hit, hits=cam.hits.ravel().copy(),
                     row_start=(h // 2) * w, width=w,
                     bounds=w * (perception._BOUNDS_PERCENT / 100.0),
                     line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
-                    beyond=int(BEYOND_ROAD))
+                    beyond=int(BEYOND_ROAD), index=np.arange(256, dtype=np.uint8))
         tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))
-        self._scratch = np.empty((k.THREADS, h * w + pad), np.int64)   # a row per thread
+        self._scratch = np.empty((k.THREADS, h * w), np.int64)   # a row per thread
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln

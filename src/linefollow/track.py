@@ -207,11 +207,15 @@ class Floor:
 
     def sample(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Nearest-texel grey values at world positions; 178 outside the texture."""
+        return self.texels(np.floor((self.y_max - y) / self.texel),
+                           np.floor((x - self.x_min) / self.texel))
+
+    def texels(self, row: np.ndarray, col: np.ndarray) -> np.ndarray:
+        """Grey values of texels at whole-number float (row, col); 178 outside the texture
+        (NaN and far-off positions included: the bounds are tested in float)."""
         h, w = self.image.shape
-        col = np.floor((x - self.x_min) / self.texel).astype(np.int64)
-        row = np.floor((self.y_max - y) / self.texel).astype(np.int64)
         inside = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-        flat = np.where(inside, row * w + col, 0)
+        flat = np.where(inside, row * w + col, 0).astype(np.int64)
         return np.where(inside, self.image.ravel()[flat], BEYOND_ROAD).astype(np.uint8)
 
 

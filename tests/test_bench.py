@@ -6,7 +6,7 @@ import pytest
 
 from linefollow import bench, cli
 
-TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "1", "--episodes", "5",
+TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0"]
 
 
@@ -26,10 +26,9 @@ def test_bench_measures_every_figure_side_by_side(results):
         assert ("Simulator core (no env layer)", n) in rows
     one_core = rows[(bench.ONE_CORE, 4)]           # the largest size, with one numba thread
     assert one_core["note"] == "NUMBA_NUM_THREADS=1"
-    assert one_core["cartpole"] == rows[("native vector env", 4)]["cartpole"]
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
-        assert r["ratio"] == pytest.approx(r["linefollow"] / r["cartpole"])
+        assert 0 < r["ratio_low"] <= r["ratio"] <= r["ratio_high"]
     assert results["reset"]["linefollow_ms"] > 0 and results["reset"]["vector_n"] == 4
     assert results["training"]["episodes"] == 5 and results["training"]["learning_time_s"] > 0
     mem = results["memory"]
@@ -67,3 +66,21 @@ def test_bench_json_goes_to_stdout(capsys, monkeypatch):
 def test_bench_rejects_bad_options(bad, capsys):
     assert cli.main(["bench", *bad]) == 2
     assert "error" in capsys.readouterr().err
+
+
+def test_rounds_alternate_and_each_ratio_is_of_one_round(monkeypatch):
+    """Both sides of a round see the same machine: a machine that is twice as fast in every
+    other round gives the rounds' ratio, not a mix of a fast side and a slow one."""
+    order = []
+    speed = {"ours": 3.0, "peer": 6.0}
+
+    def fake_once(fn, seconds):
+        order.append(fn())
+        round_no = (len(order) - 1) // 2
+        return speed[order[-1]] * (2.0 if round_no % 2 else 1.0)
+
+    monkeypatch.setattr(bench, "_timed_once", fake_once)
+    res = bench._alternating(lambda: "ours", lambda: "peer", 0.1, 4)
+    assert order == ["ours", "peer", "peer", "ours", "ours", "peer", "peer", "ours"]
+    assert res["ratio"] == res["ratio_low"] == res["ratio_high"] == 0.5
+    assert res["linefollow"] == 4.5 and res["cartpole"] == 9.0

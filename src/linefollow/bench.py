@@ -1,11 +1,15 @@
 """``linefollow bench``: steps per second, reset time, training wall time and memory, side by side
 with Gymnasium's CartPole on the same machine, in one run.
 
-Every figure is the median of ``--repeats`` timed runs of at least ``--seconds`` each, after a
-warm-up (numba's compiled kernels come from its on-disk cache; a first-ever run compiles them in
-the warm-up). Actions are drawn uniformly at random beforehand, so episodes end often and resets
-(autoresets in the vector envs) are part of what is timed, as in RL training. The N = 4096 vector
-env runs in a child process whose peak resident memory (VmHWM) is reported.
+Every row times our env and its CartPole peer in ``--repeats`` alternating rounds (which goes
+first alternates too), each side at least ``--seconds`` a round, after a warm-up (numba's
+compiled kernels come from its on-disk cache; a first-ever run compiles them in the warm-up).
+A row reports the median rate of each side and the median of the rounds' ratios with their
+range: on a machine whose speed drifts (other jobs, a shared host) both sides of a round see
+the same machine. Actions are drawn uniformly at random beforehand, so episodes end often and
+resets (autoresets in the vector envs) are part of what is timed, as in RL training. The
+one-core row runs in a child process with one numba thread; the peak resident memory (VmHWM) of
+each vector env at N = ``--memory-n`` is measured in a child process of its own.
 
 Nothing heavy is imported at module level: ``linefollow --help`` imports this module.
 """
@@ -37,10 +41,11 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--json", action="store_true", help="print the results as JSON")
     p.add_argument("--sizes", default=",".join(map(str, DEFAULT_SIZES)), metavar="N,N,...",
                    help="vector env sizes (default: 64,1024,4096)")
-    p.add_argument("--seconds", type=float_in(0.0, 3600.0, lo_open=True), default=0.5, metavar="S",
-                   help="minimum duration of one timed run (default: 0.5)")
-    p.add_argument("--repeats", type=int_in(1, 100), default=3, metavar="K",
-                   help="timed runs per figure; the median is reported (default: 3)")
+    p.add_argument("--seconds", type=float_in(0.0, 3600.0, lo_open=True), default=0.3, metavar="S",
+                   help="minimum duration of one side of a round (default: 0.3)")
+    p.add_argument("--repeats", type=int_in(1, 100), default=5, metavar="K",
+                   help="alternating rounds per row, ours and CartPole's; medians are reported "
+                        "(default: 5)")
     p.add_argument("--episodes", type=int_in(1, 10**6), default=2000, metavar="E",
                    help="Q-learning episodes on race_city for the training time (default: 2000)")
     p.add_argument("--memory-n", type=int_in(0, MAX_N), default=MEMORY_N, metavar="N",
@@ -63,19 +68,38 @@ def add_parser(sub, name: str, help_text: str) -> None:
 # -- timing ------------------------------------------------------------------------------------
 
 
+def _timed_once(fn, seconds: float) -> float:
+    """Rate of ``fn()`` (which does some work and returns how many steps it took) over at
+    least ``seconds``."""
+    steps = 0
+    t0 = time.perf_counter()
+    while True:
+        steps += fn()
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return steps / dt
+
+
 def _timed(fn, seconds: float, repeats: int) -> float:
-    """Median rate of ``fn()``, which does some work and returns how many steps it took."""
-    rates = []
-    for _ in range(max(1, repeats)):
-        steps = 0
-        t0 = time.perf_counter()
-        while True:
-            steps += fn()
-            dt = time.perf_counter() - t0
-            if dt >= seconds:
-                break
-        rates.append(steps / dt)
-    return statistics.median(rates)
+    """Median rate of ``fn()`` over ``repeats`` runs of at least ``seconds``."""
+    return statistics.median(_timed_once(fn, seconds) for _ in range(max(1, repeats)))
+
+
+def _alternating(ours, theirs, seconds: float, repeats: int) -> dict:
+    """Our work and the peer's in alternating rounds: the median rate of each, and the median,
+    lowest and highest of the rounds' ratios (ours / theirs)."""
+    a, b = [], []
+    for k in range(max(1, repeats)):
+        if k % 2 == 0:
+            a.append(_timed_once(ours, seconds))
+            b.append(_timed_once(theirs, seconds))
+        else:
+            b.append(_timed_once(theirs, seconds))
+            a.append(_timed_once(ours, seconds))
+    ratios = [x / y for x, y in zip(a, b, strict=True)]
+    return {"linefollow": statistics.median(a), "cartpole": statistics.median(b),
+            "ratio": statistics.median(ratios), "ratio_low": min(ratios),
+            "ratio_high": max(ratios)}
 
 
 def _median_time(fn, count: int, repeats: int) -> float:
@@ -89,8 +113,9 @@ def _median_time(fn, count: int, repeats: int) -> float:
     return statistics.median(times)
 
 
-def _single_env_rate(env_id: str, seconds: float, repeats: int, **kwargs) -> float:
-    """Steps per second of one env through ``gymnasium.make`` (its default wrappers)."""
+def _single_env_work(env_id: str, **kwargs):
+    """(work, env): blocks of 1024 steps of one env through ``gymnasium.make`` (its default
+    wrappers), warmed up."""
     import gymnasium as gym
     import numpy as np
 
@@ -108,9 +133,7 @@ def _single_env_rate(env_id: str, seconds: float, repeats: int, **kwargs) -> flo
         return block
 
     work()
-    rate = _timed(work, seconds, repeats)
-    env.close()
-    return rate
+    return work, env
 
 
 def _vector_env(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs):
@@ -119,9 +142,9 @@ def _vector_env(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs)
     return gym.make_vec(env_id, num_envs=n, vectorization_mode=mode, **kwargs)
 
 
-def _vector_env_rate(env_id: str, n: int, seconds: float, repeats: int,
-                     mode: str = "vector_entry_point", **kwargs) -> float:
-    """Env-steps per second (steps x N) of a vector env with random actions and autoreset."""
+def _vector_env_work(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs):
+    """(work, envs): blocks of steps of a vector env with random actions and autoreset, counted
+    in env-steps (steps x N), warmed up."""
     import numpy as np
 
     envs = _vector_env(env_id, n, mode, **kwargs)
@@ -138,14 +161,12 @@ def _vector_env_rate(env_id: str, n: int, seconds: float, repeats: int,
         return block * n
 
     work()
-    rate = _timed(work, seconds, repeats)
-    envs.close()
-    return rate
+    return work, envs
 
 
-def _sim_rate(n: int, seconds: float, repeats: int, backend: str | None = None,
-              ideal: bool = False) -> float:
-    """Robot-steps per second of the bare ``Simulator`` core, lost robots reset each step."""
+def _sim_work(n: int, ideal: bool = False):
+    """(work, None): blocks of steps of the bare ``Simulator`` core, lost robots reset each step,
+    counted in robot-steps, warmed up."""
     import numpy as np
 
     from .config import PhysicsConfig, SimConfig
@@ -153,7 +174,7 @@ def _sim_rate(n: int, seconds: float, repeats: int, backend: str | None = None,
     from .track import race_city
 
     cfg = SimConfig(physics=PhysicsConfig.ideal()) if ideal else SimConfig()
-    sim = Simulator(race_city(), n, cfg, backend=backend)
+    sim = Simulator(race_city(), n, cfg)
     sim.reset()
     rng = np.random.default_rng(0)
     batches = [rng.integers(0, 7, size=n) for _ in range(16)]
@@ -170,7 +191,18 @@ def _sim_rate(n: int, seconds: float, repeats: int, backend: str | None = None,
         return block * n
 
     work()
-    return _timed(work, seconds, repeats)
+    return work, None
+
+
+def _pair(ours: tuple, theirs: tuple, t: tuple) -> dict:
+    """``_alternating`` of two (work, env) pairs built by the ``_*_work`` functions, then both
+    envs closed."""
+    try:
+        return _alternating(ours[0], theirs[0], *t)
+    finally:
+        for _, env in (ours, theirs):
+            if env is not None:
+                env.close()
 
 
 def _ideal_kwargs() -> dict:
@@ -209,7 +241,9 @@ def _vm_rss_mb() -> float | None:
 
 
 def _child(spec_json: str) -> None:
-    """Run one vector-env benchmark and print rate and memory as JSON (called in a subprocess)."""
+    """One vector-env benchmark in a subprocess, printed as JSON: with ``pair``, our env against
+    CartPoleVectorEnv in alternating rounds (the one-core row); else the peak memory of one env
+    (``env``) after stepping it."""
     spec = json.loads(spec_json)
     import gymnasium  # noqa: F401  (the baseline includes the imports)
     import numpy  # noqa: F401
@@ -219,16 +253,23 @@ def _child(spec_json: str) -> None:
 
         from . import sim  # noqa: F401
     base = _vm_rss_mb()
-    kwargs = _ideal_kwargs() if spec.get("ideal") else {}
-    rate = _vector_env_rate(spec["env"], spec["n"], spec["seconds"], spec["repeats"], **kwargs)
-    print(json.dumps({"rate": rate, "peak_rss_mb": _vm_hwm_mb(), "baseline_rss_mb": base}))
+    t = (spec["seconds"], spec["repeats"])
+    if spec.get("pair"):
+        res = _pair(_vector_env_work(ENV_ID, spec["n"]), _vector_env_work(CARTPOLE_ID, spec["n"]),
+                    t)
+    else:
+        work, envs = _vector_env_work(spec["env"], spec["n"])
+        res = {"rate": _timed(work, *t)}
+        envs.close()
+    res.update(peak_rss_mb=_vm_hwm_mb(), baseline_rss_mb=base)
+    print(json.dumps(res))
 
 
-def _in_child(env_id: str, n: int, seconds: float, repeats: int, ideal: bool = False,
+def _in_child(env_id: str, n: int, seconds: float, repeats: int, pair: bool = False,
               one_core: bool = False) -> dict:
     """``_child`` in a fresh process; ``one_core``: with one numba thread (NUMBA_NUM_THREADS=1)."""
     spec = json.dumps({"env": env_id, "n": n, "seconds": seconds, "repeats": repeats,
-                       "ideal": ideal})
+                       "pair": pair})
     code = "import sys, linefollow.bench as b; b._child(sys.argv[1])"
     env = dict(os.environ)
     if one_core:
@@ -266,7 +307,7 @@ def _load() -> list[float]:
 ONE_CORE = "native vector env, one core"
 
 
-def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episodes: int = 2000,
+def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
             ros: bool = True, sb3_n: int = 0) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
@@ -282,20 +323,25 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.5, repeats: int = 3, episode
     t = (seconds, repeats)
     _single_env_rows(row, t, ideal, sync_n, say)
     say("native vector envs ...")
-    res["memory"] = _vector_rows(row, sizes, t, memory_n)
+    for n in sizes:
+        row("native vector env", n, _pair(_vector_env_work(ENV_ID, n),
+                                          _vector_env_work(CARTPOLE_ID, n), t))
     say("native vector env on one core (NUMBA_NUM_THREADS=1) ...")
     n = max(sizes)
-    row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, one_core=True)["rate"],
-        _cartpole_of(res["rows"], n), "NUMBA_NUM_THREADS=1")
+    row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, pair=True, one_core=True),
+        "NUMBA_NUM_THREADS=1")
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,
-                _vector_env_rate(ENV_ID, n, seconds, repeats, **_ideal_kwargs()),
-                _cartpole_of(res["rows"], n), "PhysicsConfig.ideal()")
+                _pair(_vector_env_work(ENV_ID, n, **_ideal_kwargs()),
+                      _vector_env_work(CARTPOLE_ID, n), t), "PhysicsConfig.ideal()")
     say("simulator core ...")
     for n in sizes:
-        row("Simulator core (no env layer)", n, _sim_rate(n, seconds, repeats),
-            _cartpole_of(res["rows"], n), "default PhysicsConfig")
+        row("Simulator core (no env layer)", n,
+            _pair(_sim_work(n), _vector_env_work(CARTPOLE_ID, n), t), "default PhysicsConfig")
+    if memory_n:
+        say(f"peak memory, N = {memory_n} ...")
+        res["memory"] = _memory(memory_n, (min(seconds, 0.2), 1))
     say("reset ...")
     res["reset"] = _reset_times(repeats, max(sizes))
     say(f"Q-learning, {episodes} episodes ...")
@@ -324,60 +370,43 @@ def _header(seconds: float, repeats: int) -> dict:
 
 
 def _row_adder(rows: list, say):
-    """``row(what, n, ours, cartpole, note)``: one result with its ratio, logged."""
-    def row(what: str, n: int, ours: float | None, cartpole: float | None, note: str = "") -> None:
-        r = {"what": what, "n": n, "linefollow": ours, "cartpole": cartpole, "note": note}
-        r["ratio"] = (ours / cartpole) if ours and cartpole else None
+    """``row(what, n, pair, note)``: one result of ``_alternating`` (rates, ratio and its range
+    over the rounds), logged."""
+    def row(what: str, n: int, pair: dict, note: str = "") -> None:
+        r = {"what": what, "n": n, "note": note, **{k: pair[k] for k in PAIR_KEYS}}
         rows.append(r)
-        say(f"  {what} N={n}: linefollow {_rate(ours)}, CartPole {_rate(cartpole)}")
+        say(f"  {what} N={n}: linefollow {_rate(r['linefollow'])}, CartPole "
+            f"{_rate(r['cartpole'])}, ratio {_ratio(r['ratio'])}")
 
     return row
 
 
-def _cartpole_of(rows: list, n: int) -> float:
-    """CartPoleVectorEnv's rate at N = n, measured in this run's native vector env rows."""
-    return next(r["cartpole"] for r in rows if r["what"] == "native vector env" and r["n"] == n)
+PAIR_KEYS = ("linefollow", "cartpole", "ratio", "ratio_low", "ratio_high")
 
 
 def _single_env_rows(row, t: tuple, ideal: bool, sync_n: int, say) -> None:
     """One env through ``gymnasium.make`` (also the kinematic robot), and SyncVectorEnv."""
     say("one env through gymnasium.make ...")
-    cp = _single_env_rate(CARTPOLE_ID, *t)
-    row("gymnasium.make (default wrappers)", 1, _single_env_rate(ENV_ID, *t), cp)
+    row("gymnasium.make (default wrappers)", 1,
+        _pair(_single_env_work(ENV_ID), _single_env_work(CARTPOLE_ID), t))
     if ideal:
         row("gymnasium.make, kinematic robot", 1,
-            _single_env_rate(ENV_ID, *t, **_ideal_kwargs()), cp, "PhysicsConfig.ideal()")
+            _pair(_single_env_work(ENV_ID, **_ideal_kwargs()), _single_env_work(CARTPOLE_ID), t),
+            "PhysicsConfig.ideal()")
     if sync_n:
         say("SyncVectorEnv ...")
-        row("SyncVectorEnv", sync_n, _vector_env_rate(ENV_ID, sync_n, *t, mode="sync"),
-            _vector_env_rate(CARTPOLE_ID, sync_n, *t, mode="sync"))
+        row("SyncVectorEnv", sync_n, _pair(_vector_env_work(ENV_ID, sync_n, mode="sync"),
+                                           _vector_env_work(CARTPOLE_ID, sync_n, mode="sync"), t))
 
 
-def _vector_rows(row, sizes, t: tuple, memory_n: int) -> dict | None:
-    """Native vector envs against CartPoleVectorEnv; N = ``memory_n`` in child processes, whose
-    peak memory is returned (measured separately when ``memory_n`` is not one of the sizes)."""
-    mem = None
-    for n in sizes:
-        if n == memory_n:
-            ours, cp, mem = _memory_pair(n, t)
-        else:
-            ours = _vector_env_rate(ENV_ID, n, *t)
-            cp = _vector_env_rate(CARTPOLE_ID, n, *t)
-        row("native vector env", n, ours, cp)
-    if memory_n and mem is None:
-        mem = _memory_pair(memory_n, t)[2]
-    return mem
-
-
-def _memory_pair(n: int, t: tuple):
-    """Both vector envs at N = n in child processes: (our rate, CartPole's, memory)."""
+def _memory(n: int, t: tuple) -> dict:
+    """Peak memory of each vector env at N = n, each stepped in a child process of its own."""
     child = _in_child(ENV_ID, n, *t)
     cp_child = _in_child(CARTPOLE_ID, n, *t)
-    mem = {"n": n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
-           "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
-           "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
-           "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
-    return child["rate"], cp_child["rate"], mem
+    return {"n": n, "linefollow_peak_rss_mb": child["peak_rss_mb"],
+            "linefollow_baseline_rss_mb": child["baseline_rss_mb"],
+            "cartpole_peak_rss_mb": cp_child["peak_rss_mb"],
+            "cartpole_baseline_rss_mb": cp_child["baseline_rss_mb"]}
 
 
 def _reset_times(repeats: int, n: int) -> dict:
@@ -450,13 +479,21 @@ def _rate(r: float | None) -> str:
     return f"{r:.0f}"
 
 
+def _ratio(r: float | None) -> str:
+    if r is None:
+        return "-"
+    return f"{r:.2f}x" if r >= 1 else f"1/{1 / r:.1f}"
+
+
 def table(res: dict) -> str:
     """The results as a Markdown table plus reset, training and memory lines."""
-    lines = ["| benchmark | N | linefollow steps/s | CartPole steps/s | linefollow / CartPole |",
+    lines = ["| benchmark | N | linefollow steps/s | CartPole steps/s | linefollow / CartPole "
+             "(rounds: lowest to highest) |",
              "|---|---:|---:|---:|---:|"]
     for r in res["rows"]:
-        ratio = "-" if r["ratio"] is None else (
-            f"{r['ratio']:.2f}x" if r["ratio"] >= 1 else f"1/{1 / r['ratio']:.1f}")
+        ratio = _ratio(r["ratio"])
+        if r.get("ratio_low") is not None:
+            ratio += f" ({_ratio(r['ratio_low'])} to {_ratio(r['ratio_high'])})"
         what = r["what"] + (f" ({r['note']})" if r["note"] else "")
         lines.append(f"| {what} | {r['n']} | {_rate(r['linefollow'])} | {_rate(r['cartpole'])} "
                      f"| {ratio} |")

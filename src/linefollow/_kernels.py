@@ -585,7 +585,9 @@ if AVAILABLE:
     _wrap = numba.njit(inline="always", **_opts)(_wrap)
     _slots = numba.njit(inline="always", **_opts)(_slots)
     _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
-    _drive_dynamic = numba.njit(**_opts)(_drive_dynamic)
+    # Inlined like the rest: called, it read the drivetrain's parameters again for every robot
+    # (drivetrain 122 -> 85 ns per robot; each kernel that drives now compiles it, about 8 s).
+    _drive_dynamic = numba.njit(inline="always", **_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
     _project = numba.njit(inline="always", **_opts)(_project)

@@ -60,8 +60,9 @@ class Observation:
 
     def reset(self, idx, frame) -> None:
         self.frame = frame
-        self.wheels[idx] = 0.0 if frame.wheel_speeds is None else frame.wheel_speeds[idx]
-        self.peak[idx] = 0.0
+        if self.wheel_max is not None:   # else step() keeps neither (both stay 0)
+            self.wheels[idx] = 0.0 if frame.wheel_speeds is None else frame.wheel_speeds[idx]
+            self.peak[idx] = 0.0
 
     def step(self, frame, wheels: np.ndarray) -> None:
         """``wheels``: the speeds commanded in the step, used only when the frame has no
@@ -242,7 +243,7 @@ class ActionMode:
             raise ValueError(f"actions must be {self.n} whole number(s) 0-{self.size - 1}, "
                              f"got {actions!r}")
         a = raw.astype(np.int64).reshape(self.n)
-        if a.min() < 0 or a.max() >= self.size:
+        if (a.view(np.uint64) >= self.size).any():   # one pass: negatives wrap to >= 2^63
             raise ValueError(f"actions must be 0-{self.size - 1}, got {actions}")
         return a
 

@@ -179,7 +179,9 @@ class Simulator:
             self._starts = _kernels.Start(x=np.zeros(n), y=np.zeros(n), yaw=np.zeros(n),
                                           s_near=np.zeros(n), cross=np.zeros(n),
                                           seg=np.zeros(n, dtype=np.int64))
-        if len(idx):
+            self._set_starts(np.arange(n), None)
+            self._starts_default = True     # every robot restarts at the default start
+        if len(idx) and (poses is not None or not self._starts_default):
             self._set_starts(idx, poses)
         limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
         out = self._out()
@@ -193,6 +195,7 @@ class Simulator:
     def _set_starts(self, idx: np.ndarray, poses: list[Pose] | None) -> None:
         """Where robots ``idx`` restart in ``step_autoreset``, and its projection (as ``reset``)."""
         xs, ys, yaws = self._start_arrays(poses, len(idx))
+        self._starts_default = False
         st = self._starts
         st.x[idx], st.y[idx], st.yaw[idx] = xs, ys, yaws
         st.s_near[idx], st.cross[idx], st.seg[idx] = self._locate(xs, ys, len(idx))
@@ -322,7 +325,10 @@ class Simulator:
         tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))
-        self._scratch = np.empty((k.THREADS, h * w), np.int64)   # a row per thread
+        # A row per thread, padded so that two threads' rows never share a cache line (each
+        # thread writes its row at every pixel).
+        row = -(-(h * w) // 8) * 8 + 8
+        self._scratch = np.empty((k.THREADS, row), np.int64)
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln

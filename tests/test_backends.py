@@ -163,7 +163,6 @@ def test_backends_agree_where_rows_leave_the_floor_or_miss_it(race_city, width):
     """The compiled renderer's per-pixel path (rows that cross the texture's edge or have
     pixels that hit nothing) and, at 300 pixels, its int64 line state, against numpy's."""
     from linefollow.config import CameraConfig
-
     from linefollow.track import Floor
 
     cfg = SimConfig(camera=CameraConfig(width=width, height=3, clip_far=0.5, hfov=2.0))

@@ -44,10 +44,11 @@ THREADS = max(1, numba.config.NUMBA_NUM_THREADS if numba is not None else 1)
 # The kernels' arguments by name. Drive is a separate argument, not a field of Robots: numba's
 # parallel loop cannot take a tuple nested in a tuple.
 Robots = namedtuple("Robots", "x y yaw seg s_near progress cross odometer steps "
-                              "buf recv applied w")
+                              "buf recv applied w seen_yaw seen_sin seen_cos")
 Robots.__doc__ = """Arrays over robots: pose, line tracking (segment hint, arc length of the nearest
-point, progress, cross-track), odometer, steps, and the drivetrain's state (queued commands,
-received command, applied command, wheel speeds; ``robot.Drivetrain``)."""
+point, progress, cross-track), odometer, steps, the drivetrain's state (queued commands,
+received command, applied command, wheel speeds; ``robot.Drivetrain``), and the heading the
+camera last looked along with its sine and cosine (``_heading``)."""
 Drive = namedtuple("Drive", "dt wheel_radius wheel_separation dynamic k h d rr nbuf p alpha "
                             "max_dw ground lat gain_r gain_l cap circle")
 Drive.__doc__ = "The drivetrain's parameters, as ``robot.Drivetrain`` names them."
@@ -134,7 +135,7 @@ def _drive_dynamic(i, right, left, robots, drive):
     a0, a1 = applied[i, 0], applied[i, 1]
     w0, w1 = w[i, 0], w[i, 1]
     xi, yi, th, odo = x[i], y[i], yaw[i], odometer[i]
-    s0, c0 = math.sin(th), math.cos(th)
+    s0, c0 = _heading(i, th, robots)
     pv, pw, cnt = 0.0, 0.0, 0           # the pending arc: (pv, pw) for cnt sub-steps
     read = rr if m >= d else k          # the sub-step that receives a queued command
     j = 0
@@ -186,6 +187,16 @@ def _wheel_substep(w0, w1, a0, a1, drive):
     if abs(v * omega) > lat:
         omega = math.copysign(lat / abs(v), omega)
     return n0, n1, v, omega
+
+
+def _heading(i, th, robots):
+    """(sin th, cos th) of robot i, from what the camera computed for the same heading when it
+    looked last (the frame's drive starts where the last frame's look ended), else anew: the
+    same numbers either way. Any change of the heading in between (a reset, a new pose) fails
+    the exact comparison; a NaN never compares equal."""
+    if robots.seen_yaw[i] == th:
+        return robots.seen_sin[i], robots.seen_cos[i]
+    return math.sin(th), math.cos(th)
 
 
 def _slots(m, nbuf, d, k, p):
@@ -335,8 +346,12 @@ def _texel_index(i, robots, eye, floor, scratch):
     fh, fw = floor.image.shape
     fhf = float(fh)
     fwf = float(fw)
-    cy = math.cos(robots.yaw[i])
-    sy = math.sin(robots.yaw[i])
+    yaw = robots.yaw[i]
+    sy = math.sin(yaw)
+    cy = math.cos(yaw)
+    robots.seen_yaw[i] = yaw        # the next frame's drive starts from them (``_heading``)
+    robots.seen_sin[i] = sy
+    robots.seen_cos[i] = cy
     xi = robots.x[i]
     yi = robots.y[i]
     width = eye.width
@@ -584,6 +599,7 @@ if AVAILABLE:
     _grip = numba.njit(inline="always", **_opts)(_grip)
     _wrap = numba.njit(inline="always", **_opts)(_wrap)
     _slots = numba.njit(inline="always", **_opts)(_slots)
+    _heading = numba.njit(inline="always", **_opts)(_heading)
     _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
     # Inlined like the rest: called, it read the drivetrain's parameters again for every robot
     # (drivetrain 122 -> 85 ns per robot; each kernel that drives now compiles it, about 8 s).

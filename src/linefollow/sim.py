@@ -315,7 +315,8 @@ class Simulator:
         robots = k.Robots(x=self.x, y=self.y, yaw=self.yaw, seg=self._seg, s_near=self._s,
                           progress=self.progress, cross=self.cross_track, odometer=self.odometer,
                           steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
-                          w=dtr.w)
+                          w=dtr.w, seen_yaw=np.full(self.n, np.nan), seen_sin=np.zeros(self.n),
+                          seen_cos=np.zeros(self.n))
         eye = k.Eye(row_x=cam.row_x, row_y0=cam.row_y0, row_dy=cam.row_dy,
                     row_all_hit=cam.row_all_hit, hits=cam.hits.ravel().copy(),
                     row_start=(h // 2) * w, width=w,

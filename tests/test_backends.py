@@ -184,3 +184,17 @@ def test_backends_agree_where_rows_leave_the_floor_or_miss_it(race_city, width):
     for t in range(5):
         act = np.full(6, 3)
         _same(a, b, a.step(act), b.step(act), f"step {t}")
+
+
+@needs_numba
+def test_a_heading_changed_without_a_look_drives_from_the_new_heading(race_city):
+    """The compiled drive reuses the sine and cosine of the last look's heading only for that
+    very heading: a pose written straight into the arrays between frames is driven from."""
+    a = Simulator(race_city, 3, backend="numpy")
+    b = Simulator(race_city, 3, backend="numba")
+    _same(a, b, a.reset(), b.reset(), "reset")
+    for sim in (a, b):
+        sim.yaw[:] += np.array([0.3, -0.2, 1.0])
+    for t in range(3):
+        act = np.array([3, 0, 6])
+        _same(a, b, a.step(act), b.step(act), f"step {t}")

@@ -198,3 +198,23 @@ def test_a_heading_changed_without_a_look_drives_from_the_new_heading(race_city)
     for t in range(3):
         act = np.array([3, 0, 6])
         _same(a, b, a.step(act), b.step(act), f"step {t}")
+
+
+def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
+    """The loop-or-threads choice: threads until their steps take THREADS_MARGIN times a
+    loop's, the other path re-tried every PROBE_EVERY steps, timings smoothed."""
+    from linefollow import sim as simmod
+
+    sim = Simulator(race_city, 1, backend="numpy")
+
+    def choices(serial, threads, steps=2 * simmod.PROBE_EVERY):
+        sim._pace, sim._probes = [serial, threads], 0
+        return [sim._use_threads() for _ in range(steps)]
+
+    noisy = choices(1.0, 1.1)               # a little slower now: still threads, probing the loop
+    assert noisy.count(False) == 2 and not noisy[simmod.PROBE_EVERY - 1]
+    slow = choices(1.0, 2.0)                # another process holds a core: the loop
+    assert slow.count(True) == 2 and slow[simmod.PROBE_EVERY - 1]
+    sim._pace = [1.0, 2.0]
+    sim._clock(1, 0.5)                      # one fast threaded step moves the estimate
+    assert sim._pace[1] == pytest.approx(0.7 * 2.0 + 0.3 * 0.5)

@@ -45,6 +45,10 @@ _NO_LIMIT = np.iinfo(np.int64).max
 # numba's default threading layer must not be entered by two threads at once: a step that finds
 # it busy (another thread's simulator is stepping in parallel) runs serially instead.
 _PARALLEL = threading.Lock()
+# The choice between one loop and threads (Simulator._use_threads): threads stay until their
+# steps take this many times a loop's; the other path is timed again every PROBE_EVERY steps.
+THREADS_MARGIN = 1.25
+PROBE_EVERY = 64
 
 
 class Simulator:
@@ -398,20 +402,24 @@ class Simulator:
         """Threads or one loop, whichever the last steps found faster (same results either way).
 
         Threads win on idle cores and lose badly when another process holds a core (each step
-        then waits for the scheduler), so both are timed and the slower is re-tried now and then.
+        then waits for the scheduler), so both are timed and the other is re-tried now and
+        then. Threads stay in use until they are ``THREADS_MARGIN`` times slower than the loop:
+        on a shared host single threaded steps are often slow for a moment, and switching on
+        such noise ran a third of the steps serially (877 of 3000 in one run here).
         """
         serial, threads = self._pace
         self._probes += 1
         if threads is None or serial is None:
             return serial is not None
-        if self._probes % 64 == 0:
-            return threads > serial      # re-try the one not in use
-        return threads <= serial
+        favour = threads <= serial * THREADS_MARGIN
+        if self._probes % PROBE_EVERY == 0:
+            return not favour            # re-try the one not in use
+        return favour
 
     def _clock(self, k: int, dt: float) -> None:
+        """A step's duration into the running estimate of its path (0: one loop, 1: threads)."""
         old = self._pace[k]
-        favoured = old is not None and (self._probes % 64 != 0)
-        self._pace[k] = 0.7 * old + 0.3 * dt if favoured else dt
+        self._pace[k] = dt if old is None else 0.7 * old + 0.3 * dt
 
     # -- measurements ------------------------------------------------------------------------
 

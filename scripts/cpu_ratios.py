@@ -21,61 +21,28 @@ import os
 import statistics
 import time
 
-import gymnasium as gym
-import numpy as np
-
 import linefollow  # noqa: F401  (registers linefollow/LineFollow-v0)
+from linefollow import bench
 
-OURS = "linefollow/LineFollow-v0"
-
-
-def _single(env_id: str):
-    """One block of 1024 steps of one env through gymnasium.make: (step block, steps)."""
-    env = gym.make(env_id)
-    env.reset(seed=0)
-    acts = np.random.default_rng(0).integers(0, env.action_space.n, size=1024).tolist()
-
-    def block():
-        for a in acts:
-            _, _, term, trunc, _ = env.step(a)
-            if term or trunc:
-                env.reset()
-
-    return block, len(acts)
+OURS = bench.ENV_ID
 
 
-def _vector(env_id: str, n: int):
-    """One step of a vector env of n: (step, env-steps)."""
-    envs = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point")
-    envs.reset(seed=0)
-    rng = np.random.default_rng(0)
-    batches = [rng.integers(0, envs.single_action_space.n, size=n) for _ in range(16)]
-    k = [0]
-
-    def one():
-        envs.step(batches[k[0] % 16])
-        k[0] += 1
-
-    return one, n
-
-
-def _slice_rate(step, per: int, seconds: float, clock) -> float:
+def _slice_rate(work, seconds: float, clock) -> float:
+    """Steps per second of ``work()`` (which returns the steps it took) over ``seconds``."""
     t0 = clock()
     k = 0
     while clock() - t0 < seconds:
-        step()
-        k += per
+        k += work()
     return k / (clock() - t0)
 
 
 def interleaved(ours, theirs, rounds: int, seconds: float, clock) -> dict:
-    """Rates of two (step, per) pairs in alternating slices: medians and per-round ratios."""
-    for step, _ in (ours, theirs):
-        step()                                   # warm-up (compilation, first reset)
+    """Rates of two works (``bench._*_work``: warmed up, each call returns its steps) in
+    alternating slices: medians and per-round ratios."""
     a, b = [], []
     for r in range(rounds):
         pair = (ours, theirs) if r % 2 == 0 else (theirs, ours)
-        rates = [_slice_rate(step, per, seconds, clock) for step, per in pair]
+        rates = [_slice_rate(work, seconds, clock) for work in pair]
         if r % 2:
             rates.reverse()
         a.append(rates[0])
@@ -105,9 +72,11 @@ def main() -> None:
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset)')}, clock {a.clock}, "
           f"{a.rounds} rounds of {a.slice} s slices, load average {os.getloadavg()}")
     if not a.no_single:
-        res = interleaved(_single(OURS), _single("CartPole-v1"), a.rounds, a.slice, clock)
+        res = interleaved(bench._single_env_work(OURS)[0],
+                          bench._single_env_work(bench.CARTPOLE_ID)[0], a.rounds, a.slice, clock)
         _say("gymnasium.make", res, 1e3, f"k steps {per}")
-    res = interleaved(_vector(OURS, a.n), _vector("CartPole-v1", a.n), a.rounds, a.slice, clock)
+    res = interleaved(bench._vector_env_work(OURS, a.n)[0],
+                      bench._vector_env_work(bench.CARTPOLE_ID, a.n)[0], a.rounds, a.slice, clock)
     _say(f"vector env N = {a.n}", res, 1e6, f"M env-steps {per}")
 
 

@@ -6,7 +6,8 @@ process, timed in alternating slices: a before/after that a drifting machine kee
 OLD_CHECKOUT is a folder holding an older ``src/linefollow`` (``git worktree add --detach DIR
 COMMIT``). Its package is copied to a temporary folder as ``linefollow_old`` (the core modules
 import each other relatively), so both codes run side by side. Each round times the three envs
-one after the other for ``--slice`` seconds each, in a rotating order; the figures are medians
+one after the other for at least ``--slice`` seconds each (``bench._timed_once`` of
+``bench._stepping``, the bench's own work), in a rotating order; the figures are medians
 over the rounds of each rate and of each round's ratios. ``--clock cpu`` (default) counts the
 CPU time of the measuring thread (set NUMBA_NUM_THREADS=1: one thread); ``--clock wall`` counts
 wall time, for two threads. Random actions, autoresets included, as in ``make bench``.
@@ -24,7 +25,6 @@ import tempfile
 import time
 
 import gymnasium as gym
-import numpy as np
 
 
 def _load_old(checkout: str, tmp: str):
@@ -37,29 +37,6 @@ def _load_old(checkout: str, tmp: str):
     return importlib.import_module("linefollow_old.env").LineFollowVectorEnv
 
 
-def _stepper(envs, n: int):
-    envs.reset(seed=0)
-    rng = np.random.default_rng(0)
-    batches = [rng.integers(0, envs.single_action_space.n, size=n) for _ in range(16)]
-    k = [0]
-
-    def step():
-        envs.step(batches[k[0] % 16])
-        k[0] += 1
-
-    step()
-    return step
-
-
-def _slice(step, n: int, seconds: float, clock) -> float:
-    t0 = clock()
-    count = 0
-    while clock() - t0 < seconds:
-        step()
-        count += n
-    return count / (clock() - t0)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("old", help="an older checkout (its src/linefollow)")
@@ -69,19 +46,20 @@ def main() -> None:
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     a = ap.parse_args()
     clock = time.thread_time if a.clock == "cpu" else time.perf_counter
+    from linefollow import bench
     from linefollow.env import LineFollowVectorEnv
 
     with tempfile.TemporaryDirectory() as tmp:
         old_env = _load_old(a.old, tmp)
         cart = gym.make_vec("CartPole-v1", num_envs=a.n, vectorization_mode="vector_entry_point")
-        steps = {"new": _stepper(LineFollowVectorEnv(a.n), a.n),
-                 "old": _stepper(old_env(a.n), a.n),
-                 "cartpole": _stepper(cart, a.n)}
-        rates = {k: [] for k in steps}
-        names = list(steps)
+        works = {"new": bench._stepping(LineFollowVectorEnv(a.n), a.n),
+                 "old": bench._stepping(old_env(a.n), a.n),
+                 "cartpole": bench._stepping(cart, a.n)}
+        rates = {k: [] for k in works}
+        names = list(works)
         for r in range(a.rounds):
             for name in names[r % 3:] + names[:r % 3]:
-                rates[name].append(_slice(steps[name], a.n, a.slice, clock))
+                rates[name].append(bench._timed_once(works[name], a.slice, clock))
     unit = "per CPU-s" if a.clock == "cpu" else "per s"
     print(f"N = {a.n}, clock {a.clock}, NUMBA_NUM_THREADS="
           f"{os.environ.get('NUMBA_NUM_THREADS', '(unset)')}, {a.rounds} rounds, load average "

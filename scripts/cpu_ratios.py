@@ -4,21 +4,18 @@ machine keeps.
     NUMBA_NUM_THREADS=1 .venv/bin/python scripts/cpu_ratios.py [--n 4096] [--rounds 15]
     .venv/bin/python scripts/cpu_ratios.py --clock wall      # both cores, wall clock
 
-``make bench`` times each side for a while and then the other. On a machine whose speed drifts
-(other jobs, a shared host: here the same code's rate moved by 2 x within minutes) the two
-sides then see different machines. This script times ours and CartPole's in alternating slices
-of ``--slice`` seconds (which goes first alternates too), so that both see the same machine,
-and reports the median of the per-round ratios with their range. ``--clock cpu`` (default)
-counts the CPU time of the measuring thread (``time.thread_time``), meant for one thread:
-set NUMBA_NUM_THREADS=1; ``--clock wall`` counts wall time, for the two-core figure. Random
-actions, (auto)resets included, as in ``make bench``.
+``make bench``'s alternating rounds (``bench._alternating``: ours and CartPole's in turn, which
+goes first alternating too, the median of the per-round ratios with their range), with more
+rounds and a choice of clock: ``--clock cpu`` (default) counts the CPU time of the measuring
+thread (``time.thread_time``), which other processes' load distorts less, and is meant for one
+thread: set NUMBA_NUM_THREADS=1; ``--clock wall`` counts wall time, for the two-core figure.
+Random actions, (auto)resets included, as in ``make bench``.
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import statistics
 import time
 
 import linefollow  # noqa: F401  (registers linefollow/LineFollow-v0)
@@ -27,36 +24,13 @@ from linefollow import bench
 OURS = bench.ENV_ID
 
 
-def _slice_rate(work, seconds: float, clock) -> float:
-    """Steps per second of ``work()`` (which returns the steps it took) over ``seconds``."""
-    t0 = clock()
-    k = 0
-    while clock() - t0 < seconds:
-        k += work()
-    return k / (clock() - t0)
-
-
-def interleaved(ours, theirs, rounds: int, seconds: float, clock) -> dict:
-    """Rates of two works (``bench._*_work``: warmed up, each call returns its steps) in
-    alternating slices: medians and per-round ratios."""
-    a, b = [], []
-    for r in range(rounds):
-        pair = (ours, theirs) if r % 2 == 0 else (theirs, ours)
-        rates = [_slice_rate(work, seconds, clock) for work in pair]
-        if r % 2:
-            rates.reverse()
-        a.append(rates[0])
-        b.append(rates[1])
-    ratio = [x / y for x, y in zip(a, b, strict=True)]
-    return {"ours": statistics.median(a), "theirs": statistics.median(b),
-            "ratio": statistics.median(ratio), "low": min(ratio), "high": max(ratio)}
-
-
 def _say(what: str, res: dict, unit: float, suffix: str) -> None:
+    """One line of ``bench._alternating``'s result."""
     r = res["ratio"]
     fmt = (lambda x: f"{x:.2f} x") if r >= 1 else (lambda x: f"1/{1 / x:.2f}")
-    print(f"{what}: {res['ours'] / unit:.2f} {suffix}, CartPole {res['theirs'] / unit:.2f} {suffix.split()[0]}: "
-          f"median ratio {fmt(r)} (rounds {fmt(res['low'])} to {fmt(res['high'])})")
+    print(f"{what}: {res['linefollow'] / unit:.2f} {suffix}, CartPole "
+          f"{res['cartpole'] / unit:.2f} {suffix.split()[0]}: median ratio {fmt(r)} "
+          f"(rounds {fmt(res['ratio_low'])} to {fmt(res['ratio_high'])})")
 
 
 def main() -> None:
@@ -72,11 +46,13 @@ def main() -> None:
     print(f"NUMBA_NUM_THREADS={os.environ.get('NUMBA_NUM_THREADS', '(unset)')}, clock {a.clock}, "
           f"{a.rounds} rounds of {a.slice} s slices, load average {os.getloadavg()}")
     if not a.no_single:
-        res = interleaved(bench._single_env_work(OURS)[0],
-                          bench._single_env_work(bench.CARTPOLE_ID)[0], a.rounds, a.slice, clock)
+        res = bench._alternating(bench._single_env_work(OURS)[0],
+                                 bench._single_env_work(bench.CARTPOLE_ID)[0], a.slice, a.rounds,
+                                 clock)
         _say("gymnasium.make", res, 1e3, f"k steps {per}")
-    res = interleaved(bench._vector_env_work(OURS, a.n)[0],
-                      bench._vector_env_work(bench.CARTPOLE_ID, a.n)[0], a.rounds, a.slice, clock)
+    res = bench._alternating(bench._vector_env_work(OURS, a.n)[0],
+                             bench._vector_env_work(bench.CARTPOLE_ID, a.n)[0], a.slice, a.rounds,
+                             clock)
     _say(f"vector env N = {a.n}", res, 1e6, f"M env-steps {per}")
 
 

@@ -74,7 +74,7 @@ def test_rounds_alternate_and_each_ratio_is_of_one_round(monkeypatch):
     order = []
     speed = {"ours": 3.0, "peer": 6.0}
 
-    def fake_once(fn, seconds):
+    def fake_once(fn, seconds, clock):
         order.append(fn())
         round_no = (len(order) - 1) // 2
         return speed[order[-1]] * (2.0 if round_no % 2 else 1.0)

@@ -68,14 +68,14 @@ def add_parser(sub, name: str, help_text: str) -> None:
 # -- timing ------------------------------------------------------------------------------------
 
 
-def _timed_once(fn, seconds: float) -> float:
+def _timed_once(fn, seconds: float, clock=time.perf_counter) -> float:
     """Rate of ``fn()`` (which does some work and returns how many steps it took) over at
-    least ``seconds``."""
+    least ``seconds`` of ``clock`` (wall time; ``time.thread_time`` counts the thread's CPU)."""
     steps = 0
-    t0 = time.perf_counter()
+    t0 = clock()
     while True:
         steps += fn()
-        dt = time.perf_counter() - t0
+        dt = clock() - t0
         if dt >= seconds:
             return steps / dt
 
@@ -85,17 +85,17 @@ def _timed(fn, seconds: float, repeats: int) -> float:
     return statistics.median(_timed_once(fn, seconds) for _ in range(max(1, repeats)))
 
 
-def _alternating(ours, theirs, seconds: float, repeats: int) -> dict:
+def _alternating(ours, theirs, seconds: float, repeats: int, clock=time.perf_counter) -> dict:
     """Our work and the peer's in alternating rounds: the median rate of each, and the median,
     lowest and highest of the rounds' ratios (ours / theirs)."""
     a, b = [], []
     for k in range(max(1, repeats)):
         if k % 2 == 0:
-            a.append(_timed_once(ours, seconds))
-            b.append(_timed_once(theirs, seconds))
+            a.append(_timed_once(ours, seconds, clock))
+            b.append(_timed_once(theirs, seconds, clock))
         else:
-            b.append(_timed_once(theirs, seconds))
-            a.append(_timed_once(ours, seconds))
+            b.append(_timed_once(theirs, seconds, clock))
+            a.append(_timed_once(ours, seconds, clock))
     ratios = [x / y for x, y in zip(a, b, strict=True)]
     return {"linefollow": statistics.median(a), "cartpole": statistics.median(b),
             "ratio": statistics.median(ratios), "ratio_low": min(ratios),
@@ -143,11 +143,16 @@ def _vector_env(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs)
 
 
 def _vector_env_work(env_id: str, n: int, mode: str = "vector_entry_point", **kwargs):
-    """(work, envs): blocks of steps of a vector env with random actions and autoreset, counted
-    in env-steps (steps x N), warmed up."""
+    """(work, envs): ``_stepping`` of a new vector env of ``env_id``."""
+    envs = _vector_env(env_id, n, mode, **kwargs)
+    return _stepping(envs, n), envs
+
+
+def _stepping(envs, n: int):
+    """Blocks of steps of the vector env ``envs`` (N = n) with random actions and autoreset,
+    counted in env-steps (steps x N), after a reset and a warm-up block."""
     import numpy as np
 
-    envs = _vector_env(env_id, n, mode, **kwargs)
     envs.reset(seed=0)
     rng = np.random.default_rng(0)
     batches = [rng.integers(0, envs.single_action_space.n, size=n) for _ in range(16)]
@@ -161,7 +166,7 @@ def _vector_env_work(env_id: str, n: int, mode: str = "vector_entry_point", **kw
         return block * n
 
     work()
-    return work, envs
+    return work
 
 
 def _sim_work(n: int, ideal: bool = False):

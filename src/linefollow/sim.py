@@ -99,6 +99,7 @@ class Simulator:
         self._threads_ok = True   # may split a step over threads (sb3.make_vec turns it off)
         self._kargs = self._kernel_args()   # (robots, drive, eye, floor, line): _kernels' tuples
         self._starts = None   # _kernels.Start: where step_autoreset restarts each robot
+        self._starts_default = False   # whether every entry of _starts is the default start
 
     # -- poses -------------------------------------------------------------------------------
 

@@ -2,6 +2,7 @@
 process, timed in alternating slices: a before/after that a drifting machine keeps.
 
     .venv/bin/python scripts/ab_vector_env.py OLD_CHECKOUT [--n 4096] [--rounds 15] [--clock cpu]
+        [--renderer analytic]
 
 OLD_CHECKOUT is a folder holding an older ``src/linefollow`` (``git worktree add --detach DIR
 COMMIT``). Its package is copied to a temporary folder as ``linefollow_old`` (the core modules
@@ -10,7 +11,8 @@ one after the other for at least ``--slice`` seconds each (``bench._timed_once``
 ``bench._stepping``, the bench's own work), in a rotating order; the figures are medians
 over the rounds of each rate and of each round's ratios. ``--clock cpu`` (default) counts the
 CPU time of the measuring thread (set NUMBA_NUM_THREADS=1: one thread); ``--clock wall`` counts
-wall time, for two threads. Random actions, autoresets included, as in ``make bench``.
+wall time, for two threads. ``--renderer`` sets this checkout's camera renderer (the older
+one keeps its default). Random actions, autoresets included, as in ``make bench``.
 """
 
 from __future__ import annotations
@@ -44,15 +46,19 @@ def main() -> None:
     ap.add_argument("--rounds", type=int, default=15)
     ap.add_argument("--slice", type=float, default=0.2, help="seconds per env and round")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
+    ap.add_argument("--renderer", default="texture", help="this checkout's camera renderer")
     a = ap.parse_args()
     clock = time.thread_time if a.clock == "cpu" else time.perf_counter
     from linefollow import bench
+    from linefollow.config import CameraConfig, SimConfig
     from linefollow.env import LineFollowVectorEnv
+
+    cfg = SimConfig(camera=CameraConfig(renderer=a.renderer))
 
     with tempfile.TemporaryDirectory() as tmp:
         old_env = _load_old(a.old, tmp)
         cart = gym.make_vec("CartPole-v1", num_envs=a.n, vectorization_mode="vector_entry_point")
-        works = {"new": bench._stepping(LineFollowVectorEnv(a.n), a.n),
+        works = {"new": bench._stepping(LineFollowVectorEnv(a.n, sim_cfg=cfg), a.n),
                  "old": bench._stepping(old_env(a.n), a.n),
                  "cartpole": bench._stepping(cart, a.n)}
         rates = {k: [] for k in works}
@@ -61,7 +67,7 @@ def main() -> None:
             for name in names[r % 3:] + names[:r % 3]:
                 rates[name].append(bench._timed_once(works[name], a.slice, clock))
     unit = "per CPU-s" if a.clock == "cpu" else "per s"
-    print(f"N = {a.n}, clock {a.clock}, NUMBA_NUM_THREADS="
+    print(f"N = {a.n}, clock {a.clock}, renderer {a.renderer}, NUMBA_NUM_THREADS="
           f"{os.environ.get('NUMBA_NUM_THREADS', '(unset)')}, {a.rounds} rounds, load average "
           f"{os.getloadavg()}")
     for name, rs in rates.items():

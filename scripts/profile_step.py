@@ -1,11 +1,11 @@
 """Where the time of one native vector env step goes, in nanoseconds per robot.
 
-    .venv/bin/python scripts/profile_step.py [--n 4096] [--frames 200]
+    .venv/bin/python scripts/profile_step.py [--n 4096] [--frames 200] [--renderer analytic]
 
 Times, on one thread (numba's compiled kernels called directly), each piece of a frame of N
 robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
 drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
-gather), perception, then the whole compiled step, then the env layers above it (Simulator
+gather; or the analytic rows), perception, then the whole compiled step, then the env layers above it (Simulator
 and LineFollowVectorEnv, autoresets included: its fused step, in one compiled call with the
 autoreset, and the general path that other modes take). Each figure is the median of 5 timings of
 ``--frames`` frames, in CPU time of the thread (``time.thread_time``: time the scheduler
@@ -23,6 +23,7 @@ import numba
 import numpy as np
 
 from linefollow import _kernels as K
+from linefollow.config import RENDERERS, CameraConfig, SimConfig
 from linefollow.env import LineFollowVectorEnv
 from linefollow.sim import Simulator
 from linefollow.track import race_city
@@ -51,6 +52,12 @@ def _index_gather_all(robots, eye, floor, image, scratch):
     for i in range(robots.x.shape[0]):
         whole = K._texel_index(i, robots, eye, floor, scratch)
         K._gather(i, eye, floor, image, scratch, whole)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
+def _analytic_all(robots, eye, geom, image):
+    for i in range(robots.x.shape[0]):
+        K._analytic_rows(i, robots, eye, geom, image)
 
 
 @numba.njit(cache=False, nogil=True, _nrt=False)
@@ -88,20 +95,25 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
     res = {
         "drivetrain (15 sub-steps, merged arcs)": timed(lambda: _drive_all(wheels, robots, drive)),
         "projection onto the line": timed(lambda: _project_all(robots, line)),
-        "camera: pose -> texel index": timed(lambda: _index_all(robots, eye, floor, scratch)),
-        "camera: index + texel gather": timed(
-            lambda: _index_gather_all(robots, eye, floor, out.image, scratch)),
-        "perception (line state)": timed(lambda: _state_all(eye, out.image, out.state)),
     }
-    step = K.bind(K.step, 0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500)
+    if isinstance(floor, K.Geom):   # the analytic renderer: the geometry in the floor's place
+        res["camera: analytic rows (line state included)"] = timed(
+            lambda: _analytic_all(robots, eye, floor, out.image))
+    else:
+        res["camera: pose -> texel index"] = timed(lambda: _index_all(robots, eye, floor, scratch))
+        res["camera: index + texel gather"] = timed(
+            lambda: _index_gather_all(robots, eye, floor, out.image, scratch))
+    res["perception (line state)"] = timed(lambda: _state_all(eye, out.image, out.state))
+    step = K.bind(K.kernel("step", sim.analytic), 0, n, wheels, *sim._kargs, True, out, scratch,
+                  sim.rewards, 3500)
     res["compiled step, one thread (all of the above)"] = timed(
         lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500))
     restore()
     return res
 
 
-def _layers(n: int, frames: int, rng) -> dict[str, float]:
-    sim = Simulator(race_city(), n)
+def _layers(n: int, frames: int, rng, cfg: SimConfig) -> dict[str, float]:
+    sim = Simulator(race_city(), n, cfg)
     sim._threads_ok = False
     sim.reset()
     acts = [rng.integers(0, 7, size=n) for _ in range(16)]
@@ -116,7 +128,7 @@ def _layers(n: int, frames: int, rng) -> dict[str, float]:
 
     res = {"Simulator.step + resets of lost robots, one thread": _ns_per_robot(sim_step, n, frames)}
     for fused, what in ((True, "fused"), (False, "general path")):
-        env = LineFollowVectorEnv(n)
+        env = LineFollowVectorEnv(n, sim_cfg=cfg)
         env.sim._threads_ok = False
         env._fused = fused      # the general path: what modes other than the defaults take
         env.reset(seed=0)
@@ -134,16 +146,18 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=4096)
     ap.add_argument("--frames", type=int, default=200)
+    ap.add_argument("--renderer", choices=RENDERERS, default="texture")
     args = ap.parse_args()
     rng = np.random.default_rng(0)
-    sim = Simulator(race_city(), args.n)
+    cfg = SimConfig(camera=CameraConfig(renderer=args.renderer))
+    sim = Simulator(race_city(), args.n, cfg)
     sim.reset()
     for _ in range(20):   # a moving fleet: wheels up to speed, commands in the pipeline
         sim.step(rng.integers(0, 7, size=args.n))
     wheels = np.ascontiguousarray(sim.wheels[rng.integers(0, 7, size=args.n)])
     res = _pieces(sim, wheels, args.frames)
-    res.update(_layers(args.n, args.frames, rng))
-    print(f"N = {args.n}, {args.frames} frames, load average {os.getloadavg()}")
+    res.update(_layers(args.n, args.frames, rng, cfg))
+    print(f"N = {args.n}, {args.frames} frames, {args.renderer} renderer, load average {os.getloadavg()}")
     print("| piece | ns per robot and frame |\n|---|---:|")
     for what, ns in res.items():
         print(f"| {what} | {ns:.1f} |")

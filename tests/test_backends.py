@@ -12,7 +12,8 @@ from linefollow.track import Pose, race_city_inner
 
 needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 
-ROBOT_ARRAYS = ("x", "y", "yaw", "steps", "progress", "cross_track", "odometer", "_s", "_seg")
+ROBOT_ARRAYS = ("x", "y", "yaw", "steps", "progress", "cross_track", "odometer", "_s", "_seg",
+                "_row_seg", "_row_from")
 FRAME_FIELDS = ("image", "state", "reward", "lost", "truncated")
 
 
@@ -85,12 +86,32 @@ def test_backends_agree_at_large_n_on_the_threaded_path(race_city):
 
 
 @needs_numba
-@pytest.mark.parametrize("width", [31, 300])   # 300: the line state counts in int64
+@pytest.mark.parametrize("width", [31, 300])   # 300: a row wider than 255 pixels
 def test_backends_agree_on_another_track_and_camera(race_city, width):
     from linefollow.config import CameraConfig
 
     cfg = SimConfig(camera=CameraConfig(width=width, height=3), physics=PhysicsConfig.ideal())
     _run_both(race_city_inner(), 5, 200, cfg, seed=3)
+
+
+@needs_numba
+@pytest.mark.parametrize("where", ["race_city", "race_city_inner", "random:5", "threads"])
+def test_backends_agree_with_the_analytic_renderer(race_city, where):
+    """The analytic renderer (``analytic.render`` and ``_kernels._analytic_rows``), bit for bit:
+    the default camera on the race tracks and a random one, a camera of 3 rows of 31 pixels
+    on race_city_inner, and the threaded kernel."""
+    from linefollow.config import CameraConfig
+    from linefollow.track import load_track
+
+    cam = CameraConfig(renderer="analytic", **({"width": 31, "height": 3}
+                                                if where == "race_city_inner" else {}))
+    cfg = SimConfig(camera=cam)
+    if where == "threads":
+        n = 2 * _kernels.PARALLEL_FROM + 3
+        a, b, resets = _run_both(race_city, n, 40, cfg, seed=2, threads=True)
+    else:
+        a, b, resets = _run_both(load_track(where), 7, 300, cfg, seed=1)
+    assert resets > 0 and np.abs(a.progress).max() > 0.5
 
 
 def test_walk_from_the_hint_finds_the_global_nearest_point(race_city):
@@ -161,7 +182,7 @@ def test_heading_wrap_is_the_numpy_wrap_bit_for_bit():
 @pytest.mark.parametrize("width", [50, 300])
 def test_backends_agree_where_rows_leave_the_floor_or_miss_it(race_city, width):
     """The compiled renderer's per-pixel path (rows that cross the texture's edge or have
-    pixels that hit nothing) and, at 300 pixels, its int64 line state, against numpy's."""
+    pixels that hit nothing) and, at 300 pixels, a line state over 255 pixels, against numpy's."""
     from linefollow.config import CameraConfig
     from linefollow.track import Floor
 

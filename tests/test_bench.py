@@ -26,6 +26,8 @@ def test_bench_measures_every_figure_side_by_side(results):
         assert ("Simulator core (no env layer)", n) in rows
     one_core = rows[(bench.ONE_CORE, 4)]           # the largest size, with one numba thread
     assert one_core["note"] == "NUMBA_NUM_THREADS=1"
+    assert "analytic" in rows[(bench.ANALYTIC, 4)]["note"]
+    assert rows[(bench.ANALYTIC + ", one core", 4)]["note"].startswith("NUMBA_NUM_THREADS=1, ")
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
         assert 0 < r["ratio_low"] <= r["ratio"] <= r["ratio_high"]

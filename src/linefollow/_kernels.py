@@ -13,19 +13,21 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Robots``: the pose and line-tracking arrays over robots and the drivetrain's state
 * ``Drive``: the drivetrain's parameters (``robot.Drivetrain.params``), frame length included
 * ``Eye``: the camera's floor points and perception's constants
-* ``Floor``: the floor texture and where it lies
+* ``Floor``: the floor texture and where it lies, or ``Geom``: the floor's geometry (the analytic
+  renderer)
 * ``Line``: the centreline's segments and the bound of the projection walk
 * ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
 * ``Start``: the start pose of each robot and its projection onto the line (the vector env's
   autoreset, ``step_auto``)
 
-A scratch row of one int64 per pixel (one row per thread) is passed beside them.
+A scratch row of one int32 per pixel (one row per thread) is passed beside them.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import types
 from collections import namedtuple
 
 import numpy as np
@@ -44,21 +46,31 @@ THREADS = max(1, numba.config.NUMBA_NUM_THREADS if numba is not None else 1)
 # The kernels' arguments by name. Drive is a separate argument, not a field of Robots: numba's
 # parallel loop cannot take a tuple nested in a tuple.
 Robots = namedtuple("Robots", "x y yaw seg s_near progress cross odometer steps "
-                              "buf recv applied w seen_yaw seen_sin seen_cos")
+                              "buf recv applied w seen_yaw seen_sin seen_cos row_seg row_from")
 Robots.__doc__ = """Arrays over robots: pose, line tracking (segment hint, arc length of the nearest
 point, progress, cross-track), odometer, steps, the drivetrain's state (queued commands,
 received command, applied command, wheel speeds; ``robot.Drivetrain``), and the heading the
-camera last looked along with its sine and cosine (``_heading``)."""
+camera last looked along with its sine and cosine (``_heading``), and the analytic renderer's
+hint: the reference segment nearest the first image row and the robot's own segment then
+(``_analytic_rows``)."""
 Drive = namedtuple("Drive", "dt wheel_radius wheel_separation dynamic k h d rr nbuf p alpha "
                             "max_dw ground lat gain_r gain_l cap circle")
 Drive.__doc__ = "The drivetrain's parameters, as ``robot.Drivetrain`` names them."
 Eye = namedtuple("Eye", "row_x row_y0 row_dy row_all_hit hits row_start width bounds line_max "
-                        "lost beyond index")
+                        "lost beyond row_any_hit")
 Eye.__doc__ = """The camera (``Camera.row_x``, ``row_y0``, ``row_dy``: where each image row meets the
 floor in the robot frame; rows whose pixels all hit the floor, pixels that hit) and
 perception (the middle row's start and width, state bounds, darkest-line grey, LOST, the grey
-beyond the floor, the numbers 0-255 as uint8)."""
+beyond the floor), and the rows with a pixel that hits."""
 Floor = namedtuple("Floor", "image x_min y_max texel")
+Floor.__doc__ = "The floor texture and where it lies (``track.Floor``): what the camera reads."
+Geom = namedtuple("Geom", "points seg_dir seg_len walk reach circle cx cy lo hi value base pixel")
+Geom.__doc__ = """The floor's geometry (``analytic.Geometry``), passed where a ``Floor`` would be for the
+analytic renderer: the reference polyline, its walk bound and how many segments from the
+robot's own a row's may lie (``analytic.reach``), each segment's circle (whether, centre), the
+bands' bounds, greys and the base grey (float32), and the pixel numbers 0, 1, ... as float32.
+Which of the two a kernel gets decides, when it is compiled, which renderer it contains
+(``_look``)."""
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
 Start = namedtuple("Start", "x y yaw s_near cross seg")
@@ -268,19 +280,35 @@ def _seg_d2(j, nx, ny, pts, seg_dir, seg_len):
 
 
 def _project(i, robots, line):
-    """Centreline.project's walk from the hint segment, and the progress update of robot i.
-
-    From the previous segment, step to the neighbouring segment (forward first, else backward)
-    while it is strictly closer: the nearest point of the line near the hint. ``line.max_walk``
-    bounds the steps walked.
-    """
+    """Centreline.project's walk from the hint segment, and the progress update of robot i."""
     seg, s_near, progress, cross = robots.seg, robots.s_near, robots.progress, robots.cross
-    pts, seg_dir, seg_len, seg_s = line.points, line.seg_dir, line.seg_len, line.seg_s
+    pts, seg_dir, seg_s = line.points, line.seg_dir, line.seg_s
     length = line.length
     nx = robots.x[i]
     ny = robots.y[i]
+    j, d, t = _walk(seg[i], nx, ny, pts, seg_dir, line.seg_len, line.max_walk)
+    rx = nx - pts[j, 0]
+    ry = ny - pts[j, 1]
+    s = seg_s[j] + t
+    c = seg_dir[j, 0] * ry - seg_dir[j, 1] * rx
+    dist = math.sqrt(d)
+    cross[i] = dist if c >= 0 else -dist
+    ds = s - s_near[i]
+    if abs(ds) >= 0.5 * length:  # else round(ds / length) is 0 (half to even): ds unchanged
+        ds -= length * np.round(ds / length)
+    progress[i] += ds
+    s_near[i] = s
+    seg[i] = j
+
+
+def _walk(j, nx, ny, pts, seg_dir, seg_len, max_walk):
+    """The segment nearest (nx, ny) near segment j, as Centreline.project walks to it: (segment,
+    squared distance, position along it).
+
+    From segment j, step to the neighbouring segment (forward first, else backward) while it is
+    strictly closer, at most ``max_walk`` steps.
+    """
     m = pts.shape[0]
-    j = seg[i]
     if j < 0 or j >= m:
         j %= m
     # Neighbours by comparison, not %: integer division is the slowest operation here.
@@ -296,7 +324,7 @@ def _project(i, robots, line):
         if dp < d:
             j, d, t, step = jp, dp, tp, -1
     if step != 0:
-        for _ in range(line.max_walk):
+        for _ in range(max_walk):
             jc = j + step
             if jc == m:
                 jc = 0
@@ -307,31 +335,130 @@ def _project(i, robots, line):
                 j, d, t = jc, dc, tc
             else:
                 break
-    rx = nx - pts[j, 0]
-    ry = ny - pts[j, 1]
-    s = seg_s[j] + t
-    c = seg_dir[j, 0] * ry - seg_dir[j, 1] * rx
-    dist = math.sqrt(d)
-    cross[i] = dist if c >= 0 else -dist
-    ds = s - s_near[i]
-    if abs(ds) >= 0.5 * length:  # else round(ds / length) is 0 (half to even): ds unchanged
-        ds -= length * np.round(ds / length)
-    progress[i] += ds
-    s_near[i] = s
-    seg[i] = j
+    return j, d, t
 
 
-def _look(i, robots, eye, floor, image, scratch):
-    """Render robot i's camera into image[i] and return its line state.
+def _look_texture(i, robots, eye, floor, image, scratch):
+    """Render robot i's camera into image[i] from the texture and return its line state (the
+    kernels' ``_look``; the analytic family's is ``_look_analytic``: see ``kernel``).
 
-    ``scratch`` is a row of one int64 per pixel (one per thread). Three passes, so that the
-    first (pose -> texel index, the arithmetic of ``Camera.render``) has no branch and
-    vectorises; the second gathers the texels; the third reads the line state as
-    ``perception.states_from_mask`` does.
+    ``scratch`` is a row of one int32 per pixel (one per thread). Three passes, so that the first (pose -> texel index, the arithmetic of
+    ``Camera.render``) has no branch and vectorises; the second gathers the texels; the third
+    reads the line state as ``perception.states_from_mask`` does.
     """
     whole = _texel_index(i, robots, eye, floor, scratch)
     _gather(i, eye, floor, image, scratch, whole)
     return _line_state(i, eye, image)
+
+
+def _look_analytic(i, robots, eye, floor, image, scratch):
+    """``_look_texture`` from the geometry (``floor`` a ``Geom``): the middle row's line state
+    from the edges its pixel loop found (``scratch`` unused)."""
+    lft, rgt = _analytic_rows(i, robots, eye, floor, image)
+    return _state_of(lft, rgt, eye)
+
+
+_look = _look_texture   # what the kernels below call (the texture family; see ``kernel``)
+
+
+def _analytic_rows(i, robots, eye, geom, image):
+    """image[i] from the floor's geometry, as ``analytic.render``: each row's reference segment
+    walked to from the row before's (the first row's from robot i's ``row_seg``, which it
+    updates), then per band the pixels whose quadratic lies within the band's bounds."""
+    yaw = robots.yaw[i]
+    sy = math.sin(yaw)
+    cy = math.cos(yaw)
+    robots.seen_yaw[i] = yaw        # the next frame's drive starts from them (``_heading``)
+    robots.seen_sin[i] = sy
+    robots.seen_cos[i] = cy
+    xi = robots.x[i]
+    yi = robots.y[i]
+    width = eye.width
+    half = (width - 1) / 2.0
+    pts, tdir = geom.points, geom.seg_dir
+    # The walk starts where the robot has moved the last row's segment: as many segments on as
+    # its own (``seg``) moved since (_walk wraps the sum onto the loop). 6 segment tests -> 2-3.
+    j = robots.row_seg[i] + (robots.seg[i] - robots.row_from[i])
+    robots.row_from[i] = robots.seg[i]
+    lft, rgt = width, width          # the middle row's line edges: none when it hits nothing
+    for r in range(eye.row_x.shape[0]):
+        start = r * width
+        if not eye.row_any_hit[r]:
+            for p in range(width):
+                image[i, start + p] = eye.beyond
+            continue
+        gx, gy0, dy = eye.row_x[r], eye.row_y0[r], eye.row_dy[r]
+        ax = xi + cy * gx - sy * gy0
+        ay = yi + sy * gx + cy * gy0
+        dxp = -sy * dy
+        dyp = cy * dy
+        mx = ax + half * dxp
+        my = ay + half * dyp
+        j, _, _ = _walk(j, mx, my, pts, tdir, geom.seg_len, geom.walk)
+        if _far_from(j, robots.seg[i], geom.reach, pts.shape[0]):
+            # A stale hint (a pose written between frames) can end the walk at a nearest point
+            # of another part of the line: walk again from the robot's own segment.
+            j, _, _ = _walk(robots.seg[i], mx, my, pts, tdir, geom.seg_len, geom.walk)
+        if r == 0:
+            robots.row_seg[i] = j
+        if geom.circle[j]:
+            ex = ax - geom.cx[j]
+            ey = ay - geom.cy[j]
+            qa = dxp * dxp + dyp * dyp
+            qb = 2.0 * (ex * dxp + ey * dyp)
+            qc = ex * ex + ey * ey
+        else:
+            qa = 0.0
+            qb = tdir[j, 0] * dyp - tdir[j, 1] * dxp
+            qc = tdir[j, 0] * (ay - pts[j, 1]) - tdir[j, 1] * (ax - pts[j, 0])
+        edges = _paint(i, start, j, qa, qb, qc, eye, geom, image)
+        if start == eye.row_start:
+            lft, rgt = edges
+        if not eye.row_all_hit[r]:
+            for p in range(width):
+                if not eye.hits[start + p]:
+                    image[i, start + p] = eye.beyond
+            if start == eye.row_start:   # the edges of the pixels left after the misses
+                lft, rgt = _edges(i, eye, image)
+    return lft, rgt
+
+
+def _far_from(j, k, reach, m):
+    """Whether segments j and k of a loop of m lie more than ``reach`` segments apart."""
+    d = abs(j - k)
+    return min(d, m - d) > reach
+
+
+def _paint(i, start, j, qa, qb, qc, eye, geom, image):
+    """One row of ``_analytic_rows`` from its quadratic (a p + b) p + c on segment j: each
+    pixel's grey, and the pixels left and right of the line (as ``_line_state`` counts them).
+
+    Three bands written out (analytic.BANDS; unused ones are empty), each pixel's grey chosen
+    without a branch, in float32, and the line's edges as integer minima and maxima: the loop
+    vectorises 8 pixels at a time (a row of three bands alone in a loop over robots: 84 ns as a
+    loop over the bands, 39 in float64, 24 in float32; the edges add 9 ns in int32, 37 in int64).
+    """
+    lo, hi, values, base = geom.lo, geom.hi, geom.value, geom.base
+    lo0, hi0, lo1, hi1, lo2, hi2 = lo[j, 0], hi[j, 0], lo[j, 1], hi[j, 1], lo[j, 2], hi[j, 2]
+    v0, v1, v2 = values[0], values[1], values[2]
+    a32, b32, c32 = np.float32(qa), np.float32(qb), np.float32(qc)
+    line_max = np.float32(eye.line_max)
+    pix = geom.pixel
+    width = eye.width
+    first, last = np.int32(width), np.int32(-1)     # int32: as in ``_edges``
+    none_first, none_last = first, last
+    for p in range(width):
+        q = (a32 * pix[p] + b32) * pix[p] + c32
+        v = base
+        v = v0 if (lo0 <= q) & (q <= hi0) else v
+        v = v1 if (lo1 <= q) & (q <= hi1) else v
+        v = v2 if (lo2 <= q) & (q <= hi2) else v
+        image[i, start + p] = np.uint8(v)
+        on = v <= line_max
+        k = np.int32(p)
+        first = min(first, k if on else none_first)
+        last = max(last, k if on else none_last)
+    return int(first), width - 1 - int(last)
 
 
 def _texel_index(i, robots, eye, floor, scratch):
@@ -369,7 +496,7 @@ def _texel_index(i, robots, eye, floor, scratch):
         if (eye.row_all_hit[r] and min(c_a, c_b) >= 0.0 and max(c_a, c_b) < fwf
                 and min(r_a, r_b) >= 0.0 and max(r_a, r_b) < fhf):
             for p in range(width):
-                scratch[base + p] = np.int64(np.floor(row0 + p * dr) * fwf
+                scratch[base + p] = np.int32(np.floor(row0 + p * dr) * fwf
                                              + np.floor(col0 + p * dc))
         else:
             _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch)
@@ -385,7 +512,7 @@ def _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch):
         fc = np.floor(col0 + p * dc)
         fr = np.floor(row0 + p * dr)
         inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[base + p]
-        scratch[base + p] = np.int64(fr * fwf + fc) if inside else -1
+        scratch[base + p] = np.int32(fr * fwf + fc) if inside else np.int32(-1)
 
 
 def _gather(i, eye, floor, image, scratch, whole):
@@ -404,30 +531,34 @@ def _gather(i, eye, floor, image, scratch, whole):
 
 def _line_state(i, eye, image):
     """perception.states_from_mask of robot i's middle row."""
-    row_start, width, bounds = eye.row_start, eye.width, eye.bounds
-    # The first line pixel and one past the last as a min and a max over the row, in uint8
-    # (``eye.index``: 0, 1, ... 255, so that the loop needs no widening: 32 pixels a vector),
-    # over a slice of the row (indices from 0: numba adds no negative-index fix-up, which stops
-    # the vectorising); the state as the number of bounds below the middle, without branches.
-    # 35 -> 15 ns per robot. Cameras over 255 pixels wide count in int64.
-    row = image[i, row_start:row_start + width]
-    if width < 256:
-        idx, line_max = eye.index, np.uint8(eye.line_max)
-        first, past = np.uint8(width), np.uint8(0)
-        none_first, none_past = first, past
-        for q in range(width):
-            on = row[q] <= line_max
-            first = min(first, idx[q] if on else none_first)
-            past = max(past, idx[q + 1] if on else none_past)
-        lft = int(first)            # pixels left of the line (width when there is no line)
-        rgt = width - int(past)     # and right of it (width when there is no line)
-    else:
-        lft, last = width, -1
-        for q in range(width):
-            on = row[q] <= eye.line_max
-            lft = min(lft, q if on else width)
-            last = max(last, q if on else -1)
-        rgt = width - 1 - last
+    lft, rgt = _edges(i, eye, image)
+    return _state_of(lft, rgt, eye)
+
+
+def _edges(i, eye, image):
+    """The pixels left and right of the line in robot i's middle row (the width, both, when
+    the row has no line pixel)."""
+    # The first and the last line pixel as a min and a max over a slice of the row (indices
+    # from 0: numba adds no negative-index fix-up, which stops the vectorising), in int32: 8
+    # lanes a vector, where int64 has no vector min or max, and uint8 did not vectorise on this
+    # machine's numba (45 ns per robot in uint8, 10 ns in int32, alone in a loop over robots).
+    width = eye.width
+    row = image[i, eye.row_start:eye.row_start + width]
+    line_max = np.uint8(eye.line_max)
+    first, last = np.int32(width), np.int32(-1)
+    none_first, none_last = first, last
+    for q in range(width):
+        on = row[q] <= line_max
+        k = np.int32(q)
+        first = min(first, k if on else none_first)
+        last = max(last, k if on else none_last)
+    return int(first), width - 1 - int(last)
+
+
+def _state_of(lft, rgt, eye):
+    """perception.states_from_mask of a row with lft pixels left of the line and rgt right of it
+    (both the width when there is no line)."""
+    width, bounds = eye.width, eye.bounds
     middle = (lft + (width - rgt)) / 2.0
     st = 0
     for b in range(bounds.shape[0]):
@@ -442,7 +573,7 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
     reward, lost and truncated flags into ``out`` (truncated: ``steps >= max_steps`` after a
     move, not lost).
 
-    ``scratch`` is this call's row of int64 per pixel: calls on disjoint ranges with their own
+    ``scratch`` is this call's row of int32 per pixel: calls on disjoint ranges with their own
     scratch run concurrently on several threads (the kernels release the GIL).
     """
     steps = robots.steps
@@ -479,6 +610,8 @@ def _restart(i, start, robots):
     robots.s_near[i] = start.s_near[i]
     robots.cross[i] = start.cross[i]
     robots.seg[i] = start.seg[i]
+    robots.row_seg[i] = start.seg[i]
+    robots.row_from[i] = start.seg[i]
 
 
 def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, line, out,
@@ -606,13 +739,23 @@ if AVAILABLE:
     _drive_dynamic = numba.njit(inline="always", **_opts)(_drive_dynamic)
     _drive = numba.njit(inline="always", **_opts)(_drive)
     _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
+    _walk = numba.njit(inline="always", **_opts)(_walk)
     _project = numba.njit(inline="always", **_opts)(_project)
+    _analytic_rows = numba.njit(inline="always", **_opts)(_analytic_rows)
     _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
     _texel_index_tested = numba.njit(inline="always", **_opts)(_texel_index_tested)
     _texel_index = numba.njit(inline="always", **_opts)(_texel_index)
     _gather = numba.njit(inline="always", **_opts)(_gather)
+    _state_of = numba.njit(inline="always", **_opts)(_state_of)
+    _edges = numba.njit(inline="always", **_opts)(_edges)
     _line_state = numba.njit(inline="always", **_opts)(_line_state)
-    _look = numba.njit(inline="always", **_opts)(_look)
+    _paint = numba.njit(inline="always", **_opts)(_paint)
+    _far_from = numba.njit(inline="always", **_opts)(_far_from)
+    _look_texture = numba.njit(inline="always", **_opts)(_look_texture)
+    _look_analytic = numba.njit(inline="always", **_opts)(_look_analytic)
+    _look = _look_texture
+
+
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
     _restart = numba.njit(inline="always", **_opts)(_restart)
@@ -621,6 +764,35 @@ if AVAILABLE:
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
     look_some = numba.njit(**_opts)(_look_some)
     step_one = numba.njit(**_opts)(_step_one)
+    # The analytic renderer's family: the same kernels over globals in which ``_look`` is
+    # ``_look_analytic`` (and the threaded kernels call the family's own), compiled only when a
+    # simulator uses them. One family with a branch in ``_look`` doubled the first compilation
+    # (25 -> 48 s); numba's inlined overloads, which could have chosen by type, dropped the
+    # caller's drive loop here.
+    _analytic_globals = dict(globals(), _look=_look_analytic)
+
+    def _analytic(fn, **jit):
+        copy = types.FunctionType(fn.__code__, _analytic_globals, fn.__name__, fn.__defaults__,
+                                  fn.__closure__)
+        copy.__qualname__ = fn.__qualname__ + "_analytic"   # its own cache files
+        return numba.njit(**jit)(copy)
+
+    _threads = dict(parallel=True, cache=True, nogil=True)
+    _ANALYTIC = {"step": _analytic(_step, **_opts), "step_auto": _analytic(_step_auto, **_opts),
+                 "qlearning_run": _analytic(_qlearning_run, **_opts),
+                 "look_some": _analytic(_look_some, **_opts),
+                 "step_one": _analytic(_step_one, **_opts)}
+    _analytic_globals.update(step=_ANALYTIC["step"], step_auto=_ANALYTIC["step_auto"])
+    _ANALYTIC.update(step_threads=_analytic(_step_threads, **_threads),
+                     step_auto_threads=_analytic(_step_auto_threads, **_threads))
 else:
     step = step_threads = qlearning_run = look_some = step_one = None
     step_auto = step_auto_threads = None
+    _ANALYTIC = {}
+
+
+def kernel(name: str, analytic: bool = False):
+    """The compiled kernel ``name`` (``step``, ``step_threads``, ``step_auto``,
+    ``step_auto_threads``, ``qlearning_run``, ``look_some``, ``step_one``) of the texture
+    renderer, or of the analytic one (which takes a ``Geom`` for its ``floor``)."""
+    return _ANALYTIC[name] if analytic else globals()[name]

@@ -210,6 +210,15 @@ def _pair(ours: tuple, theirs: tuple, t: tuple) -> dict:
                 env.close()
 
 
+def _renderer_kwargs(renderer: str | None) -> dict:
+    """gym.make keyword arguments for our env with the camera's ``renderer`` (None: none)."""
+    if renderer is None:
+        return {}
+    from .config import CameraConfig, SimConfig
+
+    return {"sim_cfg": SimConfig(camera=CameraConfig(renderer=renderer))}
+
+
 def _ideal_kwargs() -> dict:
     from .config import PhysicsConfig, SimConfig
 
@@ -260,8 +269,8 @@ def _child(spec_json: str) -> None:
     base = _vm_rss_mb()
     t = (spec["seconds"], spec["repeats"])
     if spec.get("pair"):
-        res = _pair(_vector_env_work(ENV_ID, spec["n"]), _vector_env_work(CARTPOLE_ID, spec["n"]),
-                    t)
+        ours = _vector_env_work(ENV_ID, spec["n"], **_renderer_kwargs(spec.get("renderer")))
+        res = _pair(ours, _vector_env_work(CARTPOLE_ID, spec["n"]), t)
     else:
         work, envs = _vector_env_work(spec["env"], spec["n"])
         res = {"rate": _timed(work, *t)}
@@ -271,10 +280,11 @@ def _child(spec_json: str) -> None:
 
 
 def _in_child(env_id: str, n: int, seconds: float, repeats: int, pair: bool = False,
-              one_core: bool = False) -> dict:
-    """``_child`` in a fresh process; ``one_core``: with one numba thread (NUMBA_NUM_THREADS=1)."""
+              one_core: bool = False, renderer: str | None = None) -> dict:
+    """``_child`` in a fresh process; ``one_core``: with one numba thread (NUMBA_NUM_THREADS=1);
+    ``renderer``: our env's camera renderer in the pair (None: the default)."""
     spec = json.dumps({"env": env_id, "n": n, "seconds": seconds, "repeats": repeats,
-                       "pair": pair})
+                       "pair": pair, "renderer": renderer})
     code = "import sys, linefollow.bench as b; b._child(sys.argv[1])"
     env = dict(os.environ)
     if one_core:
@@ -310,6 +320,7 @@ def _load() -> list[float]:
 
 
 ONE_CORE = "native vector env, one core"
+ANALYTIC = "native vector env, analytic renderer"
 
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
@@ -335,6 +346,12 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     n = max(sizes)
     row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, pair=True, one_core=True),
         "NUMBA_NUM_THREADS=1")
+    say("native vector env with the analytic renderer, two cores and one ...")
+    row(ANALYTIC, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic")),
+                           _vector_env_work(CARTPOLE_ID, n), t), "CameraConfig(renderer='analytic')")
+    row(ANALYTIC + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
+                                              one_core=True, renderer="analytic"),
+        "NUMBA_NUM_THREADS=1, CameraConfig(renderer='analytic')")
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,

@@ -44,6 +44,7 @@ class Camera:
         self.row_y0 = -t_row * u[0]
         self.row_dy = -t_row / f
         self.row_all_hit = self.hits.all(axis=1)
+        self.row_any_hit = self.hits.any(axis=1)
         pixel = np.arange(cfg.width, dtype=np.float64)
         self.ground_x = np.where(self.hits, self.row_x[:, None], 0.0).ravel()
         self.ground_y = np.where(self.hits, self.row_y0[:, None] + pixel * self.row_dy[:, None],

@@ -23,6 +23,10 @@ STEP_LIMIT = 3500
 MAX_DRIVE_TIME_S = 2e5
 
 
+# The camera's renderers (CameraConfig.renderer): camera.Camera.render and analytic.render.
+RENDERERS = ("texture", "analytic")
+
+
 def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None) -> Any:
     """A config field with its help text and the closed range of valid values."""
     return field(default=default, metadata={"help": help, "lo": lo, "hi": hi})
@@ -71,9 +75,14 @@ class CameraConfig(_Checked):
     clip_far: float = _f(1.0, "far clip distance [m]", 0.0, 100.0)
     rate: float = _f(14.0, "frames per second; one control step per frame (Gazebo measured 12-14 Hz)",
                      0.1, 10000.0)
+    renderer: str = _f("texture", "how the camera sees the floor: texture (the floor's texels; "
+                       "every track, the reference) or analytic (from the line's geometry; "
+                       "built-in and random tracks, faster: README, Speed; analytic.py)")
 
     def __post_init__(self) -> None:
         super().__post_init__()
+        if self.renderer not in RENDERERS:
+            raise ConfigError(f"renderer = {self.renderer!r}: choose {', '.join(RENDERERS)}")
         if not self.clip_near < self.clip_far:   # else every ray is clipped: the camera sees nothing
             raise ConfigError(f"clip-near = {self.clip_near} must be less than clip-far = "
                               f"{self.clip_far}")

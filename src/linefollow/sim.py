@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import _kernels, perception, robot
+from . import _kernels, analytic, perception, robot
 from .actions import wheel_table
 from .camera import Camera
 from .config import STEP_LIMIT, SimConfig
@@ -64,6 +64,9 @@ class Simulator:
         self.cfg = cfg or SimConfig()
         self.n = num_robots
         self.camera = Camera(self.cfg.camera)
+        # The analytic renderer's geometry of the floor (None: the camera reads the texture).
+        self._geom = (analytic.geometry_of(track) if self.cfg.camera.renderer == "analytic"
+                      else None)
         self.wheels = wheel_table(self.cfg.actions)
         self.rewards = self.cfg.reward.table()     # the line reward of each state
         self.dt = 1.0 / self.cfg.camera.rate
@@ -87,6 +90,8 @@ class Simulator:
         self.odometer = np.zeros(n)                  # metres driven since the reset
         self._s = np.zeros(n)                        # arc length of the nearest point on the line
         self._seg = np.zeros(n, dtype=np.int64)      # its segment: the hint for the next search
+        self._row_seg = np.zeros(n, dtype=np.int64)  # the analytic renderer's hint, and _seg
+        self._row_from = np.zeros(n, dtype=np.int64)  # when it was found (analytic.render)
         self._still = np.zeros((n, 2))
         self._view: tuple[np.ndarray, np.ndarray] | None = None  # last (image, state) of all robots
         self._start_proj: dict[tuple[float, float], tuple[float, float, int]] = {}
@@ -128,6 +133,7 @@ class Simulator:
         self.odometer[idx] = 0.0
         self.drivetrain.reset(idx, speeds)
         self._s[idx], self.cross_track[idx], self._seg[idx] = self._locate(xs, ys, len(idx))
+        self._row_seg[idx] = self._row_from[idx] = self._seg[idx]
         return self._observe(step_taken=False, move=False, idx=idx)
 
     def _locate(self, xs, ys, count: int):
@@ -234,7 +240,7 @@ class Simulator:
         robots, drive, eye, floor, line = self._kargs
         rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], self.rewards,
                 limit)
-        run = _kernels.bind(_kernels.step_one, 0, table, *rest)
+        run = _kernels.bind(_kernels.kernel("step_one", self.analytic), 0, table, *rest)
 
         def step_one(a: int):
             return run(a, table, *rest)
@@ -276,12 +282,12 @@ class Simulator:
                 if self.backend == "numba":
                     self._look_some(np.ascontiguousarray(idx, dtype=np.int64), image, state)
                 else:
-                    image[idx], state[idx] = self._render(self.x[idx], self.y[idx], self.yaw[idx])
+                    image[idx], state[idx] = self._render(idx)
         elif self.backend == "numba":
             frame = self._kernel_step(move, wheels, step_taken)
             image, state = frame.image, frame.state
         else:
-            image, state = self._render(self.x, self.y, self.yaw)
+            image, state = self._render(np.arange(self.n))
         if noisy:
             image, state = self._add_noise(image)
         else:
@@ -293,9 +299,15 @@ class Simulator:
             truncated = np.zeros(self.n, dtype=bool)
         return Frame(image, state, self.rewards[state], lost, truncated, self._encoders())
 
-    def _render(self, x, y, yaw):
-        """The numpy path: camera images and line states of robots at poses (x, y, yaw)."""
-        image = self.camera.render(self.track.floor, x, y, yaw)
+    def _render(self, idx: np.ndarray):
+        """The numpy path: camera images and line states of robots ``idx``."""
+        x, y, yaw = self.x[idx], self.y[idx], self.yaw[idx]
+        if self._geom is None:
+            image = self.camera.render(self.track.floor, x, y, yaw)
+        else:
+            hint = self._row_seg[idx] + (self._seg[idx] - self._row_from[idx])
+            image = analytic.render(self.camera, self._geom, x, y, yaw, hint, self._seg[idx])
+            self._row_seg[idx], self._row_from[idx] = hint, self._seg[idx]
         row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
 
@@ -305,6 +317,11 @@ class Simulator:
         image = np.clip(np.rint(image + noise), 0, 255).astype(np.uint8)
         row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
+
+    @property
+    def analytic(self) -> bool:
+        """Whether the camera draws the floor from its geometry (``analytic``), not its texture."""
+        return self._geom is not None
 
     @property
     def fused_ok(self) -> bool:
@@ -321,23 +338,41 @@ class Simulator:
                           progress=self.progress, cross=self.cross_track, odometer=self.odometer,
                           steps=self.steps, buf=dtr.buf, recv=dtr.recv, applied=dtr.applied,
                           w=dtr.w, seen_yaw=np.full(self.n, np.nan), seen_sin=np.zeros(self.n),
-                          seen_cos=np.zeros(self.n))
+                          seen_cos=np.zeros(self.n), row_seg=self._row_seg,
+                          row_from=self._row_from)
         eye = k.Eye(row_x=cam.row_x, row_y0=cam.row_y0, row_dy=cam.row_dy,
                     row_all_hit=cam.row_all_hit, hits=cam.hits.ravel().copy(),
                     row_start=(h // 2) * w, width=w,
                     bounds=w * (perception._BOUNDS_PERCENT / 100.0),
                     line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
-                    beyond=int(BEYOND_ROAD), index=np.arange(256, dtype=np.uint8))
-        tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max, texel=floor.texel)
+                    beyond=int(BEYOND_ROAD), row_any_hit=cam.row_any_hit)
+        if self._geom is None:
+            tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max,
+                          texel=floor.texel)
+        else:   # the kernels get the geometry where the texture would be (_kernels._look)
+            tex = self._geometry_args()
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))
-        # A row per thread, padded so that two threads' rows never share a cache line (each
-        # thread writes its row at every pixel).
-        row = -(-(h * w) // 8) * 8 + 8
-        self._scratch = np.empty((k.THREADS, row), np.int64)
+        # A row of int32 texel indices per thread (int32: the float to integer conversion
+        # vectorises, int64's does not without AVX-512), padded so that two threads' rows never
+        # share a cache line (each thread writes its row at every pixel).
+        if floor.image.size >= 2**31:
+            raise ValueError("a floor texture of 2^31 texels or more")   # track.MAX_FLOOR_TEXELS
+        row = -(-(h * w) // 16) * 16 + 16
+        self._scratch = np.empty((k.THREADS, row), np.int32)
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln
+
+    def _geometry_args(self):
+        """The analytic renderer's ``_kernels.Geom``: what its kernels get instead of the
+        texture."""
+        g = self._geom
+        return _kernels.Geom(points=g.line.points, seg_dir=g.line.seg_dir, seg_len=g.line.seg_len,
+                             walk=len(g.line), reach=analytic.reach(self.camera, g),
+                             circle=g.circle, cx=g.cx, cy=g.cy, lo=g.lo, hi=g.hi,
+                             value=g.values.astype(np.float32), base=np.float32(g.base),
+                             pixel=np.arange(self.cfg.camera.width, dtype=np.float32))
 
     def _out(self):
         n = self.n
@@ -350,7 +385,7 @@ class Simulator:
         the arrays are the simulator's own, of fixed dtypes, so the types never change."""
         fn = self._kernels.get(name)
         if fn is None:
-            fn = self._kernels[name] = _kernels.bind(getattr(_kernels, name), *args)
+            fn = self._kernels[name] = _kernels.bind(_kernels.kernel(name, self.analytic), *args)
         return fn(*args)
 
     def __getstate__(self):

@@ -274,6 +274,17 @@ def render_floor(lines, road: Centreline | None, road_width: float, texel: float
     return Floor(image, x_min, y_max, texel)
 
 
+@dataclass(frozen=True)
+class Bands:
+    """A floor as bands across a ``reference`` centreline (what ``analytic`` renders): the floor
+    points whose signed distance u from it (left positive) lies in [u_lo, u_hi] are ``grey``,
+    in paint order (a later band covers an earlier one), ``base`` where no band holds."""
+
+    reference: Centreline
+    bands: tuple[tuple[float, float, int], ...]
+    base: int = BEYOND_ROAD
+
+
 # ---------------------------------------------------------------------------------------------
 # Tracks
 
@@ -295,6 +306,7 @@ class Track:
     line_width: float
     floor: Floor
     start_poses: list[Pose] = field(default_factory=list)  # the first is the default start
+    bands: Bands | None = None   # the floor's geometry where it is known (not for a drawing)
 
     @property
     def length(self) -> float:
@@ -346,17 +358,22 @@ def _race_city_parts(texel: float):
     floor = render_floor([(outer, RACE_CITY_LINE_WIDTH), (inner, RACE_CITY_LINE_WIDTH)],
                          road, RACE_CITY_ROAD_WIDTH, texel)
     floor.image.setflags(write=False)
-    return outer, inner, floor
+    hw, road = RACE_CITY_LINE_WIDTH / 2, RACE_CITY_ROAD_WIDTH / 2
+    gap, mid = RACE_CITY_LINE_GAP, RACE_CITY_LINE_GAP / 2
+    bands = Bands(outer, ((mid - road, mid + road, ROAD_GREY), (-hw, hw, LINE_BLACK),
+                          (gap - hw, gap + hw, LINE_BLACK)))
+    return outer, inner, floor, bands
 
 
 def race_city(texel: float = 0.005) -> Track:
-    outer, _, floor = _race_city_parts(texel)
-    return Track("race_city", outer, RACE_CITY_LINE_WIDTH, floor, list(RACE_CITY_POSES))
+    outer, _, floor, bands = _race_city_parts(texel)
+    return Track("race_city", outer, RACE_CITY_LINE_WIDTH, floor, list(RACE_CITY_POSES), bands)
 
 
 def race_city_inner(texel: float = 0.005) -> Track:
-    _, inner, floor = _race_city_parts(texel)
-    return Track("race_city_inner", inner, RACE_CITY_LINE_WIDTH, floor, list(RACE_CITY_INNER_POSES))
+    _, inner, floor, bands = _race_city_parts(texel)
+    return Track("race_city_inner", inner, RACE_CITY_LINE_WIDTH, floor,
+                 list(RACE_CITY_INNER_POSES), bands)
 
 
 def random_track(seed: int, texel: float = 0.005, min_radius: float = 1.0,
@@ -382,8 +399,10 @@ def random_track(seed: int, texel: float = 0.005, min_radius: float = 1.0,
     floor = render_floor([(line, line_width)], line, RACE_CITY_ROAD_WIDTH, texel)
     floor.image.setflags(write=False)
     xy0, yaw0 = line.point_at(0.0)
+    road = RACE_CITY_ROAD_WIDTH / 2
+    bands = Bands(line, ((-road, road, ROAD_GREY), (-line_width / 2, line_width / 2, LINE_BLACK)))
     return Track(f"random:{seed}", line, line_width, floor,
-                 [Pose(float(xy0[0]), float(xy0[1]), float(yaw0), "start")])
+                 [Pose(float(xy0[0]), float(xy0[1]), float(yaw0), "start")], bands)
 
 
 def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Track:

@@ -1,0 +1,134 @@
+"""The analytic renderer against the texture it stands in for (``analytic.py``)."""
+
+import numpy as np
+import pytest
+
+from linefollow import analytic
+from linefollow.config import CameraConfig, ConfigError, PhysicsConfig, SimConfig
+from linefollow.sim import Simulator
+from linefollow.track import LINE_BLACK, Pose, TrackError, race_city_inner, random_track
+
+ANALYTIC = SimConfig(camera=CameraConfig(renderer="analytic"))
+
+
+def _side_by_side(track, n=48, steps=300, seed=0):
+    """Both renderers at the same poses: the same wheel speeds, and robots that either lost
+    reset in both. Yields (analytic frame, texture frame)."""
+    a, t = Simulator(track, n, ANALYTIC), Simulator(track, n, SimConfig())
+    a.reset()
+    t.reset()
+    rng = np.random.default_rng(seed)
+    for _ in range(steps):
+        wheels = rng.uniform(10, 30, size=(n, 2))
+        fa, ft = a.step_wheels(wheels), t.step_wheels(wheels)
+        assert np.array_equal(a.x, t.x) and np.array_equal(a.yaw, t.yaw)   # the same poses
+        yield fa, ft
+        lost = fa.lost | ft.lost
+        if lost.any():
+            a.reset(lost)
+            t.reset(lost)
+
+
+@pytest.mark.parametrize("name", ["race_city", "race_city_inner", "random:3"])
+def test_analytic_images_are_the_textures_but_at_edges(name):
+    """Measured (docs/benchmarks.md): 0.6-1.2 % of pixels differ, nearly all of them beside an
+    edge of the texture's image (a texel boundary falls otherwise), and the line state is the
+    same on 98 % of frames, off by one state where it is not."""
+    from linefollow.track import load_track
+
+    pixels = differ = beside = frames = same = 0
+    for fa, ft in _side_by_side(load_track(name)):
+        ia, it = fa.image.reshape(len(fa.state), -1), ft.image.reshape(len(ft.state), -1)
+        d = ia != it
+        # Beside an edge: the texture's pixel or a neighbour of it has another grey.
+        edge = np.zeros_like(d)
+        change = it[:, 1:] != it[:, :-1]
+        edge[:, 1:] |= change
+        edge[:, :-1] |= change
+        pixels += d.size
+        differ += d.sum()
+        beside += (d & edge).sum()
+        frames += len(fa.state)
+        same += (fa.state == ft.state).sum()
+        off = fa.state != ft.state
+        both_seen = off & (fa.state != 7) & (ft.state != 7)
+        assert (np.abs(fa.state - ft.state)[both_seen] == 1).all()
+    assert 0 < differ < 0.02 * pixels
+    assert beside > 0.9 * differ
+    assert same > 0.97 * frames
+
+
+@pytest.mark.parametrize("physics", [PhysicsConfig(), PhysicsConfig.ideal()])
+def test_the_fidelity_laps_stay_within_half_a_percent(physics):
+    """The recorded hand-controller laps (``calibrate.hand_sets``): the four sets that lap in
+    Gazebo lap within 0.5 % of the texture's times. The fifth, the one that left the line in
+    Gazebo and does so with the texture, laps with the analytic renderer (README, "Speed")."""
+    from linefollow.calibrate import hand_sets
+
+    cam = SimConfig(camera=CameraConfig(renderer="analytic"), physics=physics)
+    a, t = hand_sets(cam), hand_sets(SimConfig(physics=physics))
+    for ra, rt in zip(a[:4], t[:4], strict=True):
+        assert not ra.lost and not rt.lost
+        assert ra.lap_s == pytest.approx(rt.lap_s, rel=0.005)
+
+
+def test_a_drawing_has_no_geometry_and_says_which_renderer_it_takes(tmp_path):
+    from linefollow.imageio import write_png
+    from linefollow.track import track_from_drawing
+
+    yy, xx = np.mgrid[0:200, 0:200]
+    ring = np.abs(np.hypot(xx - 100, yy - 100) - 70) < 4
+    path = tmp_path / "ring.png"
+    write_png(path, np.where(ring, 0, 255).astype(np.uint8))
+    track = track_from_drawing(path, 0.02)
+    with pytest.raises(TrackError, match="texture"):
+        Simulator(track, 1, ANALYTIC)
+
+
+def test_an_unknown_renderer_is_a_config_error():
+    with pytest.raises(ConfigError, match="texture, analytic"):
+        CameraConfig(renderer="raytraced")
+
+
+def test_the_hint_only_shortens_the_walk():
+    """A robot whose hint is stale (reset far away, moved by hand between frames) is rendered
+    as a fresh simulator renders it at that pose."""
+    track = race_city_inner()
+    line = track.line
+    s = np.linspace(0, line.length, 9, endpoint=False)
+    xy, yaw = line.point_at(s)
+    poses = [Pose(float(x), float(y), float(h)) for (x, y), h in zip(xy, yaw, strict=True)]
+    for backend in ("numpy", "numba"):
+        sim = Simulator(track, len(poses), ANALYTIC, backend=backend)
+        sim.reset(None, poses)
+        sim._row_seg[:] = np.roll(sim._row_seg, 3)      # every hint another robot's
+        moved = sim.step_wheels(np.zeros((len(poses), 2)))
+        fresh = Simulator(track, len(poses), ANALYTIC, backend=backend).reset(None, poses)
+        assert np.array_equal(moved.image, fresh.image)
+        assert (fresh.image == LINE_BLACK).any(axis=-1).all()   # every robot sees its line
+
+
+def test_rows_that_miss_the_floor_see_nothing_in_both_renderers(race_city):
+    """A camera tilted up so far that its top rows see past the clip range: those rows are 178
+    in both renderers, and the bands are drawn as the texture draws them below."""
+    cam = dict(width=40, height=9, pitch=0.25, clip_far=0.6)
+    a = Simulator(race_city, 1, SimConfig(camera=CameraConfig(renderer="analytic", **cam)))
+    t = Simulator(race_city, 1, SimConfig(camera=CameraConfig(**cam)))
+    fa, ft = a.reset(), t.reset()
+    missed = ~a.camera.hits.any(axis=1)
+    assert missed.any() and not missed.all()
+    assert (fa.image[0][missed] == 178).all() and (ft.image[0][missed] == 178).all()
+    assert (fa.image[0] != ft.image[0]).mean() < 0.05
+
+
+def test_geometry_takes_circles_on_arcs_and_straights_elsewhere(race_city):
+    """race_city's vertices on its arcs get the arc's circle (radius 1.6725 m for the first
+    hairpin), those on its straights none."""
+    geom = analytic.Geometry(race_city.bands)
+    p = race_city.line.points
+    on_bottom_straight = (np.abs(p[:, 1] + 6.2376) < 1e-9) & (p[:, 0] > -4.7) & (p[:, 0] < 1.2)
+    assert on_bottom_straight.sum() > 100 and not geom.circle[on_bottom_straight].any()
+    r = np.hypot(p[:, 0] - geom.cx, p[:, 1] - geom.cy)
+    hairpin = geom.circle & (np.abs(r - 1.6725) < 1e-9)
+    assert hairpin.sum() > 400
+    assert len(random_track(3).bands.bands) == 2 < analytic.BANDS

@@ -92,8 +92,18 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
         restore()
         return _ns_per_robot(fn, n, frames)
 
+    # As the bench steps: a new random command for every robot every frame.
+    rng = np.random.default_rng(1)
+    fresh = [np.ascontiguousarray(sim.wheels[rng.integers(0, 7, size=n)]) for _ in range(16)]
+    k = [0]
+
+    def drive_fresh():
+        _drive_all(fresh[k[0] % 16], robots, drive)
+        k[0] += 1
+
     res = {
         "drivetrain (15 sub-steps, merged arcs)": timed(lambda: _drive_all(wheels, robots, drive)),
+        "drivetrain, a new random command every frame": timed(drive_fresh),
         "projection onto the line": timed(lambda: _project_all(robots, line)),
     }
     if isinstance(floor, K.Geom):   # the analytic renderer: the geometry in the floor's place
@@ -103,10 +113,10 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
         res["camera: pose -> texel index"] = timed(lambda: _index_all(robots, eye, floor, scratch))
         res["camera: index + texel gather"] = timed(
             lambda: _index_gather_all(robots, eye, floor, out.image, scratch))
-    res["perception (line state)"] = timed(lambda: _state_all(eye, out.image, out.state))
+        res["perception (line state)"] = timed(lambda: _state_all(eye, out.image, out.state))
     step = K.bind(K.kernel("step", sim.analytic), 0, n, wheels, *sim._kargs, True, out, scratch,
                   sim.rewards, 3500)
-    res["compiled step, one thread (all of the above)"] = timed(
+    res["compiled step, one thread (one command for every frame)"] = timed(
         lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500))
     restore()
     return res

@@ -201,6 +201,18 @@ def _wheel_substep(w0, w1, a0, a1, drive):
     return n0, n1, v, omega
 
 
+def _look_along(i, robots):
+    """(sin, cos) of robot i's heading for its camera, kept with the heading: the next frame's
+    drive starts from them (``_heading``)."""
+    yaw = robots.yaw[i]
+    sy = math.sin(yaw)
+    cy = math.cos(yaw)
+    robots.seen_yaw[i] = yaw
+    robots.seen_sin[i] = sy
+    robots.seen_cos[i] = cy
+    return sy, cy
+
+
 def _heading(i, th, robots):
     """(sin th, cos th) of robot i, from what the camera computed for the same heading when it
     looked last (the frame's drive starts where the last frame's look ended), else anew: the
@@ -365,12 +377,7 @@ def _analytic_rows(i, robots, eye, geom, image):
     """image[i] from the floor's geometry, as ``analytic.render``: each row's reference segment
     walked to from the row before's (the first row's from robot i's ``row_seg``, which it
     updates), then per band the pixels whose quadratic lies within the band's bounds."""
-    yaw = robots.yaw[i]
-    sy = math.sin(yaw)
-    cy = math.cos(yaw)
-    robots.seen_yaw[i] = yaw        # the next frame's drive starts from them (``_heading``)
-    robots.seen_sin[i] = sy
-    robots.seen_cos[i] = cy
+    sy, cy = _look_along(i, robots)
     xi = robots.x[i]
     yi = robots.y[i]
     width = eye.width
@@ -473,12 +480,7 @@ def _texel_index(i, robots, eye, floor, scratch):
     fh, fw = floor.image.shape
     fhf = float(fh)
     fwf = float(fw)
-    yaw = robots.yaw[i]
-    sy = math.sin(yaw)
-    cy = math.cos(yaw)
-    robots.seen_yaw[i] = yaw        # the next frame's drive starts from them (``_heading``)
-    robots.seen_sin[i] = sy
-    robots.seen_cos[i] = cy
+    sy, cy = _look_along(i, robots)
     xi = robots.x[i]
     yi = robots.y[i]
     width = eye.width
@@ -733,6 +735,7 @@ if AVAILABLE:
     _wrap = numba.njit(inline="always", **_opts)(_wrap)
     _slots = numba.njit(inline="always", **_opts)(_slots)
     _heading = numba.njit(inline="always", **_opts)(_heading)
+    _look_along = numba.njit(inline="always", **_opts)(_look_along)
     _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
     # Inlined like the rest: called, it read the drivetrain's parameters again for every robot
     # (drivetrain 122 -> 85 ns per robot; each kernel that drives now compiles it, about 8 s).

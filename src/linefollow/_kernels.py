@@ -69,8 +69,8 @@ Geom.__doc__ = """The floor's geometry (``analytic.Geometry``), passed where a `
 analytic renderer: the reference polyline, its walk bound and how many segments from the
 robot's own a row's may lie (``analytic.reach``), each segment's circle (whether, centre), the
 bands' bounds, greys and the base grey (float32), and the pixel numbers 0, 1, ... as float32.
-Which of the two a kernel gets decides, when it is compiled, which renderer it contains
-(``_look``)."""
+The analytic family of kernels (``kernel(name, True)``) takes it in the ``floor`` argument's
+place."""
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
 Out = namedtuple("Out", "image state reward lost truncated")
 Start = namedtuple("Start", "x y yaw s_near cross seg")

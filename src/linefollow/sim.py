@@ -349,7 +349,7 @@ class Simulator:
         if self._geom is None:
             tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max,
                           texel=floor.texel)
-        else:   # the kernels get the geometry where the texture would be (_kernels._look)
+        else:   # the analytic kernels get the geometry where the texture would be (_kernels.kernel)
             tex = self._geometry_args()
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
                     length=line.length, max_walk=len(line))

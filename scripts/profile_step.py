@@ -5,11 +5,12 @@
 Times, on one thread (numba's compiled kernels called directly), each piece of a frame of N
 robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
 drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
-gather; or the analytic rows), perception, then the whole compiled step, then the env layers above it (Simulator
-and LineFollowVectorEnv, autoresets included: its fused step, in one compiled call with the
-autoreset, and the general path that other modes take). Each figure is the median of 5 timings of
-``--frames`` frames, in CPU time of the thread (``time.thread_time``: time the scheduler
-gives other processes on a loaded machine is not counted). Needs numba (the "fast" extra).
+gather; or the analytic rows), perception, then the whole compiled step, then the env layers
+above it (Simulator and LineFollowVectorEnv, autoresets included: its fused step, in one
+compiled call with the autoreset, and the general path that other modes take). Each figure is
+the median of 5 timings of ``--frames`` frames, in CPU time of the thread
+(``time.thread_time``: time the scheduler gives other processes on a loaded machine is not
+counted). Needs numba (the "fast" extra).
 """
 
 from __future__ import annotations
@@ -106,7 +107,7 @@ def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]
         "drivetrain, a new random command every frame": timed(drive_fresh),
         "projection onto the line": timed(lambda: _project_all(robots, line)),
     }
-    if isinstance(floor, K.Geom):   # the analytic renderer: the geometry in the floor's place
+    if sim.analytic:   # the analytic renderer: its geometry (a K.Geom) in the floor's place
         res["camera: analytic rows (line state included)"] = timed(
             lambda: _analytic_all(robots, eye, floor, out.image))
     else:

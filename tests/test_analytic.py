@@ -132,3 +132,25 @@ def test_geometry_takes_circles_on_arcs_and_straights_elsewhere(race_city):
     hairpin = geom.circle & (np.abs(r - 1.6725) < 1e-9)
     assert hairpin.sum() > 400
     assert len(random_track(3).bands.bands) == 2 < analytic.BANDS
+
+
+def test_the_hint_follows_the_first_row_that_sees_the_floor(race_city):
+    """A camera whose top rows see nothing: the hint is the first seeing row's segment, so it
+    moves with the robot (3 m along the bottom straight here) in both backends alike."""
+    from linefollow import _kernels
+
+    cam = CameraConfig(renderer="analytic", width=40, height=9, pitch=0.25, clip_far=0.6)
+    sims = [Simulator(race_city, 2, SimConfig(camera=cam), backend=b)
+            for b in ["numpy"] + (["numba"] if _kernels.AVAILABLE else [])]
+    assert not sims[0].camera.row_any_hit[0]
+    for sim in sims:
+        sim.reset()
+        for _ in range(70):                       # 0.6 m/s for 5 s: 3 m, 300 segments
+            sim.step_wheels(np.full((2, 2), 15.0))
+        assert (sim.progress > 2.5).all()        # the frames' states do not stop the robots
+        gap = np.abs(sim._row_seg - sim._seg)
+        assert (np.minimum(gap, len(race_city.line) - gap) <= sim._reach).all()
+    if len(sims) == 2:
+        assert np.array_equal(sims[0]._row_seg, sims[1]._row_seg)
+        assert np.array_equal(sims[0].step_wheels(np.zeros((2, 2))).image,
+                              sims[1].step_wheels(np.zeros((2, 2))).image)

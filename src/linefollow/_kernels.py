@@ -354,9 +354,10 @@ def _look_texture(i, robots, eye, floor, image, scratch):
     """Render robot i's camera into image[i] from the texture and return its line state (the
     kernels' ``_look``; the analytic family's is ``_look_analytic``: see ``kernel``).
 
-    ``scratch`` is a row of one int32 per pixel (one per thread). Three passes, so that the first (pose -> texel index, the arithmetic of
-    ``Camera.render``) has no branch and vectorises; the second gathers the texels; the third
-    reads the line state as ``perception.states_from_mask`` does.
+    ``scratch`` is a row of one int32 per pixel (one per thread). Three passes, so that the
+    first (pose -> texel index, the arithmetic of ``Camera.render``) has no branch and
+    vectorises; the second gathers the texels; the third reads the line state as
+    ``perception.states_from_mask`` does.
     """
     whole = _texel_index(i, robots, eye, floor, scratch)
     _gather(i, eye, floor, image, scratch, whole)
@@ -375,8 +376,8 @@ _look = _look_texture   # what the kernels below call (the texture family; see `
 
 def _analytic_rows(i, robots, eye, geom, image):
     """image[i] from the floor's geometry, as ``analytic.render``: each row's reference segment
-    walked to from the row before's (the first row's from robot i's ``row_seg``, which it
-    updates), then per band the pixels whose quadratic lies within the band's bounds."""
+    walked to from the row before's (the first seeing row's from robot i's ``row_seg``, which
+    it updates), then per band the pixels whose quadratic lies within the band's bounds."""
     sy, cy = _look_along(i, robots)
     xi = robots.x[i]
     yi = robots.y[i]
@@ -388,6 +389,7 @@ def _analytic_rows(i, robots, eye, geom, image):
     j = robots.row_seg[i] + (robots.seg[i] - robots.row_from[i])
     robots.row_from[i] = robots.seg[i]
     lft, rgt = width, width          # the middle row's line edges: none when it hits nothing
+    kept = False                     # whether row_seg holds this frame's first seeing row's
     for r in range(eye.row_x.shape[0]):
         start = r * width
         if not eye.row_any_hit[r]:
@@ -406,8 +408,9 @@ def _analytic_rows(i, robots, eye, geom, image):
             # A stale hint (a pose written between frames) can end the walk at a nearest point
             # of another part of the line: walk again from the robot's own segment.
             j, _, _ = _walk(robots.seg[i], mx, my, pts, tdir, geom.seg_len, geom.walk)
-        if r == 0:
+        if not kept:
             robots.row_seg[i] = j
+            kept = True
         if geom.circle[j]:
             ex = ax - geom.cx[j]
             ey = ay - geom.cy[j]
@@ -757,8 +760,6 @@ if AVAILABLE:
     _look_texture = numba.njit(inline="always", **_opts)(_look_texture)
     _look_analytic = numba.njit(inline="always", **_opts)(_look_analytic)
     _look = _look_texture
-
-
     step = numba.njit(**_opts)(_step)
     step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
     _restart = numba.njit(inline="always", **_opts)(_restart)

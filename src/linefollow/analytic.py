@@ -94,14 +94,16 @@ def geometry_of(track) -> Geometry:
     return Geometry(track.bands)
 
 
-def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray) -> np.ndarray:
+def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray,
+           limit: int) -> np.ndarray:
     """Grey images (N, height, width) of robots at poses (N,), from the geometry.
 
-    ``hint`` (N,) is where each robot's walk to the reference segment nearest its first row
-    starts (any integer: it is wrapped onto the loop), and is set to that segment. Each further
-    row's segment is the one nearest the row's middle, walked to from the row before's. A walk
-    that ends more than ``reach`` segments from the robot's own segment ``own`` (the nearest to
-    its axle; the reference shares the line's vertex numbering) is walked again from there.
+    ``hint`` (N,) is where each robot's walk to the reference segment nearest its first row that
+    sees the floor starts (any integer: it is wrapped onto the loop), and is set to that
+    segment. Each further row's segment is the one nearest the row's middle, walked to from the
+    row before's. A walk that ends more than ``limit`` segments (``reach``) from the robot's own
+    segment ``own`` (the nearest to its axle; the reference shares the line's vertex numbering)
+    is walked again from there.
     """
     n, (h, w) = len(x), camera.shape
     s, c = np.sin(yaw), np.cos(yaw)
@@ -110,9 +112,9 @@ def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray)
     j = np.asarray(hint, dtype=np.int64).copy()
     line = geom.line
     half = (w - 1) / 2.0
-    limit = reach(camera, geom)
+    kept = False
     for r in range(h):
-        if not camera.hits[r].any():
+        if not camera.row_any_hit[r]:
             out[:, r] = BEYOND_ROAD
             continue
         gx, gy0, dy = camera.row_x[r], camera.row_y0[r], camera.row_dy[r]
@@ -125,8 +127,9 @@ def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray)
         far = np.minimum(d, len(line) - d) > limit
         if far.any():
             j[far] = line.project(mid[far], hint=own[far], max_walk=len(line))[2]
-        if r == 0:
+        if not kept:
             hint[:] = j
+            kept = True
         # The pixels' quadratic in float32, as the compiled renderer tests 8 pixels at a time.
         qa, qb, qc = (v.astype(np.float32)[:, None] for v in _quadratic(geom, line, j, ax, ay,
                                                                         dxp, dyp))

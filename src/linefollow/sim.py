@@ -67,6 +67,8 @@ class Simulator:
         # The analytic renderer's geometry of the floor (None: the camera reads the texture).
         self._geom = (analytic.geometry_of(track) if self.cfg.camera.renderer == "analytic"
                       else None)
+        # How far from a robot's own segment its rows' may lie (analytic.reach).
+        self._reach = analytic.reach(self.camera, self._geom) if self._geom is not None else 0
         self.wheels = wheel_table(self.cfg.actions)
         self.rewards = self.cfg.reward.table()     # the line reward of each state
         self.dt = 1.0 / self.cfg.camera.rate
@@ -306,7 +308,8 @@ class Simulator:
             image = self.camera.render(self.track.floor, x, y, yaw)
         else:
             hint = self._row_seg[idx] + (self._seg[idx] - self._row_from[idx])
-            image = analytic.render(self.camera, self._geom, x, y, yaw, hint, self._seg[idx])
+            image = analytic.render(self.camera, self._geom, x, y, yaw, hint, self._seg[idx],
+                                    self._reach)
             self._row_seg[idx], self._row_from[idx] = hint, self._seg[idx]
         row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
@@ -369,7 +372,7 @@ class Simulator:
         texture."""
         g = self._geom
         return _kernels.Geom(points=g.line.points, seg_dir=g.line.seg_dir, seg_len=g.line.seg_len,
-                             walk=len(g.line), reach=analytic.reach(self.camera, g),
+                             walk=len(g.line), reach=self._reach,
                              circle=g.circle, cx=g.cx, cy=g.cy, lo=g.lo, hi=g.hi,
                              value=g.values.astype(np.float32), base=np.float32(g.base),
                              pixel=np.arange(self.cfg.camera.width, dtype=np.float32))

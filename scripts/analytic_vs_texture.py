@@ -2,11 +2,10 @@
 
     .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400]
 
-For race_city, race_city_inner and random:3: N robots driven at random wheel speeds (10-30
-rad/s, the same for both renderers, so both see the same poses; robots that either renderer
-loses are reset in both), and per frame the share of pixels that differ, the share of those
-beside an edge of the texture's image (the pixel or a neighbour has another grey), and the
-share of frames with the same line state. Then the recorded hand-controller sets
+For race_city, race_city_inner and random:3 (``analytic.agreement``): N robots driven at
+random wheel speeds, the same for both renderers, so both see the same poses; the share of
+pixels that differ, the share of those beside an edge of the texture's image, and the share of
+frames with the same line state. Then the recorded hand-controller sets
 (``calibrate.hand_sets``) with both renderers, in the calibrated and the kinematic physics.
 """
 
@@ -14,42 +13,18 @@ from __future__ import annotations
 
 import argparse
 
-import numpy as np
-
+from linefollow.analytic import agreement
 from linefollow.calibrate import hand_sets
 from linefollow.config import CameraConfig, PhysicsConfig, SimConfig
-from linefollow.sim import Simulator
 from linefollow.track import load_track
 
 ANALYTIC = CameraConfig(renderer="analytic")
 
 
 def frames(name: str, n: int, steps: int) -> str:
-    track = load_track(name)
-    a, t = Simulator(track, n, SimConfig(camera=ANALYTIC)), Simulator(track, n, SimConfig())
-    a.reset()
-    t.reset()
-    rng = np.random.default_rng(0)
-    pixels = differ = beside = same = 0
-    for _ in range(steps):
-        wheels = rng.uniform(10, 30, size=(n, 2))
-        fa, ft = a.step_wheels(wheels), t.step_wheels(wheels)
-        ia, it = fa.image.reshape(n, -1), ft.image.reshape(n, -1)
-        d = ia != it
-        change = it[:, 1:] != it[:, :-1]
-        edge = np.zeros_like(d)
-        edge[:, 1:] |= change
-        edge[:, :-1] |= change
-        pixels += d.size
-        differ += int(d.sum())
-        beside += int((d & edge).sum())
-        same += int((fa.state == ft.state).sum())
-        lost = fa.lost | ft.lost
-        if lost.any():
-            a.reset(lost)
-            t.reset(lost)
-    return (f"| {name} | {100 * differ / pixels:.2f} % | {100 * beside / max(differ, 1):.1f} % | "
-            f"{100 * same / (n * steps):.2f} % |")
+    r = agreement(load_track(name), n, steps)
+    return (f"| {name} | {100 * r.differ / r.pixels:.2f} % | "
+            f"{100 * r.beside / max(r.differ, 1):.1f} % | {100 * r.same_state / r.frames:.2f} % |")
 
 
 def laps(physics: PhysicsConfig, what: str) -> list[str]:

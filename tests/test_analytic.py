@@ -11,24 +11,6 @@ from linefollow.track import LINE_BLACK, Pose, TrackError, race_city_inner, rand
 ANALYTIC = SimConfig(camera=CameraConfig(renderer="analytic"))
 
 
-def _side_by_side(track, n=48, steps=300, seed=0):
-    """Both renderers at the same poses: the same wheel speeds, and robots that either lost
-    reset in both. Yields (analytic frame, texture frame)."""
-    a, t = Simulator(track, n, ANALYTIC), Simulator(track, n, SimConfig())
-    a.reset()
-    t.reset()
-    rng = np.random.default_rng(seed)
-    for _ in range(steps):
-        wheels = rng.uniform(10, 30, size=(n, 2))
-        fa, ft = a.step_wheels(wheels), t.step_wheels(wheels)
-        assert np.array_equal(a.x, t.x) and np.array_equal(a.yaw, t.yaw)   # the same poses
-        yield fa, ft
-        lost = fa.lost | ft.lost
-        if lost.any():
-            a.reset(lost)
-            t.reset(lost)
-
-
 @pytest.mark.parametrize("name", ["race_city", "race_city_inner", "random:3"])
 def test_analytic_images_are_the_textures_but_at_edges(name):
     """Measured (docs/benchmarks.md): 0.6-1.2 % of pixels differ, nearly all of them beside an
@@ -36,26 +18,12 @@ def test_analytic_images_are_the_textures_but_at_edges(name):
     same on 98 % of frames, off by one state where it is not."""
     from linefollow.track import load_track
 
-    pixels = differ = beside = frames = same = 0
-    for fa, ft in _side_by_side(load_track(name)):
-        ia, it = fa.image.reshape(len(fa.state), -1), ft.image.reshape(len(ft.state), -1)
-        d = ia != it
-        # Beside an edge: the texture's pixel or a neighbour of it has another grey.
-        edge = np.zeros_like(d)
-        change = it[:, 1:] != it[:, :-1]
-        edge[:, 1:] |= change
-        edge[:, :-1] |= change
-        pixels += d.size
-        differ += d.sum()
-        beside += (d & edge).sum()
-        frames += len(fa.state)
-        same += (fa.state == ft.state).sum()
-        off = fa.state != ft.state
-        both_seen = off & (fa.state != 7) & (ft.state != 7)
-        assert (np.abs(fa.state - ft.state)[both_seen] == 1).all()
-    assert 0 < differ < 0.02 * pixels
-    assert beside > 0.9 * differ
-    assert same > 0.97 * frames
+    res = analytic.agreement(load_track(name), n=48, steps=300)
+    assert res.same_poses                         # both renderers saw the same poses
+    assert res.state_gap == 1
+    assert 0 < res.differ < 0.02 * res.pixels
+    assert res.beside > 0.9 * res.differ
+    assert res.same_state > 0.97 * res.frames
 
 
 @pytest.mark.parametrize("physics", [PhysicsConfig(), PhysicsConfig.ideal()])

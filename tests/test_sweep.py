@@ -2,6 +2,7 @@
 sweep runs trials on both nodes, each the same bytes as ``linefollow train``; an interrupted
 sweep resumes without running a finished trial again."""
 
+import contextlib
 import json
 import os
 import shutil
@@ -354,16 +355,46 @@ def test_a_trial_restored_without_its_config_runs_nothing(monkeypatch):
 
 def test_a_restore_that_left_trials_behind_runs_them_afresh(monkeypatch, tmp_path):
     sweepray = pytest.importorskip("linefollow.sweepray")
-    calls, left = [], [["t1"], []]            # unfinished before the restore's end, after
+    calls, left = [], [["t1"], ["t1"], []]   # unfinished: at the start, after the restore, at the end
     stats = {"wall_time_s": 1.0, "cluster_cpus": 2.0, "nodes": 1, "slots": 2, "tune_trials": 1,
              "errors": []}
 
-    def fake_run(plan, root, address, restore):
+    @contextlib.contextmanager
+    def fake_session(address):
+        calls.append("session")
+        yield
+
+    def fake_experiment(plan, root, restore):
         calls.append(restore)
         return dict(stats)
 
-    monkeypatch.setattr(sweepray, "_run", fake_run)
+    monkeypatch.setattr(sweepray, "_session", fake_session)
+    monkeypatch.setattr(sweepray, "_experiment", fake_experiment)
     monkeypatch.setattr(sweepray, "_unfinished", lambda plan, root: left.pop(0))
     monkeypatch.setattr(sweepray, "_fresh_start", lambda root: calls.append("aside"))
     out = sweepray.run_on_ray({}, tmp_path, None, True)
-    assert calls == [True, "aside", False] and out["wall_time_s"] == 2.0
+    assert calls == ["session", True, "aside", False] and out["wall_time_s"] == 2.0
+
+
+TWO_SESSIONS = """
+import os, ray
+from linefollow import sweepray
+for _ in range(2):
+    with sweepray._session(None):
+        tmp = os.environ["RAY_TMPDIR"]
+        print(ray.cluster_resources()["CPU"])
+    assert not os.path.exists(tmp) and "RAY_TMPDIR" not in os.environ
+"""
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_one_process_can_embed_a_cluster_twice(tmp_path):
+    """A resume whose restore left trials behind once started a second embedded cluster in the
+    same process with a new auth token, which Ray (reading the token once) refused."""
+    pytest.importorskip("ray.tune")
+    env = {k: v for k, v in os.environ.items() if k != "RAY_TMPDIR"}
+    p = subprocess.run([sys.executable, "-c", TWO_SESSIONS], capture_output=True, text=True,
+                       cwd=tmp_path, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert len(p.stdout.split()) == 2

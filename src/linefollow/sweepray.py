@@ -7,7 +7,9 @@ session files in a temporary folder that is removed at the end.
 
 from __future__ import annotations
 
+import contextlib
 import errno
+import functools
 import json
 import logging
 import os
@@ -164,7 +166,7 @@ class Progress(tune.Callback):
 
 def _init(address: str | None) -> str:
     """Connect to a cluster, or start an embedded one; this process's Ray files (lock files,
-    and an embedded cluster's session) go to a temp folder that ``_run`` removes."""
+    and an embedded cluster's session) go to a temp folder that ``_session`` removes."""
     os.environ.update(RAY_ENV)
     tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
     os.environ["RAY_TMPDIR"] = tmp            # else Ray leaves /tmp/_ray_lockfiles behind
@@ -174,15 +176,23 @@ def _init(address: str | None) -> str:
         try:
             ray.init(address=address, **common)
         except (ConnectionError, RuntimeError, ValueError) as exc:
+            _remove(Path(tmp))
             raise plan_mod.LinefollowError(f"--address {address}: {str(exc).splitlines()[0]}") from None
         return tmp
     # The embedded cluster's auth token lives in the temp folder, not in ~/.ray (Ray's default).
     token = Path(tmp) / "auth_token"
-    token.write_text(secrets.token_hex(32))
+    token.write_text(_token())
     token.chmod(0o600)
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
     return tmp
+
+
+@functools.cache
+def _token() -> str:
+    """This process's auth token for the clusters it embeds: Ray reads the token once per
+    process, so a second embedded cluster with a new token would refuse the driver."""
+    return secrets.token_hex(32)
 
 
 def _tuner(plan: dict, root: Path, slots: int, restore: bool):
@@ -235,19 +245,35 @@ def _dirname(trial) -> str:
 
 
 def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
-    """Run (or resume) the sweep's Tune experiment: timing figures of this session."""
-    saved_env = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH", "RAY_TMPDIR")}
-    try:
-        stats = _run(plan, root, address, restore)
+    """Run (or resume) the sweep's Tune experiment on one Ray session: timing figures."""
+    if not _unfinished(plan, root):   # nothing left (Tune's restore of a finished run fails)
+        return {"wall_time_s": 0.0, "cluster_cpus": 0.0, "nodes": 0, "slots": 1,
+                "tune_trials": 0, "errors": []}
+    with _session(address):
+        stats = _experiment(plan, root, restore)
         if restore and not stats["errors"] and _unfinished(plan, root):
             # Tune's restore came back without some trials: run the rest in a new experiment
             _fresh_start(root)
-            again = _run(plan, root, address, False)
+            again = _experiment(plan, root, False)
             again["wall_time_s"] = round(again["wall_time_s"] + stats["wall_time_s"], 3)
             stats = again
         return stats
+
+
+@contextlib.contextmanager
+def _session(address: str | None):
+    """A Ray session (see ``_init``), shut down at the end, this process's environment as it was."""
+    saved = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH", "RAY_TMPDIR")}
+    try:
+        tmp = _init(address)
+        _quiet_tune()
+        try:
+            yield
+        finally:
+            ray.shutdown()
+            _remove(Path(tmp))
     finally:
-        for k, v in saved_env.items():
+        for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
@@ -289,34 +315,25 @@ def _unfinished(plan: dict, root: Path) -> list[dict]:
     return [t for t in plan["trials"] if not read_json(root / "trials" / t["trial"] / "trial.json")]
 
 
-def _run(plan: dict, root: Path, address: str | None, restore: bool) -> dict:
-    if not _unfinished(plan, root):   # nothing left (Tune's restore of a finished run fails)
-        return {"wall_time_s": 0.0, "cluster_cpus": 0.0, "nodes": 0, "slots": 1,
-                "tune_trials": 0, "errors": []}
+def _experiment(plan: dict, root: Path, restore: bool) -> dict:
+    """One Tune experiment over the unfinished trials, on the Ray session already started."""
     if restore and not _restorable(root / "tune"):
         _fresh_start(root)
         restore = False
-    tmp = _init(address)
-    _quiet_tune()
+    cpus = float(ray.cluster_resources().get("CPU", 1))
+    nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
+    slots = max(1, int(cpus // plan["cpus_per_trial"]))
+    tuner = _tuner(plan, root, slots, restore)
+    t0 = time.perf_counter()
     try:
-        cpus = float(ray.cluster_resources().get("CPU", 1))
-        nodes = [n["NodeID"] for n in ray.nodes() if n.get("Alive")]
-        slots = max(1, int(cpus // plan["cpus_per_trial"]))
-        tuner = _tuner(plan, root, slots, restore)
-        t0 = time.perf_counter()
-        try:
-            grid = tuner.fit()
-            errors, count = [_error_line(r.error) for r in grid if r.error is not None], len(grid)
-        except Exception:   # Tune itself stumbled on a full disk (e.g. an empty error pickle)
-            if not _disk_is_full(root):
-                raise
-            errors, count = [f"{DISK_FULL_MARK}: {root}"], 0
-        wall = time.perf_counter() - t0
-    finally:
-        ray.shutdown()
-        _remove(Path(tmp))
-    return {"wall_time_s": round(wall, 3), "cluster_cpus": cpus, "nodes": len(nodes),
-            "slots": slots, "tune_trials": count, "errors": errors}
+        grid = tuner.fit()
+        errors, count = [_error_line(r.error) for r in grid if r.error is not None], len(grid)
+    except Exception:   # Tune itself stumbled on a full disk (e.g. an empty error pickle)
+        if not _disk_is_full(root):
+            raise
+        errors, count = [f"{DISK_FULL_MARK}: {root}"], 0
+    return {"wall_time_s": round(time.perf_counter() - t0, 3), "cluster_cpus": cpus,
+            "nodes": len(nodes), "slots": slots, "tune_trials": count, "errors": errors}
 
 
 def _disk_is_full(root: Path) -> bool:

@@ -7,10 +7,14 @@ robots at random actions on race_city with the default (Gazebo-calibrated) drive
 drivetrain's sub-steps, the projection onto the line, the camera row (texel index, texel
 gather; or the analytic rows), perception, then the whole compiled step, then the env layers
 above it (Simulator and LineFollowVectorEnv, autoresets included: its fused step, in one
-compiled call with the autoreset, and the general path that other modes take). Each figure is
-the median of 5 timings of ``--frames`` frames, in CPU time of the thread
-(``time.thread_time``: time the scheduler gives other processes on a loaded machine is not
-counted). Needs numba (the "fast" extra).
+compiled call with the autoreset, and the general path that other modes take).
+
+The pieces are timed in situ: the robots' state before each of ``--frames`` frames of a real
+run (a new random action every frame, lost robots reset) is recorded, and each piece is timed
+from it after the pieces before it in the frame (not timed). Robots that stand still would
+show a projection that walks no segment (12.9 ns, where it is about 40). Each figure is the
+median of 5 passes, in CPU time of the thread (``time.thread_time``: time the scheduler gives
+other processes on a loaded machine is not counted). Needs numba (the "fast" extra).
 """
 
 from __future__ import annotations
@@ -78,48 +82,79 @@ def _ns_per_robot(fn, n: int, frames: int) -> float:
     return statistics.median(times)
 
 
-def _pieces(sim: Simulator, wheels: np.ndarray, frames: int) -> dict[str, float]:
+def _recorded(sim: Simulator, frames: int, rng) -> list[tuple[list[np.ndarray], np.ndarray]]:
+    """The robots' state before each of ``frames`` frames of the Simulator at random actions
+    (lost and truncated robots reset), with each frame's wheel speeds: each piece is timed from
+    these states, so that the projection walks as far as the robots really move."""
+    robots = sim._kargs[0]
+    rec = []
+    for _ in range(frames):
+        a = rng.integers(0, 7, size=sim.n)
+        rec.append(([x.copy() for x in robots], np.ascontiguousarray(sim.wheels[a])))
+        f = sim.step(a)
+        done = f.lost | f.truncated
+        if done.any():
+            sim.reset(done)
+    return rec
+
+
+def _in_situ(rec, robots, before, piece, n: int) -> float:
+    """Median over 5 passes of ``piece(wheels)``'s CPU time per robot, each frame from its
+    recorded state after ``before(wheels)`` (not timed)."""
+    times = []
+    for _ in range(6):
+        total = 0.0
+        for state, wheels in rec:
+            for a, b in zip(robots, state, strict=True):
+                a[...] = b
+            before(wheels)
+            t0 = time.thread_time()
+            piece(wheels)
+            total += time.thread_time() - t0
+        times.append(total / len(rec) / n * 1e9)
+    return statistics.median(times[1:])   # the first pass compiles and warms the caches
+
+
+def _pieces(sim: Simulator, frames: int, rng) -> dict[str, float]:
     robots, drive, eye, floor, line = sim._kargs
     n = sim.n
     out = sim._out()
     scratch = sim._scratch[0]
-    saved = [a.copy() for a in robots]
+    rec = _recorded(sim, frames, rng)
 
-    def restore():   # every timing starts from the same poses (robots stay near the line)
-        for a, b in zip(robots, saved, strict=True):
-            a[...] = b
+    def timed(piece, before=lambda w: None):
+        return _in_situ(rec, robots, before, piece, n)
 
-    def timed(fn):
-        restore()
-        return _ns_per_robot(fn, n, frames)
+    def driven(w):
+        _drive_all(w, robots, drive)
 
-    # As the bench steps: a new random command for every robot every frame.
-    rng = np.random.default_rng(1)
-    fresh = [np.ascontiguousarray(sim.wheels[rng.integers(0, 7, size=n)]) for _ in range(16)]
-    k = [0]
-
-    def drive_fresh():
-        _drive_all(fresh[k[0] % 16], robots, drive)
-        k[0] += 1
+    def moved(w):   # what a piece after the drivetrain starts from
+        _drive_all(w, robots, drive)
+        _project_all(robots, line)
 
     res = {
-        "drivetrain (15 sub-steps, merged arcs)": timed(lambda: _drive_all(wheels, robots, drive)),
-        "drivetrain, a new random command every frame": timed(drive_fresh),
-        "projection onto the line": timed(lambda: _project_all(robots, line)),
+        "drivetrain (15 sub-steps, merged arcs)": timed(driven),
+        "projection onto the line": timed(lambda w: _project_all(robots, line), driven),
     }
     if sim.analytic:   # the analytic renderer: its geometry (a K.Geom) in the floor's place
         res["camera: analytic rows (line state included)"] = timed(
-            lambda: _analytic_all(robots, eye, floor, out.image))
+            lambda w: _analytic_all(robots, eye, floor, out.image), moved)
     else:
-        res["camera: pose -> texel index"] = timed(lambda: _index_all(robots, eye, floor, scratch))
+        res["camera: pose -> texel index"] = timed(
+            lambda w: _index_all(robots, eye, floor, scratch), moved)
         res["camera: index + texel gather"] = timed(
-            lambda: _index_gather_all(robots, eye, floor, out.image, scratch))
-        res["perception (line state)"] = timed(lambda: _state_all(eye, out.image, out.state))
-    step = K.bind(K.kernel("step", sim.analytic), 0, n, wheels, *sim._kargs, True, out, scratch,
-                  sim.rewards, 3500)
-    res["compiled step, one thread (one command for every frame)"] = timed(
-        lambda: step(0, n, wheels, *sim._kargs, True, out, scratch, sim.rewards, 3500))
-    restore()
+            lambda w: _index_gather_all(robots, eye, floor, out.image, scratch), moved)
+
+        def seen(w):
+            moved(w)
+            _index_gather_all(robots, eye, floor, out.image, scratch)
+
+        res["perception (line state)"] = timed(lambda w: _state_all(eye, out.image, out.state),
+                                               seen)
+    step = K.bind(K.kernel("step", sim.analytic), 0, n, rec[0][1], *sim._kargs, True, out,
+                  scratch, sim.rewards, 3500)
+    res["compiled step, one thread"] = timed(
+        lambda w: step(0, n, w, *sim._kargs, True, out, scratch, sim.rewards, 3500))
     return res
 
 
@@ -162,11 +197,11 @@ def main() -> None:
     rng = np.random.default_rng(0)
     cfg = SimConfig(camera=CameraConfig(renderer=args.renderer))
     sim = Simulator(race_city(), args.n, cfg)
+    sim._threads_ok = False
     sim.reset()
     for _ in range(20):   # a moving fleet: wheels up to speed, commands in the pipeline
         sim.step(rng.integers(0, 7, size=args.n))
-    wheels = np.ascontiguousarray(sim.wheels[rng.integers(0, 7, size=args.n)])
-    res = _pieces(sim, wheels, args.frames)
+    res = _pieces(sim, args.frames, rng)
     res.update(_layers(args.n, args.frames, rng, cfg))
     print(f"N = {args.n}, {args.frames} frames, {args.renderer} renderer, load average {os.getloadavg()}")
     print("| piece | ns per robot and frame |\n|---|---:|")

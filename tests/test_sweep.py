@@ -398,3 +398,26 @@ def test_one_process_can_embed_a_cluster_twice(tmp_path):
                        cwd=tmp_path, env=env, timeout=300)
     assert p.returncode == 0, p.stderr[-2000:]
     assert len(p.stdout.split()) == 2
+
+
+@pytest.mark.parametrize("address", [None, "127.0.0.1:1"])
+def test_a_failed_ray_start_leaves_no_temp_folder(monkeypatch, tmp_path, address):
+    sweepray = pytest.importorskip("linefollow.sweepray")
+    made = []
+
+    def mkdtemp(prefix):
+        made.append(tmp_path / f"{prefix}x")
+        made[-1].mkdir()
+        return str(made[-1])
+
+    def refuse(**kwargs):
+        raise RuntimeError("refused")
+
+    monkeypatch.setattr(sweepray.tempfile, "mkdtemp", mkdtemp)
+    monkeypatch.setattr(sweepray.ray, "init", refuse)
+    saved = dict(os.environ)
+    with pytest.raises((RuntimeError, sweepray.plan_mod.LinefollowError)):
+        with sweepray._session(address):
+            pass
+    assert made and not made[0].exists()
+    assert dict(os.environ) == saved

@@ -184,7 +184,12 @@ def _init(address: str | None) -> str:
     token.write_text(_token())
     token.chmod(0o600)
     os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
-    ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+    try:
+        ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+    except BaseException:
+        ray.shutdown()   # what of the cluster did start
+        _remove(Path(tmp))
+        raise
     return tmp
 
 

@@ -166,31 +166,37 @@ class Progress(tune.Callback):
 
 def _init(address: str | None) -> str:
     """Connect to a cluster, or start an embedded one; this process's Ray files (lock files,
-    and an embedded cluster's session) go to a temp folder that ``_session`` removes."""
+    and an embedded cluster's session) go to a temp folder that ``_session`` removes (and this,
+    when the start fails)."""
     os.environ.update(RAY_ENV)
     tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
     os.environ["RAY_TMPDIR"] = tmp            # else Ray leaves /tmp/_ray_lockfiles behind
     common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
                   runtime_env={"env_vars": dict(RAY_ENV)})
-    if address:
-        try:
-            ray.init(address=address, **common)
-        except (ConnectionError, RuntimeError, ValueError) as exc:
-            _remove(Path(tmp))
-            raise plan_mod.LinefollowError(f"--address {address}: {str(exc).splitlines()[0]}") from None
-        return tmp
-    # The embedded cluster's auth token lives in the temp folder, not in ~/.ray (Ray's default).
-    token = Path(tmp) / "auth_token"
-    token.write_text(_token())
-    token.chmod(0o600)
-    os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
     try:
-        ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+        if address:
+            _connect(address, common)
+        else:
+            # The embedded cluster's auth token lives in the temp folder, not in ~/.ray (Ray's
+            # default).
+            token = Path(tmp) / "auth_token"
+            token.write_text(_token())
+            token.chmod(0o600)
+            os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
+            ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
     except BaseException:
-        ray.shutdown()   # what of the cluster did start
+        ray.shutdown()   # what of the session did start
         _remove(Path(tmp))
         raise
     return tmp
+
+
+def _connect(address: str, common: dict) -> None:
+    """ray.init of the cluster at ``address``; one error line when it cannot be reached."""
+    try:
+        ray.init(address=address, **common)
+    except (ConnectionError, RuntimeError, ValueError) as exc:
+        raise plan_mod.LinefollowError(f"--address {address}: {str(exc).splitlines()[0]}") from None
 
 
 @functools.cache

@@ -12,7 +12,7 @@ compiled call with the autoreset, and the general path that other modes take).
 The pieces are timed in situ: the robots' state before each of ``--frames`` frames of a real
 run (a new random action every frame, lost robots reset) is recorded, and each piece is timed
 from it after the pieces before it in the frame (not timed). Robots that stand still would
-show a projection that walks no segment (12.9 ns, where it is about 40). Each figure is the
+show a projection that walks no segment (12.9 ns, where it is about 29). Each figure is the
 median of 5 passes, in CPU time of the thread (``time.thread_time``: time the scheduler gives
 other processes on a loaded machine is not counted). Needs numba (the "fast" extra).
 """

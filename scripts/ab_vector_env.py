@@ -2,7 +2,7 @@
 process, timed in alternating slices: a before/after that a drifting machine keeps.
 
     .venv/bin/python scripts/ab_vector_env.py OLD_CHECKOUT [--n 4096] [--rounds 15] [--clock cpu]
-        [--renderer analytic]
+        [--renderer analytic] [--trig portable] [--old-renderer analytic] [--old-trig T]
 
 OLD_CHECKOUT is a folder holding an older ``src/linefollow`` (``git worktree add --detach DIR
 COMMIT``). Its package is copied to a temporary folder as ``linefollow_old`` (the core modules
@@ -11,8 +11,10 @@ one after the other for at least ``--slice`` seconds each (``bench._timed_once``
 ``bench._stepping``, the bench's own work), in a rotating order; the figures are medians
 over the rounds of each rate and of each round's ratios. ``--clock cpu`` (default) counts the
 CPU time of the measuring thread (set NUMBA_NUM_THREADS=1: one thread); ``--clock wall`` counts
-wall time, for two threads. ``--renderer`` sets this checkout's camera renderer (the older
-one keeps its default). Random actions, autoresets included, as in ``make bench``.
+wall time, for two threads. ``--renderer`` and ``--trig`` set this checkout's camera renderer
+and sines (``PhysicsConfig.trig``), ``--old-renderer`` and ``--old-trig`` the older one's
+(default: its defaults).
+Random actions, autoresets included, as in ``make bench``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,16 @@ import tempfile
 import time
 
 import gymnasium as gym
+
+
+def _old_env(env_class, n: int, renderer: str | None, trig: str | None):
+    """The older checkout's vector env, with its defaults or ``renderer`` and ``trig``."""
+    if renderer is None and trig is None:
+        return env_class(n)
+    c = importlib.import_module("linefollow_old.config")
+    cam = c.CameraConfig() if renderer is None else c.CameraConfig(renderer=renderer)
+    phys = c.PhysicsConfig() if trig is None else c.PhysicsConfig(trig=trig)
+    return env_class(n, sim_cfg=c.SimConfig(camera=cam, physics=phys))
 
 
 def _load_old(checkout: str, tmp: str):
@@ -47,19 +59,22 @@ def main() -> None:
     ap.add_argument("--slice", type=float, default=0.2, help="seconds per env and round")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     ap.add_argument("--renderer", default="texture", help="this checkout's camera renderer")
+    ap.add_argument("--trig", default="libm", help="this checkout's sines (PhysicsConfig.trig)")
+    ap.add_argument("--old-renderer", default=None, help="the older checkout's camera renderer")
+    ap.add_argument("--old-trig", default=None, help="the older checkout's sines")
     a = ap.parse_args()
     clock = time.thread_time if a.clock == "cpu" else time.perf_counter
     from linefollow import bench
-    from linefollow.config import CameraConfig, SimConfig
+    from linefollow.config import CameraConfig, PhysicsConfig, SimConfig
     from linefollow.env import LineFollowVectorEnv
 
-    cfg = SimConfig(camera=CameraConfig(renderer=a.renderer))
+    cfg = SimConfig(camera=CameraConfig(renderer=a.renderer), physics=PhysicsConfig(trig=a.trig))
 
     with tempfile.TemporaryDirectory() as tmp:
         old_env = _load_old(a.old, tmp)
         cart = gym.make_vec("CartPole-v1", num_envs=a.n, vectorization_mode="vector_entry_point")
         works = {"new": bench._stepping(LineFollowVectorEnv(a.n, sim_cfg=cfg), a.n),
-                 "old": bench._stepping(old_env(a.n), a.n),
+                 "old": bench._stepping(_old_env(old_env, a.n, a.old_renderer, a.old_trig), a.n),
                  "cartpole": bench._stepping(cart, a.n)}
         rates = {k: [] for k in works}
         names = list(works)
@@ -67,7 +82,8 @@ def main() -> None:
             for name in names[r % 3:] + names[:r % 3]:
                 rates[name].append(bench._timed_once(works[name], a.slice, clock))
     unit = "per CPU-s" if a.clock == "cpu" else "per s"
-    print(f"N = {a.n}, clock {a.clock}, renderer {a.renderer}, NUMBA_NUM_THREADS="
+    print(f"N = {a.n}, clock {a.clock}, renderer {a.renderer}, trig {a.trig}, old renderer "
+          f"{a.old_renderer or '(its default)'}, NUMBA_NUM_THREADS="
           f"{os.environ.get('NUMBA_NUM_THREADS', '(unset)')}, {a.rounds} rounds, load average "
           f"{os.getloadavg()}")
     for name, rs in rates.items():

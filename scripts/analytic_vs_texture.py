@@ -1,17 +1,19 @@
 """How far the analytic renderer's frames and laps lie from the texture's.
 
-    .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400]
+    .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400] [--trig portable]
 
 For race_city, race_city_inner and random:3 (``analytic.agreement``): N robots driven at
 random wheel speeds, the same for both renderers, so both see the same poses; the share of
 pixels that differ, the share of those beside an edge of the texture's image, and the share of
 frames with the same line state. Then the recorded hand-controller sets
-(``calibrate.hand_sets``) with both renderers, in the calibrated and the kinematic physics.
+(``calibrate.hand_sets``) with both renderers, in the calibrated and the kinematic physics;
+``--trig portable``: the analytic laps with trig's own sines (the texture's keep libm's).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 
 from linefollow.analytic import agreement
 from linefollow.calibrate import hand_sets
@@ -27,8 +29,8 @@ def frames(name: str, n: int, steps: int) -> str:
             f"{100 * r.beside / max(r.differ, 1):.1f} % | {100 * r.same_state / r.frames:.2f} % |")
 
 
-def laps(physics: PhysicsConfig, what: str) -> list[str]:
-    a = hand_sets(SimConfig(camera=ANALYTIC, physics=physics))
+def laps(physics: PhysicsConfig, what: str, trig: str) -> list[str]:
+    a = hand_sets(SimConfig(camera=ANALYTIC, physics=dataclasses.replace(physics, trig=trig)))
     t = hand_sets(SimConfig(physics=physics))
     out = []
     for k, (ra, rt) in enumerate(zip(a, t, strict=True), 1):
@@ -43,6 +45,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=64)
     ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--trig", default="libm", help="the analytic laps' sines (PhysicsConfig.trig)")
     args = ap.parse_args()
     print("| track | pixels that differ | of them beside a texture edge | same line state |")
     print("|---|---:|---:|---:|")
@@ -51,7 +54,7 @@ def main() -> None:
     print("\n| physics | hand set | texture lap | analytic lap | analytic / texture |")
     print("|---|---:|---:|---:|---:|")
     for physics, what in ((PhysicsConfig(), "calibrated"), (PhysicsConfig.ideal(), "kinematic")):
-        print("\n".join(laps(physics, what)))
+        print("\n".join(laps(physics, what, args.trig)))
 
 
 if __name__ == "__main__":

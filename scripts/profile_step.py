@@ -1,6 +1,7 @@
 """Where the time of one native vector env step goes, in nanoseconds per robot.
 
     .venv/bin/python scripts/profile_step.py [--n 4096] [--frames 200] [--renderer analytic]
+        [--trig portable]
 
 Times, on one thread (numba's compiled kernels called directly), each piece of a frame of N
 robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
@@ -28,7 +29,7 @@ import numba
 import numpy as np
 
 from linefollow import _kernels as K
-from linefollow.config import RENDERERS, CameraConfig, SimConfig
+from linefollow.config import RENDERERS, TRIG, CameraConfig, PhysicsConfig, SimConfig
 from linefollow.env import LineFollowVectorEnv
 from linefollow.sim import Simulator
 from linefollow.track import race_city
@@ -151,7 +152,7 @@ def _pieces(sim: Simulator, frames: int, rng) -> dict[str, float]:
 
         res["perception (line state)"] = timed(lambda w: _state_all(eye, out.image, out.state),
                                                seen)
-    step = K.bind(K.kernel("step", sim.analytic), 0, n, rec[0][1], *sim._kargs, True, out,
+    step = K.bind(sim.kernel("step"), 0, n, rec[0][1], *sim._kargs, True, out,
                   scratch, sim.rewards, 3500)
     res["compiled step, one thread"] = timed(
         lambda w: step(0, n, w, *sim._kargs, True, out, scratch, sim.rewards, 3500))
@@ -193,9 +194,14 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=4096)
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--renderer", choices=RENDERERS, default="texture")
+    ap.add_argument("--trig", choices=TRIG, default="libm")
     args = ap.parse_args()
+    # The pieces below inline the module's helpers, which take ``_sincos`` from the module when
+    # they compile (without the cache): point it at the chosen sines first.
+    K._sincos = K._sincos_portable if args.trig == "portable" else K._sincos_libm
     rng = np.random.default_rng(0)
-    cfg = SimConfig(camera=CameraConfig(renderer=args.renderer))
+    cfg = SimConfig(camera=CameraConfig(renderer=args.renderer),
+                    physics=PhysicsConfig(trig=args.trig))
     sim = Simulator(race_city(), args.n, cfg)
     sim._threads_ok = False
     sim.reset()
@@ -203,7 +209,8 @@ def main() -> None:
         sim.step(rng.integers(0, 7, size=args.n))
     res = _pieces(sim, args.frames, rng)
     res.update(_layers(args.n, args.frames, rng, cfg))
-    print(f"N = {args.n}, {args.frames} frames, {args.renderer} renderer, load average {os.getloadavg()}")
+    print(f"N = {args.n}, {args.frames} frames, {args.renderer} renderer, {args.trig} sines, "
+          f"load average {os.getloadavg()}")
     print("| piece | ns per robot and frame |\n|---|---:|")
     for what, ns in res.items():
         print(f"| {what} | {ns:.1f} |")

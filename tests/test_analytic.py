@@ -122,3 +122,32 @@ def test_the_hint_follows_the_first_row_that_sees_the_floor(race_city):
         assert np.array_equal(sims[0]._row_seg, sims[1]._row_seg)
         assert np.array_equal(sims[0].step_wheels(np.zeros((2, 2))).image,
                               sims[1].step_wheels(np.zeros((2, 2))).image)
+
+
+def test_along_walks_to_the_segment_a_point_lies_along(race_city):
+    """``along`` from far-off starts ends where the point's projection falls within the segment
+    (or between two segments outside a bend), and that segment is the nearest or next to it."""
+    line = race_city.line
+    rng = np.random.default_rng(0)
+    s = rng.uniform(0, line.length, 500)
+    xy, yaw = line.point_at(s)
+    off = rng.uniform(-0.1, 0.1, len(s))
+    pts = np.stack([xy[:, 0] - np.sin(yaw) * off, xy[:, 1] + np.cos(yaw) * off], axis=1)
+    rel = pts[:, None, :] - line.points[None]                    # every segment, every point
+    t_all = np.clip(np.einsum("pjk,jk->pj", rel, line.seg_dir), 0.0, line.seg_len)
+    nearest = np.argmin(((rel - t_all[..., None] * line.seg_dir) ** 2).sum(axis=2), axis=1)
+    start = nearest + rng.integers(-40, 41, len(s))
+    j = analytic.along(line, pts, start)
+    t = np.einsum("ij,ij->i", pts - line.points[j], line.seg_dir[j])
+    within = (t >= 0) & (t < line.seg_len[j])
+    # or in the gap outside a bend: before j and past the previous one's end, or past j's end
+    # and before the next one
+    prev, nxt = (j - 1) % len(line), (j + 1) % len(line)
+    t_prev = np.einsum("ij,ij->i", pts - line.points[prev], line.seg_dir[prev])
+    t_next = np.einsum("ij,ij->i", pts - line.points[nxt], line.seg_dir[nxt])
+    gap_before = (t < 0) & (t_prev >= line.seg_len[prev])
+    gap_after = (t >= line.seg_len[j]) & (t_next < 0)
+    assert (within | gap_before | gap_after).all()
+    gap = np.abs(j - nearest)
+    assert (np.minimum(gap, len(line) - gap) <= 1).all()
+    assert within.mean() > 0.9

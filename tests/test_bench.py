@@ -28,6 +28,10 @@ def test_bench_measures_every_figure_side_by_side(results):
     assert one_core["note"] == "NUMBA_NUM_THREADS=1"
     assert "analytic" in rows[(bench.ANALYTIC, 4)]["note"]
     assert rows[(bench.ANALYTIC + ", one core", 4)]["note"].startswith("NUMBA_NUM_THREADS=1, ")
+    assert "trig='portable'" in rows[(bench.PORTABLE + ", one core", 4)]["note"]
+    assert rows[(bench.PORTABLE, 4)]["linefollow"] > 0
+    fast = bench._renderer_kwargs("analytic", "portable")["sim_cfg"]
+    assert fast.camera.renderer == "analytic" and fast.physics.trig == "portable"
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
         assert 0 < r["ratio_low"] <= r["ratio"] <= r["ratio_high"]

@@ -32,6 +32,8 @@ from collections import namedtuple
 
 import numpy as np
 
+from . import trig
+
 try:
     if os.environ.get("LINEFOLLOW_BACKEND", "").lower() == "numpy":
         raise ImportError("numba disabled by LINEFOLLOW_BACKEND=numpy")
@@ -116,12 +118,14 @@ def _drive(i, right, left, robots, drive):
     turn = omega * dt
     th = yaw[i]
     th1 = th + turn
+    s0, c0 = _sincos(th)
     if abs(turn) < 1e-9:
-        nx = x[i] + v * dt * math.cos(th)
-        ny = y[i] + v * dt * math.sin(th)
+        nx = x[i] + v * dt * c0
+        ny = y[i] + v * dt * s0
     else:
-        nx = x[i] + v / omega * (math.sin(th1) - math.sin(th))
-        ny = y[i] - v / omega * (math.cos(th1) - math.cos(th))
+        s1, c1 = _sincos(th1)
+        nx = x[i] + v / omega * (s1 - s0)
+        ny = y[i] - v / omega * (c1 - c0)
     x[i] = nx
     y[i] = ny
     yaw[i] = _wrap(th1)
@@ -205,8 +209,7 @@ def _look_along(i, robots):
     """(sin, cos) of robot i's heading for its camera, kept with the heading: the next frame's
     drive starts from them (``_heading``)."""
     yaw = robots.yaw[i]
-    sy = math.sin(yaw)
-    cy = math.cos(yaw)
+    sy, cy = _sincos(yaw)
     robots.seen_yaw[i] = yaw
     robots.seen_sin[i] = sy
     robots.seen_cos[i] = cy
@@ -220,7 +223,34 @@ def _heading(i, th, robots):
     the exact comparison; a NaN never compares equal."""
     if robots.seen_yaw[i] == th:
         return robots.seen_sin[i], robots.seen_cos[i]
-    return math.sin(th), math.cos(th)
+    return _sincos(th)
+
+
+def _sincos_libm(x):
+    """(sin x, cos x) from the platform's maths library (``PhysicsConfig.trig = "libm"``; the
+    kernels' ``_sincos``, see ``kernel``)."""
+    return math.sin(x), math.cos(x)
+
+
+def _sincos_portable(x):
+    """``trig.sincos``'s own (sin x, cos x), the same operations as its numpy code, so that
+    both backends give the same bits; branch-free but for the hand-over to libm."""
+    if not abs(x) <= trig.LIMIT:
+        return math.sin(x), math.cos(x)
+    k = np.floor(x * trig.TWO_OVER_PI + 0.5)
+    r = (x - k * trig.PIO2_HI) - k * trig.PIO2_LO
+    z = r * r
+    s = r + r * z * (trig.S1 + z * (trig.S2 + z * (trig.S3 + z * (trig.S4 + z * (
+        trig.S5 + z * trig.S6)))))
+    c = (1.0 - 0.5 * z) + z * z * (trig.C1 + z * (trig.C2 + z * (trig.C3 + z * (trig.C4 + z * (
+        trig.C5 + z * trig.C6)))))
+    n = int(k) & 3
+    odd = (n & 1) == 1
+    so = c if odd else s
+    co = s if odd else c
+    so = -so if n >= 2 else so
+    co = -co if (n == 1) | (n == 2) else co
+    return so, co
 
 
 def _slots(m, nbuf, d, k, p):
@@ -269,8 +299,7 @@ def _arc(x, y, th, s0, c0, odo, v, omega, dur):
     """Drivetrain._arc of one robot: (v, omega) for dur seconds from heading th (sine s0, cosine c0)."""
     turn = omega * dur
     th1 = th + turn
-    s1 = math.sin(th1)
-    c1 = math.cos(th1)
+    s1, c1 = _sincos(th1)
     if abs(turn) < 1e-9:
         nx = x + v * dur * c0
         ny = y + v * dur * s0
@@ -371,13 +400,15 @@ def _look_analytic(i, robots, eye, floor, image, scratch):
     return _state_of(lft, rgt, eye)
 
 
-_look = _look_texture   # what the kernels below call (the texture family; see ``kernel``)
+_look = _look_texture   # what the kernels below call (the default family; see ``kernel``)
+_sincos = _sincos_libm
 
 
 def _analytic_rows(i, robots, eye, geom, image):
     """image[i] from the floor's geometry, as ``analytic.render``: each row's reference segment
-    walked to from the row before's (the first seeing row's from robot i's ``row_seg``, which
-    it updates), then per band the pixels whose quadratic lies within the band's bounds."""
+    walked to (``_along``) from the row before's (the first seeing row's from robot i's
+    ``row_seg``, which it updates), then per band the pixels whose quadratic lies within the
+    band's bounds."""
     sy, cy = _look_along(i, robots)
     xi = robots.x[i]
     yi = robots.y[i]
@@ -385,7 +416,7 @@ def _analytic_rows(i, robots, eye, geom, image):
     half = (width - 1) / 2.0
     pts, tdir = geom.points, geom.seg_dir
     # The walk starts where the robot has moved the last row's segment: as many segments on as
-    # its own (``seg``) moved since (_walk wraps the sum onto the loop). 6 segment tests -> 2-3.
+    # its own (``seg``) moved since (_along wraps the sum onto the loop): mostly one test.
     j = robots.row_seg[i] + (robots.seg[i] - robots.row_from[i])
     robots.row_from[i] = robots.seg[i]
     lft, rgt = width, width          # the middle row's line edges: none when it hits nothing
@@ -403,24 +434,26 @@ def _analytic_rows(i, robots, eye, geom, image):
         dyp = cy * dy
         mx = ax + half * dxp
         my = ay + half * dyp
-        j, _, _ = _walk(j, mx, my, pts, tdir, geom.seg_len, geom.walk)
+        j = _along(j, mx, my, pts, tdir, geom.seg_len, geom.walk)
         if _far_from(j, robots.seg[i], geom.reach, pts.shape[0]):
-            # A stale hint (a pose written between frames) can end the walk at a nearest point
-            # of another part of the line: walk again from the robot's own segment.
-            j, _, _ = _walk(robots.seg[i], mx, my, pts, tdir, geom.seg_len, geom.walk)
+            # A stale hint (a pose written between frames) can end the walk on another part
+            # of the line: walk again from the robot's own segment.
+            j = _along(robots.seg[i], mx, my, pts, tdir, geom.seg_len, geom.walk)
         if not kept:
             robots.row_seg[i] = j
             kept = True
-        if geom.circle[j]:
-            ex = ax - geom.cx[j]
-            ey = ay - geom.cy[j]
-            qa = dxp * dxp + dyp * dyp
-            qb = 2.0 * (ex * dxp + ey * dyp)
-            qc = ex * ex + ey * ey
-        else:
-            qa = 0.0
-            qb = tdir[j, 0] * dyp - tdir[j, 1] * dxp
-            qc = tdir[j, 0] * (ay - pts[j, 1]) - tdir[j, 1] * (ax - pts[j, 0])
+        # Both quadratics and a choice without a branch: a row's segment is an arc's or a
+        # straight's with no pattern over robots (a branch here was mispredicted).
+        ex = ax - geom.cx[j]
+        ey = ay - geom.cy[j]
+        arc = geom.circle[j]
+        qa = dxp * dxp + dyp * dyp if arc else 0.0
+        qb_arc = 2.0 * (ex * dxp + ey * dyp)
+        qb_line = tdir[j, 0] * dyp - tdir[j, 1] * dxp
+        qc_arc = ex * ex + ey * ey
+        qc_line = tdir[j, 0] * (ay - pts[j, 1]) - tdir[j, 1] * (ax - pts[j, 0])
+        qb = qb_arc if arc else qb_line
+        qc = qc_arc if arc else qc_line
         edges = _paint(i, start, j, qa, qb, qc, eye, geom, image)
         if start == eye.row_start:
             lft, rgt = edges
@@ -431,6 +464,30 @@ def _analytic_rows(i, robots, eye, geom, image):
             if start == eye.row_start:   # the edges of the pixels left after the misses
                 lft, rgt = _edges(i, eye, image)
     return lft, rgt
+
+
+def _along(j, mx, my, pts, tdir, tlen, max_walk):
+    """``analytic.along`` for one point (mx, my) from segment j: the segment whose span its
+    projection falls in, walked to one segment at a time (at most ``max_walk``)."""
+    m = pts.shape[0]
+    if j < 0 or j >= m:
+        j %= m
+    step = 0
+    for _ in range(max_walk):
+        t = (mx - pts[j, 0]) * tdir[j, 0] + (my - pts[j, 1]) * tdir[j, 1]
+        if t < 0.0:
+            if step == 1:
+                break
+            step = -1
+            j = j - 1 if j > 0 else m - 1
+        elif t >= tlen[j]:
+            if step == -1:
+                break
+            step = 1
+            j = j + 1 if j + 1 < m else 0
+        else:
+            break
+    return j
 
 
 def _far_from(j, k, reach, m):
@@ -729,74 +786,82 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
     return explore_u.shape[0], 0, ret, s
 
 
+# The inlined helpers, in the order they are compiled (each before the helpers that call it),
+# and the kernels that ``kernel`` hands out.
+_HELPERS = ("_sincos_libm", "_sincos_portable", "_arc", "_grip", "_wrap", "_slots", "_heading",
+            "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2", "_walk",
+            "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
+            "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
+            "_line_state", "_look_texture", "_look_analytic", "_restart")
+_KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
+_THREADED = ("step_threads", "step_auto_threads")
+
 if AVAILABLE:
     # _nrt=False: no reference counting of arrays. The kernels allocate nothing, and numba's
     # atomic incref/decref of the arrays used in branches made a segment test 35 ns, not 3 ns.
     _opts = dict(cache=True, nogil=True, _nrt=False)
-    _arc = numba.njit(inline="always", **_opts)(_arc)
-    _grip = numba.njit(inline="always", **_opts)(_grip)
-    _wrap = numba.njit(inline="always", **_opts)(_wrap)
-    _slots = numba.njit(inline="always", **_opts)(_slots)
-    _heading = numba.njit(inline="always", **_opts)(_heading)
-    _look_along = numba.njit(inline="always", **_opts)(_look_along)
-    _wheel_substep = numba.njit(inline="always", **_opts)(_wheel_substep)
-    # Inlined like the rest: called, it read the drivetrain's parameters again for every robot
-    # (drivetrain 122 -> 85 ns per robot; each kernel that drives now compiles it, about 8 s).
-    _drive_dynamic = numba.njit(inline="always", **_opts)(_drive_dynamic)
-    _drive = numba.njit(inline="always", **_opts)(_drive)
-    _seg_d2 = numba.njit(inline="always", **_opts)(_seg_d2)
-    _walk = numba.njit(inline="always", **_opts)(_walk)
-    _project = numba.njit(inline="always", **_opts)(_project)
-    _analytic_rows = numba.njit(inline="always", **_opts)(_analytic_rows)
-    _robot_step = numba.njit(inline="always", **_opts)(_robot_step)
-    _texel_index_tested = numba.njit(inline="always", **_opts)(_texel_index_tested)
-    _texel_index = numba.njit(inline="always", **_opts)(_texel_index)
-    _gather = numba.njit(inline="always", **_opts)(_gather)
-    _state_of = numba.njit(inline="always", **_opts)(_state_of)
-    _edges = numba.njit(inline="always", **_opts)(_edges)
-    _line_state = numba.njit(inline="always", **_opts)(_line_state)
-    _paint = numba.njit(inline="always", **_opts)(_paint)
-    _far_from = numba.njit(inline="always", **_opts)(_far_from)
-    _look_texture = numba.njit(inline="always", **_opts)(_look_texture)
-    _look_analytic = numba.njit(inline="always", **_opts)(_look_analytic)
-    _look = _look_texture
+    _threads = dict(parallel=True, cache=True, nogil=True)
+    # Inlined, every helper: the dynamic drivetrain called (not inlined) read its parameters
+    # again for every robot (drivetrain 122 -> 85 ns per robot; each kernel that drives now
+    # compiles it, about 8 s).
+    for _name in _HELPERS:
+        globals()[_name] = numba.njit(inline="always", **_opts)(globals()[_name])
+    _look, _sincos = _look_texture, _sincos_libm
     step = numba.njit(**_opts)(_step)
-    step_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_threads)
-    _restart = numba.njit(inline="always", **_opts)(_restart)
     step_auto = numba.njit(**_opts)(_step_auto)
-    step_auto_threads = numba.njit(parallel=True, cache=True, nogil=True)(_step_auto_threads)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
     look_some = numba.njit(**_opts)(_look_some)
     step_one = numba.njit(**_opts)(_step_one)
-    # The analytic renderer's family: the same kernels over globals in which ``_look`` is
-    # ``_look_analytic`` (and the threaded kernels call the family's own), compiled only when a
-    # simulator uses them. One family with a branch in ``_look`` doubled the first compilation
-    # (25 -> 48 s); numba's inlined overloads, which could have chosen by type, dropped the
-    # caller's drive loop here.
-    _analytic_globals = dict(globals(), _look=_look_analytic)
-
-    def _analytic(fn, **jit):
-        copy = types.FunctionType(fn.__code__, _analytic_globals, fn.__name__, fn.__defaults__,
-                                  fn.__closure__)
-        copy.__qualname__ = fn.__qualname__ + "_analytic"   # its own cache files
-        return numba.njit(**jit)(copy)
-
-    _threads = dict(parallel=True, cache=True, nogil=True)
-    _ANALYTIC = {"step": _analytic(_step, **_opts), "step_auto": _analytic(_step_auto, **_opts),
-                 "qlearning_run": _analytic(_qlearning_run, **_opts),
-                 "look_some": _analytic(_look_some, **_opts),
-                 "step_one": _analytic(_step_one, **_opts)}
-    _analytic_globals.update(step=_ANALYTIC["step"], step_auto=_ANALYTIC["step_auto"])
-    _ANALYTIC.update(step_threads=_analytic(_step_threads, **_threads),
-                     step_auto_threads=_analytic(_step_auto_threads, **_threads))
+    step_threads = numba.njit(**_threads)(_step_threads)
+    step_auto_threads = numba.njit(**_threads)(_step_auto_threads)
+    _FAMILIES: dict = {}
 else:
     step = step_threads = qlearning_run = look_some = step_one = None
     step_auto = step_auto_threads = None
-    _ANALYTIC = {}
+    _FAMILIES = {}
 
 
-def kernel(name: str, analytic: bool = False):
+def _family(analytic: bool, portable: bool) -> dict:
+    """The kernels of one renderer and one sine (see ``kernel``), compiled when first used.
+
+    Each is a copy of the module's Python function over a globals dict in which ``_look`` is
+    the renderer's and ``_sincos`` the chosen sine, with every helper copied over the same dict
+    so that the helpers it inlines see the same choice. A choice made at compile time: a branch
+    on a flag in every kernel made the portable sines 5 % slower (both versions in one process,
+    alternating), and one family with the renderer as a branch doubled the first compilation
+    (25 -> 48 s); numba's inlined overloads, which could have chosen by type, dropped the
+    caller's drive loop here.
+    """
+    key = (analytic, portable)
+    if key in _FAMILIES:
+        return _FAMILIES[key]
+    g = dict(globals())
+    tag = ("_analytic" if analytic else "") + ("_portable" if portable else "")
+
+    def copy(name: str, **jit):
+        fn = globals()[name]
+        fn = getattr(fn, "py_func", fn)
+        dup = types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__)
+        dup.__qualname__ = fn.__qualname__ + tag   # its own cache files
+        return numba.njit(**jit)(dup)
+
+    for name in _HELPERS:
+        g[name] = copy(name, inline="always", **_opts)
+    g["_look"] = g["_look_analytic" if analytic else "_look_texture"]
+    g["_sincos"] = g["_sincos_portable" if portable else "_sincos_libm"]
+    fam = {name: copy("_" + name, **_opts) for name in _KERNELS}
+    g.update(step=fam["step"], step_auto=fam["step_auto"])   # what the threaded ones call
+    fam.update({name: copy("_" + name, **_threads) for name in _THREADED})
+    _FAMILIES[key] = fam
+    return fam
+
+
+def kernel(name: str, analytic: bool = False, portable: bool = False):
     """The compiled kernel ``name`` (``step``, ``step_threads``, ``step_auto``,
     ``step_auto_threads``, ``qlearning_run``, ``look_some``, ``step_one``) of the texture
-    renderer, or of the analytic one (which takes a ``Geom`` for its ``floor``)."""
-    return _ANALYTIC[name] if analytic else globals()[name]
+    renderer or of the analytic one (which takes a ``Geom`` for its ``floor``), with libm's
+    sines and cosines or trig's own (``portable``). The default family (texture, libm) is the
+    module's own kernels."""
+    if not analytic and not portable:
+        return globals()[name]
+    return _family(analytic, portable)[name]

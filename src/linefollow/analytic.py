@@ -23,6 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .track import BEYOND_ROAD, Bands, Centreline, TrackError
+from .trig import sincos
 
 # A vertex whose circle is wider than this is a straight (also when its neighbours are collinear):
 # pixels are tested in float32 (8 a vector), where |P - C|^2 of a wider circle would lose its
@@ -97,18 +98,19 @@ def geometry_of(track) -> Geometry:
 
 
 def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray,
-           limit: int) -> np.ndarray:
+           limit: int, portable: bool = False) -> np.ndarray:
     """Grey images (N, height, width) of robots at poses (N,), from the geometry.
 
-    ``hint`` (N,) is where each robot's walk to the reference segment nearest its first row that
-    sees the floor starts (any integer: it is wrapped onto the loop), and is set to that
-    segment. Each further row's segment is the one nearest the row's middle, walked to from the
-    row before's. A walk that ends more than ``limit`` segments (``reach``) from the robot's own
-    segment ``own`` (the nearest to its axle; the reference shares the line's vertex numbering)
-    is walked again from there.
+    ``hint`` (N,) is where each robot's walk (``along``) to the reference segment of its first
+    row that sees the floor starts (any integer: it is wrapped onto the loop), and is set to
+    that segment. Each further row's segment is the one its middle lies along, walked to from
+    the row before's. A walk that ends more than ``limit`` segments (``reach``) from the robot's
+    own segment ``own`` (the nearest to its axle; the reference shares the line's vertex
+    numbering) is walked again from there. ``portable``: the heading's sine and cosine from
+    trig's own.
     """
     n, (h, w) = len(x), camera.shape
-    s, c = np.sin(yaw), np.cos(yaw)
+    s, c = sincos(yaw, portable)
     p = np.arange(w, dtype=np.float32)
     out = np.full((n, h, w), geom.base, np.uint8)
     j = np.asarray(hint, dtype=np.int64).copy()
@@ -124,11 +126,11 @@ def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray,
         ay = y + s * gx + c * gy0
         dxp, dyp = -s * dy, c * dy
         mid = np.stack([ax + half * dxp, ay + half * dyp], axis=1)
-        _, _, j = line.project(mid, hint=j, max_walk=len(line))
+        j = along(line, mid, j)
         d = np.abs(j - own)
         far = np.minimum(d, len(line) - d) > limit
         if far.any():
-            j[far] = line.project(mid[far], hint=own[far], max_walk=len(line))[2]
+            j[far] = along(line, mid[far], own[far])
         if not kept:
             hint[:] = j
             kept = True
@@ -143,6 +145,40 @@ def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray,
         if not camera.row_all_hit[r]:
             row[:, ~camera.hits[r]] = BEYOND_ROAD
     return out
+
+
+def along(line: Centreline, points: np.ndarray, start: np.ndarray) -> np.ndarray:
+    """For points (N, 2), the segment of ``line`` whose span each one's projection falls in
+    (0 <= t < the segment's length, t along it), walked to from segments ``start`` one segment
+    at a time, at most once round the loop; where the walk would turn back (a point beyond the
+    end of one segment and before the start of the next, outside a bend) it stops.
+
+    Not the nearest segment's walk of ``Centreline.project``: one dot product per segment, and
+    from the last frame's segment mostly one test (the nearest-point walk tests the neighbours
+    too: the camera row 6 segment tests -> 2-3 -> 1). It can end one segment from the nearest
+    on the inside of a bend, where the two segments' circles are the same bend.
+    """
+    pts, tdir, tlen = line.points, line.seg_dir, line.seg_len
+    m = len(pts)
+    j = np.asarray(start, dtype=np.int64) % m
+    step = np.zeros(len(j), dtype=np.int64)
+    walking = np.arange(len(j))
+    for _ in range(m):
+        if not len(walking):
+            break
+        k = j[walking]
+        t = (points[walking, 0] - pts[k, 0]) * tdir[k, 0] + (points[walking, 1] - pts[k, 1]) * tdir[k, 1]
+        back = t < 0.0
+        fwd = ~back & (t >= tlen[k])
+        turn = (back & (step[walking] == 1)) | (fwd & (step[walking] == -1))
+        back &= ~turn
+        fwd &= ~turn
+        j[walking[back]] = np.where(k[back] > 0, k[back] - 1, m - 1)
+        j[walking[fwd]] = np.where(k[fwd] + 1 < m, k[fwd] + 1, 0)
+        step[walking[back]] = -1
+        step[walking[fwd]] = 1
+        walking = walking[back | fwd]
+    return j
 
 
 def reach(camera, geom: Geometry) -> int:

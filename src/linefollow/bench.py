@@ -210,13 +210,15 @@ def _pair(ours: tuple, theirs: tuple, t: tuple) -> dict:
                 env.close()
 
 
-def _renderer_kwargs(renderer: str | None) -> dict:
-    """gym.make keyword arguments for our env with the camera's ``renderer`` (None: none)."""
-    if renderer is None:
+def _renderer_kwargs(renderer: str | None, trig: str | None = None) -> dict:
+    """gym.make keyword arguments for our env with the camera's ``renderer`` and the sines of
+    ``trig`` (PhysicsConfig.trig; None: the defaults)."""
+    if renderer is None and trig is None:
         return {}
-    from .config import CameraConfig, SimConfig
+    from .config import CameraConfig, PhysicsConfig, SimConfig
 
-    return {"sim_cfg": SimConfig(camera=CameraConfig(renderer=renderer))}
+    return {"sim_cfg": SimConfig(camera=CameraConfig(renderer=renderer or "texture"),
+                                 physics=PhysicsConfig(trig=trig or "libm"))}
 
 
 def _ideal_kwargs() -> dict:
@@ -269,7 +271,8 @@ def _child(spec_json: str) -> None:
     base = _vm_rss_mb()
     t = (spec["seconds"], spec["repeats"])
     if spec.get("pair"):
-        ours = _vector_env_work(ENV_ID, spec["n"], **_renderer_kwargs(spec.get("renderer")))
+        ours = _vector_env_work(ENV_ID, spec["n"], **_renderer_kwargs(spec.get("renderer"),
+                                                                      spec.get("trig")))
         res = _pair(ours, _vector_env_work(CARTPOLE_ID, spec["n"]), t)
     else:
         work, envs = _vector_env_work(spec["env"], spec["n"])
@@ -280,11 +283,13 @@ def _child(spec_json: str) -> None:
 
 
 def _in_child(env_id: str, n: int, seconds: float, repeats: int, pair: bool = False,
-              one_core: bool = False, renderer: str | None = None) -> dict:
+              one_core: bool = False, renderer: str | None = None,
+              trig: str | None = None) -> dict:
     """``_child`` in a fresh process; ``one_core``: with one numba thread (NUMBA_NUM_THREADS=1);
-    ``renderer``: our env's camera renderer in the pair (None: the default)."""
+    ``renderer``, ``trig``: our env's camera renderer and sines in the pair (None: the
+    defaults)."""
     spec = json.dumps({"env": env_id, "n": n, "seconds": seconds, "repeats": repeats,
-                       "pair": pair, "renderer": renderer})
+                       "pair": pair, "renderer": renderer, "trig": trig})
     code = "import sys, linefollow.bench as b; b._child(sys.argv[1])"
     env = dict(os.environ)
     if one_core:
@@ -321,6 +326,7 @@ def _load() -> list[float]:
 
 ONE_CORE = "native vector env, one core"
 ANALYTIC = "native vector env, analytic renderer"
+PORTABLE = ANALYTIC + ", portable sines"
 
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
@@ -352,6 +358,14 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     row(ANALYTIC + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
                                               one_core=True, renderer="analytic"),
         "NUMBA_NUM_THREADS=1, CameraConfig(renderer='analytic')")
+    say("... and with trig's own sines and cosines, two cores and one ...")
+    fast = "CameraConfig(renderer='analytic'), PhysicsConfig(trig='portable')"
+    row(PORTABLE, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic", "portable")),
+                           _vector_env_work(CARTPOLE_ID, n), t), fast)
+    row(PORTABLE + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
+                                              one_core=True, renderer="analytic",
+                                              trig="portable"),
+        "NUMBA_NUM_THREADS=1, " + fast)
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,

@@ -16,6 +16,7 @@ import numpy as np
 
 from .config import CameraConfig
 from .track import BEYOND_ROAD, Floor
+from .trig import sincos
 
 
 class Camera:
@@ -65,10 +66,13 @@ class Camera:
         return {"ahead_of_axle": float(gx.mean()), "width": per_pixel * self.cfg.width,
                 "metres_per_pixel": per_pixel}
 
-    def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+    def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
+               portable: bool = False) -> np.ndarray:
         """Grey images (N, height, width) uint8 of robots at poses (N,): each row stepped from
-        its first pixel's texel coordinates (``_kernels._texel_index`` computes the same)."""
-        c, s = np.cos(yaw)[:, None, None], np.sin(yaw)[:, None, None]
+        its first pixel's texel coordinates (``_kernels._texel_index`` computes the same);
+        ``portable``: the heading's sine and cosine from trig's own, else libm's."""
+        s, c = sincos(yaw, portable)
+        c, s = c[:, None, None], s[:, None, None]
         gx, gy0, dy = self.row_x[:, None], self.row_y0[:, None], self.row_dy[:, None]
         col0 = (x[:, None, None] + c * gx - s * gy0 - floor.x_min) / floor.texel
         row0 = (floor.y_max - (y[:, None, None] + s * gx + c * gy0)) / floor.texel

@@ -25,11 +25,15 @@ MAX_DRIVE_TIME_S = 2e5
 
 # The camera's renderers (CameraConfig.renderer): camera.Camera.render and analytic.render.
 RENDERERS = ("texture", "analytic")
+# Where the step's sines and cosines come from (PhysicsConfig.trig): trig.py.
+TRIG = ("libm", "portable")
 
 
-def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None) -> Any:
-    """A config field with its help text and the closed range of valid values."""
-    return field(default=default, metadata={"help": help, "lo": lo, "hi": hi})
+def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None,
+       choices: tuple[str, ...] | None = None) -> Any:
+    """A config field with its help text and the closed range of valid values (or, for a
+    string, the names it may take)."""
+    return field(default=default, metadata={"help": help, "lo": lo, "hi": hi, "choices": choices})
 
 
 class ConfigError(LinefollowError):
@@ -42,6 +46,9 @@ class _Checked:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
+            choices = f.metadata.get("choices")
+            if choices is not None and v not in choices:
+                raise ConfigError(f"{f.name.replace('_', '-')} = {v!r}: choose {', '.join(choices)}")
             lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 continue
@@ -77,12 +84,11 @@ class CameraConfig(_Checked):
                      0.1, 10000.0)
     renderer: str = _f("texture", "how the camera sees the floor: texture (the floor's texels; "
                        "every track, the reference) or analytic (from the line's geometry; "
-                       "built-in and random tracks, faster: README, Speed; analytic.py)")
+                       "built-in and random tracks, faster: README, Speed; analytic.py)",
+                       choices=RENDERERS)
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if self.renderer not in RENDERERS:
-            raise ConfigError(f"renderer = {self.renderer!r}: choose {', '.join(RENDERERS)}")
         if not self.clip_near < self.clip_far:   # else every ray is clipped: the camera sees nothing
             raise ConfigError(f"clip-near = {self.clip_near} must be less than clip-far = "
                               f"{self.clip_far}")
@@ -249,6 +255,10 @@ class PhysicsConfig(_Checked):
                            10.0)
     motor_imbalance: float = _f(0.0, "right wheel speed x (1 + this), left x (1 - this)", -0.5, 0.5)
     noise_seed: int = _f(0, "seed of the simulator's sensor-noise generator", 0, MAX_SEED)
+    # -- arithmetic ------------------------------------------------------------------------
+    trig: str = _f("libm", "sines and cosines of headings: libm (numpy's and the platform's "
+                   "maths library; README's figures) or portable (linefollow's own: the same bits "
+                   "on every machine and in both backends, faster; trig.py)", choices=TRIG)
 
     @classmethod
     def ideal(cls) -> "PhysicsConfig":

@@ -14,6 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from .config import RobotConfig
+from .trig import sincos
 
 
 def body_velocity(cfg: RobotConfig, right: np.ndarray, left: np.ndarray):
@@ -23,14 +24,17 @@ def body_velocity(cfg: RobotConfig, right: np.ndarray, left: np.ndarray):
     return v, omega
 
 
-def integrate(x, y, yaw, v, omega, dt: float):
-    """Exact motion at constant (v, omega) for ``dt`` seconds: an arc, or a straight line."""
+def integrate(x, y, yaw, v, omega, dt: float, portable: bool = False):
+    """Exact motion at constant (v, omega) for ``dt`` seconds: an arc, or a straight line
+    (``portable``: trig's own sines and cosines, else libm's)."""
     turn = omega * dt
     straight = np.abs(turn) < 1e-9
     safe = np.where(straight, 1.0, omega)
     yaw1 = yaw + turn
-    nx = np.where(straight, x + v * dt * np.cos(yaw), x + v / safe * (np.sin(yaw1) - np.sin(yaw)))
-    ny = np.where(straight, y + v * dt * np.sin(yaw), y - v / safe * (np.cos(yaw1) - np.cos(yaw)))
+    s0, c0 = sincos(yaw, portable)
+    s1, c1 = sincos(yaw1, portable)
+    nx = np.where(straight, x + v * dt * c0, x + v / safe * (s1 - s0))
+    ny = np.where(straight, y + v * dt * s0, y - v / safe * (c1 - c0))
     yaw1 = (yaw1 + np.pi) % (2 * np.pi) - np.pi
     return nx, ny, yaw1
 
@@ -91,6 +95,7 @@ class Drivetrain:
         self.gain_l = phys.motor_gain * (1.0 - phys.motor_imbalance)
         self.cap = phys.max_wheel_speed
         self.circle = bool(phys.friction_circle and phys.lateral_friction > 0)
+        self.portable = phys.trig == "portable"  # trig.sincos's own sines and cosines
         self.buf = np.zeros((n, self.nbuf, 2))   # commands on their way to the plugin
         self.recv = np.zeros((n, 2))             # the latest command the plugin has received
         self.applied = np.zeros((n, 2))          # the command the plugin applies
@@ -128,7 +133,7 @@ class Drivetrain:
         w = self.w
         phase = (m * self.k) % self.p          # plugin ticks: sub-steps j with (phase + j) % P == 0
         th = yaw.copy()                        # unwrapped within the frame
-        s0, c0 = np.sin(th), np.cos(th)        # sine and cosine of th
+        s0, c0 = sincos(th, self.portable)     # sine and cosine of th
         pv = np.zeros(n)                       # the pending arc: (v, omega) for cnt sub-steps
         pw = np.zeros(n)
         cnt = np.zeros(n, dtype=np.int64)
@@ -185,7 +190,7 @@ class Drivetrain:
         straight = np.abs(turn) < 1e-9
         safe = np.where(straight, 1.0, om)
         t1 = t0 + turn
-        sn1, cs1 = np.sin(t1), np.cos(t1)
+        sn1, cs1 = sincos(t1, self.portable)
         x[idx] = np.where(straight, x[idx] + v * dur * cs0, x[idx] + v / safe * (sn1 - sn0))
         y[idx] = np.where(straight, y[idx] + v * dur * sn0, y[idx] - v / safe * (cs1 - cs0))
         th[idx] = t1

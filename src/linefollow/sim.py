@@ -242,7 +242,7 @@ class Simulator:
         robots, drive, eye, floor, line = self._kargs
         rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], self.rewards,
                 limit)
-        run = _kernels.bind(_kernels.kernel("step_one", self.analytic), 0, table, *rest)
+        run = _kernels.bind(self.kernel("step_one"), 0, table, *rest)
 
         def step_one(a: int):
             return run(a, table, *rest)
@@ -258,7 +258,7 @@ class Simulator:
         wheels = np.minimum(np.maximum(wheels, -cap), cap)
         v, omega = robot.body_velocity(self.cfg.robot, wheels[:, 0], wheels[:, 1])
         self.x[:], self.y[:], self.yaw[:] = robot.integrate(self.x, self.y, self.yaw, v, omega,
-                                                            self.dt)
+                                                            self.dt, self.portable)
         self.odometer += np.abs(v) * self.dt
         self.steps += 1
 
@@ -305,11 +305,11 @@ class Simulator:
         """The numpy path: camera images and line states of robots ``idx``."""
         x, y, yaw = self.x[idx], self.y[idx], self.yaw[idx]
         if self._geom is None:
-            image = self.camera.render(self.track.floor, x, y, yaw)
+            image = self.camera.render(self.track.floor, x, y, yaw, self.portable)
         else:
             hint = self._row_seg[idx] + (self._seg[idx] - self._row_from[idx])
             image = analytic.render(self.camera, self._geom, x, y, yaw, hint, self._seg[idx],
-                                    self._reach)
+                                    self._reach, self.portable)
             self._row_seg[idx], self._row_from[idx] = hint, self._seg[idx]
         row = perception.middle_rows(image)
         return image, perception.states_from_mask(perception.segment(row))
@@ -325,6 +325,15 @@ class Simulator:
     def analytic(self) -> bool:
         """Whether the camera draws the floor from its geometry (``analytic``), not its texture."""
         return self._geom is not None
+
+    @property
+    def portable(self) -> bool:
+        """Whether the step takes trig's own sines and cosines (``PhysicsConfig.trig``)."""
+        return self.drivetrain.portable
+
+    def kernel(self, name: str):
+        """The compiled kernel ``name`` of this simulator's renderer and sines (``_kernels.kernel``)."""
+        return _kernels.kernel(name, self.analytic, self.portable)
 
     @property
     def fused_ok(self) -> bool:
@@ -388,7 +397,7 @@ class Simulator:
         the arrays are the simulator's own, of fixed dtypes, so the types never change."""
         fn = self._kernels.get(name)
         if fn is None:
-            fn = self._kernels[name] = _kernels.bind(_kernels.kernel(name, self.analytic), *args)
+            fn = self._kernels[name] = _kernels.bind(self.kernel(name), *args)
         return fn(*args)
 
     def __getstate__(self):

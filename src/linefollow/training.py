@@ -197,14 +197,12 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task) ->
 
 def _compile_kernels(sim, table) -> None:
     """Compile (or load from numba's cache) the kernels of the fused path: reset and episode."""
-    from . import _kernels
-
     sim.reset()
     sim.reset()   # a later reset renders only the reset robots: another kernel
 
     nothing = np.zeros(0)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
-    run = _kernels.kernel("qlearning_run", sim.analytic)
+    run = sim.kernel("qlearning_run")
     run(table.q, table.alpha, table.gamma, 1.0, nothing, np.zeros(0, dtype=np.int64), sim.wheels,
         sim.rewards, 1, 3, *sim._kargs, image, sim._scratch[0])
 

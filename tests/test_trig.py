@@ -1,0 +1,100 @@
+"""trig.sincos: linefollow's own sine and cosine, the same in numpy and in the kernels."""
+
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from linefollow import _kernels, trig
+from linefollow.config import ConfigError, PhysicsConfig
+
+needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
+
+
+def _headings():
+    rng = np.random.default_rng(0)
+    special = [0.0, -0.0, math.pi / 4, -math.pi / 4, math.pi / 2, math.pi, -math.pi, 3.0, 1e-300,
+               5e-324, 2.5, 7.0, -1234.5, trig.LIMIT, -trig.LIMIT]
+    return np.concatenate([special, rng.uniform(-4.0, 4.0, 20000), rng.uniform(-1e5, 1e5, 2000)])
+
+
+def test_portable_sincos_is_within_an_ulp_of_one_of_libm():
+    x = _headings()
+    s, c = trig.sincos(x, portable=True)
+    ref_s = np.array([math.sin(v) for v in x])
+    ref_c = np.array([math.cos(v) for v in x])
+    assert np.abs(s - ref_s).max() <= 2.3e-16 and np.abs(c - ref_c).max() <= 2.3e-16
+    assert (s * s + c * c == pytest.approx(1.0, abs=5e-16))
+
+
+def test_portable_sincos_hands_big_and_odd_numbers_to_libm():
+    x = np.array([2e5, -3e7, np.inf, -np.inf, np.nan])
+    with np.errstate(invalid="ignore"):
+        s, c = trig.sincos(x, portable=True)
+        ref_s, ref_c = np.sin(x), np.cos(x)
+    assert np.array_equal(s, ref_s, equal_nan=True) and np.array_equal(c, ref_c, equal_nan=True)
+
+
+def test_libm_is_numpys_own():
+    x = _headings()
+    s, c = trig.sincos(x, portable=False)
+    assert np.array_equal(s, np.sin(x)) and np.array_equal(c, np.cos(x))
+
+
+@needs_numba
+def test_the_kernels_sincos_is_the_numpy_one_bit_for_bit():
+    import numba
+
+    @numba.njit
+    def portable(x, out):
+        for i in range(x.shape[0]):
+            out[i, 0], out[i, 1] = _kernels._sincos_portable(x[i])
+
+    @numba.njit
+    def libm(x, out):
+        for i in range(x.shape[0]):
+            out[i, 0], out[i, 1] = _kernels._sincos_libm(x[i])
+
+    x = np.concatenate([_headings(), [2e5, -3e7, np.inf, np.nan]])
+    out = np.empty((len(x), 2))
+    portable(x, out)
+    with np.errstate(invalid="ignore"):
+        s, c = trig.sincos(x, portable=True)
+    assert np.array_equal(out[:, 0], s, equal_nan=True)
+    assert np.array_equal(out[:, 1], c, equal_nan=True)
+    assert (out[:, 0].view(np.uint64)[:-2] == s.view(np.uint64)[:-2]).all()   # signs of 0 too
+    libm(x, out)                         # the platform's, as Python's math module
+    finite = np.isfinite(x)
+    assert np.array_equal(out[finite, 0], [math.sin(v) for v in x[finite]])
+    assert np.array_equal(out[finite, 1], [math.cos(v) for v in x[finite]])
+
+
+def test_trig_is_checked():
+    with pytest.raises(ConfigError, match="trig"):
+        PhysicsConfig(trig="fast")
+
+
+@pytest.mark.parametrize("backend", ["numpy", "numba"])
+def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_city, backend):
+    """The same drive with either sines: poses apart by rounding only, but apart (the choice
+    reaches the step), with the kinematic and the calibrated drivetrain."""
+    from linefollow.config import SimConfig
+    from linefollow.sim import Simulator
+
+    if backend == "numba" and not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    for phys in (PhysicsConfig(), PhysicsConfig.ideal()):
+        sims = [Simulator(race_city, 16, SimConfig(physics=dataclasses.replace(phys, trig=t)),
+                          backend=backend) for t in ("libm", "portable")]
+        rng = np.random.default_rng(0)
+        for s in sims:
+            s.reset()
+        for _ in range(60):
+            w = rng.uniform(10.0, 20.0, size=(16, 2))
+            for s in sims:
+                s.step_wheels(w)
+        libm, portable = sims
+        assert not np.array_equal(libm.x, portable.x)
+        assert np.abs(libm.x - portable.x).max() < 1e-9
+        assert np.abs(libm.yaw - portable.yaw).max() < 1e-9

@@ -786,8 +786,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
     return explore_u.shape[0], 0, ret, s
 
 
-# The inlined helpers, in the order they are compiled (each before the helpers that call it),
-# and the kernels that ``kernel`` hands out.
+# The inlined helpers (every function a kernel calls for a robot), and the kernels that
+# ``kernel`` hands out.
 _HELPERS = ("_sincos_libm", "_sincos_portable", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2", "_walk",
             "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
@@ -806,6 +806,7 @@ if AVAILABLE:
     # compiles it, about 8 s).
     for _name in _HELPERS:
         globals()[_name] = numba.njit(inline="always", **_opts)(globals()[_name])
+    del _name
     _look, _sincos = _look_texture, _sincos_libm
     step = numba.njit(**_opts)(_step)
     step_auto = numba.njit(**_opts)(_step_auto)

@@ -64,9 +64,6 @@ PHYSICS = {
     "friction-circle": PhysicsConfig(friction_circle=True, max_wheel_speed=16.5),
     # commands 2 frames and 9 sub-steps late (a queue of 3), a motor lag, the plugin at 25 Hz
     "latency": PhysicsConfig(latency=0.186, motor_time_constant=0.02, plugin_rate=25.0),
-    # trig's own sines and cosines, in the calibrated and the kinematic drive
-    "portable": PhysicsConfig(trig="portable"),
-    "ideal-portable": dataclasses.replace(PhysicsConfig.ideal(), trig="portable"),
 }
 
 
@@ -99,19 +96,23 @@ def test_backends_agree_on_another_track_and_camera(race_city, width):
 
 @needs_numba
 @pytest.mark.parametrize("where", ["race_city", "race_city_inner", "random:5", "threads",
-                                   "portable"])
+                                   "portable", "portable-kinematic"])
 def test_backends_agree_with_the_analytic_renderer(race_city, where):
     """The analytic renderer (``analytic.render`` and ``_kernels._analytic_rows``), bit for bit:
     the default camera on the race tracks and a random one, a camera of 3 rows of 31 pixels
-    on race_city_inner, the threaded kernel, and with trig's own sines and cosines."""
+    on race_city_inner, the threaded kernel, and with trig's own sines and cosines in the
+    calibrated and the kinematic drive. (The portable sines are tested with this renderer only:
+    the texture's family of them differs from this one by its ``_look`` alone, and a family's
+    first compilation takes half a minute.)"""
     from linefollow.config import CameraConfig
     from linefollow.track import load_track
 
     cam = CameraConfig(renderer="analytic", **({"width": 31, "height": 3}
                                                 if where == "race_city_inner" else {}))
-    cfg = SimConfig(camera=cam, physics=PhysicsConfig(trig="portable" if where == "portable"
-                                                      else "libm"))
-    where = "race_city" if where == "portable" else where
+    phys = {"portable": PhysicsConfig(trig="portable"),
+            "portable-kinematic": dataclasses.replace(PhysicsConfig.ideal(), trig="portable")}
+    cfg = SimConfig(camera=cam, physics=phys.get(where, PhysicsConfig()))
+    where = "race_city" if where in phys else where
     if where == "threads":
         n = 2 * _kernels.PARALLEL_FROM + 3
         a, b, resets = _run_both(race_city, n, 40, cfg, seed=2, threads=True)

@@ -78,14 +78,20 @@ def test_trig_is_checked():
 @pytest.mark.parametrize("backend", ["numpy", "numba"])
 def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_city, backend):
     """The same drive with either sines: poses apart by rounding only, but apart (the choice
-    reaches the step), with the kinematic and the calibrated drivetrain."""
-    from linefollow.config import SimConfig
+    reaches the step), with the kinematic and the calibrated drivetrain, the texture and the
+    analytic renderer (the compiled texture family with portable sines is left out: its first
+    compilation takes half a minute; tests/test_backends.py compares the analytic one's)."""
+    from linefollow.config import CameraConfig, SimConfig
     from linefollow.sim import Simulator
 
     if backend == "numba" and not _kernels.AVAILABLE:
         pytest.skip("numba is not installed")
-    for phys in (PhysicsConfig(), PhysicsConfig.ideal()):
-        sims = [Simulator(race_city, 16, SimConfig(physics=dataclasses.replace(phys, trig=t)),
+    renderers = ("texture", "analytic") if backend == "numpy" else ("analytic",)
+    for phys, renderer in ((p, r) for p in (PhysicsConfig(), PhysicsConfig.ideal())
+                           for r in renderers):
+        cam = CameraConfig(renderer=renderer)
+        sims = [Simulator(race_city, 16, SimConfig(camera=cam,
+                                                   physics=dataclasses.replace(phys, trig=t)),
                           backend=backend) for t in ("libm", "portable")]
         rng = np.random.default_rng(0)
         for s in sims:
@@ -98,3 +104,30 @@ def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_cit
         assert not np.array_equal(libm.x, portable.x)
         assert np.abs(libm.x - portable.x).max() < 1e-9
         assert np.abs(libm.yaw - portable.yaw).max() < 1e-9
+
+
+@pytest.mark.parametrize("renderer", ["texture", "analytic"])
+def test_every_numpy_sine_of_the_step_is_the_chosen_one(monkeypatch, race_city, renderer):
+    """The numpy path asks trig for every sine it takes, with the simulator's choice: the
+    camera's cannot be told from the poses (its rounding seldom moves a pixel)."""
+    from linefollow import analytic, camera, robot
+    from linefollow.config import CameraConfig, SimConfig
+    from linefollow.sim import Simulator
+
+    asked = []
+
+    def spy(x, portable):
+        asked.append(portable)
+        return trig.sincos(x, portable)
+
+    for module in (analytic, camera, robot):
+        monkeypatch.setattr(module, "sincos", spy)
+    for trig_name, want in (("portable", True), ("libm", False)):
+        for phys in (PhysicsConfig(trig=trig_name), PhysicsConfig.ideal()):
+            phys = dataclasses.replace(phys, trig=trig_name)
+            cfg = SimConfig(camera=CameraConfig(renderer=renderer), physics=phys)
+            sim = Simulator(race_city, 3, cfg, backend="numpy")
+            asked.clear()
+            sim.reset()
+            sim.step_wheels(np.full((3, 2), 15.0))
+            assert len(asked) >= 3 and set(asked) == {want}

@@ -58,6 +58,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
                         "(default: 1024; 0 = skip; needs the sb3 extra)")
     p.add_argument("--no-ideal", action="store_true",
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
+    p.add_argument("--no-portable", action="store_true",
+                   help="skip the rows with linefollow's own sines (PhysicsConfig(trig='portable'))")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--out", default=None, metavar="FILE",
@@ -331,7 +333,7 @@ PORTABLE = ANALYTIC + ", portable sines"
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True, sb3_n: int = 0) -> dict:
+            ros: bool = True, sb3_n: int = 0, portable: bool = True) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -358,14 +360,9 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     row(ANALYTIC + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
                                               one_core=True, renderer="analytic"),
         "NUMBA_NUM_THREADS=1, CameraConfig(renderer='analytic')")
-    say("... and with trig's own sines and cosines, two cores and one ...")
-    fast = "CameraConfig(renderer='analytic'), PhysicsConfig(trig='portable')"
-    row(PORTABLE, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic", "portable")),
-                           _vector_env_work(CARTPOLE_ID, n), t), fast)
-    row(PORTABLE + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
-                                              one_core=True, renderer="analytic",
-                                              trig="portable"),
-        "NUMBA_NUM_THREADS=1, " + fast)
+    if portable:
+        say("... and with trig's own sines and cosines, two cores and one ...")
+        _portable_rows(row, n, t)
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,
@@ -418,6 +415,16 @@ def _row_adder(rows: list, say):
 
 
 PAIR_KEYS = ("linefollow", "cartpole", "ratio", "ratio_low", "ratio_high")
+
+
+def _portable_rows(row, n: int, t: tuple) -> None:
+    """The analytic renderer with trig's own sines, two cores and one (a child process)."""
+    fast = "CameraConfig(renderer='analytic'), PhysicsConfig(trig='portable')"
+    row(PORTABLE, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic", "portable")),
+                           _vector_env_work(CARTPOLE_ID, n), t), fast)
+    row(PORTABLE + ", one core", n, _in_child(ENV_ID, n, *t, pair=True, one_core=True,
+                                              renderer="analytic", trig="portable"),
+        "NUMBA_NUM_THREADS=1, " + fast)
 
 
 def _single_env_rows(row, t: tuple, ideal: bool, sync_n: int, say) -> None:
@@ -598,7 +605,7 @@ def run(args) -> int:
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                   ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
-                  sb3_n=args.sb3_n)
+                  sb3_n=args.sb3_n, portable=not args.no_portable)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

@@ -97,7 +97,8 @@ def test_the_portable_rows_time_the_analytic_renderer_with_portable_sines(monkey
     monkeypatch.setattr(bench, "_vector_env_work", lambda env_id, n, **kw: made.append((env_id, kw)))
     monkeypatch.setattr(bench, "_pair", lambda ours, theirs, t: {"ratio": 0.5})
     monkeypatch.setattr(bench, "_in_child", lambda *a, **kw: children.append(kw) or {"ratio": 0.5})
-    bench._portable_rows(lambda what, n, res, note="": rows.append((what, n, note)), 4, (0.01, 2))
+    bench._configured_rows(lambda what, n, res, note="": rows.append((what, n, note)), 4,
+                           (0.01, 2), bench.PORTABLE, "analytic", "portable")
     assert [r[0] for r in rows] == [bench.PORTABLE, bench.PORTABLE + ", one core"]
     ours = [kw["sim_cfg"] for env_id, kw in made if env_id == bench.ENV_ID]
     assert len(ours) == 1 and ours[0].camera.renderer == "analytic"

@@ -154,9 +154,9 @@ def along(line: Centreline, points: np.ndarray, start: np.ndarray) -> np.ndarray
     end of one segment and before the start of the next, outside a bend) it stops.
 
     Not the nearest segment's walk of ``Centreline.project``: one dot product per segment, and
-    from the last frame's segment mostly one test (the nearest-point walk tests the neighbours
-    too: the camera row 6 segment tests -> 2-3 -> 1). It can end one segment from the nearest
-    on the inside of a bend, where the two segments' circles are the same bend.
+    from the last frame's segment mostly one test, where the nearest-point walk tests both
+    neighbours too (2-3 tests). It can end one segment from the nearest on the inside of a
+    bend, where the two segments' circles are the same bend.
     """
     pts, tdir, tlen = line.points, line.seg_dir, line.seg_len
     m = len(pts)

@@ -355,14 +355,10 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, pair=True, one_core=True),
         "NUMBA_NUM_THREADS=1")
     say("native vector env with the analytic renderer, two cores and one ...")
-    row(ANALYTIC, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic")),
-                           _vector_env_work(CARTPOLE_ID, n), t), "CameraConfig(renderer='analytic')")
-    row(ANALYTIC + ", one core", n, _in_child(ENV_ID, n, seconds, repeats, pair=True,
-                                              one_core=True, renderer="analytic"),
-        "NUMBA_NUM_THREADS=1, CameraConfig(renderer='analytic')")
+    _configured_rows(row, n, t, ANALYTIC, "analytic")
     if portable:
         say("... and with trig's own sines and cosines, two cores and one ...")
-        _portable_rows(row, n, t)
+        _configured_rows(row, n, t, PORTABLE, "analytic", "portable")
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,
@@ -417,14 +413,17 @@ def _row_adder(rows: list, say):
 PAIR_KEYS = ("linefollow", "cartpole", "ratio", "ratio_low", "ratio_high")
 
 
-def _portable_rows(row, n: int, t: tuple) -> None:
-    """The analytic renderer with trig's own sines, two cores and one (a child process)."""
-    fast = "CameraConfig(renderer='analytic'), PhysicsConfig(trig='portable')"
-    row(PORTABLE, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs("analytic", "portable")),
-                           _vector_env_work(CARTPOLE_ID, n), t), fast)
-    row(PORTABLE + ", one core", n, _in_child(ENV_ID, n, *t, pair=True, one_core=True,
-                                              renderer="analytic", trig="portable"),
-        "NUMBA_NUM_THREADS=1, " + fast)
+def _configured_rows(row, n: int, t: tuple, what: str, renderer: str,
+                     trig: str | None = None) -> None:
+    """Rows ``what`` and ``what``, one core (a child process): our env with the camera's
+    ``renderer`` and the sines of ``trig`` (None: the default) against CartPoleVectorEnv."""
+    note = f"CameraConfig(renderer={renderer!r})" + (
+        f", PhysicsConfig(trig={trig!r})" if trig else "")
+    row(what, n, _pair(_vector_env_work(ENV_ID, n, **_renderer_kwargs(renderer, trig)),
+                       _vector_env_work(CARTPOLE_ID, n), t), note)
+    row(what + ", one core", n, _in_child(ENV_ID, n, *t, pair=True, one_core=True,
+                                          renderer=renderer, trig=trig),
+        "NUMBA_NUM_THREADS=1, " + note)
 
 
 def _single_env_rows(row, t: tuple, ideal: bool, sync_n: int, say) -> None:

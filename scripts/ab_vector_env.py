@@ -2,7 +2,7 @@
 process, timed in alternating slices: a before/after that a drifting machine keeps.
 
     .venv/bin/python scripts/ab_vector_env.py OLD_CHECKOUT [--n 4096] [--rounds 15] [--clock cpu]
-        [--renderer analytic] [--trig portable] [--old-renderer analytic] [--old-trig T]
+        [--renderer analytic] [--trig libm] [--old-renderer analytic] [--old-trig T]
 
 OLD_CHECKOUT is a folder holding an older ``src/linefollow`` (``git worktree add --detach DIR
 COMMIT``). Its package is copied to a temporary folder as ``linefollow_old`` (the core modules
@@ -59,7 +59,8 @@ def main() -> None:
     ap.add_argument("--slice", type=float, default=0.2, help="seconds per env and round")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu")
     ap.add_argument("--renderer", default="texture", help="this checkout's camera renderer")
-    ap.add_argument("--trig", default="libm", help="this checkout's sines (PhysicsConfig.trig)")
+    ap.add_argument("--trig", default=None,
+                    help="this checkout's sines (PhysicsConfig.trig; default: its default)")
     ap.add_argument("--old-renderer", default=None, help="the older checkout's camera renderer")
     ap.add_argument("--old-trig", default=None, help="the older checkout's sines")
     a = ap.parse_args()
@@ -68,6 +69,7 @@ def main() -> None:
     from linefollow.config import CameraConfig, PhysicsConfig, SimConfig
     from linefollow.env import LineFollowVectorEnv
 
+    a.trig = a.trig or PhysicsConfig().trig
     cfg = SimConfig(camera=CameraConfig(renderer=a.renderer), physics=PhysicsConfig(trig=a.trig))
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -1,13 +1,13 @@
 """How far the analytic renderer's frames and laps lie from the texture's.
 
-    .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400] [--trig portable]
+    .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400] [--trig libm]
 
 For race_city, race_city_inner and random:3 (``analytic.agreement``): N robots driven at
 random wheel speeds, the same for both renderers, so both see the same poses; the share of
 pixels that differ, the share of those beside an edge of the texture's image, and the share of
 frames with the same line state. Then the recorded hand-controller sets
 (``calibrate.hand_sets``) with both renderers, in the calibrated and the kinematic physics;
-``--trig portable``: the analytic laps with trig's own sines (the texture's keep libm's).
+``--trig libm``: the analytic laps with libm's sines (the texture's keep the default's).
 """
 
 from __future__ import annotations
@@ -45,7 +45,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n", type=int, default=64)
     ap.add_argument("--steps", type=int, default=400)
-    ap.add_argument("--trig", default="libm", help="the analytic laps' sines (PhysicsConfig.trig)")
+    ap.add_argument("--trig", default=PhysicsConfig().trig,
+                    help="the analytic laps' sines (PhysicsConfig.trig; default: its default)")
     args = ap.parse_args()
     print("| track | pixels that differ | of them beside a texture edge | same line state |")
     print("|---|---:|---:|---:|")

@@ -1,7 +1,7 @@
 """Where the time of one native vector env step goes, in nanoseconds per robot.
 
     .venv/bin/python scripts/profile_step.py [--n 4096] [--frames 200] [--renderer analytic]
-        [--trig portable]
+        [--trig libm]
 
 Times, on one thread (numba's compiled kernels called directly), each piece of a frame of N
 robots at random actions on race_city with the default (Gazebo-calibrated) drivetrain: the
@@ -194,7 +194,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=4096)
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--renderer", choices=RENDERERS, default="texture")
-    ap.add_argument("--trig", choices=TRIG, default="libm")
+    ap.add_argument("--trig", choices=TRIG, default=PhysicsConfig().trig)
     args = ap.parse_args()
     # The pieces below inline the module's helpers, which take ``_sincos`` from the module when
     # they compile (without the cache): point it at the chosen sines first.

@@ -17,10 +17,19 @@ ROBOT_ARRAYS = ("x", "y", "yaw", "steps", "progress", "cross_track", "odometer",
 FRAME_FIELDS = ("image", "state", "reward", "lost", "truncated")
 
 
+def _where(sim: Simulator, frame) -> tuple:
+    """Where the robots are at ``frame``: its own arrays (a compiled step writes them), else
+    the simulator's (``Simulator.where``)."""
+    return sim.where() if frame.progress is None else (frame.progress, frame.cross_track,
+                                                        frame.laps)
+
+
 def _same(a: Simulator, b: Simulator, fa, fb, where: str) -> None:
     for f in FRAME_FIELDS:
         x, y = getattr(fa, f), getattr(fb, f)
         assert x.dtype == y.dtype and np.array_equal(x, y), f"{where}: frame.{f} differs"
+    for f, x, y in zip(("progress", "cross_track", "laps"), _where(a, fa), _where(b, fb)):
+        assert x.dtype == y.dtype and np.array_equal(x, y), f"{where}: {f} differs"
     for f in ROBOT_ARRAYS:
         assert np.array_equal(getattr(a, f), getattr(b, f)), f"{where}: sim.{f} differs"
 
@@ -64,6 +73,9 @@ PHYSICS = {
     "friction-circle": PhysicsConfig(friction_circle=True, max_wheel_speed=16.5),
     # commands 2 frames and 9 sub-steps late (a queue of 3), a motor lag, the plugin at 25 Hz
     "latency": PhysicsConfig(latency=0.186, motor_time_constant=0.02, plugin_rate=25.0),
+    # libm's sines and cosines (the others take trig's own, the default): their own kernels
+    "libm": PhysicsConfig(trig="libm"),
+    "libm-kinematic": dataclasses.replace(PhysicsConfig.ideal(), trig="libm"),
 }
 
 
@@ -96,21 +108,19 @@ def test_backends_agree_on_another_track_and_camera(race_city, width):
 
 @needs_numba
 @pytest.mark.parametrize("where", ["race_city", "race_city_inner", "random:5", "threads",
-                                   "portable", "portable-kinematic"])
+                                   "kinematic"])
 def test_backends_agree_with_the_analytic_renderer(race_city, where):
     """The analytic renderer (``analytic.render`` and ``_kernels._analytic_rows``), bit for bit:
     the default camera on the race tracks and a random one, a camera of 3 rows of 31 pixels
-    on race_city_inner, the threaded kernel, and with trig's own sines and cosines in the
-    calibrated and the kinematic drive. (The portable sines are tested with this renderer only:
-    the texture's family of them differs from this one by its ``_look`` alone, and a family's
-    first compilation takes half a minute.)"""
+    on race_city_inner, the threaded kernel, and the kinematic drive. (libm's sines are tested
+    with the texture only: the analytic family of them differs from the texture's by its
+    ``_look`` alone, and a family's first compilation takes half a minute.)"""
     from linefollow.config import CameraConfig
     from linefollow.track import load_track
 
     cam = CameraConfig(renderer="analytic", **({"width": 31, "height": 3}
                                                 if where == "race_city_inner" else {}))
-    phys = {"portable": PhysicsConfig(trig="portable"),
-            "portable-kinematic": dataclasses.replace(PhysicsConfig.ideal(), trig="portable")}
+    phys = {"kinematic": PhysicsConfig.ideal()}
     cfg = SimConfig(camera=cam, physics=phys.get(where, PhysicsConfig()))
     where = "race_city" if where in phys else where
     if where == "threads":
@@ -156,6 +166,34 @@ def test_compiled_walk_is_the_numpy_walk(race_city):
     assert np.array_equal(sim.x, x) and np.array_equal(sim.y, y)
     assert np.array_equal(sim._seg, seg) and np.array_equal(sim._s, s)
     assert np.array_equal(sim.cross_track, d)
+
+
+@needs_numba
+def test_frame_laps_are_whole_laps_in_both_backends_and_in_the_fused_step(race_city):
+    """Laps are floor(progress / length) wherever they are computed (``Simulator.where`` in
+    numpy, the compiled step and the fused step in their kernels): around whole laps,
+    backwards (negative), and far on."""
+    length = race_city.length
+    near = np.array([0.0, 1e-12, -1e-12, 0.5, -0.5, 0.999999999, 1.0, 2.0 - 1e-12, 7.0, -2.5])
+    progress = np.concatenate([near * length, [1e6, -1e6]])
+    n = len(progress)
+    found = []
+    for backend in ("numpy", "numba"):
+        sim = Simulator(race_city, n, backend=backend)
+        sim.reset()
+        sim.progress[:] = progress
+        frame = sim.step_wheels(np.zeros((n, 2)))    # standing still: progress kept
+        assert (frame.progress is None) == (backend == "numpy")
+        found += [sim.where(), _where(sim, frame)]
+    sim.progress[:] = progress
+    table = np.zeros((1, 2))
+    frame = sim.step_autoreset(np.zeros(n, np.int64), np.zeros(n, bool), table)
+    found.append((frame.progress, frame.cross_track, frame.laps))
+    expected = [0, 0, -1, 0, -1, 0, 1, 1, 7, -3, int(1e6 // length), int(-1e6 // length)]
+    for prog, cross, laps in found:
+        assert laps.dtype == np.int64 and laps.tolist() == expected
+        np.testing.assert_array_equal(prog, progress)
+        assert prog is not sim.progress and cross is not sim.cross_track   # copies
 
 
 def test_reset_renders_only_the_reset_robots_but_returns_every_view(race_city):

@@ -8,7 +8,7 @@ from linefollow import bench, cli
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
-        "--no-portable"]   # its kernels' first compilation alone takes about a minute
+        "--no-libm"]   # its kernels' first compilation alone takes about half a minute
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def test_bench_measures_every_figure_side_by_side(results):
     assert one_core["note"] == "NUMBA_NUM_THREADS=1"
     assert "analytic" in rows[(bench.ANALYTIC, 4)]["note"]
     assert rows[(bench.ANALYTIC + ", one core", 4)]["note"].startswith("NUMBA_NUM_THREADS=1, ")
-    assert not any(r["what"].startswith(bench.PORTABLE) for r in results["rows"])
+    assert not any(r["what"].startswith(bench.LIBM) for r in results["rows"])
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
         assert 0 < r["ratio_low"] <= r["ratio"] <= r["ratio_high"]
@@ -90,22 +90,22 @@ def test_rounds_alternate_and_each_ratio_is_of_one_round(monkeypatch):
     assert res["linefollow"] == 4.5 and res["cartpole"] == 9.0
 
 
-def test_the_portable_rows_time_the_analytic_renderer_with_portable_sines(monkeypatch, capsys):
-    """The rows ``--no-portable`` skips, without running them (their kernels' first compilation
-    takes a minute): our env's configuration, in this process and in the one-core child."""
+def test_the_libm_rows_time_the_texture_with_libms_sines(monkeypatch, capsys):
+    """The rows ``--no-libm`` skips, without running them (their kernels' first compilation
+    takes half a minute): our env's configuration, in this process and in the one-core child."""
     made, children, rows = [], [], []
     monkeypatch.setattr(bench, "_vector_env_work", lambda env_id, n, **kw: made.append((env_id, kw)))
     monkeypatch.setattr(bench, "_pair", lambda ours, theirs, t: {"ratio": 0.5})
     monkeypatch.setattr(bench, "_in_child", lambda *a, **kw: children.append(kw) or {"ratio": 0.5})
     bench._configured_rows(lambda what, n, res, note="": rows.append((what, n, note)), 4,
-                           (0.01, 2), bench.PORTABLE, "analytic", "portable")
-    assert [r[0] for r in rows] == [bench.PORTABLE, bench.PORTABLE + ", one core"]
+                           (0.01, 2), bench.LIBM, "texture", "libm")
+    assert [r[0] for r in rows] == [bench.LIBM, bench.LIBM + ", one core"]
     ours = [kw["sim_cfg"] for env_id, kw in made if env_id == bench.ENV_ID]
-    assert len(ours) == 1 and ours[0].camera.renderer == "analytic"
-    assert ours[0].physics.trig == "portable"
-    assert children == [{"pair": True, "one_core": True, "renderer": "analytic", "trig": "portable"}]
+    assert len(ours) == 1 and ours[0].camera.renderer == "texture"
+    assert ours[0].physics.trig == "libm"
+    assert children == [{"pair": True, "one_core": True, "renderer": "texture", "trig": "libm"}]
     made.clear()
     bench._child(json.dumps({"env": bench.ENV_ID, "n": 4, "seconds": 0.01, "repeats": 1,
-                             "pair": True, "renderer": "analytic", "trig": "portable"}))
-    assert made[0][1]["sim_cfg"].physics.trig == "portable"
+                             "pair": True, "renderer": "texture", "trig": "libm"}))
+    assert made[0][1]["sim_cfg"].physics.trig == "libm"
     assert json.loads(capsys.readouterr().out)["ratio"] == 0.5

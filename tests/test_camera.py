@@ -34,7 +34,8 @@ def test_column_zero_is_the_robots_left(race_city):
 
 def test_multi_row_camera_and_rays_that_miss_the_floor(race_city):
     cam = Camera(CameraConfig(width=64, height=48, clip_far=0.5))
-    img = cam.render(race_city.floor, np.array([-1.0]), np.array([-6.2376]), np.array([0.0]))
+    img = cam.render(race_city.floor, np.array([-1.0]), np.array([-6.2376]), np.array([0.0]),
+                     portable=True)
     assert img.shape == (1, 48, 64)
     assert (img[0, 0] == 178).all()          # the top rows look past the clip distance
     assert (img[0, -1] <= 50).any()          # the bottom rows see the line

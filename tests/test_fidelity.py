@@ -90,7 +90,7 @@ def _substep_reference(dt, x, y, yaw, odo, steps, wheels):
         om = dt.ground * (dt.r * (dt.w[:, 0] - dt.w[:, 1]) / dt.b)
         with np.errstate(divide="ignore", invalid="ignore"):
             om = np.where(np.abs(v * om) > dt.lat, np.copysign(dt.lat / np.abs(v), om), om)
-        x[:], y[:], yaw[:] = robot.integrate(x, y, yaw, v, om, dt.h)
+        x[:], y[:], yaw[:] = robot.integrate(x, y, yaw, v, om, dt.h, dt.portable)
         odo += np.abs(v) * dt.h
 
 

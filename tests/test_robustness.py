@@ -194,6 +194,30 @@ def test_vector_env_actions_must_be_whole_and_one_per_robot():
     env.step(np.array([1, 2]))   # a valid one still steps
 
 
+@pytest.mark.parametrize("kwargs", [{}, {"random_start": True}, {"backend": "numpy"}])
+def test_vector_env_refuses_an_action_outside_the_space_and_changes_nothing(kwargs):
+    """The fused step checks the range in its kernel, before any robot moves; with random
+    starts the env checks it before drawing the new poses; the numpy path in Python."""
+    from linefollow.env import LineFollowVectorEnv
+
+    def stepped(bad):
+        env = LineFollowVectorEnv(3, **kwargs)
+        env.reset(seed=0)
+        for _ in range(300):     # until a robot loses the line: its restart is pending
+            if env.step(np.array([0, 6, 3]))[2].any():
+                break
+        assert env._autoreset.any()
+        if bad is not None:
+            with pytest.raises(ValueError, match="0-6"):
+                env.step(bad)
+        out = env.step(np.array([2, 4, 1]))
+        return np.concatenate([np.ravel(out[0]), out[1], env.sim.x, env.sim.yaw])
+
+    clean = stepped(None)
+    for bad in (np.array([1, 7, 2]), np.array([-1, 0, 0]), np.array([0, 0, 2**40])):
+        np.testing.assert_array_equal(stepped(bad), clean)
+
+
 def _trained(tmp_path):
     out = tmp_path / "q"
     assert run_cli("train", "--episodes", 5, "--out", out, "--quiet").returncode == 0

@@ -79,14 +79,14 @@ def test_trig_is_checked():
 def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_city, backend):
     """The same drive with either sines: poses apart by rounding only, but apart (the choice
     reaches the step), with the kinematic and the calibrated drivetrain, the texture and the
-    analytic renderer (the compiled texture family with portable sines is left out: its first
-    compilation takes half a minute; tests/test_backends.py compares the analytic one's)."""
+    analytic renderer (the compiled analytic family with libm's sines is left out: its first
+    compilation takes half a minute; tests/test_backends.py compares the texture's)."""
     from linefollow.config import CameraConfig, SimConfig
     from linefollow.sim import Simulator
 
     if backend == "numba" and not _kernels.AVAILABLE:
         pytest.skip("numba is not installed")
-    renderers = ("texture", "analytic") if backend == "numpy" else ("analytic",)
+    renderers = ("texture", "analytic") if backend == "numpy" else ("texture",)
     for phys, renderer in ((p, r) for p in (PhysicsConfig(), PhysicsConfig.ideal())
                            for r in renderers):
         cam = CameraConfig(renderer=renderer)

@@ -16,7 +16,7 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Floor``: the floor texture and where it lies, or ``Geom``: the floor's geometry (the analytic
   renderer)
 * ``Line``: the centreline's segments and the bound of the projection walk
-* ``Out``: the arrays a step writes (image, state, reward, lost, truncated)
+* ``Out``: the arrays a step writes (image, state, reward, lost, truncated, where the robots are)
 * ``Start``: the start pose of each robot and its projection onto the line (the vector env's
   autoreset, ``step_auto``)
 
@@ -59,22 +59,26 @@ Drive = namedtuple("Drive", "dt wheel_radius wheel_separation dynamic k h d rr n
                             "max_dw ground lat gain_r gain_l cap circle")
 Drive.__doc__ = "The drivetrain's parameters, as ``robot.Drivetrain`` names them."
 Eye = namedtuple("Eye", "row_x row_y0 row_dy row_all_hit hits row_start width bounds line_max "
-                        "lost beyond row_any_hit")
+                        "lost beyond row_any_hit pixel")
 Eye.__doc__ = """The camera (``Camera.row_x``, ``row_y0``, ``row_dy``: where each image row meets the
 floor in the robot frame; rows whose pixels all hit the floor, pixels that hit) and
 perception (the middle row's start and width, state bounds, darkest-line grey, LOST, the grey
-beyond the floor), and the rows with a pixel that hits."""
-Floor = namedtuple("Floor", "image x_min y_max texel")
-Floor.__doc__ = "The floor texture and where it lies (``track.Floor``): what the camera reads."
+beyond the floor), the rows with a pixel that hits, and the pixel numbers 0, 1, ... as float64
+(``_texel_index``)."""
+Floor = namedtuple("Floor", "image flat x_min y_max texel")
+Floor.__doc__ = """The floor texture, the same texels as one row-major run (``flat``, a view), and where it
+lies (``track.Floor``): what the camera reads."""
 Geom = namedtuple("Geom", "points seg_dir seg_len walk reach circle cx cy lo hi value base pixel")
 Geom.__doc__ = """The floor's geometry (``analytic.Geometry``), passed where a ``Floor`` would be for the
 analytic renderer: the reference polyline, its walk bound and how many segments from the
 robot's own a row's may lie (``analytic.reach``), each segment's circle (whether, centre), the
-bands' bounds, greys and the base grey (float32), and the pixel numbers 0, 1, ... as float32.
-The analytic family of kernels (``kernel(name, True)``) takes it in the ``floor`` argument's
+bands' bounds (float32), greys and the base grey (int32), and the pixel numbers 0, 1, ... as
+float32. The analytic family of kernels (``kernel(name, True)``) takes it in the ``floor`` argument's
 place."""
 Line = namedtuple("Line", "points seg_dir seg_len seg_s length max_walk")
-Out = namedtuple("Out", "image state reward lost truncated")
+Out = namedtuple("Out", "image state reward lost truncated progress cross laps")
+Out.__doc__ = """The arrays a step writes: image, line state, reward, lost and truncated flags, and
+where each robot is then (progress, cross-track, whole laps: ``Frame``'s copies)."""
 Start = namedtuple("Start", "x y yaw s_near cross seg")
 Start.__doc__ = """Arrays over robots: the pose each robot restarts at and where it lies on the line
 (``Simulator.reset``'s projection), read for the robots ``step_auto`` resets."""
@@ -299,11 +303,14 @@ def _arc(x, y, th, s0, c0, odo, v, omega, dur):
     """Drivetrain._arc of one robot: (v, omega) for dur seconds from heading th (sine s0, cosine c0)."""
     turn = omega * dur
     th1 = th + turn
-    s1, c1 = _sincos(th1)
     if abs(turn) < 1e-9:
+        # A heading that does not change keeps its sine and cosine: the same numbers without
+        # the call (a straight or standing robot; the drivetrain 101 -> 91 ns at random actions).
+        s1, c1 = (s0, c0) if th1 == th else _sincos(th1)
         nx = x + v * dur * c0
         ny = y + v * dur * s0
     else:
+        s1, c1 = _sincos(th1)
         nx = x + v / omega * (s1 - s0)
         ny = y - v / omega * (c1 - c0)
     return nx, ny, th1, s1, c1, odo + abs(v) * dur
@@ -401,7 +408,7 @@ def _look_analytic(i, robots, eye, floor, image, scratch):
 
 
 _look = _look_texture   # what the kernels below call (the default family; see ``kernel``)
-_sincos = _sincos_libm
+_sincos = _sincos_portable
 
 
 def _analytic_rows(i, robots, eye, geom, image):
@@ -500,18 +507,21 @@ def _paint(i, start, j, qa, qb, qc, eye, geom, image):
     """One row of ``_analytic_rows`` from its quadratic (a p + b) p + c on segment j: each
     pixel's grey, and the pixels left and right of the line (as ``_line_state`` counts them).
 
-    Three bands written out (analytic.BANDS; unused ones are empty), each pixel's grey chosen
-    without a branch, in float32, and the line's edges as integer minima and maxima: the loop
-    vectorises 8 pixels at a time (a row of three bands alone in a loop over robots: 84 ns as a
-    loop over the bands, 39 in float64, 24 in float32; the edges add 9 ns in int32, 37 in int64).
+    Three bands written out (analytic.BANDS; unused ones are empty), each pixel's quadratic
+    in float32 and its grey chosen without a branch in int32 (the greys are whole numbers),
+    and the line's edges as integer minima and maxima: the loop vectorises 8 pixels at a time
+    (a row of three bands alone in a loop over robots: 84 ns as a loop over the bands, 39 in
+    float64, 24 in float32; the edges add 9 ns in int32, 37 in int64). Into a slice of the
+    row, indexed from 0: ``image[i, start + p]`` had numba's negative-index fix-up.
     """
-    lo, hi, values, base = geom.lo, geom.hi, geom.value, geom.base
+    lo, hi, values = geom.lo, geom.hi, geom.value
     lo0, hi0, lo1, hi1, lo2, hi2 = lo[j, 0], hi[j, 0], lo[j, 1], hi[j, 1], lo[j, 2], hi[j, 2]
-    v0, v1, v2 = values[0], values[1], values[2]
+    v0, v1, v2, base = values[0], values[1], values[2], geom.base
     a32, b32, c32 = np.float32(qa), np.float32(qb), np.float32(qc)
-    line_max = np.float32(eye.line_max)
+    line_max = np.int32(eye.line_max)
     pix = geom.pixel
     width = eye.width
+    row = image[i, start:start + width]
     first, last = np.int32(width), np.int32(-1)     # int32: as in ``_edges``
     none_first, none_last = first, last
     for p in range(width):
@@ -520,7 +530,7 @@ def _paint(i, start, j, qa, qb, qc, eye, geom, image):
         v = v0 if (lo0 <= q) & (q <= hi0) else v
         v = v1 if (lo1 <= q) & (q <= hi1) else v
         v = v2 if (lo2 <= q) & (q <= hi2) else v
-        image[i, start + p] = np.uint8(v)
+        row[p] = np.uint8(v)
         on = v <= line_max
         k = np.int32(p)
         first = min(first, k if on else none_first)
@@ -545,6 +555,7 @@ def _texel_index(i, robots, eye, floor, scratch):
     yi = robots.y[i]
     width = eye.width
     last = float(width - 1)
+    pix = eye.pixel      # p as float64 from a table: numba converts int64 p one lane at a time
     whole = True
     for r in range(eye.row_x.shape[0]):
         gx, gy0, dy = eye.row_x[r], eye.row_y0[r], eye.row_dy[r]
@@ -558,8 +569,9 @@ def _texel_index(i, robots, eye, floor, scratch):
         if (eye.row_all_hit[r] and min(c_a, c_b) >= 0.0 and max(c_a, c_b) < fwf
                 and min(r_a, r_b) >= 0.0 and max(r_a, r_b) < fhf):
             for p in range(width):
-                scratch[base + p] = np.int32(np.floor(row0 + p * dr) * fwf
-                                             + np.floor(col0 + p * dc))
+                q = pix[p]
+                scratch[base + p] = np.int32(np.floor(row0 + q * dr) * fwf
+                                             + np.floor(col0 + q * dc))
         else:
             _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch)
             whole = False
@@ -569,10 +581,10 @@ def _texel_index(i, robots, eye, floor, scratch):
 def _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch):
     """One row of ``_texel_index`` that leaves the texture or has pixels that hit nothing:
     each pixel tested (in float: NaN and far-off positions fail, as in ``Floor.texels``)."""
-    hits = eye.hits
+    hits, pix = eye.hits, eye.pixel
     for p in range(eye.width):
-        fc = np.floor(col0 + p * dc)
-        fr = np.floor(row0 + p * dr)
+        fc = np.floor(col0 + pix[p] * dc)
+        fr = np.floor(row0 + pix[p] * dr)
         inside = (fc >= 0.0) & (fc < fwf) & (fr >= 0.0) & (fr < fhf) & hits[base + p]
         scratch[base + p] = np.int32(fr * fwf + fc) if inside else np.int32(-1)
 
@@ -580,15 +592,16 @@ def _texel_index_tested(base, col0, dc, row0, dr, eye, fwf, fhf, scratch):
 def _gather(i, eye, floor, image, scratch, whole):
     """image[i]: the texels of scratch, the grey beyond the floor where there is none (no test
     when the ``whole`` row lies on the floor)."""
-    tex = floor.image
-    flat = tex.reshape(tex.shape[0] * tex.shape[1])
+    # The flat view comes built (a reshape here, once a robot, made the gather 18 ns slower),
+    # and the indices unsigned: a signed one gets numba's negative-index fix-up at every read.
+    flat = floor.flat
     if whole:
         for p in range(image.shape[1]):
-            image[i, p] = flat[scratch[p]]
+            image[i, p] = flat[np.uint32(scratch[p])]
         return
     for p in range(image.shape[1]):
         k = scratch[p]
-        image[i, p] = flat[k] if k >= 0 else eye.beyond
+        image[i, p] = flat[np.uint32(k)] if k >= 0 else eye.beyond
 
 
 def _line_state(i, eye, image):
@@ -636,20 +649,33 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
     move, not lost).
 
     ``scratch`` is this call's row of int32 per pixel: calls on disjoint ranges with their own
-    scratch run concurrently on several threads (the kernels release the GIL).
+    scratch run concurrently on several threads (the kernels release the GIL). Robots are
+    counted in uint64 here and in ``_step_auto``: every array read by a signed index gets
+    numba's negative-index fix-up (the vector env 1.04 x without them, alternating).
     """
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
     if move:  # two loops: the look loop alone vectorises better
-        for i in range(lo, hi):
+        for i in range(np.uint64(lo), np.uint64(hi)):
             _robot_step(i, wheels[i, 0], wheels[i, 1], robots, drive, line, move)
-    for i in range(lo, hi):
+    for i in range(np.uint64(lo), np.uint64(hi)):
         st = _look(i, robots, eye, floor, image, scratch)
         state[i] = st
+        _where(i, robots, line, out)
         reward[i] = rewards[st]
         gone = st == eye.lost
         lost[i] = gone
         truncated[i] = move and steps[i] >= max_steps and not gone
+
+
+def _where(i, robots, line, out):
+    """Robot i's progress, cross-track and whole laps (``Simulator.where``'s numbers) into
+    ``out``: written while the robot is in the caches, where the env's copies afterwards took
+    25 us a step at N = 4096."""
+    p = robots.progress[i]
+    out.progress[i] = p
+    out.cross[i] = robots.cross[i]
+    out.laps[i] = np.int64(np.floor(p / line.length))
 
 
 def _restart(i, start, robots):
@@ -686,18 +712,25 @@ def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, 
     The same numbers as ``_step`` with every robot driving (the reset ones at the stop
     command), followed by ``Simulator.reset`` of the reset ones: a reset overwrites all the
     state a drive changes, so their drive is skipped.
+
+    Returns False, having changed nothing, when an action of lo..hi-1 is not a row of
+    ``table`` (the caller's range check, in one vectorised pass here: 1 us, where numpy's
+    took 13 us after a step), else True.
     """
+    if _outside(actions, lo, hi, table.shape[0]):
+        return False
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
-    for i in range(lo, hi):
+    for i in range(np.uint64(lo), np.uint64(hi)):
         if again[i]:
             _restart(i, start, robots)
         else:
             a = actions[i]
             _robot_step(i, table[a, 0], table[a, 1], robots, drive, line, True)
-    for i in range(lo, hi):
+    for i in range(np.uint64(lo), np.uint64(hi)):
         st = _look(i, robots, eye, floor, image, scratch)
         state[i] = st
+        _where(i, robots, line, out)
         if again[i]:
             reward[i] = 0.0
             lost[i] = False
@@ -707,15 +740,29 @@ def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, 
             gone = st == eye.lost
             lost[i] = gone
             truncated[i] = steps[i] >= max_steps and not gone
+    return True
+
+
+def _outside(actions, lo, hi, rows):
+    """Whether an action of lo..hi-1 lies outside 0..rows-1 (a negative one wraps, unsigned,
+    past rows)."""
+    bad = False
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        bad |= np.uint64(actions[i]) >= np.uint64(rows)
+    return bad
 
 
 def _step_auto_threads(parts, actions, again, table, start, robots, drive, eye, floor, line, out,
                        scratch, rewards, max_steps):
-    """``_step_auto`` over ``parts`` equal ranges of robots in parallel, as ``_step_threads``."""
+    """``_step_auto`` over ``parts`` equal ranges of robots in parallel, as ``_step_threads``
+    (all actions checked first: False, nothing changed, when one is not a row of ``table``)."""
     n = actions.shape[0]
+    if _outside(actions, 0, n, table.shape[0]):
+        return False
     for k in numba.prange(parts):
         step_auto(n * k // parts, n * (k + 1) // parts, actions, again, table, start, robots,
                   drive, eye, floor, line, out, scratch[k], rewards, max_steps)
+    return True
 
 
 def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
@@ -786,13 +833,14 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
     return explore_u.shape[0], 0, ret, s
 
 
-# The inlined helpers (every function a kernel calls for a robot), and the kernels that
-# ``kernel`` hands out.
-_HELPERS = ("_sincos_libm", "_sincos_portable", "_arc", "_grip", "_wrap", "_slots", "_heading",
+# The inlined helpers (every function a kernel calls for a robot but the portable sine, which
+# is called: see below), and the kernels that ``kernel`` hands out.
+_HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2", "_walk",
             "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
             "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
-            "_line_state", "_look_texture", "_look_analytic", "_restart")
+            "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
+            "_where")
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
 _THREADED = ("step_threads", "step_auto_threads")
 
@@ -807,7 +855,10 @@ if AVAILABLE:
     for _name in _HELPERS:
         globals()[_name] = numba.njit(inline="always", **_opts)(globals()[_name])
     del _name
-    _look, _sincos = _look_texture, _sincos_libm
+    # Called, not inlined: inlined at each of a kernel's sines it doubled the first
+    # compilation of the default kernels (31 -> 62 s) for no speed beyond noise (0.98 x, 1.03 x).
+    _sincos_portable = numba.njit(**_opts)(_sincos_portable)
+    _look, _sincos = _look_texture, _sincos_portable
     step = numba.njit(**_opts)(_step)
     step_auto = numba.njit(**_opts)(_step_auto)
     qlearning_run = numba.njit(**_opts)(_qlearning_run)
@@ -837,7 +888,8 @@ def _family(analytic: bool, portable: bool) -> dict:
     if key in _FAMILIES:
         return _FAMILIES[key]
     g = dict(globals())
-    tag = ("_analytic" if analytic else "") + ("_portable" if portable else "")
+    # Its own names, hence its own cache files: "" is the module's own (texture, portable).
+    tag = ("_analytic" if analytic else "") + ("_portable" if portable else "_libm")
 
     def copy(name: str, **jit):
         fn = globals()[name]
@@ -857,12 +909,12 @@ def _family(analytic: bool, portable: bool) -> dict:
     return fam
 
 
-def kernel(name: str, analytic: bool = False, portable: bool = False):
+def kernel(name: str, analytic: bool = False, portable: bool = True):
     """The compiled kernel ``name`` (``step``, ``step_threads``, ``step_auto``,
     ``step_auto_threads``, ``qlearning_run``, ``look_some``, ``step_one``) of the texture
     renderer or of the analytic one (which takes a ``Geom`` for its ``floor``), with libm's
-    sines and cosines or trig's own (``portable``). The default family (texture, libm) is the
-    module's own kernels."""
-    if not analytic and not portable:
+    sines and cosines or trig's own (``portable``). The default family (texture, portable) is
+    the module's own kernels."""
+    if not analytic and portable:
         return globals()[name]
     return _family(analytic, portable)[name]

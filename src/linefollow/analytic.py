@@ -98,7 +98,7 @@ def geometry_of(track) -> Geometry:
 
 
 def render(camera, geom: Geometry, x, y, yaw, hint: np.ndarray, own: np.ndarray,
-           limit: int, portable: bool = False) -> np.ndarray:
+           limit: int, portable: bool) -> np.ndarray:
     """Grey images (N, height, width) of robots at poses (N,), from the geometry.
 
     ``hint`` (N,) is where each robot's walk (``along``) to the reference segment of its first

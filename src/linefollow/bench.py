@@ -58,8 +58,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
                         "(default: 1024; 0 = skip; needs the sb3 extra)")
     p.add_argument("--no-ideal", action="store_true",
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
-    p.add_argument("--no-portable", action="store_true",
-                   help="skip the rows with linefollow's own sines (PhysicsConfig(trig='portable'))")
+    p.add_argument("--no-libm", action="store_true",
+                   help="skip the rows with libm's sines (PhysicsConfig(trig='libm'))")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--out", default=None, metavar="FILE",
@@ -219,8 +219,9 @@ def _renderer_kwargs(renderer: str | None, trig: str | None = None) -> dict:
         return {}
     from .config import CameraConfig, PhysicsConfig, SimConfig
 
+    physics = PhysicsConfig() if trig is None else PhysicsConfig(trig=trig)
     return {"sim_cfg": SimConfig(camera=CameraConfig(renderer=renderer or "texture"),
-                                 physics=PhysicsConfig(trig=trig or "libm"))}
+                                 physics=physics)}
 
 
 def _ideal_kwargs() -> dict:
@@ -328,12 +329,12 @@ def _load() -> list[float]:
 
 ONE_CORE = "native vector env, one core"
 ANALYTIC = "native vector env, analytic renderer"
-PORTABLE = ANALYTIC + ", portable sines"
+LIBM = "native vector env, libm sines"
 
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True, sb3_n: int = 0, portable: bool = True) -> dict:
+            ros: bool = True, sb3_n: int = 0, libm: bool = True) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -356,9 +357,9 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
         "NUMBA_NUM_THREADS=1")
     say("native vector env with the analytic renderer, two cores and one ...")
     _configured_rows(row, n, t, ANALYTIC, "analytic")
-    if portable:
-        say("... and with trig's own sines and cosines, two cores and one ...")
-        _configured_rows(row, n, t, PORTABLE, "analytic", "portable")
+    if libm:
+        say("... and the texture with libm's sines and cosines (the default until 2026-12-22) ...")
+        _configured_rows(row, n, t, LIBM, "texture", "libm")
     if ideal:
         for n in sizes:
             row("native vector env, kinematic robot", n,
@@ -604,7 +605,7 @@ def run(args) -> int:
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                   ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
-                  sb3_n=args.sb3_n, portable=not args.no_portable)
+                  sb3_n=args.sb3_n, libm=not args.no_libm)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

@@ -67,7 +67,7 @@ class Camera:
                 "metres_per_pixel": per_pixel}
 
     def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
-               portable: bool = False) -> np.ndarray:
+               portable: bool) -> np.ndarray:
         """Grey images (N, height, width) uint8 of robots at poses (N,): each row stepped from
         its first pixel's texel coordinates (``_kernels._texel_index`` computes the same);
         ``portable``: the heading's sine and cosine from trig's own, else libm's."""

@@ -256,9 +256,9 @@ class PhysicsConfig(_Checked):
     motor_imbalance: float = _f(0.0, "right wheel speed x (1 + this), left x (1 - this)", -0.5, 0.5)
     noise_seed: int = _f(0, "seed of the simulator's sensor-noise generator", 0, MAX_SEED)
     # -- arithmetic ------------------------------------------------------------------------
-    trig: str = _f("libm", "sines and cosines of headings: libm (numpy's and the platform's "
-                   "maths library; README's figures) or portable (linefollow's own: the same bits "
-                   "on every machine and in both backends, faster; trig.py)", choices=TRIG)
+    trig: str = _f("portable", "sines and cosines of headings: portable (linefollow's own: the "
+                   "same bits on every machine and in both backends, faster; trig.py) or libm "
+                   "(numpy's and the platform's maths library)", choices=TRIG)
 
     @classmethod
     def ideal(cls) -> "PhysicsConfig":

@@ -136,19 +136,24 @@ class _Fleet:
                 and type(self.act) is modes.SteerActions and self.trails is None
                 and self.obs.wheel_max is None)
 
-    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, idx: np.ndarray,
-                       poses: list[Pose] | None):
-        """``step(actions, again)`` followed by ``reset(idx, poses)`` of robots ``again``
-        (indices ``idx``), in one compiled call (``Simulator.step_autoreset``; only when
+    def step_autoreset(self, actions: np.ndarray, again: np.ndarray, poses: list[Pose] | None):
+        """``step(actions, again)`` followed by ``reset`` of robots ``again`` at ``poses`` (one
+        per such robot, None for the default start), in one compiled call
+        (``Simulator.step_autoreset``, which checks the actions' range; only when
         ``fused_autoreset``): (frame, rewards), a reset robot's reward 0."""
-        frame = self.sim.step_autoreset(actions, again, self.act._clamped, idx, poses)
+        # The space's actions only: the table's last row (the stop command) is no action of
+        # the space, and the kernel refuses an action that is not a row of the table it gets.
+        table = self.act._clamped[:self.act.size]
+        frame = self.sim.step_autoreset(actions, again, table, poses, encoders=False)
         self.obs.step(frame, None)      # no wheel speeds: the observation reads none
         reward = self.rew.rewards(frame, self.sim)
-        if len(idx):
-            self.act.reset(idx)
-            self.rew.reset(idx, self.sim)
-            self.obs.reset(idx, frame)
-            reward[again] = 0.0
+        if again.any():
+            # The modes' resets take the mask as they take indices (np.flatnonzero: 10 us).
+            self.act.reset(again)
+            self.rew.reset(again, self.sim)
+            self.obs.reset(again, frame)
+            if reward is not frame.reward:   # the kernel's own rewards are 0 there already
+                reward[again] = 0.0
         return frame, reward
 
     def reset(self, idx, poses: list[Pose] | None) -> Frame:
@@ -183,17 +188,17 @@ class _Fleet:
     def info(self, i: int) -> dict[str, Any]:
         return step_info(float(self.sim.progress[i]), float(self.sim.cross_track[i]), self.length)
 
-    def infos(self, mask: np.ndarray | None) -> dict[str, Any]:
-        """Vector info in the SyncVectorEnv layout: arrays plus ``_key`` masks (None: every
-        robot, the same arrays without the masking)."""
-        sim = self.sim
+    def infos(self, frame: Frame, mask: np.ndarray | None) -> dict[str, Any]:
+        """Vector info of ``frame`` in the SyncVectorEnv layout: arrays plus ``_key`` masks
+        (None: every robot, the frame's own arrays without the masking)."""
+        if frame.progress is None:     # not from a compiled step: the simulator's, now
+            prog, cross, laps = self.sim.where()
+        else:
+            prog, cross, laps = frame.progress, frame.cross_track, frame.laps
         if mask is None:
             mask = np.ones(self.n, dtype=bool)
-            prog, cross = sim.progress.copy(), sim.cross_track.copy()
         else:
-            prog = np.where(mask, sim.progress, 0.0)
-            cross = np.where(mask, sim.cross_track, 0.0)
-        laps = np.floor(prog / self.length).astype(np.int64)
+            prog, cross, laps = (np.where(mask, a, 0) for a in (prog, cross, laps))
         return {"progress": prog, "_progress": mask, "laps": laps, "_laps": mask.copy(),
                 "cross_track": cross, "_cross_track": mask.copy()}
 
@@ -461,20 +466,24 @@ class LineFollowVectorEnv(VectorEnv):
         poses = [self._fleet.start_pose(self._rng(i), options) for i in idx]
         self._frame = self._fleet.reset(idx, poses)
         self._autoreset[mask] = False
-        return self._fleet.observations(), self._fleet.infos(mask)
+        return self._fleet.observations(), self._fleet.infos(self._frame, mask)
 
     def step(self, actions):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before step()")
-        actions = self._fleet.act.check(actions)
+        # The fused step checks the actions' range itself, before anything changes; new start
+        # poses are drawn before it, so with them the range is checked here first.
+        fleet = self._fleet
+        fused = self._fused
+        actions = fleet.act.check(actions, ranged=not (fused and fleet.fixed_start))
         again = self._autoreset      # these robots stand still and are reset below
-        if self._fused:              # the same numbers in one compiled call
-            idx = np.flatnonzero(again)
-            frame, reward = self._fleet.step_autoreset(actions, again, idx, self._starts(idx))
+        if fused:                    # the same numbers in one compiled call
+            poses = None if fleet.fixed_start else self._starts(np.flatnonzero(again))
+            frame, reward = fleet.step_autoreset(actions, again, poses)
             self._frame = frame
             self._autoreset = frame.lost | frame.truncated
             return (self._fleet.observations(), reward, frame.lost, frame.truncated,
-                    self._fleet.infos(None))
+                    self._fleet.infos(frame, None))
         frame, reward = self._fleet.step(actions, again)
         reward = reward.copy()
         terminated = frame.lost.copy()
@@ -487,7 +496,7 @@ class LineFollowVectorEnv(VectorEnv):
         self._frame = frame
         self._autoreset = terminated | truncated
         return (self._fleet.observations(), reward, terminated, truncated,
-                self._fleet.infos(None))
+                self._fleet.infos(frame, None))
 
     def _starts(self, idx: np.ndarray) -> list[Pose] | None:
         """The new start poses of sub-envs ``idx`` at an autoreset, each from its own generator

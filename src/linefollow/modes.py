@@ -232,8 +232,10 @@ class ActionMode:
     def reset(self, idx) -> None:
         """Robots ``idx`` start a new episode."""
 
-    def check(self, actions) -> np.ndarray:
-        """The N actions as an int64 array; ValueError when one is outside the space."""
+    def check(self, actions, ranged: bool = True) -> np.ndarray:
+        """The N actions as a contiguous int64 array (the caller's own when it is one: read,
+        never written); ValueError when one is outside the space (``ranged=False``: whole
+        numbers, N of them, range not checked: for a caller that checks it before using them)."""
         if (self.n == 1 and isinstance(actions, (int, np.integer))
                 and not isinstance(actions, (bool, np.bool_))
                 and 0 <= actions < self.size):   # one env's step: the common case, kept short
@@ -242,8 +244,8 @@ class ActionMode:
         if raw.dtype.kind not in "iu" or raw.size != self.n:   # 3.7 is no action: not truncated
             raise ValueError(f"actions must be {self.n} whole number(s) 0-{self.size - 1}, "
                              f"got {actions!r}")
-        a = raw.astype(np.int64).reshape(self.n)
-        if (a.view(np.uint64) >= self.size).any():   # one pass: negatives wrap to >= 2^63
+        a = np.ascontiguousarray(raw, dtype=np.int64).reshape(self.n)
+        if ranged and (a.view(np.uint64) >= self.size).any():   # negatives wrap to >= 2^63
             raise ValueError(f"actions must be 0-{self.size - 1}, got {actions}")
         return a
 
@@ -319,7 +321,9 @@ class WheelActions(ActionMode):
     def size(self) -> int:
         raise ValueError("actions='wheels' is continuous: it has no number of actions")
 
-    def check(self, actions):
+    def check(self, actions, ranged: bool = True):
+        """The N pairs of wheel speeds as float64 (N, 2); ValueError when one is not finite
+        (``ranged`` is the discrete modes': wheel speeds are clamped, not refused)."""
         a = np.asarray(actions, dtype=np.float64)
         if a.size != 2 * self.n:
             raise ValueError(f"actions must be {self.n} pair(s) of wheel speeds, got {actions!r}")

@@ -24,7 +24,7 @@ def body_velocity(cfg: RobotConfig, right: np.ndarray, left: np.ndarray):
     return v, omega
 
 
-def integrate(x, y, yaw, v, omega, dt: float, portable: bool = False):
+def integrate(x, y, yaw, v, omega, dt: float, portable: bool):
     """Exact motion at constant (v, omega) for ``dt`` seconds: an arc, or a straight line
     (``portable``: trig's own sines and cosines, else libm's)."""
     turn = omega * dt

@@ -39,6 +39,13 @@ class Frame:
     # nothing measures them (a kinematic robot, a ROS camera frame): the command is then all
     # the robot knows of its speed (modes.Observation).
     wheel_speeds: np.ndarray | None = None
+    # (N,) where the robots are at this frame, as the compiled step writes them (the numbers
+    # of ``Simulator.where``: copies, the simulator's own arrays move on): metres along the
+    # line, cross-track error [m], whole laps; None where no compiled step made the frame (a
+    # reset, the numpy backend, a ROS camera frame): ``Simulator.where`` gives them then.
+    progress: np.ndarray | None = None
+    cross_track: np.ndarray | None = None
+    laps: np.ndarray | None = None
 
 
 _NO_LIMIT = np.iinfo(np.int64).max
@@ -174,16 +181,18 @@ class Simulator:
         return self._observe(step_taken=True)
 
     def step_autoreset(self, actions: np.ndarray, again: np.ndarray, table: np.ndarray,
-                       idx: np.ndarray, poses: list[Pose] | None = None) -> Frame:
+                       poses: list[Pose] | None = None, encoders: bool = True) -> Frame:
         """One frame of the vector env's autoreset (NEXT_STEP) in one compiled call: robots
-        ``again`` (indices ``idx``) back at ``poses``, or the track's default start without
-        them, as ``reset(idx, poses)`` puts them; the others driven at wheel speeds
-        ``table[actions]`` (checked int64 actions, clamped table).
+        ``again`` back at ``poses`` (one per such robot, in order), or the track's default
+        start without them, as ``reset`` puts them; the others driven at wheel speeds
+        ``table[actions]`` (int64 actions, clamped table). ``encoders=False`` leaves the frame's
+        ``wheel_speeds`` out (None; a copy of the drivetrain's, 5 us at N = 4096).
 
         The same numbers as ``step_wheels`` with the reset robots at the stop command followed
-        by ``reset(idx, poses)`` (a reset overwrites everything their drive changed), except
-        that a reset robot's reward is 0 and its lost and truncated flags are False, as the
-        env's autoreset step reports them. Numba backend without sensor noise only.
+        by ``reset`` of them (a reset overwrites everything their drive changed), except that a
+        reset robot's reward is 0 and its lost and truncated flags are False, as the env's
+        autoreset step reports them. ValueError, before anything changes, when an action is
+        not a row of ``table``. Numba backend without sensor noise only.
         """
         if self.backend != "numba" or self.physics.sensor_noise > 0:
             raise ValueError("step_autoreset needs the numba backend without sensor noise")
@@ -194,14 +203,18 @@ class Simulator:
                                           seg=np.zeros(n, dtype=np.int64))
             self._set_starts(np.arange(n), None)
             self._starts_default = True     # every robot restarts at the default start
-        if len(idx) and (poses is not None or not self._starts_default):
-            self._set_starts(idx, poses)
+        # Which robots restart matters here only for new start poses: the kernel reads ``again``.
+        if poses is not None or not self._starts_default:
+            idx = np.flatnonzero(again)
+            if len(idx):
+                self._set_starts(idx, poses)
         limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
         out = self._out()
         table = np.ascontiguousarray(table, dtype=np.float64)
-        self._dispatch("step_auto", (actions, again, table, self._starts, *self._kargs, out),
-                       (self.rewards, limit))
-        frame = self._frame_of(out)
+        if not self._dispatch("step_auto", (actions, again, table, self._starts, *self._kargs,
+                                            out), (self.rewards, limit)):
+            raise ValueError(f"actions must be 0-{len(table) - 1}, got {actions}")
+        frame = self._frame_of(out, encoders)
         self._view = (frame.image, frame.state)
         return frame
 
@@ -301,6 +314,13 @@ class Simulator:
             truncated = np.zeros(self.n, dtype=bool)
         return Frame(image, state, self.rewards[state], lost, truncated, self._encoders())
 
+    def where(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of every robot's progress [m] and cross-track error [m], and its whole laps
+        (floor(progress / the line's length)); the compiled step computes the same numbers."""
+        progress = self.progress.copy()
+        laps = np.floor(progress / self.track.line.length).astype(np.int64)
+        return progress, self.cross_track.copy(), laps
+
     def _render(self, idx: np.ndarray):
         """The numpy path: camera images and line states of robots ``idx``."""
         x, y, yaw = self.x[idx], self.y[idx], self.yaw[idx]
@@ -357,10 +377,11 @@ class Simulator:
                     row_start=(h // 2) * w, width=w,
                     bounds=w * (perception._BOUNDS_PERCENT / 100.0),
                     line_max=int(perception.LINE_MAX), lost=int(perception.LOST),
-                    beyond=int(BEYOND_ROAD), row_any_hit=cam.row_any_hit)
+                    beyond=int(BEYOND_ROAD), row_any_hit=cam.row_any_hit,
+                    pixel=np.arange(w, dtype=np.float64))
         if self._geom is None:
-            tex = k.Floor(image=floor.image, x_min=floor.x_min, y_max=floor.y_max,
-                          texel=floor.texel)
+            tex = k.Floor(image=floor.image, flat=floor.image.reshape(-1), x_min=floor.x_min,
+                          y_max=floor.y_max, texel=floor.texel)
         else:   # the analytic kernels get the geometry where the texture would be (_kernels.kernel)
             tex = self._geometry_args()
         ln = k.Line(points=line.points, seg_dir=line.seg_dir, seg_len=line.seg_len, seg_s=line.s,
@@ -383,14 +404,16 @@ class Simulator:
         return _kernels.Geom(points=g.line.points, seg_dir=g.line.seg_dir, seg_len=g.line.seg_len,
                              walk=len(g.line), reach=self._reach,
                              circle=g.circle, cx=g.cx, cy=g.cy, lo=g.lo, hi=g.hi,
-                             value=g.values.astype(np.float32), base=np.float32(g.base),
+                             value=g.values.astype(np.int32), base=np.int32(g.base),
                              pixel=np.arange(self.cfg.camera.width, dtype=np.float32))
 
     def _out(self):
         n = self.n
         return _kernels.Out(image=np.empty((n, self._pixels), dtype=np.uint8),
                             state=np.empty(n, dtype=np.int64), reward=np.empty(n),
-                            lost=np.empty(n, dtype=bool), truncated=np.empty(n, dtype=bool))
+                            lost=np.empty(n, dtype=bool), truncated=np.empty(n, dtype=bool),
+                            progress=np.empty(n), cross=np.empty(n),
+                            laps=np.empty(n, dtype=np.int64))
 
     def _call(self, name: str, args: tuple):
         """Kernel ``name`` on ``args``, bound to their types at the first call (``_kernels.bind``):
@@ -418,29 +441,32 @@ class Simulator:
         self._dispatch("step", (wheels, *self._kargs, move, out), (self.rewards, limit))
         return self._frame_of(out)
 
-    def _dispatch(self, name: str, head: tuple, tail: tuple) -> None:
+    def _dispatch(self, name: str, head: tuple, tail: tuple):
         """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, *tail); from
         ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, *tail) over numba's
-        threads instead, when the last steps found that faster."""
+        threads instead, when the last steps found that faster. Returns what the kernel
+        returns."""
         n = self.n
         scratch = self._scratch
         parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                self._call(name + "_threads", (parts, *head, scratch, *tail))
+                res = self._call(name + "_threads", (parts, *head, scratch, *tail))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
-        else:
-            t0 = time.perf_counter()
-            self._call(name, (0, n, *head, scratch[0], *tail))
-            if parts >= 2:
-                self._clock(0, time.perf_counter() - t0)
+            return res
+        t0 = time.perf_counter()
+        res = self._call(name, (0, n, *head, scratch[0], *tail))
+        if parts >= 2:
+            self._clock(0, time.perf_counter() - t0)
+        return res
 
-    def _frame_of(self, out) -> Frame:
+    def _frame_of(self, out, encoders: bool = True) -> Frame:
         return Frame(out.image.reshape(self.n, *self.camera.shape), out.state, out.reward,
-                     out.lost, out.truncated, self._encoders())
+                     out.lost, out.truncated, self._encoders() if encoders else None,
+                     out.progress, out.cross, out.laps)
 
     def _encoders(self) -> np.ndarray | None:
         """What the wheel encoders read now (a copy: the drivetrain updates its array in place)."""

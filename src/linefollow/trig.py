@@ -3,14 +3,14 @@
 Every frame takes about three: one per arc of the drivetrain and one for the camera. Two
 sources give them:
 
-* ``libm``, the default: numpy's ``np.sin`` and ``np.cos``, and in the compiled kernels the
-  platform's maths library (glibc here). Every figure in README was measured with it. Its last
-  bit is the platform's: numpy computes float64 sines with its own AVX-512 code on CPUs that have
-  AVX-512 (numpy issue #23523), and other systems ship other maths libraries.
-* ``portable``: ``sincos`` below, the same arithmetic in numpy and in the kernels, of IEEE
-  additions and multiplications only, so it gives the same bits on every machine and in both
-  backends; inlined into the kernels it is also faster (README, Speed). Within 1 ulp of 1 of
-  glibc's over the headings a robot has (``tests/test_trig.py``).
+* ``portable``, the default: ``sincos`` below, the same arithmetic in numpy and in the kernels,
+  of IEEE additions and multiplications only, so it gives the same bits on every machine and in
+  both backends; inlined into the kernels it is also faster (README, Speed). Within 1 ulp of 1
+  of glibc's over the headings a robot has (``tests/test_trig.py``).
+* ``libm``: numpy's ``np.sin`` and ``np.cos``, and in the compiled kernels the platform's maths
+  library (glibc here); the default until 2026-12-22. Its last bit is the platform's: numpy
+  computes float64 sines with its own AVX-512 code on CPUs that have AVX-512 (numpy issue
+  #23523), and other systems ship other maths libraries.
 
 ``sincos``: the argument is reduced to r in [-pi/4, pi/4] by the nearest multiple k of pi/2
 (Cody and Waite: pi/2 in two parts, the first with 33 bits, so that k times it is exact for

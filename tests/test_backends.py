@@ -213,14 +213,24 @@ def test_reset_renders_only_the_reset_robots_but_returns_every_view(race_city):
 
 @needs_numba
 def test_heading_wrap_is_the_numpy_wrap_bit_for_bit():
-    """The kernels' wrap skips the float % in range; robot.py's numpy wrap is the reference."""
+    """The kernels' wrap is robot.wrap bit for bit: headings in [-pi, pi) unchanged (the
+    camera then looks along the heading whose sine the drive computed), the others (th + pi)
+    % (2 pi) - pi, NaN kept."""
+    from linefollow.robot import wrap
+
     rng = np.random.default_rng(6)
     pi = np.pi
     edges = [pi, -pi, np.nextafter(pi, 0), np.nextafter(-pi, -4), np.nextafter(pi, 4), 0.0, -0.0,
-             2 * pi, -2 * pi, 3 * pi, -3 * pi, 1e-300, 1e6, -1e6]
+             2 * pi, -2 * pi, 3 * pi, -3 * pi, 1e-300, 1e6, -1e6, np.nan]
     th = np.concatenate([rng.uniform(-7, 7, 20000), edges])
     fast = np.array([_kernels._wrap(t) for t in th])
-    assert np.array_equal(fast.view(np.int64), ((th + pi) % (2 * pi) - pi).view(np.int64))
+    ref = wrap(th)
+    assert np.array_equal(fast.view(np.int64), ref.view(np.int64))
+    inside = (th >= -pi) & (th < pi)
+    assert np.array_equal(ref[inside].view(np.int64), th[inside].view(np.int64))
+    outside = ref[:20000][~inside[:20000]]     # (an edge's sum with pi can round to pi)
+    assert len(outside) > 5000 and ((outside >= -pi) & (outside < pi)).all()
+    assert np.isnan(ref[-1])
 
 
 @needs_numba

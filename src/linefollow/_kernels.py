@@ -187,6 +187,7 @@ def _drive_dynamic(i, right, left, robots, drive):
     x[i] = xi
     y[i] = yi
     yaw[i] = _wrap(th)
+    _known(i, th, s0, c0, robots)
     odometer[i] = odo
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
@@ -210,9 +211,12 @@ def _wheel_substep(w0, w1, a0, a1, drive):
 
 
 def _look_along(i, robots):
-    """(sin, cos) of robot i's heading for its camera, kept with the heading: the next frame's
-    drive starts from them (``_heading``)."""
+    """(sin, cos) of robot i's heading for its camera: those its drive left when the heading is
+    the one the drive ended with (``_known``), else anew and kept with the heading, where the
+    next frame's drive starts from them (``_heading``)."""
     yaw = robots.yaw[i]
+    if robots.seen_yaw[i] == yaw:
+        return robots.seen_sin[i], robots.seen_cos[i]
     sy, cy = _sincos(yaw)
     robots.seen_yaw[i] = yaw
     robots.seen_sin[i] = sy
@@ -221,13 +225,24 @@ def _look_along(i, robots):
 
 
 def _heading(i, th, robots):
-    """(sin th, cos th) of robot i, from what the camera computed for the same heading when it
-    looked last (the frame's drive starts where the last frame's look ended), else anew: the
-    same numbers either way. Any change of the heading in between (a reset, a new pose) fails
-    the exact comparison; a NaN never compares equal."""
+    """(sin th, cos th) of robot i, from what was kept for the same heading (``_known``, the
+    camera's ``_look_along``), else anew: the same numbers either way. Any change of the heading
+    in between (a reset, a new pose) fails the exact comparison; a NaN never compares equal."""
     if robots.seen_yaw[i] == th:
         return robots.seen_sin[i], robots.seen_cos[i]
     return _sincos(th)
+
+
+def _known(i, th, s, c, robots):
+    """Keep (s, c) = (sin th, cos th), which the drive computed for the heading th it ended
+    with, when its heading is th: ``_wrap`` leaves a heading in [-pi, pi) unchanged, so the
+    camera looks along th and need not compute them again (the vector env 1.06-1.10 x). Only the
+    calibrated drive keeps them: the kinematic one is compiled into every kernel too (one
+    branch), and keeping its pair made the first compilation 26 -> 30.5 s."""
+    if robots.yaw[i] == th:
+        robots.seen_yaw[i] = th
+        robots.seen_sin[i] = s
+        robots.seen_cos[i] = c
 
 
 def _sincos_libm(x):
@@ -275,13 +290,11 @@ def _slots(m, nbuf, d, k, p):
 
 
 def _wrap(th):
-    """(th + pi) % (2 pi) - pi, as robot.py wraps a heading, bit for bit: a float % is a
-    library call, and for 0 <= t < 2 pi, t % (2 pi) is t exactly (the usual case: a frame turns
-    little), so it is skipped then."""
-    t = th + np.pi
-    if t >= 0.0 and t < 2 * np.pi:
-        return t - np.pi
-    return t % (2 * np.pi) - np.pi
+    """robot.wrap of one heading, bit for bit: unchanged in [-pi, pi) (the usual case: a frame
+    turns little), else (th + pi) % (2 pi) - pi (a float % is a library call)."""
+    if th >= -np.pi and th < np.pi:
+        return th
+    return (th + np.pi) % (2 * np.pi) - np.pi
 
 
 def _grip(o0, o1, w0, w1, ground, wheel_radius, wheel_separation, lat, h):
@@ -835,7 +848,7 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels,
 
 # The inlined helpers (every function a kernel calls for a robot but the portable sine, which
 # is called: see below), and the kernels that ``kernel`` hands out.
-_HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading",
+_HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading", "_known",
             "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2", "_walk",
             "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
             "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",

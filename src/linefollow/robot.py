@@ -35,8 +35,16 @@ def integrate(x, y, yaw, v, omega, dt: float, portable: bool):
     s1, c1 = sincos(yaw1, portable)
     nx = np.where(straight, x + v * dt * c0, x + v / safe * (s1 - s0))
     ny = np.where(straight, y + v * dt * s0, y - v / safe * (c1 - c0))
-    yaw1 = (yaw1 + np.pi) % (2 * np.pi) - np.pi
-    return nx, ny, yaw1
+    return nx, ny, wrap(yaw1)
+
+
+def wrap(th):
+    """Headings into [-pi, pi): those already there unchanged, the others as (th + pi) % (2 pi)
+    - pi (which gives pi for a heading just below -pi). Unchanged, not rounded by the sum with pi, so that the sine and cosine the drive
+    computed for a heading are those of the heading the camera then looks along (the kernels
+    reuse them: the vector env 1.06-1.10 x)."""
+    inside = (th >= -np.pi) & (th < np.pi)
+    return np.where(inside, th, (th + np.pi) % (2 * np.pi) - np.pi)
 
 
 # -- what Gazebo adds: the drivetrain between a command and the motion ----------------------------
@@ -165,7 +173,7 @@ class Drivetrain:
                     cnt[new] = 0
             cnt += 1
         self._arc(rows, x, y, th, s0, c0, odometer, pv, pw, cnt)
-        yaw[:] = (th + np.pi) % (2 * np.pi) - np.pi
+        yaw[:] = wrap(th)
 
     def _grip(self, old, w) -> None:
         """The friction circle: the ground's speed change this sub-step within the grip left."""

@@ -211,16 +211,14 @@ def _wheel_substep(w0, w1, a0, a1, drive):
 
 
 def _look_along(i, robots):
-    """(sin, cos) of robot i's heading for its camera: those its drive left when the heading is
-    the one the drive ended with (``_known``), else anew and kept with the heading, where the
+    """(sin, cos) of robot i's heading for its camera: those kept for it (by its drive, which
+    ended with this heading, or by the last look), else anew and kept (``_known``), where the
     next frame's drive starts from them (``_heading``)."""
     yaw = robots.yaw[i]
     if robots.seen_yaw[i] == yaw:
         return robots.seen_sin[i], robots.seen_cos[i]
     sy, cy = _sincos(yaw)
-    robots.seen_yaw[i] = yaw
-    robots.seen_sin[i] = sy
-    robots.seen_cos[i] = cy
+    _known(i, yaw, sy, cy, robots)
     return sy, cy
 
 
@@ -234,11 +232,11 @@ def _heading(i, th, robots):
 
 
 def _known(i, th, s, c, robots):
-    """Keep (s, c) = (sin th, cos th), which the drive computed for the heading th it ended
-    with, when its heading is th: ``_wrap`` leaves a heading in [-pi, pi) unchanged, so the
-    camera looks along th and need not compute them again (the vector env 1.06-1.10 x). Only the
-    calibrated drive keeps them: the kinematic one is compiled into every kernel too (one
-    branch), and keeping its pair made the first compilation 26 -> 30.5 s."""
+    """Keep (s, c) = (sin th, cos th) for robot i when its heading is th. The drive computed
+    them for the heading th it ended with: ``_wrap`` leaves a heading in [-pi, pi) unchanged,
+    so the camera looks along th and need not compute them again (the vector env 1.06-1.10 x).
+    Only the calibrated drive keeps them: the kinematic one is compiled into every kernel too
+    (one branch), and keeping its pair made the first compilation 26 -> 30.5 s."""
     if robots.yaw[i] == th:
         robots.seen_yaw[i] = th
         robots.seen_sin[i] = s

@@ -40,9 +40,9 @@ def integrate(x, y, yaw, v, omega, dt: float, portable: bool):
 
 def wrap(th):
     """Headings into [-pi, pi): those already there unchanged, the others as (th + pi) % (2 pi)
-    - pi (which gives pi for a heading just below -pi). Unchanged, not rounded by the sum with pi, so that the sine and cosine the drive
-    computed for a heading are those of the heading the camera then looks along (the kernels
-    reuse them: the vector env 1.06-1.10 x)."""
+    - pi (which gives pi for a heading just below -pi). Unchanged, not rounded by the sum with
+    pi, so that the sine and cosine the drive computed for a heading are those of the heading
+    the camera then looks along (the kernels reuse them: the vector env 1.06-1.10 x)."""
     inside = (th >= -np.pi) & (th < np.pi)
     return np.where(inside, th, (th + np.pi) % (2 * np.pi) - np.pi)
 

@@ -5,7 +5,7 @@ sources give them:
 
 * ``portable``, the default: ``sincos`` below, the same arithmetic in numpy and in the kernels,
   of IEEE additions and multiplications only, so it gives the same bits on every machine and in
-  both backends; inlined into the kernels it is also faster (README, Speed). Within 1 ulp of 1
+  both backends; compiled into the kernels it is also faster than libm's (README, Speed). Within 1 ulp of 1
   of glibc's over the headings a robot has (``tests/test_trig.py``).
 * ``libm``: numpy's ``np.sin`` and ``np.cos``, and in the compiled kernels the platform's maths
   library (glibc here); the default until 2026-12-22. Its last bit is the platform's: numpy

@@ -65,9 +65,9 @@ def main() -> None:
     ap.add_argument("--old-trig", default=None, help="the older checkout's sines")
     a = ap.parse_args()
     clock = time.thread_time if a.clock == "cpu" else time.perf_counter
-    from linefollow import bench
     from linefollow.config import CameraConfig, PhysicsConfig, SimConfig
-    from linefollow.env import LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowVectorEnv
+    from linefollow.tools import bench
 
     a.trig = a.trig or PhysicsConfig().trig
     cfg = SimConfig(camera=CameraConfig(renderer=a.renderer), physics=PhysicsConfig(trig=a.trig))

@@ -2,7 +2,7 @@
 
     .venv/bin/python scripts/analytic_vs_texture.py [--n 64] [--steps 400] [--trig libm]
 
-For race_city, race_city_inner and random:3 (``analytic.agreement``): N robots driven at
+For race_city, race_city_inner and random:3 (``tools.agreement``): N robots driven at
 random wheel speeds, the same for both renderers, so both see the same poses; the share of
 pixels that differ, the share of those beside an edge of the texture's image, and the share of
 frames with the same line state. Then the recorded hand-controller sets
@@ -15,10 +15,10 @@ from __future__ import annotations
 import argparse
 import dataclasses
 
-from linefollow.analytic import agreement
-from linefollow.calibrate import hand_sets
 from linefollow.config import CameraConfig, PhysicsConfig, SimConfig
-from linefollow.track import load_track
+from linefollow.tools.agreement import agreement
+from linefollow.tools.calibrate import hand_sets
+from linefollow.world.track import load_track
 
 ANALYTIC = CameraConfig(renderer="analytic")
 

@@ -19,7 +19,7 @@ import os
 import time
 
 import linefollow  # noqa: F401  (registers linefollow/LineFollow-v0)
-from linefollow import bench
+from linefollow.tools import bench
 
 OURS = bench.ENV_ID
 

@@ -10,10 +10,10 @@ import time
 import numpy as np
 import torch
 
-from linefollow import dqn
 from linefollow.config import DQNConfig
-from linefollow.env import LineFollowVectorEnv
-from linefollow.track import load_track
+from linefollow.env.gym_env import LineFollowVectorEnv
+from linefollow.learners import dqn
+from linefollow.world.track import load_track
 
 torch.set_num_threads(1)
 t = load_track("race_city")

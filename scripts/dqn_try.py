@@ -11,10 +11,10 @@ import json
 import sys
 import time
 
-from linefollow import dqn
 from linefollow.config import DQNConfig
-from linefollow.driving import drive
-from linefollow.track import load_track
+from linefollow.driving.drive import drive
+from linefollow.learners import dqn
+from linefollow.world.track import load_track
 
 kw = json.loads(sys.argv[1])
 seeds = [int(s) for s in sys.argv[2].split(",")] if len(sys.argv) > 2 else [0, 1, 2]

@@ -14,11 +14,11 @@ import copy
 import os
 import sys
 
-from linefollow import dqn
 from linefollow.config import DQNConfig, SimConfig
-from linefollow.driving import drive
-from linefollow.plotting import _pyplot
-from linefollow.track import load_track
+from linefollow.driving.drive import drive
+from linefollow.learners import dqn
+from linefollow.tools.plotting import _pyplot
+from linefollow.world.track import load_track
 
 EVERY = 5000          # environment steps between two kept networks
 SEEDS = (0, 1, 2)

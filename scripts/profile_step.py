@@ -28,11 +28,11 @@ import time
 import numba
 import numpy as np
 
-from linefollow import _kernels as K
 from linefollow.config import RENDERERS, TRIG, CameraConfig, PhysicsConfig, SimConfig
-from linefollow.env import LineFollowVectorEnv
-from linefollow.sim import Simulator
-from linefollow.track import race_city
+from linefollow.engines.core import _kernels as K
+from linefollow.engines.core.simulator import Simulator
+from linefollow.env.gym_env import LineFollowVectorEnv
+from linefollow.world.track import race_city
 
 
 @numba.njit(cache=False, nogil=True, _nrt=False)

@@ -6,7 +6,7 @@ For each run folder (from ``linefollow train --preset race --out RUN_DIR``) it d
 model.pt, as ``linefollow drive --model RUN_DIR/model.pt --track T --laps 3`` does, on race_city
 and on random:9000-9019 (3 laps from the default start, a line loss counts as a failure), and
 prints laps, lap times and the ratio of the mean lap time to each track's minimum lap time
-(``linefollow.limit.lap_limit``, in the same physics). ``--friction-circle`` drives (and takes
+(``linefollow.driving.limit.lap_limit``, in the same physics). ``--friction-circle`` drives (and takes
 the limit) with the friction circle on, whatever the model was trained with.
 """
 
@@ -19,10 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow import cli, dqn, options
-from linefollow.driving import drive
-from linefollow.limit import lap_limit
-from linefollow.track import load_track
+from linefollow import options, policies
+from linefollow.cli import app as cli
+from linefollow.driving.drive import drive
+from linefollow.driving.limit import lap_limit
+from linefollow.world.track import load_track
 
 HELD_OUT = [f"random:{s}" for s in range(9000, 9020)]
 
@@ -43,7 +44,7 @@ def one_run(run: Path, friction_circle: bool = False) -> dict:
                                                           else ["--no-friction-circle"])
     args = cli.build_parser().parse_args(argv)
     sim_cfg = options.trained_sim_config(args, options.trained_config(args.model))
-    policy = dqn.load_policy(args.model, sim_cfg)
+    policy = policies.model_policy(args.model, sim_cfg)
     out = {"run": str(run), "tracks": {}}
     for name in ["race_city"] + HELD_OUT:
         track = load_track(name)

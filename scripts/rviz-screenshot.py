@@ -12,9 +12,9 @@ import sys
 import time
 
 from linefollow.config import QLearningConfig
+from linefollow.learners.qlearning import train_qlearning
 from linefollow.ros.harness import RosMaster
-from linefollow.track import race_city
-from linefollow.training import train_qlearning
+from linefollow.world.track import race_city
 
 seconds = float(sys.argv[1]) if len(sys.argv) > 1 else 60.0
 m = RosMaster()

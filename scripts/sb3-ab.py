@@ -15,7 +15,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
-from linefollow import sb3
+from linefollow.learners import sb3
 
 rev, rounds = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 7
 root = Path(__file__).resolve().parent.parent

@@ -13,7 +13,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
-from linefollow import sb3
+from linefollow.learners import sb3
 
 steps, out = int(sys.argv[1]), sys.argv[2]
 setup = json.loads(sys.argv[3]) if len(sys.argv) > 3 else sb3.BENCH_PPO

@@ -7,7 +7,7 @@ Run: nice -n 5 .venv/bin/python scripts/sb3-setups.py [REPEATS]"""
 import os
 import sys
 
-from linefollow import sb3
+from linefollow.learners import sb3
 
 SETUPS = {
     "before (SB3's net and learning rate)": {"n_steps": 32, "batch_size": 8192, "n_epochs": 2},

@@ -17,7 +17,7 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
-from linefollow import sb3
+from linefollow.learners import sb3
 
 N = 1024
 torch.set_num_threads(1)

@@ -3,7 +3,7 @@
 # trials on one local Ray node of 1 CPU, then on two, then the 400-trial sweep on the embedded
 # cluster; prints one line per run (wall time of Tune, trials/min, Ray overhead per trial) and
 # the two-node / one-node ratio. Local nodes run on free ports with their own temp folders and
-# are stopped by process id (linefollow.localray), never by `ray stop`.
+# are stopped by process id (linefollow.sweeps.localray), never by `ray stop`.
 #
 #   bash scripts/sweep-scale.sh [OUT]          # default OUT: a new temp folder, removed after
 #   SKIP_400=1 bash scripts/sweep-scale.sh     # only one node vs two
@@ -27,7 +27,7 @@ run() {   # NAME: then the command; the load before and after goes beside its fi
 
 mkdir -p "$OUT"
 for n in 1 2; do
-    run "n$n" "$BIN/python" -m linefollow.localray --nodes "$n" -- "$BIN/linefollow" sweep \
+    run "n$n" "$BIN/python" -m linefollow.sweeps.localray --nodes "$n" -- "$BIN/linefollow" sweep \
         --seeds 0..19 --tracks "$TRACKS100" --address '{address}' --out "$OUT/n$n/sweep"
 done
 if [ -z "${SKIP_400:-}" ]; then

@@ -17,7 +17,7 @@ def need_shared(path: Path) -> Path:
 
 @pytest.fixture(scope="session")
 def race_city():
-    from linefollow.track import race_city
+    from linefollow.world.track import race_city
 
     return race_city()
 
@@ -25,7 +25,7 @@ def race_city():
 @pytest.fixture(scope="session")
 def trained_q(race_city):
     """The documented 2000-episode Q-learning on race_city, seed 0 (about 1 s with numba)."""
-    from linefollow.training import train_qlearning
+    from linefollow.learners.qlearning import train_qlearning
 
     return train_qlearning(race_city, seed=0)
 

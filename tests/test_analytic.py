@@ -3,10 +3,11 @@
 import numpy as np
 import pytest
 
-from linefollow import analytic
 from linefollow.config import CameraConfig, ConfigError, PhysicsConfig, SimConfig
-from linefollow.sim import Simulator
-from linefollow.track import LINE_BLACK, Pose, TrackError, race_city_inner, random_track
+from linefollow.engines.core import analytic
+from linefollow.engines.core.simulator import Simulator
+from linefollow.tools.agreement import agreement
+from linefollow.world.track import LINE_BLACK, Pose, TrackError, race_city_inner, random_track
 
 ANALYTIC = SimConfig(camera=CameraConfig(renderer="analytic"))
 
@@ -16,9 +17,9 @@ def test_analytic_images_are_the_textures_but_at_edges(name):
     """Measured (docs/benchmarks.md): 0.6-1.2 % of pixels differ, nearly all of them beside an
     edge of the texture's image (a texel boundary falls otherwise), and the line state is the
     same on 98 % of frames, off by one state where it is not."""
-    from linefollow.track import load_track
+    from linefollow.world.track import load_track
 
-    res = analytic.agreement(load_track(name), n=48, steps=300)
+    res = agreement(load_track(name), n=48, steps=300)
     assert res.same_poses                         # both renderers saw the same poses
     assert res.state_gap == 1
     assert 0 < res.differ < 0.02 * res.pixels
@@ -31,7 +32,7 @@ def test_the_fidelity_laps_stay_within_half_a_percent(physics):
     """The recorded hand-controller laps (``calibrate.hand_sets``): the four sets that lap in
     Gazebo lap within 0.5 % of the texture's times. The fifth, the one that left the line in
     Gazebo and does so with the texture, laps with the analytic renderer (README, "Speed")."""
-    from linefollow.calibrate import hand_sets
+    from linefollow.tools.calibrate import hand_sets
 
     cam = SimConfig(camera=CameraConfig(renderer="analytic"), physics=physics)
     a, t = hand_sets(cam), hand_sets(SimConfig(physics=physics))
@@ -41,8 +42,8 @@ def test_the_fidelity_laps_stay_within_half_a_percent(physics):
 
 
 def test_a_drawing_has_no_geometry_and_says_which_renderer_it_takes(tmp_path):
-    from linefollow.imageio import write_png
-    from linefollow.track import track_from_drawing
+    from linefollow.common.imageio import write_png
+    from linefollow.world.track import track_from_drawing
 
     yy, xx = np.mgrid[0:200, 0:200]
     ring = np.abs(np.hypot(xx - 100, yy - 100) - 70) < 4
@@ -105,7 +106,7 @@ def test_geometry_takes_circles_on_arcs_and_straights_elsewhere(race_city):
 def test_the_hint_follows_the_first_row_that_sees_the_floor(race_city):
     """A camera whose top rows see nothing: the hint is the first seeing row's segment, so it
     moves with the robot (3 m along the bottom straight here) in both backends alike."""
-    from linefollow import _kernels
+    from linefollow.engines.core import _kernels
 
     cam = CameraConfig(renderer="analytic", width=40, height=9, pitch=0.25, clip_far=0.6)
     sims = [Simulator(race_city, 2, SimConfig(camera=cam), backend=b)

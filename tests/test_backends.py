@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from linefollow import _kernels
 from linefollow.config import PhysicsConfig, SimConfig
-from linefollow.sim import Simulator
-from linefollow.track import Pose, race_city_inner
+from linefollow.engines.core import _kernels
+from linefollow.engines.core.simulator import Simulator
+from linefollow.world.track import Pose, race_city_inner
 
 needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 
@@ -116,7 +116,7 @@ def test_backends_agree_with_the_analytic_renderer(race_city, where):
     with the texture only: the analytic family of them differs from the texture's by its
     ``_look`` alone, and a family's first compilation takes half a minute.)"""
     from linefollow.config import CameraConfig
-    from linefollow.track import load_track
+    from linefollow.world.track import load_track
 
     cam = CameraConfig(renderer="analytic", **({"width": 31, "height": 3}
                                                 if where == "race_city_inner" else {}))
@@ -216,7 +216,7 @@ def test_heading_wrap_is_the_numpy_wrap_bit_for_bit():
     """The kernels' wrap is robot.wrap bit for bit: headings in [-pi, pi) unchanged (the
     camera then looks along the heading whose sine the drive computed), the others (th + pi)
     % (2 pi) - pi, NaN kept."""
-    from linefollow.robot import wrap
+    from linefollow.engines.core.robot import wrap
 
     rng = np.random.default_rng(6)
     pi = np.pi
@@ -239,7 +239,7 @@ def test_backends_agree_where_rows_leave_the_floor_or_miss_it(race_city, width):
     """The compiled renderer's per-pixel path (rows that cross the texture's edge or have
     pixels that hit nothing) and, at 300 pixels, a line state over 255 pixels, against numpy's."""
     from linefollow.config import CameraConfig
-    from linefollow.track import Floor
+    from linefollow.world.track import Floor
 
     cfg = SimConfig(camera=CameraConfig(width=width, height=3, clip_far=0.5, hfov=2.0))
     # A floor of 1 m x 1 m of random greys around the start, the rest of the world beyond it.
@@ -279,7 +279,7 @@ def test_a_heading_changed_without_a_look_drives_from_the_new_heading(race_city)
 def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
     """The loop-or-threads choice: threads until their steps take THREADS_MARGIN times a
     loop's, the other path re-tried every PROBE_EVERY steps, timings smoothed."""
-    from linefollow import sim as simmod
+    from linefollow.engines.core import simulator as simmod
 
     sim = Simulator(race_city, 1, backend="numpy")
 

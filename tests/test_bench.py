@@ -4,7 +4,8 @@ import json
 
 import pytest
 
-from linefollow import bench, cli
+from linefollow.cli import app as cli
+from linefollow.tools import bench
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",

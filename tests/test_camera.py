@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from linefollow.camera import Camera, to_rgb
 from linefollow.config import CameraConfig
-from linefollow.sim import Simulator
-from linefollow.track import Pose
+from linefollow.engines.core.simulator import Simulator
+from linefollow.world.camera import Camera, to_rgb
+from linefollow.world.track import Pose
 
 
 def test_row_footprint_matches_the_original_camera():

@@ -8,7 +8,7 @@ import time
 import numpy as np
 import pytest
 
-from linefollow.cli import main
+from linefollow.cli.app import main
 from linefollow.ros.harness import default_sigint  # stdlib only: no ROS needed
 
 

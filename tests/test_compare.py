@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from linefollow import compare
-from linefollow.agents.pid import PIDPolicy
-from linefollow.cli import main
+from linefollow.cli.app import main
 from linefollow.config import SimConfig
-from linefollow.driving import drive
+from linefollow.driving.drive import drive
+from linefollow.driving.pid import PIDPolicy
+from linefollow.tools import compare
 
 
 def test_pid_drives_race_city_without_losing_the_line(race_city):

@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linefollow import dqn
-from linefollow.cli import main
+from linefollow import policies
+from linefollow.cli.app import main
 from linefollow.config import ConfigError, DQNConfig
-from linefollow.driving import drive
+from linefollow.driving.drive import drive
+from linefollow.learners import dqn
 
 torch = pytest.importorskip("torch")
 
@@ -26,8 +27,8 @@ class RandomPolicy:
     name = "random"
 
     def __init__(self, seed, sim_cfg=None):
-        from linefollow.actions import wheel_table
         from linefollow.config import SimConfig
+        from linefollow.world.actions import wheel_table
 
         self.rng = np.random.default_rng(seed)
         self.table = wheel_table((sim_cfg or SimConfig()).actions)
@@ -109,8 +110,8 @@ def test_adam_takes_the_steps_torch_adam_takes():
 
 def test_learning_does_not_import_torch_dynamo():
     """torch.optim would (a second of CPU at start): the learner keeps its own Adam."""
-    code = ("import sys; from linefollow import dqn; from linefollow.config import DQNConfig; "
-            "from linefollow.track import load_track; dqn.train_dqn(load_track('race_city'), "
+    code = ("import sys; from linefollow.learners import dqn; from linefollow.config import DQNConfig; "
+            "from linefollow.world.track import load_track; dqn.train_dqn(load_track('race_city'), "
             "DQNConfig(steps=300, learning_starts=100, batch_size=32, num_envs=4), seed=0); "
             "print('torch._dynamo' in sys.modules)")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
@@ -161,7 +162,7 @@ def test_vector_env_collection_and_every_obs_mode_train(race_city):
 def test_model_round_trip_and_the_policy_keeps_its_row_stack(tmp_path, race_city, short_run):
     path = tmp_path / "model.pt"
     dqn.save_model(short_run.model, path)
-    policy = dqn.load_policy(path)
+    policy = policies.model_policy(path)
     assert policy.name == "double-dqn" and policy.k == SHORT.k
     # the loaded net is the trained one
     x = torch.rand(5, short_run.model["n_inputs"])
@@ -169,7 +170,7 @@ def test_model_round_trip_and_the_policy_keeps_its_row_stack(tmp_path, race_city
     ref.load_state_dict(short_run.model["state_dict"])
     assert torch.equal(policy.net(x), ref(x))
     # the stack: filled with the first frame after a reset, then shifted, newest last
-    from linefollow.sim import Simulator
+    from linefollow.engines.core.simulator import Simulator
 
     sim = Simulator(race_city, 1)
     f0 = sim.reset()
@@ -246,7 +247,7 @@ def test_ctrl_c_saves_the_model_learned_so_far(tmp_path, monkeypatch, capsys):
     assert "interrupted" in capsys.readouterr().out
     rec = json.loads((out / "records.json").read_text())
     assert rec["interrupted"] and rec["episodes"] == 3 and rec["steps"] < 100000
-    assert dqn.load_policy(out / "model.pt").name == "dqn"
+    assert policies.model_policy(out / "model.pt").name == "dqn"
 
 
 def test_bad_model_files_and_options_give_one_error_line(tmp_path, capsys):
@@ -280,15 +281,15 @@ def test_without_torch_dqn_says_how_to_install_it(monkeypatch, tmp_path, capsys)
 
 
 def test_import_linefollow_and_its_dqn_module_stay_light_without_torch():
-    code = ("import sys; sys.modules['torch'] = None; import linefollow, linefollow.dqn, "
-            "linefollow.cli, gymnasium; assert 'linefollow/LineFollow-v0' in "
+    code = ("import sys; sys.modules['torch'] = None; import linefollow, linefollow.learners.dqn, "
+            "linefollow.cli.app, gymnasium; assert 'linefollow/LineFollow-v0' in "
             "gymnasium.registry; print('ok')")
     env = dict(os.environ)
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
                           timeout=120)
     assert proc.returncode == 0 and proc.stdout.strip() == "ok", proc.stderr
     proc = subprocess.run([sys.executable, "-c", "import linefollow, sys; "
-                           "print('torch' in sys.modules, 'linefollow.env' in sys.modules)"],
+                           "print('torch' in sys.modules, 'linefollow.env.gym_env' in sys.modules)"],
                           capture_output=True, text=True, timeout=120)
     assert proc.stdout.split() == ["False", "False"], proc.stderr
 

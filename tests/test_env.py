@@ -10,7 +10,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import linefollow  # noqa: F401  (registers the env)
-from linefollow.env import LineFollowEnv, LineFollowVectorEnv
+from linefollow.env.gym_env import LineFollowEnv, LineFollowVectorEnv
 
 ENV_ID = "linefollow/LineFollow-v0"
 OBS_MODES = ["state", "row", "rows"]

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 import linefollow  # noqa: F401  (registers the env)
-from linefollow import _kernels
 from linefollow.config import PhysicsConfig, SimConfig
+from linefollow.engines.core import _kernels
 
 needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 
@@ -59,7 +59,7 @@ def test_fast_path_refuses_actions_outside_the_space():
 
 
 def _vector_log(fused: bool, n: int, steps: int, **kwargs):
-    from linefollow.env import LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowVectorEnv
 
     env = LineFollowVectorEnv(n, **kwargs)
     if not fused:
@@ -110,7 +110,7 @@ def test_vector_fused_step_gives_the_general_paths_results(n, kwargs):
                                     {"render_mode": "rgb_array"}, {"backend": "numpy"},
                                     {"sim_cfg": SimConfig(physics=PhysicsConfig(sensor_noise=2.0))}])
 def test_other_vector_modes_take_the_general_path(kwargs):
-    from linefollow.env import LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowVectorEnv
 
     assert LineFollowVectorEnv(3)._fused
     assert not LineFollowVectorEnv(3, **kwargs)._fused

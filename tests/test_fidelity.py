@@ -5,13 +5,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from linefollow import _kernels
-from linefollow.agents.hand import RECORDED, HandController
-from linefollow.calibrate import hand_sets
 from linefollow.config import ConfigError, PhysicsConfig, QLearningConfig, SimConfig
-from linefollow.driving import HandPolicy, drive
-from linefollow.sim import Simulator
-from linefollow.training import train_qlearning
+from linefollow.driving.drive import HandPolicy, drive
+from linefollow.driving.hand import RECORDED, HandController
+from linefollow.engines.core import _kernels
+from linefollow.engines.core.simulator import Simulator
+from linefollow.learners.qlearning import train_qlearning
+from linefollow.tools.calibrate import hand_sets
 
 
 def test_calibrated_defaults_reproduce_the_gazebo_lap_times_and_the_failure(race_city):
@@ -72,7 +72,7 @@ def test_numpy_and_numba_drivetrains_are_bit_identical(race_city, physics):
 
 def _substep_reference(dt, x, y, yaw, odo, steps, wheels):
     """Drivetrain.step as it was: every sub-step its own arc, the yaw wrapped each time."""
-    from linefollow import robot
+    from linefollow.engines.core import robot
 
     rows = np.arange(len(x))
     m = steps

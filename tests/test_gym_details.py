@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import linefollow  # noqa: F401  (registers the env)
-from linefollow.track import load_track
-from linefollow.training import train_qlearning
+from linefollow.learners.qlearning import train_qlearning
+from linefollow.world.track import load_track
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import tomllib
 
-from linefollow.cli import main
+from linefollow.cli.app import main
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,8 +1,11 @@
-"""The code layout DEVELOPERS.md describes, checked so that it stays: imports flow one way
-(commands -> options -> config/track/errors), no importlib for our own modules, short functions."""
+"""The package layout DEVELOPERS.md describes, checked so that it stays: folders by concept whose
+imports flow one way (``LAYERS``), no import circle between modules, no importlib for our own
+modules, short functions."""
 
 import ast
 from pathlib import Path
+
+import pytest
 
 import linefollow
 
@@ -11,6 +14,25 @@ SRC = Path(linefollow.__file__).parent
 LONG_ALLOWED = {("dqn.py", "train_dqn"), ("bench.py", "measure")}
 MAX_LINES = 60
 
+# The parts of the package, bottom to top: a module imports only from its own part or from a
+# part below it. (Top-level modules are parts of their own; ``linefollow/__init__.py`` is the
+# public API, above everything, and imports lazily.)
+LAYERS = (
+    ("common",),                      # errors, extras, safe readers, the progress line
+    ("config", "presets"),            # the typed config: every number once
+    ("world", "records"),             # track, camera, perception, modes; run folders and logs
+    ("engines", "options", "argtypes"),  # the simulation engines; options every command shares
+    ("env",),                         # the Gymnasium environments
+    ("driving",),                     # drive a policy, lap times, the hand controller, the limit
+    ("learners",),                    # Q-learning, q-speed, DQN, CEM, the SB3 glue
+    ("policies",),                    # every learner's saved model as a policy
+    ("ros",),                         # ROS 1 nodes, an edge
+    ("tools",),                       # calibrate, compare, bench, plots, video, train
+    ("sweeps",),                      # train --seeds and Ray Tune sweeps
+    ("cli", "__main__"),              # the command line, an edge
+)
+RANK = {part: i for i, parts in enumerate(LAYERS) for part in parts}
+
 
 def _modules():
     for path in sorted(SRC.rglob("*.py")):
@@ -18,39 +40,81 @@ def _modules():
             yield path, ast.parse(path.read_text())
 
 
-def _imported(path: Path, tree) -> set[str]:
-    """Our modules ``path`` imports (dotted, relative to the package), at any depth."""
-    pkg = path.relative_to(SRC).with_suffix("").parts[:-1]
+def _name(path: Path) -> str:
+    parts = path.relative_to(SRC).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+NAMES = {_name(path) for path, _ in _modules()}
+
+
+def _imported(tree) -> set[str]:
+    """Our modules a module imports (dotted, relative to the package), at any depth."""
     out = set()
     for node in ast.walk(tree):
-        if isinstance(node, ast.ImportFrom) and node.level:
-            base = pkg[:len(pkg) - node.level + 1]
-            mod = ".".join((*base, *(node.module.split(".") if node.module else ())))
-            out.add(mod)
-            out.update(f"{mod}.{a.name}".lstrip(".") for a in node.names)
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").startswith("linefollow"):
-            out.add(node.module.removeprefix("linefollow").lstrip("."))
+        if isinstance(node, ast.ImportFrom):
+            assert node.level == 0, f"line {node.lineno}: a relative import"
+            mods = [node.module or ""]
+        elif isinstance(node, ast.Import):
+            mods = [a.name for a in node.names]
+        else:
+            continue
+        for mod in mods:
+            if mod != "linefollow" and not mod.startswith("linefollow."):
+                continue
+            mod = mod.removeprefix("linefollow").lstrip(".")
+            names = [a.name for a in node.names] if isinstance(node, ast.ImportFrom) else []
+            subs = [f"{mod}.{n}".lstrip(".") for n in names]
+            modules = [s for s in subs if s in NAMES]
+            out.update(modules or ([mod] if mod else []))
     return out
 
 
-def test_options_import_only_config_track_errors_argtypes():
-    tree = ast.parse((SRC / "options.py").read_text())
-    mods = {m.split(".")[0] for m in _imported(SRC / "options.py", tree)}
-    assert mods <= {"config", "track", "errors", "argtypes"}, mods
+def _part(name: str) -> str:
+    return name.split(".")[0]
 
 
-def test_nothing_but_the_command_line_imports_cli_or_commands():
-    # trials (a sweep's or --seeds' trial runs `train`) and sweepplan (a sweep varies train's
-    # options) are parts of commands themselves.
-    allowed = {"cli.py", "__main__.py", "trials.py", "sweepplan.py", "commands"}
-    for path, tree in _modules():
-        rel = path.relative_to(SRC)
-        if rel.parts[0] in allowed or str(rel) in allowed:
+IMPORTS = {_name(path): _imported(tree) for path, tree in _modules()}
+
+
+def test_every_part_of_the_package_is_in_a_layer():
+    parts = {_part(n) for n in NAMES if n}
+    assert parts <= set(RANK), parts - set(RANK)
+
+
+@pytest.mark.parametrize("name", sorted(n for n in NAMES if n))
+def test_imports_flow_down_the_layers(name):
+    up = [m for m in IMPORTS[name]
+          if m and RANK[_part(m)] > RANK[_part(name)]]
+    assert not up, f"{name} imports {up} from a layer above it"
+
+
+def test_there_is_no_import_circle():
+    """Every module's imports (lazy ones too) form no circle: a walk that meets a module it is
+    still inside has found one."""
+    state: dict[str, int] = {}   # 1: being walked, 2: done
+
+    def walk(name: str, path: list[str]) -> None:
+        state[name] = 1
+        for dep in sorted(IMPORTS.get(name, ())):
+            if not dep:
+                continue   # the public API's package: __version__ only
+            if state.get(dep) == 1:
+                raise AssertionError(" -> ".join(path[path.index(dep):] + [dep]))
+            if dep not in state:
+                walk(dep, path + [dep])
+        state[name] = 2
+
+    for name in sorted(NAMES):
+        if name and name not in state:
+            walk(name, [name])
+
+
+def test_the_learners_drivers_and_tools_never_import_the_command_line():
+    for name, deps in IMPORTS.items():
+        if _part(name) in ("cli", "__main__") or not name:
             continue
-        for mod in _imported(path, tree):
-            top = mod.split(".")
-            assert top[0] != "commands", f"{rel} imports {mod}"
-            assert mod != "cli" and not mod.startswith("cli."), f"{rel} imports {mod}"
+        assert not [d for d in deps if _part(d) == "cli"], name
 
 
 def test_no_importlib_for_our_own_modules():
@@ -72,7 +136,7 @@ def test_functions_are_at_most_60_lines():
 
 
 def test_every_command_module_has_add_parser_and_run():
-    from linefollow import cli
+    from linefollow.cli import app as cli
 
     parser = cli.build_parser()   # every command builds its options without a heavy import
     assert parser.prog == "linefollow"
@@ -80,3 +144,19 @@ def test_every_command_module_has_add_parser_and_run():
         assert callable(module.add_parser), name
         if name != "ros":   # ros: each sub-command sets its own run
             assert callable(module.run), name
+
+
+def test_the_public_api_is_what_readme_uses():
+    from linefollow import (  # noqa: I001
+        LineFollowEnv,
+        LineFollowVectorEnv,
+        SimConfig,
+        Simulator,
+        drive,
+        load_policy,
+        load_track,
+    )
+
+    assert callable(drive) and callable(load_policy) and callable(load_track)
+    assert LineFollowEnv.__name__ == "LineFollowEnv" and LineFollowVectorEnv and SimConfig
+    assert Simulator.__name__ == "Simulator"

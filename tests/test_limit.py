@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from linefollow import cli
+from linefollow.cli import app as cli
 from linefollow.config import PhysicsConfig, SimConfig
-from linefollow.limit import curvature, lap_limit, profile
-from linefollow.robot import GRAVITY
-from linefollow.track import Centreline, Pose, Track, render_floor
+from linefollow.driving.limit import curvature, lap_limit, profile
+from linefollow.engines.core.robot import GRAVITY
+from linefollow.world.track import Centreline, Pose, Track, render_floor
 
 
 def _circle(radius: float) -> Track:
@@ -74,8 +74,8 @@ def test_limit_cli_text_json_and_plot(tmp_path, capsys):
 
 
 def test_drive_and_compare_give_every_lap_as_a_ratio_to_the_limit(race_city, capsys):
-    from linefollow.agents.hand import RECORDED, HandController
-    from linefollow.driving import HandPolicy, drive
+    from linefollow.driving.drive import HandPolicy, drive
+    from linefollow.driving.hand import RECORDED, HandController
 
     rep = drive(race_city, HandPolicy(HandController(RECORDED[3][0])), laps=2, max_time_s=100)
     assert rep.limit_lap_s == lap_limit(race_city) and len(rep.lap_ratios) == 2

@@ -6,9 +6,9 @@ import re
 
 import pytest
 
-from linefollow.cli import main
-from linefollow.metrics import COLUMNS, TB_DIR
-from linefollow.plotting import _read_csv
+from linefollow.cli.app import main
+from linefollow.records.metrics import COLUMNS, TB_DIR
+from linefollow.tools.plotting import _read_csv
 
 pytest.importorskip("tensorboard")
 
@@ -71,7 +71,7 @@ def test_dqn_logs_td_loss_with_the_same_schema(tmp_path):
 
 
 def test_without_tensorboard_the_csv_is_still_written(tmp_path, monkeypatch, capsys):
-    import linefollow.metrics as metrics
+    import linefollow.records.metrics as metrics
 
     monkeypatch.setattr(metrics, "tensorboard_available", lambda: False)
     out = tmp_path / "run"

@@ -8,9 +8,9 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import linefollow  # noqa: F401  (registers the env)
-from linefollow import modes
 from linefollow.config import ActionConfig, ConfigError, PhysicsConfig, RewardConfig, SimConfig
-from linefollow.env import LineFollowEnv, LineFollowVectorEnv
+from linefollow.env.gym_env import LineFollowEnv, LineFollowVectorEnv
+from linefollow.world import modes
 
 MAX = PhysicsConfig().max_wheel_speed
 
@@ -73,7 +73,7 @@ def test_steer_speed_changes_the_speed_by_its_step():
 
 def test_steer_matches_the_original_actions_bit_for_bit():
     """actions='steer' is the default: same observations and rewards as the plain simulator."""
-    from linefollow.sim import Simulator
+    from linefollow.engines.core.simulator import Simulator
 
     env = LineFollowEnv(obs="state")
     obs, _ = env.reset(seed=0)

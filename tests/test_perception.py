@@ -3,8 +3,8 @@ import json
 import numpy as np
 import pytest
 
-from linefollow import perception as P
-from linefollow.imageio import read_image
+from linefollow.common.imageio import read_image
+from linefollow.world import perception as P
 
 from .conftest import FRAMES, need_shared
 
@@ -112,7 +112,7 @@ def test_full_640x480_round_is_mostly_on_the_line():
 
 @pytest.mark.shared
 def test_perceive_command_prints_every_frame(capsys):
-    from linefollow.cli import main
+    from linefollow.cli.app import main
 
     files = sorted(need_shared(FRAMES / "row-50x1-mono").glob("*.jpg"))[:20]
     assert main(["perceive", "--json", *map(str, files)]) == 0

@@ -5,10 +5,10 @@ import dataclasses
 import numpy as np
 import pytest
 
-from linefollow import cli
+from linefollow.cli import app as cli
 from linefollow.config import ConfigError, PhysicsConfig, SimConfig
-from linefollow.robot import GRAVITY
-from linefollow.sim import Simulator
+from linefollow.engines.core.robot import GRAVITY
+from linefollow.engines.core.simulator import Simulator
 
 
 def _sim(race_city, physics, backend="numpy"):
@@ -95,8 +95,9 @@ def test_max_wheel_speed_zero_is_one_error_line(capsys):
 def test_fixed_speed_drivers_with_the_friction_circle_as_documented(race_city, trained_q):
     """docs/fidelity.md: the Q-table laps as before; the hand ladder's fastest set still laps,
     slower, and its third set leaves the line."""
-    from linefollow.agents.hand import RECORDED, HandController
-    from linefollow.driving import HandPolicy, QTablePolicy, drive
+    from linefollow.driving.drive import HandPolicy, drive
+    from linefollow.driving.hand import RECORDED, HandController
+    from linefollow.policies import QTablePolicy
 
     cfg = SimConfig(physics=PhysicsConfig(friction_circle=True))
     rep = drive(race_city, QTablePolicy(trained_q.table, cfg), laps=3, sim_cfg=cfg)

@@ -8,8 +8,8 @@ import pytest
 
 pytest.importorskip("matplotlib")
 
-from linefollow import plotting  # noqa: E402
-from linefollow.cli import main  # noqa: E402
+from linefollow.cli.app import main  # noqa: E402
+from linefollow.tools import plotting  # noqa: E402
 
 
 @pytest.fixture
@@ -70,7 +70,7 @@ def test_tracks_png_is_a_map_in_metres(tmp_path, figures):
 
 
 def test_compare_bars_show_their_values(tmp_path, figures):
-    from linefollow.compare import chart
+    from linefollow.tools.compare import chart
 
     rows = [{"driver": "a", "laps": 3, "laps_requested": 3, "mean_lap_s": 88.31,
              "rms_cross_track_mm": 27.8, "smoothness": 1.166, "line_lost": 0},

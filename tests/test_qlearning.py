@@ -1,10 +1,10 @@
 import numpy as np
 import pytest
 
-from linefollow.actions import STOP, wheel_table
-from linefollow.agents.qlearning import QTable, QTableError
 from linefollow.config import ActionConfig, ConfigError, QLearningConfig, RewardConfig, SimConfig
-from linefollow.training import draw
+from linefollow.learners.qlearning import draw
+from linefollow.learners.qtable import QTable, QTableError
+from linefollow.world.actions import STOP, wheel_table
 
 
 def test_wheel_table_is_the_originals():
@@ -76,8 +76,8 @@ def test_text_form_names_states_and_marks_the_best_action():
 
 def test_line_rewards_are_config_the_simulator_and_learner_read():
     """The reward table is a config field: the simulator's frames carry it, a bad one is refused."""
-    from linefollow.sim import Simulator
-    from linefollow.track import load_track
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.world.track import load_track
 
     track = load_track("race_city")
     flat = SimConfig(reward=RewardConfig(line_rewards="1,2,3,4,5,6,7,-50"))
@@ -89,7 +89,7 @@ def test_line_rewards_are_config_the_simulator_and_learner_read():
 
 
 def test_line_rewards_change_what_q_learning_learns(tmp_path):
-    from linefollow.cli import main
+    from linefollow.cli.app import main
 
     for name, extra in (("a", []), ("b", ["--line-rewards", "0,0,0,0,0,0,0,-1000"])):
         assert main(["train", "--episodes", "30", "--seed", "0", "--quiet",

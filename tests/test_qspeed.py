@@ -5,11 +5,11 @@ import json
 import numpy as np
 import pytest
 
-from linefollow import cli
-from linefollow.agents import qspeed
+from linefollow.cli import app as cli
 from linefollow.config import QLearningConfig, SimConfig, SpeedQConfig
-from linefollow.sim import Frame
-from linefollow.training import train_qlearning
+from linefollow.engines.frame import Frame
+from linefollow.learners import qspeed
+from linefollow.learners.qlearning import train_qlearning
 
 
 def _frame(states):
@@ -50,7 +50,7 @@ def test_reward_is_two_line_plus_one_speed():
 
 def test_speed4_starts_on_race_city_and_quarters_elsewhere(race_city):
     assert len(qspeed.start_poses(race_city)) == 4
-    from linefollow.track import random_track
+    from linefollow.world.track import random_track
 
     t = random_track(5)
     poses = qspeed.start_poses(t)
@@ -100,7 +100,7 @@ def test_q_speed_refuses_what_it_cannot_do(bad, capsys):
 @pytest.mark.slow
 def test_the_documented_seed_laps_at_its_lowest_speed(race_city):
     """README: seed 0 with Speed_4's defaults laps race_city 3/3 at 20 rad/s (66.3 s a lap)."""
-    from linefollow.driving import drive
+    from linefollow.driving.drive import drive
 
     cfg = QLearningConfig(max_steps=SpeedQConfig().max_steps)
     task = qspeed.task(SpeedQConfig(), SimConfig(), race_city)

@@ -5,12 +5,13 @@ import json
 import numpy as np
 import pytest
 
-from linefollow import cem, presets
-from linefollow.cli import build_parser, main
+from linefollow import policies, presets
+from linefollow.cli.app import build_parser, main
 from linefollow.config import ActionConfig, CEMConfig, RewardConfig, SimConfig
-from linefollow.driving import QTablePolicy
-from linefollow.sim import Simulator
-from linefollow.track import race_city
+from linefollow.engines.core.simulator import Simulator
+from linefollow.learners import cem
+from linefollow.policies import QTablePolicy
+from linefollow.world.track import race_city
 
 from .test_cli import assert_one_line_error, run_cli
 
@@ -42,10 +43,9 @@ def progress_per_step(track, policy, sim_cfg, steps=300):
 
 
 def test_a_short_race_run_beats_the_fixed_speed_q_table(short_race, trained_q):
-    from linefollow import dqn
 
     sim_cfg = SimConfig()
-    policy = dqn.load_policy(short_race / "model.pt", sim_cfg)
+    policy = policies.model_policy(short_race / "model.pt", sim_cfg)
     assert policy.name == "cem"
     track = race_city()
     learned = progress_per_step(track, policy, sim_cfg)
@@ -61,7 +61,7 @@ def test_the_run_folder_and_drive_use_the_trained_settings(short_race, capsys):
                                     "line_rewards": RewardConfig().line_rewards}
     rows = (short_race / "generations.csv").read_text().splitlines()
     assert rows[0].startswith("generation,best,mean") and len(rows) == 9
-    from linefollow.metrics import COLUMNS
+    from linefollow.records.metrics import COLUMNS
 
     eps = (short_race / "episodes.csv").read_text().splitlines()
     assert eps[0] == ",".join(COLUMNS) and len(eps) == 9      # the shared schema, a generation a row
@@ -76,11 +76,10 @@ def test_the_run_folder_and_drive_use_the_trained_settings(short_race, capsys):
 
 
 def test_wheel_commands_never_exceed_the_cap(short_race):
-    from linefollow import dqn
     from linefollow.config import PhysicsConfig
 
     cfg = SimConfig(physics=PhysicsConfig(max_wheel_speed=12.0))
-    policy = dqn.load_policy(short_race / "model.pt", cfg)
+    policy = policies.model_policy(short_race / "model.pt", cfg)
     sim = Simulator(race_city(), 1, cfg)
     frame = sim.reset()
     for _ in range(50):
@@ -147,7 +146,7 @@ def test_a_bad_preset_from_the_real_command_line(tmp_path):
 def test_compare_lists_every_model_beside_the_other_drivers(short_race, tmp_path):
     import shutil
 
-    from linefollow.compare import compare, make_drivers
+    from linefollow.tools.compare import compare, make_drivers
 
     other = tmp_path / "seed9"
     shutil.copytree(short_race, other)
@@ -160,8 +159,8 @@ def test_compare_lists_every_model_beside_the_other_drivers(short_race, tmp_path
 
 
 def test_double_dqn_learns_with_steer_speed_actions_and_drives_them():
-    from linefollow import dqn
     from linefollow.config import DQNConfig
+    from linefollow.learners import dqn
 
     sim_cfg = SimConfig(actions=ActionConfig(actions="steer-speed"),
                         reward=RewardConfig(reward="progress"))
@@ -187,7 +186,7 @@ def _sim(circle: bool, track=None) -> Simulator:
 
 @pytest.mark.parametrize("circle", [False, True])
 def test_the_observation_reads_the_encoders_and_finds_the_grip(circle):
-    from linefollow import modes
+    from linefollow.world import modes
 
     sim = _sim(circle)
     obs = modes.observation("rows", 1, 50, 4, 60.0)
@@ -215,9 +214,8 @@ def _drive_features(policy, sim, steps):
 
 
 def test_the_race_driver_knows_its_grip_and_uses_it(short_race):
-    from linefollow import dqn
 
-    policy = dqn.load_policy(short_race / "model.pt", SimConfig())
+    policy = policies.model_policy(short_race / "model.pt", SimConfig())
     grip, _ = _drive_features(policy, _sim(False), 10)
     no_grip, _ = _drive_features(policy, _sim(True), 10)
     assert grip[-1] == 1.0 and no_grip[-1] < 0.3          # the last input: the grip found
@@ -230,8 +228,7 @@ def test_the_race_driver_knows_its_grip_and_uses_it(short_race):
 
 def test_the_race_driver_cannot_be_fooled_by_the_map_pose(short_race):
     """The same course moved 8 m across the map: the same view, the same commands."""
-    from linefollow import dqn
-    from linefollow.track import Centreline, Pose, Track, render_floor
+    from linefollow.world.track import Centreline, Pose, Track, render_floor
 
     def course(dx, dy):
         phi = np.arange(628) * (2 * np.pi / 628)
@@ -239,7 +236,7 @@ def test_the_race_driver_cannot_be_fooled_by_the_map_pose(short_race):
         floor = render_floor([(line, 0.069)], line, 1.12, 0.02)
         return Track("circle", line, 0.069, floor, [Pose(dx + 1.0, dy, np.pi / 2)])
 
-    policy = dqn.load_policy(short_race / "model.pt", SimConfig())
+    policy = policies.model_policy(short_race / "model.pt", SimConfig())
     here, a = _drive_features(policy, _sim(False, course(0.0, 0.0)), 40)
     there, b = _drive_features(policy, _sim(False, course(8.0, -4.0)), 40)
     assert np.array_equal(a, b) and np.array_equal(here, there) and a.max() > 0
@@ -250,7 +247,7 @@ def test_the_kept_model_is_the_fastest_clean_one_of_the_last_means(monkeypatch):
     when none does, the last mean."""
     from types import SimpleNamespace
 
-    from linefollow import driving
+    from linefollow.driving import drive as driving
 
     cfg, sim_cfg = CEMConfig(hidden=2), SimConfig(actions=ActionConfig(actions="wheels"))
     n_in = cem.n_inputs(cfg.k)
@@ -278,7 +275,7 @@ def test_the_kept_model_is_the_fastest_clean_one_of_the_last_means(monkeypatch):
 def test_half_the_starts_roll_and_the_driver_reads_their_speed():
     """cem._rolling_speeds: the first half of the starts from rest, the others rolling at up to
     ``rolling`` of the cap; a rolling start's encoders are what the observation starts from."""
-    from linefollow import modes
+    from linefollow.world import modes
 
     rng = np.random.default_rng(0)
     speeds = cem._rolling_speeds(rng, CEMConfig(starts=6, rolling=0.5), 60.0)

@@ -58,7 +58,7 @@ def _bag_with_gaps(path, rows):
 
 def test_replay_pairs_late_commands_and_counts_the_missing(tmp_path, capsys):
     pytest.importorskip("rosbags")
-    from linefollow.cli import main
+    from linefollow.cli.app import main
     from linefollow.ros.latency import synthetic_images
 
     rows = synthetic_images() * 2            # 16 frames
@@ -81,7 +81,7 @@ def test_replay_pairs_late_commands_and_counts_the_missing(tmp_path, capsys):
 def test_replay_a_dqn_model(tmp_path, capsys):
     pytest.importorskip("rosbags")
     pytest.importorskip("torch")
-    from linefollow.cli import main
+    from linefollow.cli.app import main
     from linefollow.ros.latency import synthetic_images
 
     run = tmp_path / "dqn"

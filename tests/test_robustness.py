@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from linefollow.agents.qlearning import QTable, QTableError
+from linefollow.common.imageio import ImageFileError, read_image
 from linefollow.config import CameraConfig, ConfigError
-from linefollow.imageio import ImageFileError, read_image
-from linefollow.track import TrackError, load_track
+from linefollow.learners.qtable import QTable, QTableError
+from linefollow.world.track import TrackError, load_track
 
 
 def run_cli(*args, timeout=120):
@@ -141,7 +141,8 @@ def test_calibrate_refuses_an_empty_or_broken_grid(grid):
 
 
 def test_calibrate_says_so_when_no_candidate_learns(monkeypatch, capsys):
-    from linefollow import calibrate, cli
+    from linefollow.cli import app as cli
+    from linefollow.tools import calibrate
 
     monkeypatch.setattr(calibrate, "qlearning_ok", lambda cfg, seeds: [(0, 0, 1)])
     rc = cli.main(["calibrate", "--grid-latency", "0", "--grid-wheel-slip", "0.075",
@@ -165,7 +166,7 @@ def test_options_that_would_be_ignored_or_learn_nothing_are_refused(args, words)
 def test_stepping_before_reset_raises_in_both_envs():
     import gymnasium as gym
 
-    from linefollow.env import LineFollowEnv, LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowEnv, LineFollowVectorEnv
 
     with pytest.raises(gym.error.ResetNeeded):
         LineFollowEnv().step(0)
@@ -175,7 +176,7 @@ def test_stepping_before_reset_raises_in_both_envs():
 
 @pytest.mark.parametrize("action", [3.7, 3.0, True, 7, -1, np.array([1, 2])])
 def test_a_float_or_out_of_space_action_raises(action):
-    from linefollow.env import LineFollowEnv
+    from linefollow.env.gym_env import LineFollowEnv
 
     env = LineFollowEnv()
     env.reset(seed=0)
@@ -184,7 +185,7 @@ def test_a_float_or_out_of_space_action_raises(action):
 
 
 def test_vector_env_actions_must_be_whole_and_one_per_robot():
-    from linefollow.env import LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowVectorEnv
 
     env = LineFollowVectorEnv(2)
     env.reset(seed=0)
@@ -198,7 +199,7 @@ def test_vector_env_actions_must_be_whole_and_one_per_robot():
 def test_vector_env_refuses_an_action_outside_the_space_and_changes_nothing(kwargs):
     """The fused step checks the range in its kernel, before any robot moves; with random
     starts the env checks it before drawing the new poses; the numpy path in Python."""
-    from linefollow.env import LineFollowVectorEnv
+    from linefollow.env.gym_env import LineFollowVectorEnv
 
     def stepped(bad):
         env = LineFollowVectorEnv(3, **kwargs)

@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from linefollow import policies
 from linefollow.ros.harness import RosMaster, default_sigint, ros_available
 
 from .conftest import FRAMES, need_shared
@@ -27,7 +28,7 @@ LEARN_EPISODES = int(os.environ.get("LINEFOLLOW_ROS_EPISODES", "1000"))
 
 
 def test_importing_the_ros_cli_does_not_import_rospy():
-    code = ("import sys, linefollow.ros.cli, linefollow.ros.replay, linefollow.cli as c; "
+    code = ("import sys, linefollow.ros.cli, linefollow.ros.replay, linefollow.cli.app as c; "
             "c.build_parser(); print('rospy' in sys.modules, 'torch' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.split() == ["False", "False"]
@@ -41,7 +42,7 @@ class Block:
         if name.split('.')[0] in ('rospy', 'rosgraph', 'geometry_msgs', 'sensor_msgs'):
             raise ImportError('No module named ' + name)
 sys.meta_path.insert(0, Block())
-from linefollow.cli import main
+from linefollow.cli.app import main
 sys.exit(main(['ros', 'learn', '--episodes', '1', '--out', sys.argv[1]]))
 """
     out = subprocess.run([sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True,
@@ -53,10 +54,10 @@ sys.exit(main(['ros', 'learn', '--episodes', '1', '--out', sys.argv[1]]))
 
 
 def test_online_learner_is_the_core_algorithm(race_city):
-    from linefollow.agents.online import OnlineLearner
     from linefollow.config import QLearningConfig
-    from linefollow.sim import Simulator
-    from linefollow.training import train_qlearning
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.learners.online import OnlineLearner
+    from linefollow.learners.qlearning import train_qlearning
 
     cfg = QLearningConfig(episodes=200, max_steps=300)
     ref = train_qlearning(race_city, cfg, seed=5)
@@ -72,9 +73,9 @@ def test_online_learner_is_the_core_algorithm(race_city):
 
 
 def test_online_learner_rules():
-    from linefollow.actions import STOP
-    from linefollow.agents.online import OnlineLearner
     from linefollow.config import QLearningConfig
+    from linefollow.learners.online import OnlineLearner
+    from linefollow.world.actions import STOP
 
     lr = OnlineLearner(QLearningConfig(episodes=2, max_steps=3), seed=0)
     assert lr.step(7).waiting                      # no episode starts on a lost line
@@ -97,8 +98,8 @@ def _img(encoding, data, h, w, step):
 
 
 def test_image_conversion_and_malformed_images():
-    from linefollow.perception import line_state
     from linefollow.ros.convert import MalformedImage, image_row, row_state
+    from linefollow.world.perception import line_state
 
     rng = np.random.default_rng(0)
     for h, w in [(1, 50), (480, 640), (3, 7)]:
@@ -179,7 +180,7 @@ def _write_bag(path: Path, rows: list[np.ndarray], encoding="rgb8"):
 
 def test_replay_a_bag(tmp_path, capsys):
     pytest.importorskip("rosbags")
-    from linefollow.cli import main
+    from linefollow.cli.app import main
     from linefollow.ros.latency import distinct_table, synthetic_images
 
     rows = synthetic_images()
@@ -221,11 +222,12 @@ def _wait(proc, timeout, m, what):
 def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     """Sim node + learning node over a real roscore (sim time, lock-step): the learned table is
     exactly what `linefollow train` learns in-process, and it drives 3 laps."""
-    from linefollow.agents.qlearning import QTable
     from linefollow.config import QLearningConfig
-    from linefollow.driving import QTablePolicy, drive
-    from linefollow.plotting import _read_csv
-    from linefollow.training import train_qlearning
+    from linefollow.driving.drive import drive
+    from linefollow.learners.qlearning import train_qlearning
+    from linefollow.learners.qtable import QTable
+    from linefollow.policies import QTablePolicy
+    from linefollow.tools.plotting import _read_csv
 
     out = tmp_path / "run"
     t0 = time.perf_counter()
@@ -283,9 +285,9 @@ def _feed(ros, tmp_path, args, node_args, name, timeout=300):
 def test_drive_answers_every_gazebo_frame(ros, tmp_path, subdir, encoding, stride):
     """Real Gazebo frames as sensor_msgs/Image: for every frame the Twist of the policy's action
     for that frame's line state; malformed images are skipped; the watchdog stops the robot."""
-    from linefollow.actions import wheel_table
     from linefollow.config import ActionConfig
     from linefollow.ros.latency import distinct_table
+    from linefollow.world.actions import wheel_table
 
     frames_dir = need_shared(FRAMES / subdir)
     table = tmp_path / "q.npy"
@@ -407,7 +409,7 @@ def test_sim_node_services_odometry_and_record_replay(ros, tmp_path, race_city):
     _wait(rec, 30, ros, "ros record")
     ros.stop(sim)
     assert bag.is_file(), ros.output(rec)
-    from linefollow.cli import main
+    from linefollow.cli.app import main
 
     assert main(["replay", str(bag), "--limit", "20"]) == 0
 
@@ -504,9 +506,9 @@ def test_learn_against_a_free_running_world(ros, tmp_path):
 
 
 def test_synthetic_rows_show_each_line_state_or_refuse_the_width():
-    from linefollow.errors import LinefollowError
-    from linefollow.perception import line_state
+    from linefollow.common.errors import LinefollowError
     from linefollow.ros.latency import synthetic_images
+    from linefollow.world.perception import line_state
 
     assert [line_state(r) for r in synthetic_images(50)] == list(range(8))
     with pytest.raises(LinefollowError, match="--width 20: too narrow"):
@@ -517,12 +519,11 @@ def _cem_reference(model: Path, frames: int, sim_cfg, encoders: bool, starting: 
     """The final pose of ``frames`` frames of ``model`` driven in-process as ``ros drive
     --reset none`` drives it (a stop on the lost state), with or without encoder readings;
     the first ``starting`` frames came while the node was starting and got a stop."""
-    from linefollow import dqn
-    from linefollow.perception import LOST
-    from linefollow.sim import Simulator
-    from linefollow.track import race_city
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.world.perception import LOST
+    from linefollow.world.track import race_city
 
-    policy = dqn.load_policy(model, sim_cfg)
+    policy = policies.model_policy(model, sim_cfg)
     sim = Simulator(race_city(), 1, sim_cfg, max_steps=None)
     frame = sim.reset()
     for _ in range(starting):
@@ -544,7 +545,7 @@ def test_drive_gives_the_race_model_the_encoders_of_each_frame(ros, tmp_path):
     where the in-process drive with encoders ends it (with the friction circle, where encoders
     and commands differ most), not where a drive on its commands alone does."""
     pytest.importorskip("torch")
-    from linefollow.cli import main
+    from linefollow.cli.app import main
     from linefollow.config import PhysicsConfig, SimConfig
 
     run = tmp_path / "race"

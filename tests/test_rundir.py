@@ -10,8 +10,8 @@ import time
 import numpy as np
 import pytest
 
-from linefollow.errors import LinefollowError
-from linefollow.rundir import RunFolder
+from linefollow.common.errors import LinefollowError
+from linefollow.records.rundir import RunFolder
 
 
 def _write(out, keep_others=False, **files):

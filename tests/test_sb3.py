@@ -14,9 +14,9 @@ import pytest
 pytest.importorskip("stable_baselines3")
 torch = pytest.importorskip("torch")
 
-from linefollow.cli import main  # noqa: E402
-from linefollow.env import LineFollowVectorEnv  # noqa: E402
-from linefollow.sb3 import LineFollowVecEnv, make_vec, rows_policy_kwargs  # noqa: E402
+from linefollow.cli.app import main  # noqa: E402
+from linefollow.env.gym_env import LineFollowVectorEnv  # noqa: E402
+from linefollow.learners.sb3 import LineFollowVecEnv, make_vec, rows_policy_kwargs  # noqa: E402
 
 KW = dict(track="race_city", obs="rows", k=2, max_steps=25, random_start=True,
           start_lateral=0.03, start_yaw=0.2)
@@ -164,7 +164,7 @@ def test_bad_sb3_files_are_one_line(tmp_path, capsys):
 
 
 def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
-    from linefollow import bench
+    from linefollow.tools import bench
 
     res = bench._sb3_ppo(4)
     assert res["num_envs"] == 4 and res["timesteps"] == 256
@@ -182,7 +182,7 @@ def test_bench_compares_ppo_on_the_native_env_and_dummyvecenv():
 def test_batch_monitor_equals_sb3s_vecmonitor():
     from stable_baselines3.common.vec_env import VecMonitor
 
-    from linefollow.sb3 import BatchMonitor
+    from linefollow.learners.sb3 import BatchMonitor
 
     kw = dict(obs="state", max_steps=15, random_start=True, start_yaw=0.6)
     sb3s, mine = (cls(make_vec(num_envs=6, monitor=False, **kw)) for cls in (VecMonitor, BatchMonitor))
@@ -215,7 +215,7 @@ def test_the_bench_ppo_setup_learns_to_follow_the_line(tmp_path, capsys):
     from stable_baselines3 import PPO
     from stable_baselines3.common.logger import Logger
 
-    from linefollow.sb3 import BENCH_PPO
+    from linefollow.learners.sb3 import BENCH_PPO
 
     rollout = BENCH_PPO["n_steps"] * 1024
     model = PPO("MlpPolicy", make_vec(num_envs=1024, obs="state"), seed=0, verbose=0,

@@ -15,7 +15,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from linefollow import cli, sweep, sweepplan
+from linefollow.cli import app as cli
+from linefollow.sweeps import plan as sweepplan
+from linefollow.sweeps import sweep
 
 SMALL = ["--episodes", "30", "--max-steps", "300"]
 LONGER = ["--episodes", "2000", "--max-steps", "300"]
@@ -91,16 +93,16 @@ def test_samples_are_drawn_from_their_seed_within_their_bounds():
 
 def test_batches_cut_qlearning_trials_and_keep_dqn_trials_alone():
     plan = _plan(["--seeds", "0..9"])
-    assert [len(b) for b in sweep.batches(plan, slots=1)] == [4, 2, 2, 1, 1]
-    assert sum(sweep.batches(plan, slots=2), []) == plan["trials"]
+    assert [len(b) for b in sweepplan.batches(plan, slots=1)] == [4, 2, 2, 1, 1]
+    assert sum(sweepplan.batches(plan, slots=2), []) == plan["trials"]
     many = _plan(["--seeds", "0..99"])   # big batches first, small ones last, all in order
-    sizes = [len(b) for b in sweep.batches(many, slots=2)]
+    sizes = [len(b) for b in sweepplan.batches(many, slots=2)]
     assert sizes == sorted(sizes, reverse=True) and sizes[0] >= 4 * sizes[-1]
-    assert sum(sweep.batches(many, slots=2), []) == many["trials"]
+    assert sum(sweepplan.batches(many, slots=2), []) == many["trials"]
     fixed = _plan(["--seeds", "0..9", "--batch", "3"])
-    assert [len(b) for b in sweep.batches(fixed, slots=2)] == [3, 3, 3, 1]
+    assert [len(b) for b in sweepplan.batches(fixed, slots=2)] == [3, 3, 3, 1]
     dqn = _plan(["--seeds", "0..3", "--algo", "dqn"])
-    assert [len(b) for b in sweep.batches(dqn, slots=1)] == [1, 1, 1, 1]
+    assert [len(b) for b in sweepplan.batches(dqn, slots=1)] == [1, 1, 1, 1]
 
 
 def test_train_options_pass_through_to_every_trial(tmp_path):
@@ -130,9 +132,9 @@ def _wait_for(predicate, timeout: float, what: str) -> None:
 @pytest.fixture(scope="module")
 def cluster():
     """A head and a second node, 1 CPU each, on free ports, each with its own temp dir, stopped
-    by their process ids (linefollow.localray)."""
+    by their process ids (linefollow.sweeps.localray)."""
     pytest.importorskip("ray.tune")
-    from linefollow.localray import local_cluster
+    from linefollow.sweeps.localray import local_cluster
 
     with local_cluster(nodes=2, cpus=1) as c:
         yield c
@@ -345,7 +347,7 @@ def test_without_ray_the_error_says_how_to_install_it(tmp_path, capsys, monkeypa
 def test_a_trial_restored_without_its_config_runs_nothing(monkeypatch):
     """After a full disk Tune can restore a trial without its config: it must not fail the
     resume (KeyError 'batch'); run_on_ray then runs what the trial folders say is left."""
-    sweepray = pytest.importorskip("linefollow.sweepray")
+    sweepray = pytest.importorskip("linefollow.sweeps.tune")
     ran = []
     monkeypatch.setattr(sweepray, "trainable", ran.append)
     assert sweepray.batch_trainable({}) is None and ran == []
@@ -354,7 +356,7 @@ def test_a_trial_restored_without_its_config_runs_nothing(monkeypatch):
 
 
 def test_a_restore_that_left_trials_behind_runs_them_afresh(monkeypatch, tmp_path):
-    sweepray = pytest.importorskip("linefollow.sweepray")
+    sweepray = pytest.importorskip("linefollow.sweeps.tune")
     calls, left = [], [["t1"], ["t1"], []]   # unfinished: at the start, after the restore, at the end
     stats = {"wall_time_s": 1.0, "cluster_cpus": 2.0, "nodes": 1, "slots": 2, "tune_trials": 1,
              "errors": []}
@@ -378,7 +380,7 @@ def test_a_restore_that_left_trials_behind_runs_them_afresh(monkeypatch, tmp_pat
 
 TWO_SESSIONS = """
 import os, ray
-from linefollow import sweepray
+from linefollow.sweeps import tune as sweepray
 for _ in range(2):
     with sweepray._session(None):
         tmp = os.environ["RAY_TMPDIR"]
@@ -402,7 +404,7 @@ def test_one_process_can_embed_a_cluster_twice(tmp_path):
 
 @pytest.mark.parametrize("address", [None, "127.0.0.1:1"])
 def test_a_failed_ray_start_leaves_no_temp_folder(monkeypatch, tmp_path, address):
-    sweepray = pytest.importorskip("linefollow.sweepray")
+    sweepray = pytest.importorskip("linefollow.sweeps.tune")
     made = []
 
     def mkdtemp(prefix):

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from linefollow.track import (
+from linefollow.world.track import (
     BEYOND_ROAD,
     LINE_BLACK,
     ROAD_GREY,
@@ -111,8 +111,8 @@ def test_bad_track_names_and_files_are_clear_errors(tmp_path):
 
 @pytest.mark.shared
 def test_our_race_city_lines_lie_on_the_original_texture():
-    from linefollow.imageio import read_grey
-    from linefollow.track import race_city, race_city_inner
+    from linefollow.common.imageio import read_grey
+    from linefollow.world.track import race_city, race_city_inner
 
     grey = read_grey(need_shared(MAP_PNG)).astype(float)
     for track in (race_city(), race_city_inner()):

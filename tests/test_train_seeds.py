@@ -10,8 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from linefollow import cli, options
-from linefollow.errors import LinefollowError
+from linefollow import options
+from linefollow.cli import app as cli
+from linefollow.common.errors import LinefollowError
 
 
 @pytest.mark.parametrize("text, seeds", [("1..4", [1, 2, 3, 4]), ("1,2,5", [1, 2, 5]),

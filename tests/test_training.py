@@ -1,12 +1,13 @@
 import numpy as np
 import pytest
 
-from linefollow import _kernels
-from linefollow.agents.hand import RECORDED, HandController
 from linefollow.config import QLearningConfig
-from linefollow.driving import HandPolicy, QTablePolicy, drive
-from linefollow.track import race_city_inner
-from linefollow.training import train_qlearning
+from linefollow.driving.drive import HandPolicy, drive
+from linefollow.driving.hand import RECORDED, HandController
+from linefollow.engines.core import _kernels
+from linefollow.learners.qlearning import train_qlearning
+from linefollow.policies import QTablePolicy
+from linefollow.world.track import race_city_inner
 
 
 def test_learned_table_drives_three_laps_without_losing_the_line(race_city, trained_q):

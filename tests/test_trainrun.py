@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from linefollow.metrics import EpisodeRow
-from linefollow.trainrun import TrainingRun
+from linefollow.records.metrics import EpisodeRow
+from linefollow.records.trainrun import TrainingRun
 
 
 def test_a_saved_run_holds_the_learners_files_and_the_three_records(tmp_path):

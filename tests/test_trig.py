@@ -6,8 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from linefollow import _kernels, trig
 from linefollow.config import ConfigError, PhysicsConfig
+from linefollow.engines.core import _kernels
+from linefollow.world import trig
 
 needs_numba = pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
 
@@ -82,7 +83,7 @@ def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_cit
     analytic renderer (the compiled analytic family with libm's sines is left out: its first
     compilation takes half a minute; tests/test_backends.py compares the texture's)."""
     from linefollow.config import CameraConfig, SimConfig
-    from linefollow.sim import Simulator
+    from linefollow.engines.core.simulator import Simulator
 
     if backend == "numba" and not _kernels.AVAILABLE:
         pytest.skip("numba is not installed")
@@ -110,9 +111,10 @@ def test_the_portable_sines_drive_the_simulator_within_rounding_of_libm(race_cit
 def test_every_numpy_sine_of_the_step_is_the_chosen_one(monkeypatch, race_city, renderer):
     """The numpy path asks trig for every sine it takes, with the simulator's choice: the
     camera's cannot be told from the poses (its rounding seldom moves a pixel)."""
-    from linefollow import analytic, camera, robot
     from linefollow.config import CameraConfig, SimConfig
-    from linefollow.sim import Simulator
+    from linefollow.engines.core import analytic, robot
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.world import camera
 
     asked = []
 

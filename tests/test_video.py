@@ -7,7 +7,7 @@ import gymnasium as gym
 import pytest
 
 import linefollow  # noqa: F401
-from linefollow.cli import main
+from linefollow.cli.app import main
 
 
 def _decode(path):

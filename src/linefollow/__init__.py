@@ -1,10 +1,55 @@
 """linefollow: a 3pi robot learns to follow a line by reinforcement learning.
 
-Data flows one way: ``track`` and ``robot`` -> ``camera`` -> ``perception`` -> agents, all over
-the batched simulator core in ``sim``. See README.md for the map of the package.
+Data flows one way: the world (``world``: track, camera, perception, modes) -> the engines that
+simulate it (``engines``) -> the Gymnasium env (``env``) -> driving and the learners
+(``driving``, ``learners``) -> tools, sweeps and the two edges (``cli``, ``ros``).
+docs/architecture.md has the map of the package.
+
+The public API, imported on first use (``import linefollow`` stays light)::
+
+    from linefollow import LineFollowEnv, load_track, load_policy, drive
 """
 
+from __future__ import annotations
+
 __version__ = "0.1.0"
+
+# name -> the module that defines it
+_API = {
+    "LineFollowEnv": "linefollow.env.gym_env",
+    "LineFollowVectorEnv": "linefollow.env.gym_env",
+    "Simulator": "linefollow.engines.core.simulator",
+    "Frame": "linefollow.engines.frame",
+    "SimConfig": "linefollow.config",
+    "CameraConfig": "linefollow.config",
+    "PhysicsConfig": "linefollow.config",
+    "RobotConfig": "linefollow.config",
+    "ActionConfig": "linefollow.config",
+    "RewardConfig": "linefollow.config",
+    "QLearningConfig": "linefollow.config",
+    "DQNConfig": "linefollow.config",
+    "CEMConfig": "linefollow.config",
+    "load_track": "linefollow.world.track",
+    "Track": "linefollow.world.track",
+    "Pose": "linefollow.world.track",
+    "load_policy": "linefollow.policies",
+    "drive": "linefollow.driving.drive",
+    "DriveReport": "linefollow.driving.drive",
+    "HandController": "linefollow.driving.hand",
+    "LinefollowError": "linefollow.common.errors",
+}
+__all__ = ["__version__", *_API]
+
+
+def __getattr__(name: str):
+    if name not in _API:
+        raise AttributeError(f"module 'linefollow' has no attribute {name!r}")
+    import sys
+
+    __import__(_API[name])
+    value = getattr(sys.modules[_API[name]], name)
+    globals()[name] = value
+    return value
 
 
 def _register() -> None:
@@ -14,14 +59,14 @@ def _register() -> None:
         from gymnasium.envs.registration import register, registry
     except ImportError:  # gymnasium is a dependency, but keep `import linefollow` working
         return
-    from .config import STEP_LIMIT
+    from linefollow.config import STEP_LIMIT
 
     if "linefollow/LineFollow-v0" not in registry:
         # The step limit is Gymnasium's (max_episode_steps, default config.STEP_LIMIT):
         # gym.make(..., max_episode_steps=M) then ends episodes at M, and make_vec hands M to
         # the vector env. An explicit max_steps=... still limits the env itself.
-        register(id="linefollow/LineFollow-v0", entry_point="linefollow.env:LineFollowEnv",
-                 vector_entry_point="linefollow.env:LineFollowVectorEnv",
+        register(id="linefollow/LineFollow-v0", entry_point="linefollow.env.gym_env:LineFollowEnv",
+                 vector_entry_point="linefollow.env.gym_env:LineFollowVectorEnv",
                  max_episode_steps=STEP_LIMIT, kwargs={"max_steps": None})
 
 

@@ -9,7 +9,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from .config import MAX_SEED
+from linefollow.config import MAX_SEED
 
 
 def int_in(lo: int, hi: int):

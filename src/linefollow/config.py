@@ -12,7 +12,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from .errors import LinefollowError
+from linefollow.common.errors import LinefollowError
 
 # The largest seed (numpy's and torch's generators take 64-bit seeds; torch's signed).
 MAX_SEED = 2**63 - 1
@@ -38,6 +38,18 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 class ConfigError(LinefollowError):
     """An option value out of its valid range."""
+
+
+# The names of the observation, action and reward modes: what a config may choose. Each is one
+# class in world/modes.py, whose tables implement exactly these (checked when it is imported).
+OBS_MODES = ("state", "row", "rows")
+ACTION_MODES = ("steer", "steer-speed", "wheels")
+REWARD_MODES = ("table", "progress")
+
+
+def _one_of(name: str, value: str, choices: tuple[str, ...]) -> None:
+    if value not in choices:
+        raise ConfigError(f"{name} = {value!r}: choose {', '.join(choices)}")
 
 
 class _Checked:
@@ -110,9 +122,7 @@ class ActionConfig(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from .modes import check_names
-
-        check_names(actions=self)
+        _one_of("actions", self.actions, ACTION_MODES)
 
 
 @dataclass(frozen=True)
@@ -130,9 +140,7 @@ class RewardConfig(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from .modes import check_names
-
-        check_names(reward=self)
+        _one_of("reward", self.reward, REWARD_MODES)
         self.table()
 
     def table(self):
@@ -336,10 +344,7 @@ class DQNConfig(_Checked):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        from .modes import OBS_MODES
-
-        if self.obs not in OBS_MODES:
-            raise ConfigError(f"obs = {self.obs!r}: choose {', '.join(OBS_MODES)}")
+        _one_of("obs", self.obs, OBS_MODES)
         if self.epsilon_schedule not in ("linear", "exp"):
             raise ConfigError(f"epsilon-schedule = {self.epsilon_schedule!r}: choose linear or exp")
         if self.batch_size > self.buffer_size:   # else no batch is ever drawn: nothing learned

@@ -13,7 +13,8 @@ import dataclasses
 import json
 from pathlib import Path
 
-from .config import (
+from linefollow.common.errors import LinefollowError
+from linefollow.config import (
     MAX_SEED,
     ActionConfig,
     CameraConfig,
@@ -21,7 +22,6 @@ from .config import (
     RewardConfig,
     SimConfig,
 )
-from .errors import LinefollowError
 
 # Bounds of options that are not config fields: robots in one simulator (memory grows with it), laps
 # of one drive, seeds in one --seeds list.
@@ -104,7 +104,9 @@ def add_track_options(parser, default: str | None = "race_city") -> None:
 
 
 def load_track_from(args, fallback: str = "race_city"):
-    from .track import load_track  # numpy and the drawings: only when a command runs
+    from linefollow.world.track import (
+        load_track,  # numpy and the drawings: only when a command runs
+    )
 
     return load_track(args.track or fallback, args.scale)
 

@@ -6,7 +6,7 @@ are the option destinations of ``linefollow train`` (``commands/train.py``).
 
 from __future__ import annotations
 
-from .errors import LinefollowError
+from linefollow.common.errors import LinefollowError
 
 # name -> (what it is, the options it sets)
 PRESETS: dict[str, tuple[str, dict]] = {

@@ -17,9 +17,12 @@ import sys
 import time
 from pathlib import Path
 
-from .. import argtypes
-from ..errors import LinefollowError
-from .params import AGENT_PARAMS, SIM_PARAMS  # the names' defaults; numbers typed there too
+from linefollow import argtypes
+from linefollow.common.errors import LinefollowError
+from linefollow.ros.params import (  # the names' defaults; numbers typed there too
+    AGENT_PARAMS,
+    SIM_PARAMS,
+)
 
 
 def _pose(text: str) -> tuple[float, float, float]:
@@ -33,8 +36,8 @@ def _pose(text: str) -> tuple[float, float, float]:
 
 
 def _add_ros_names(p, names: dict, numbers) -> None:
-    from ..config import PhysicsConfig
-    from .params import fields
+    from linefollow.config import PhysicsConfig
+    from linefollow.ros.params import fields
 
     g = p.add_argument_group("ROS names and conventions (also private parameters ~NAME)")
     helps = {
@@ -84,7 +87,7 @@ def _common(p) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from ..options import Parser
+    from linefollow.options import Parser
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
@@ -93,14 +96,14 @@ def add_parser(sub, name: str, help_text: str) -> None:
     _add_drive(rsub)
     _add_sim(rsub)
     _add_record(rsub)
-    from .launcher import add_launch_parser
+    from linefollow.ros.launcher import add_launch_parser
 
     add_launch_parser(rsub)
 
 
 def _add_learn(rsub) -> None:
-    from ..config import QLearningConfig
-    from ..options import add_config_options, add_sim_options
+    from linefollow.config import QLearningConfig
+    from linefollow.options import add_config_options, add_sim_options
 
     lp = rsub.add_parser("learn", help="learn a Q-table on the robot (or the simulator) over ROS",
                          description="Q-learning exactly as `linefollow train`, one step per "
@@ -122,7 +125,7 @@ def _add_learn(rsub) -> None:
 
 
 def _add_drive(rsub) -> None:
-    from ..options import add_sim_options
+    from linefollow.options import add_sim_options
 
     dp = rsub.add_parser("drive", help="drive greedily from a Q-table (or a model) over ROS")
     src = dp.add_mutually_exclusive_group(required=True)
@@ -134,7 +137,7 @@ def _add_drive(rsub) -> None:
 
 
 def _add_sim(rsub) -> None:
-    from ..options import add_sim_options, add_track_options
+    from linefollow.options import add_sim_options, add_track_options
 
     sp = rsub.add_parser("sim", help="the simulator as a ROS node in place of the Gazebo world")
     add_track_options(sp)
@@ -166,7 +169,7 @@ def _add_record(rsub) -> None:
 
 
 def _agent_options(p) -> None:
-    from ..options import add_track_options
+    from linefollow.options import add_track_options
 
     add_track_options(p)
     p.add_argument("--reset-pose", type=_pose, default=None, metavar="X,Y[,YAW]",
@@ -182,7 +185,7 @@ def _agent_options(p) -> None:
 
 
 def _numbers(which: str):
-    from .params import AgentNumbers, SimNumbers
+    from linefollow.ros.params import AgentNumbers, SimNumbers
 
     return AgentNumbers if which == "agent" else SimNumbers
 
@@ -198,8 +201,8 @@ def _ros_argv(args):
 
 
 def _convention(rospy, args, robot_cfg, scale: float):
-    from .convert import TwistConvention
-    from .rosutil import param
+    from linefollow.ros.convert import TwistConvention
+    from linefollow.ros.rosutil import param
 
     name = param(rospy, "twist", args.twist, "wheels")
     if name not in ("wheels", "diff-drive"):
@@ -208,9 +211,9 @@ def _convention(rospy, args, robot_cfg, scale: float):
 
 
 def _node_options(rospy, args, track, robot_cfg):
-    from .node import RESET_Z, NodeOptions
-    from .params import as_number, numbers
-    from .rosutil import param
+    from linefollow.ros.node import RESET_Z, NodeOptions
+    from linefollow.ros.params import as_number, numbers
+    from linefollow.ros.rosutil import param
 
     nums = numbers(_numbers("agent"), rospy, args)
     start = track.start_poses[0]
@@ -236,8 +239,8 @@ def _node_options(rospy, args, track, robot_cfg):
 
 def _markers(rospy, args, track):
     """The marker publisher when --markers (or ~markers) asks for it, else None."""
-    from .markers import MarkerPublisher
-    from .rosutil import frame_prefix, param
+    from linefollow.ros.markers import MarkerPublisher
+    from linefollow.ros.rosutil import frame_prefix, param
 
     if not param(rospy, "markers", args.markers, False):
         return None
@@ -247,11 +250,11 @@ def _markers(rospy, args, track):
 def _run_learn(args) -> int:
     _ros_argv(args)
     out = args.out or Path("runs") / f"ros-qlearning-seed{args.seed}"
-    from ..trainrun import TrainingRun
+    from linefollow.records.trainrun import TrainingRun
 
     # checked, staged and locked before any learning (rundir.py's policy); its config at the end
     run = TrainingRun(out, {}, tensorboard=False)
-    from .rosutil import exit_code, forget_private_params, init_node
+    from linefollow.ros.rosutil import exit_code, forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
     after: list = []   # what is done once the node is down
@@ -270,12 +273,12 @@ def _run_learn(args) -> int:
 
 def _learn(rospy, args, run, after: list) -> int:
     out = run.out
-    from ..actions import wheel_table
-    from ..agents.online import OnlineLearner
-    from ..config import QLearningConfig
-    from ..options import config_from_options, load_track_from, sim_config_from_options
-    from .node import AgentNode, LearnBrain
-    from .rosutil import exit_code
+    from linefollow.config import QLearningConfig
+    from linefollow.learners.online import OnlineLearner
+    from linefollow.options import config_from_options, load_track_from, sim_config_from_options
+    from linefollow.ros.node import AgentNode, LearnBrain
+    from linefollow.ros.rosutil import exit_code
+    from linefollow.world.actions import wheel_table
 
     cfg = config_from_options(args, QLearningConfig)
     sim_cfg = sim_config_from_options(args)
@@ -311,8 +314,8 @@ def _learn(rospy, args, run, after: list) -> int:
 def _save_learned(rospy, args, run, learner, node, track, cfgs, wall, interrupted):
     """The run folder of what was learned; None (and nothing written) when no step was taken,
     so a failed or interrupted start never replaces an earlier run with a zero table."""
-    from .. import __version__
-    from ..metrics import csv_text
+    from linefollow import __version__
+    from linefollow.records.metrics import csv_text
 
     if learner.total_steps == 0:
         return None
@@ -342,8 +345,8 @@ def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
     """TensorBoard events of a saved run, added to its folder. Only when asked and after the
     node is down: tensorboard's writer takes about 1 s per 1000 episodes (a pure-Python CRC per
     event), which a lock-step simulator would count as a stall."""
-    from ..metrics import TB_DIR, Metrics
-    from ..rundir import RunFolder
+    from linefollow.records.metrics import TB_DIR, Metrics
+    from linefollow.records.rundir import RunFolder
 
     with RunFolder(out, keep_others=True) as run:
         metrics = Metrics(run.path(TB_DIR), hparams)
@@ -353,36 +356,30 @@ def _write_tensorboard(out: Path, episodes: list, hparams: dict) -> None:
 
 
 def _drive_brain(args):
-    from ..options import trained_config, trained_sim_config
+    from linefollow.options import trained_config, trained_sim_config
 
     sim_cfg = trained_sim_config(args, trained_config(args.q_table or args.model))
     if args.q_table is not None:
-        from ..actions import wheel_table
-        from ..agents.qlearning import QTable
-        from .node import GreedyBrain
+        from linefollow.learners.qtable import QTable
+        from linefollow.ros.node import GreedyBrain
+        from linefollow.world.actions import wheel_table
 
         return GreedyBrain(QTable.load(args.q_table), wheel_table(sim_cfg.actions)), sim_cfg
-    from .node import PolicyBrain
+    from linefollow.policies import model_policy
+    from linefollow.ros.node import PolicyBrain
 
-    return PolicyBrain(load_dqn_policy(args.model, sim_cfg)), sim_cfg
-
-
-def load_dqn_policy(path: Path, sim_cfg):
-    """A model.pt's greedy policy (drive and replay), or one line saying how to install torch."""
-    from .. import dqn  # torch itself only when the model is read (dqn.load_model)
-
-    return dqn.load_policy(path, sim_cfg)
+    return PolicyBrain(model_policy(args.model, sim_cfg)), sim_cfg
 
 
 def _run_drive(args) -> int:
     _ros_argv(args)
-    from ..options import load_track_from
-    from .rosutil import exit_code, forget_private_params, import_rospy, init_node
+    from linefollow.options import load_track_from
+    from linefollow.ros.rosutil import exit_code, forget_private_params, import_rospy, init_node
 
     import_rospy()
     brain, sim_cfg = _drive_brain(args)
     track = load_track_from(args)
-    from .node import AgentNode
+    from linefollow.ros.node import AgentNode
 
     rospy = init_node(args.node_name or "linefollow_driver", use_sim_time=args.use_sim_time)
     interrupted = True   # until run() returns
@@ -404,10 +401,10 @@ def _run_drive(args) -> int:
 
 
 def _sim_options(rospy, args, sim_cfg):
-    from ..track import Pose
-    from .params import numbers
-    from .rosutil import frame_prefix, param
-    from .simnode import SimOptions
+    from linefollow.ros.params import numbers
+    from linefollow.ros.rosutil import frame_prefix, param
+    from linefollow.ros.simnode import SimOptions
+    from linefollow.world.track import Pose
 
     nums = numbers(_numbers("sim"), rospy, args)
     sim_time = bool(rospy.get_param("/use_sim_time", False))
@@ -428,13 +425,13 @@ def _sim_options(rospy, args, sim_cfg):
 
 def _run_sim(args) -> int:
     _ros_argv(args)
-    from ..options import load_track_from, sim_config_from_options
-    from .rosutil import exit_code, forget_private_params, init_node
+    from linefollow.options import load_track_from, sim_config_from_options
+    from linefollow.ros.rosutil import exit_code, forget_private_params, init_node
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
     rospy = init_node(args.node_name or "linefollow_sim", use_sim_time=args.use_sim_time)
-    from .simnode import SimNode
+    from linefollow.ros.simnode import SimNode
 
     interrupted = True
     try:
@@ -457,7 +454,7 @@ def _run_record(args) -> int:
 
     rosbag = shutil.which("rosbag")
     if rosbag is None:
-        from .rosutil import INSTALL_HINT
+        from linefollow.ros.rosutil import INSTALL_HINT
 
         raise LinefollowError(INSTALL_HINT + " (rosbag not found)")
     # relative names: rosbag resolves them in ROS_NAMESPACE, like the nodes do

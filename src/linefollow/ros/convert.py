@@ -16,8 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import perception
-from ..config import RobotConfig
+from linefollow.config import RobotConfig
+from linefollow.world import perception
 
 # encoding -> (channels, index of R, G, B in a pixel or None for grey)
 ENCODINGS = {

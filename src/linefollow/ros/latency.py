@@ -25,12 +25,12 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import LinefollowError
+from linefollow.common.errors import LinefollowError
 
 
 def synthetic_images(width: int = 50) -> list[np.ndarray]:
     """(1, W) grey rows, one per line state 0-7: road 74 with a 6-pixel black line (none for 7)."""
-    from ..perception import line_state
+    from linefollow.world.perception import line_state
 
     rows = []
     for state in range(8):
@@ -53,7 +53,7 @@ def synthetic_images(width: int = 50) -> list[np.ndarray]:
 
 def distinct_table():
     """A Q-table whose greedy action is s in state s (0-6): every state gives its own Twist."""
-    from ..agents.qlearning import QTable
+    from linefollow.learners.qtable import QTable
 
     q = -np.ones((8, 7))
     for s in range(7):
@@ -64,7 +64,7 @@ def distinct_table():
 def run(frames: int = 600, rate_hz: float = 60.0, encoding: str = "rgb8", width: int = 50,
         timeout: float = 120.0) -> dict:
     """Median and 99th percentile [ms] of image -> Twist at ``rate_hz``; see the module doc."""
-    from .harness import RosMaster, ros_available
+    from linefollow.ros.harness import RosMaster, ros_available
 
     why = ros_available()
     if why:
@@ -116,8 +116,8 @@ def _measure(m, frames, rate_hz, encoding, width, timeout) -> dict:
 
 
 def _expected_ok(state: int, twist) -> bool:
-    from ..actions import wheel_table
-    from ..config import ActionConfig
+    from linefollow.config import ActionConfig
+    from linefollow.world.actions import wheel_table
 
     a = int(distinct_table().greedy(np.array([state]))[0])
     w = wheel_table(ActionConfig())[a]
@@ -131,7 +131,7 @@ def _load_frames(args) -> list[tuple[str, np.ndarray]]:
     if args.synthetic:
         rows = synthetic_images(args.width)
         return [(f"synthetic-{i % 8}", rows[i % 8]) for i in range(args.frames)]
-    from ..imageio import read_image
+    from linefollow.common.imageio import read_image
 
     files = sorted(p for p in Path(args.dir).iterdir() if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
     files = files[::max(1, args.stride)]
@@ -260,7 +260,7 @@ class _Feeder:
 
     def feed(self, frames: list, seq: int) -> tuple[list, int]:
         """Each frame at the rate asked for: (its record, malformed images answered)."""
-        from ..perception import line_state
+        from linefollow.world.perception import line_state
 
         args = self.args
         period = 1.0 / args.rate if args.rate > 0 else 0.0
@@ -293,7 +293,7 @@ class _Feeder:
 
 def feed_main(argv=None) -> int:
     args = _feed_parser().parse_args(argv)
-    from .rosutil import init_node
+    from linefollow.ros.rosutil import init_node
 
     frames = _load_frames(args)
     rospy = init_node("linefollow_feeder", anonymous=True)

@@ -18,7 +18,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from ..errors import LinefollowError
+from linefollow.common.errors import LinefollowError
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 LAUNCH_FILES = ("learn", "drive")
@@ -78,7 +78,7 @@ def run(args) -> int:
                               "NAME:=VALUE)")
     roslaunch = shutil.which("roslaunch")
     if roslaunch is None:
-        from .rosutil import INSTALL_HINT
+        from linefollow.ros.rosutil import INSTALL_HINT
 
         raise LinefollowError(INSTALL_HINT + " (roslaunch not found)")
     env = launch_env()

@@ -36,8 +36,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..perception import LOST
-from .convert import (
+from linefollow.ros.convert import (
     MalformedImage,
     MalformedJointState,
     TwistConvention,
@@ -47,7 +46,8 @@ from .convert import (
     wheel_velocities,
     yaw_to_quaternion,
 )
-from .params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers
+from linefollow.ros.params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers
+from linefollow.world.perception import LOST
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
 
@@ -119,7 +119,7 @@ class PolicyBrain:
         self.policy = policy
 
     def decide(self, state: int, row: np.ndarray, encoders=None):
-        from ..sim import Frame
+        from linefollow.engines.frame import Frame
 
         grey = row_grey(row)
         frame = Frame(grey[None, None, :], np.array([state]), np.zeros(1),
@@ -226,7 +226,7 @@ class AgentNode:
 
     def _connect_service(self, required: bool) -> None:
         rospy, o = self.rospy, self.opts
-        from ..ros.gazebo_msgs.srv import SetModelState
+        from linefollow.ros.gazebo_msgs.srv import SetModelState
 
         try:
             rospy.wait_for_service(o.set_model_state, timeout=o.service_timeout)
@@ -234,7 +234,7 @@ class AgentNode:
             msg = (f"service {o.set_model_state} is not available after {o.service_timeout:g} s "
                    "(start the simulator, or use --reset none on a real robot)")
             if required:
-                from ..errors import LinefollowError
+                from linefollow.common.errors import LinefollowError
 
                 raise LinefollowError(msg) from None
             rospy.logwarn(msg)
@@ -375,7 +375,7 @@ class AgentNode:
             return
         from geometry_msgs.msg import Pose, Twist
 
-        from ..ros.gazebo_msgs.msg import ModelState
+        from linefollow.ros.gazebo_msgs.msg import ModelState
 
         x, y, yaw = o.reset_pose
         pose = Pose()
@@ -454,7 +454,7 @@ class AgentNode:
 
     def spin(self) -> bool:
         """Until learning is done or shutdown; runs the watchdog. True when interrupted (Ctrl-C)."""
-        from .master import MasterWatch
+        from linefollow.ros.master import MasterWatch
 
         rospy = self.rospy
         watch = MasterWatch(rospy)

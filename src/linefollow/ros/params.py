@@ -11,7 +11,7 @@ import dataclasses
 import math
 from dataclasses import dataclass
 
-from ..config import ConfigError, PhysicsConfig, _Checked, _f
+from linefollow.config import ConfigError, PhysicsConfig, _Checked, _f
 
 # option -> default (the original's names, relative so that namespaces work), each also read as
 # the private ROS parameter ~name. The command line (cli.py) and the nodes' options
@@ -96,7 +96,7 @@ def as_number(name: str, value, typ):
 def numbers(cls, rospy, args):
     """An instance of ``cls`` from the options given, else the private parameters, else the
     defaults; every value checked."""
-    from .rosutil import param
+    from linefollow.ros.rosutil import param
 
     vals = {}
     for f in fields(cls):

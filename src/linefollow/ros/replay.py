@@ -18,10 +18,10 @@ import json
 import sys
 from pathlib import Path
 
-from ..agents.hand import DEFAULT_SPEEDS
-from ..argtypes import float_in, int_in
-from ..errors import LinefollowError
-from ..extras import install_hint
+from linefollow.argtypes import float_in, int_in
+from linefollow.common.errors import LinefollowError
+from linefollow.common.extras import install_hint
+from linefollow.driving.hand import DEFAULT_SPEEDS
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
@@ -50,11 +50,11 @@ def add_parser(sub, name: str, help_text: str) -> None:
 def _policy(args):
     import numpy as np
 
-    from ..actions import wheel_table
-    from ..config import ActionConfig
+    from linefollow.config import ActionConfig
+    from linefollow.world.actions import wheel_table
 
     if args.q_table is not None:
-        from ..agents.qlearning import QTable
+        from linefollow.learners.qtable import QTable
 
         table = QTable.load(args.q_table)
         wheels = wheel_table(ActionConfig(speed=args.speed) if args.speed else ActionConfig())
@@ -66,8 +66,8 @@ def _policy(args):
     if args.model is not None:
         return _model_policy(args)
     if args.policy == "hand":
-        from ..agents.hand import HandController, HandSpeeds
-        from .convert import row_grey
+        from linefollow.driving.hand import HandController, HandSpeeds
+        from linefollow.ros.convert import row_grey
 
         ctl = HandController(HandSpeeds.parse(args.hand_speeds))
 
@@ -81,11 +81,11 @@ def _model_policy(args):
     """A DQN's wheels for one frame, the way ``ros drive --model`` drives it."""
     import numpy as np
 
-    from ..options import trained_config, trained_sim_config
-    from .cli import load_dqn_policy
-    from .node import PolicyBrain
+    from linefollow.options import trained_config, trained_sim_config
+    from linefollow.policies import model_policy
+    from linefollow.ros.node import PolicyBrain
 
-    brain = PolicyBrain(load_dqn_policy(args.model,
+    brain = PolicyBrain(model_policy(args.model,
                                         trained_sim_config(args, trained_config(args.model))))
 
     def act(state, row):
@@ -161,7 +161,7 @@ def _frame_period(times: list[float]) -> float:
     """The median interval between frames; the camera's configured rate for fewer than 2."""
     import numpy as np
 
-    from ..config import CameraConfig
+    from linefollow.config import CameraConfig
 
     if len(times) < 2:
         return 1.0 / CameraConfig().rate
@@ -169,9 +169,9 @@ def _frame_period(times: list[float]) -> float:
 
 
 def run(args) -> int:
-    from ..actions import ACTION_NAMES
-    from ..perception import STATE_NAMES
-    from .convert import MalformedImage, image_row, row_state
+    from linefollow.ros.convert import MalformedImage, image_row, row_state
+    from linefollow.world.actions import ACTION_NAMES
+    from linefollow.world.perception import STATE_NAMES
 
     act = _policy(args)
     frames, cmds = [], []

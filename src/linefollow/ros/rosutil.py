@@ -6,8 +6,8 @@ import os
 import signal
 import warnings
 
-from ..errors import LinefollowError
-from ..extras import ROS_HINT
+from linefollow.common.errors import LinefollowError
+from linefollow.common.extras import ROS_HINT
 
 INSTALL_HINT = "ROS 1 (rospy) is not installed or not visible to this Python. " + ROS_HINT
 

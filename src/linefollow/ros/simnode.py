@@ -38,12 +38,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .. import robot
-from ..camera import to_rgb
-from ..sim import Simulator
-from ..track import Pose, Track
-from .convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
-from .params import SIM_PARAMS, WHEEL_JOINTS, SimNumbers
+from linefollow.engines.core import robot
+from linefollow.engines.core.simulator import Simulator
+from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
+from linefollow.ros.params import SIM_PARAMS, WHEEL_JOINTS, SimNumbers
+from linefollow.world.camera import to_rgb
+from linefollow.world.track import Pose, Track
 
 _NAMES, _NUMBERS = SIM_PARAMS, SimNumbers()   # the defaults, declared once in params.py
 
@@ -78,7 +78,7 @@ class SimNode:
         from sensor_msgs.msg import Image, JointState
         from std_srvs.srv import Empty, EmptyResponse
 
-        from .gazebo_msgs.srv import SetModelState
+        from linefollow.ros.gazebo_msgs.srv import SetModelState
 
         if opts.encoding not in ("rgb8", "mono8"):
             raise ValueError("encoding must be rgb8 or mono8")
@@ -108,7 +108,7 @@ class SimNode:
         self.odom_pub = rospy.Publisher(opts.odom_topic, Odometry, queue_size=None, tcp_nodelay=True)
         self.joint_pub = rospy.Publisher(opts.joint_states_topic, JointState, queue_size=None,
                                          tcp_nodelay=True)
-        from .tfmsgs import TfPublisher
+        from linefollow.ros.tfmsgs import TfPublisher
 
         self.tf = TfPublisher(rospy, sim_cfg.camera, opts.frame_prefix + opts.world_frame,
                               opts.frame_prefix + opts.base_frame,
@@ -133,7 +133,7 @@ class SimNode:
             self.counts["resets"] += 1
 
     def _on_set_model_state(self, req):
-        from .gazebo_msgs.srv import SetModelStateResponse
+        from linefollow.ros.gazebo_msgs.srv import SetModelStateResponse
 
         ms = req.model_state
         if ms.model_name != self.opts.model_name:
@@ -205,7 +205,7 @@ class SimNode:
         pace = (1.0 / o.real_time_factor) if (o.sim_time and o.real_time_factor > 0) else \
             (0.0 if o.sim_time else 1.0)
         wall0 = time.monotonic()
-        from .master import MasterWatch
+        from linefollow.ros.master import MasterWatch
 
         watch = MasterWatch(rospy)
         rospy.loginfo(f"linefollow sim: {self.sim.track.name}, {1 / dt:g} frames/s of "

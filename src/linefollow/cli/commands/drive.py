@@ -1,0 +1,104 @@
+"""``linefollow drive``: drive the track with a learned or hand-written policy, and report."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from linefollow import argtypes
+from linefollow.config import MAX_DRIVE_TIME_S
+from linefollow.driving.hand import DEFAULT_SPEEDS
+from linefollow.options import (
+    MAX_LAPS,
+    add_sim_options,
+    add_track_options,
+    load_track_from,
+    trained_config,
+    trained_sim_config,
+)
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    p = sub.add_parser(name, help=help_text)
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--q-table", type=Path, metavar="FILE", help="a q_table.npy from train")
+    src.add_argument("--model", type=Path, metavar="FILE",
+                     help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
+                          "DQN; SB3 zips hold pickles: load only your own)")
+    src.add_argument("--policy", choices=["hand"], help="a built-in controller")
+    p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
+                   help="hand controller wheel speeds biggest..smallest in rad/s "
+                        "(default: the fastest recorded set)")
+    add_track_options(p, default=None)
+    p.add_argument("--laps", type=argtypes.int_in(1, MAX_LAPS), default=3,
+                   help="laps to drive (default: 3)")
+    p.add_argument("--max-time", type=argtypes.float_in(0.0, MAX_DRIVE_TIME_S, lo_open=True),
+                   default=None, metavar="S",
+                   help="simulated seconds allowed (default: each lap at half the base speed)")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="also write drive.json and trajectory.csv into this folder")
+    p.add_argument("--video", type=Path, default=None, metavar="FILE",
+                   help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
+                        "the video extra; .gif), one frame per camera frame")
+    add_sim_options(p)
+    p.set_defaults(run=run)
+
+
+def _policy(args, trained: dict, sim_cfg):
+    """The policy the options name: a Q-table, a model or the hand controller."""
+    from linefollow.driving.drive import HandPolicy
+    from linefollow.driving.hand import HandController, HandSpeeds
+    from linefollow.policies import model_policy, table_policy
+
+    if args.q_table is not None:
+        return table_policy(args.q_table, trained, sim_cfg)
+    if args.model is not None:
+        return model_policy(args.model, sim_cfg)
+    return HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
+
+
+def run(args) -> int:
+    from linefollow.driving.drive import drive
+
+    if args.video is not None:
+        from linefollow.tools.video import check_target
+
+        check_target(args.video)           # before driving: a bad name costs nothing
+    trained = trained_config(args.q_table or args.model)
+    sim_cfg = trained_sim_config(args, trained)
+    if args.track is None and trained.get("track"):
+        args.track, args.scale = trained["track"], args.scale or trained.get("scale")
+    track = load_track_from(args)
+    policy = _policy(args, trained, sim_cfg)
+    traj: list = []
+    rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
+                trajectory=traj)
+    if args.out is not None:
+        _write_drive(args.out, rep, traj, track, policy, sim_cfg)
+    if args.video is not None:
+        from linefollow.tools.video import drive_video
+
+        n = drive_video(args.video, track, sim_cfg, traj, f"{policy.name} on {track.name}")
+        print(f"wrote {args.video}: {n} frames at {sim_cfg.camera.rate:g} frames/s",
+              file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        print(json.dumps(rep.to_dict(), indent=2))
+    else:
+        print(rep.summary())
+    return 0 if rep.laps_completed >= args.laps else 1
+
+
+def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
+    """drive.json, trajectory.csv and drive_config.json, added to the folder ``out``."""
+    from linefollow.records.rundir import RunFolder
+
+    with RunFolder(out, keep_others=True) as run:
+        run.write_json("drive.json", rep.to_dict())
+        lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
+                                       for t, x, y, yaw, s in traj]
+        run.write_text("trajectory.csv", "\n".join(lines) + "\n")
+        run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
+                                             "sim": dataclasses.asdict(sim_cfg)})

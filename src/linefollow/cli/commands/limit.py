@@ -1,0 +1,55 @@
+"""``linefollow limit``: the track's minimum lap time (``driving.limit``), printed, and with
+``--out`` written as limit.json and the speed profile limit.png."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from linefollow.driving import limit
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    from linefollow.config import PhysicsConfig
+    from linefollow.options import add_config_options, add_track_options
+
+    p = sub.add_parser(name, help=help_text, description=limit.__doc__.split("\n\n")[0])
+    add_track_options(p)
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="write limit.json and limit.png (the speed profile) here")
+    p.add_argument("--ideal", action="store_true",
+                   help="every PhysicsConfig effect off (no slip, friction or torque limit)")
+    add_config_options(p, PhysicsConfig)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from linefollow.options import load_track_from, sim_config_from_options
+
+    sim_cfg = sim_config_from_options(args)
+    track = load_track_from(args)
+    prof = limit.profile(track, sim_cfg)
+    info = limit.summary(track, sim_cfg, prof)
+    if args.json:
+        print(json.dumps(info, indent=2))
+    else:
+        circle = ", friction circle" if info["friction_circle"] else ""
+        print(f"{track.name}: {info['length_m']:.2f} m, limit {info['limit_lap_s']:.2f} s per lap "
+              f"at {info['max_wheel_speed']:g} rad/s{circle} (top speed "
+              f"{info['top_speed_m_per_s']:.3f} m/s, mean {info['mean_speed_m_per_s']:.3f} m/s, "
+              f"slowest {info['min_speed_m_per_s']:.3f} m/s)")
+    if args.out is not None:
+        from linefollow.records.rundir import RunFolder
+
+        with RunFolder(args.out, keep_others=True) as run_dir:
+            every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
+            run_dir.write_json("limit.json", {**info, "profile": {
+                "s_m": [round(float(x), 3) for x in prof.s[::every]],
+                "v_m_per_s": [round(float(x), 4) for x in prof.v[::every]]}})
+            from linefollow.tools.plotting import limit_chart
+
+            limit_chart(prof, info, run_dir.path("limit.png"))
+        if not args.json:
+            print(f"wrote {args.out}/limit.json, limit.png")
+    return 0

@@ -1,0 +1,32 @@
+"""``linefollow tracks``: list the built-in tracks, or draw one as a PNG map."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from linefollow.options import add_track_options, load_track_from
+
+
+def add_parser(sub, name: str, help_text: str) -> None:
+    p = sub.add_parser(name, help=help_text)
+    p.add_argument("--png", type=Path, default=None, metavar="FILE",
+                   help="draw --track as a map to this PNG: axes in metres, the line, its "
+                        "direction, the start pose (needs the plot extra)")
+    add_track_options(p)
+    p.set_defaults(run=run)
+
+
+def run(args) -> int:
+    from linefollow.world.track import BUILTIN, load_track, track_names
+
+    if args.png is not None:
+        from linefollow.tools.plotting import plot_track
+
+        track = load_track_from(args)
+        plot_track(track, args.png)
+        print(f"wrote {args.png} ({track.describe()})")
+        return 0
+    for name in BUILTIN:
+        print(load_track(name).describe())
+    print("also: " + ", ".join(track_names()[len(BUILTIN):]))
+    return 0

@@ -1,0 +1,400 @@
+"""Stable-Baselines3 on the batched core: a ``VecEnv`` adapter, a row features extractor, and
+driving a saved SB3 model (the ``sb3`` extra).
+
+``make_vec`` gives SB3 the native vector env (``env.LineFollowVectorEnv``: N robots in one
+simulator) as an SB3 ``VecEnv``, so ``PPO("MlpPolicy", linefollow.learners.sb3.make_vec(num_envs=16))``
+learns without DummyVecEnv's one-env-at-a-time loop. SB3's conventions hold: a finished
+sub-env is reset in the same step, its last observation is ``info["terminal_observation"]``,
+``info["TimeLimit.truncated"]`` marks a step-limit end; ``BatchMonitor`` (SB3's ``VecMonitor``
+on arrays) adds ``info["episode"]`` (SB3's ``rollout/ep_rew_mean``). ``make_vec`` also sets
+torch to one thread (``threads=``): on a small MLP more threads only wait for each other, and
+on a busy machine they cost many times over.
+
+Camera rows for a CNN: ``RowsExtractor`` is a features extractor that reads the ``obs="rows"``
+observation as k grey rows (k channels of a 1-D image 50 pixels wide) through two 1-D
+convolutions; ``policy_kwargs=rows_policy_kwargs(k)`` plugs it into ``"MlpPolicy"``.
+
+Loading a ``.zip``: SB3 zips hold pickles. ``load_model`` replaces every pickled entry it can by
+a known object (``custom_objects``: spaces, schedules, buffers, the policy class from a short
+list), so none of them is unpickled; the weights are read by SB3 with ``weights_only``. One
+entry stays a pickle when a model was made with a custom network (``policy_kwargs`` with a
+class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import time
+import zipfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from linefollow.common.errors import LinefollowError
+from linefollow.common.extras import install_hint
+
+try:
+    import torch
+    from gymnasium import spaces
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+except ImportError as _exc:   # one line from the CLI; a clear ImportError for `import linefollow.learners.sb3`
+    raise LinefollowError("Stable-Baselines3 support needs torch and stable-baselines3: "
+                          "pip install torch, then " + install_hint("sb3")) from _exc
+
+from linefollow.env.gym_env import LineFollowVectorEnv
+from linefollow.learners.dqn import DQNPolicy
+
+
+def _pick(obs, i: int):
+    """Robot i's observation (a Dict observation, when speed is learned, is a dict of arrays)."""
+    return {k: v[i].copy() for k, v in obs.items()} if isinstance(obs, dict) else obs[i].copy()
+
+
+def _merge(obs, new, mask: np.ndarray):
+    """``obs`` with the masked robots' entries from ``new``."""
+    if isinstance(obs, dict):
+        return {k: np.where(mask.reshape(-1, *[1] * (v.ndim - 1)), new[k], v) for k, v in obs.items()}
+    obs[mask] = new[mask]
+    return obs
+
+
+class _ReadOnlyInfo(dict):
+    """A dict that refuses changes: the one info shared by every robot whose episode goes on
+    (``copy()`` gives a plain dict to change)."""
+
+    def _refuse(self, *args, **kwargs):
+        raise TypeError("this info is shared by every running robot and read-only: copy() it")
+
+    __setitem__ = __delitem__ = update = setdefault = pop = popitem = clear = _refuse
+    __ior__ = _refuse
+
+    def __reduce__(self):     # copy, deepcopy and pickle give a plain dict
+        return dict, (dict(self),)
+
+
+_GOING_ON = _ReadOnlyInfo({"TimeLimit.truncated": False})
+
+
+class LineFollowVecEnv(VecEnv):
+    """SB3's ``VecEnv`` over ``LineFollowVectorEnv`` (autoreset in the same step, SB3 style).
+    ``infos[i]`` holds ``TimeLimit.truncated`` every step and, when robot i's episode ended,
+    its last ``progress``, ``laps``, ``cross_track`` and ``terminal_observation``; every
+    robot's values of the last step are the native env's arrays in ``step_info``."""
+
+    def __init__(self, envs: LineFollowVectorEnv, threads: int | None = None):
+        self.envs = envs          # before VecEnv.__init__, which asks get_attr("render_mode")
+        self.threads = threads
+        self.step_info: dict[str, np.ndarray] = {}
+        super().__init__(envs.num_envs, envs.single_observation_space, envs.single_action_space)
+        space = envs.single_action_space
+        self._discrete = isinstance(space, spaces.Discrete)
+        self._action_shape = () if self._discrete else space.shape
+        self._actions = np.zeros((envs.num_envs, *self._action_shape),
+                                 dtype=np.int64 if self._discrete else np.float32)
+
+    def reset(self):
+        seeds = self._seeds if any(s is not None for s in self._seeds) else None
+        options = self._options[0] if self._options[0] else None
+        obs, info = self.envs.reset(seed=seeds, options=options)
+        self.reset_infos = self._infos(info)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions, dtype=self._actions.dtype).reshape(
+            self.num_envs, *self._action_shape)   # Discrete: (N,); Box (wheels): (N, 2)
+
+    def step_wait(self):
+        obs, reward, terminated, truncated, info = self.envs.step(self._actions)
+        if self.threads is not None and torch.get_num_threads() != self.threads:
+            # numba's parallel step (OpenMP, the same runtime as torch's) resets the thread
+            # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
+            torch.set_num_threads(self.threads)
+        done = terminated | truncated
+        self.step_info = info
+        # SB3 reads TimeLimit.truncated every step (DummyVecEnv sets it for every env) and the
+        # rest only at an episode's end: per-step dicts of every key made the bench's PPO round
+        # 14 % slower (0.306 s against 0.268 s, docs/toolchain.md); a robot whose episode goes
+        # on gets the one read-only dict that says so
+        infos: list[dict[str, Any]] = [_GOING_ON] * self.num_envs
+        if done.any():
+            time_limit = truncated & ~terminated
+            for i in np.flatnonzero(done).tolist():
+                infos[i] = {"TimeLimit.truncated": bool(time_limit[i]),
+                            "progress": float(info["progress"][i]), "laps": int(info["laps"][i]),
+                            "cross_track": float(info["cross_track"][i]),
+                            "terminal_observation": _pick(obs, i)}
+            self.envs.restart(done)
+            obs = _merge(obs, self.envs._fleet.observations(), done)
+        return obs, reward.astype(np.float32), done, infos
+
+    @staticmethod
+    def _infos(info: dict) -> list[dict[str, Any]]:
+        """One dict per robot (SB3's layout) of the native info's keys (``env._Fleet.infos``)."""
+        cols = (info["progress"].tolist(), info["laps"].tolist(), info["cross_track"].tolist())
+        return [{"progress": p, "laps": n, "cross_track": c} for p, n, c in zip(*cols)]
+
+    def close(self) -> None:
+        self.envs.close()
+
+    def get_images(self):
+        return list(self.envs.render() or [])
+
+    # the attribute calls of VecEnv, answered by the one underlying env
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        value = getattr(self.envs, attr_name)
+        return [value for _ in self._get_indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        setattr(self.envs, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        result = getattr(self.envs, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+class BatchMonitor(VecMonitor):
+    """SB3's ``VecMonitor`` with its per-step work on arrays: the same ``info["episode"]``
+    (``r``, ``l``, ``t``), the same copies, its log file, but a Python loop only over the robots
+    that finished (VecMonitor visits all N robots every step)."""
+
+    def step_wait(self):
+        obs, rewards, dones, infos = self.venv.step_wait()
+        self.episode_returns += rewards
+        self.episode_lengths += 1
+        done = np.flatnonzero(dones)
+        if not len(done):
+            return obs, rewards, dones, infos
+        new_infos = list(infos)
+        t = round(time.time() - self.t_start, 6)
+        for i in done.tolist():
+            info = infos[i].copy()
+            episode = {"r": self.episode_returns[i], "l": self.episode_lengths[i], "t": t}
+            for key in self.info_keywords:
+                episode[key] = info[key]
+            info["episode"] = episode
+            if self.results_writer:
+                self.results_writer.write_row(episode)
+            new_infos[i] = info
+        self.episode_count += len(done)
+        self.episode_returns[done] = 0
+        self.episode_lengths[done] = 0
+        return obs, rewards, dones, new_infos
+
+
+def make_vec(num_envs: int = 8, monitor: bool = True, threads: int | None = 1,
+             **env_kwargs) -> VecEnv:
+    """An SB3 ``VecEnv`` of ``num_envs`` robots on the batched core (``BatchMonitor``, a
+    ``VecMonitor``, around it unless ``monitor=False``); ``env_kwargs`` are ``LineFollowEnv``'s
+    (track, obs, k, ...).
+    ``threads``: torch's CPU threads (default 1; None leaves torch's setting alone)."""
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    envs = LineFollowVectorEnv(num_envs, **env_kwargs)
+    if threads is not None:
+        # numba's parallel step and torch share one OpenMP runtime: switching its thread count
+        # between them each step made the threaded step 30 x slower than the plain loop here
+        envs.sim._threads_ok = False
+    venv: VecEnv = LineFollowVecEnv(envs, None if threads is None else int(threads))
+    return BatchMonitor(venv) if monitor else venv
+
+
+# -- camera rows into a CNN ------------------------------------------------------------------
+
+
+class RowsExtractor(BaseFeaturesExtractor):
+    """``obs="rows"`` (k x W x RGB bytes) -> k grey rows -> two 1-D convolutions -> features."""
+
+    def __init__(self, observation_space: spaces.Box, k: int = 4, features_dim: int = 64):
+        super().__init__(observation_space, features_dim)
+        n = int(np.prod(observation_space.shape))
+        if n % (3 * k):
+            raise ValueError(f"an observation of {n} bytes is not {k} RGB rows")
+        self.k, self.width = k, n // (3 * k)
+        nn = torch.nn
+        self.cnn = nn.Sequential(nn.Conv1d(k, 16, 5, stride=2), nn.ReLU(),
+                                 nn.Conv1d(16, 32, 3, stride=2), nn.ReLU(), nn.Flatten())
+        with torch.no_grad():
+            flat = self.cnn(torch.zeros(1, k, self.width)).shape[1]
+        self.linear = nn.Sequential(nn.Linear(flat, features_dim), nn.ReLU())
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        grey = obs.reshape(obs.shape[0], self.k, self.width, 3)[..., 0] / 255.0
+        return self.linear(self.cnn(grey))
+
+
+def rows_policy_kwargs(k: int = 4, features_dim: int = 64) -> dict:
+    """``policy_kwargs`` for ``PPO("MlpPolicy", ..., policy_kwargs=...)`` on ``obs="rows"``."""
+    return {"features_extractor_class": RowsExtractor,
+            "features_extractor_kwargs": {"k": k, "features_dim": features_dim}}
+
+
+# -- driving a saved model -------------------------------------------------------------------
+
+
+def _policy_classes() -> dict:
+    from stable_baselines3.common.policies import ActorCriticPolicy
+    from stable_baselines3.dqn.policies import DQNPolicy as SB3DQNPolicy
+
+    return {"ActorCriticPolicy": ActorCriticPolicy, "DQNPolicy": SB3DQNPolicy}
+
+
+def _read_data(path: Path) -> dict:
+    if not path.is_file():
+        raise LinefollowError(f"{path}: no such model file")
+    if not zipfile.is_zipfile(path):
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 .zip")
+    try:
+        with zipfile.ZipFile(path) as z:
+            data = json.loads(z.read("data"))
+    except (KeyError, ValueError, zipfile.BadZipFile, OSError):
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model (no readable data)") from None
+    if not isinstance(data, dict) or "policy_class" not in data:
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model")
+    return data
+
+
+def _space(desc: Any, path: Path):
+    kind = str(desc.get(":type:", "")) if isinstance(desc, dict) else ""
+    if "Discrete" in kind:
+        return spaces.Discrete(int(desc["n"]))
+    if "Box" in kind and desc.get("dtype") == "uint8" and len(desc.get("_shape", [])) == 1:
+        return spaces.Box(0, 255, (int(desc["_shape"][0]),), np.uint8)
+    raise LinefollowError(f"{path}: its observations are not linefollow's ({kind or 'unknown'})")
+
+
+def _custom_objects(data: dict, path: Path) -> tuple[type, dict]:
+    """(algorithm class, custom_objects) with a safe object for every pickled entry we know."""
+    from stable_baselines3 import A2C, DQN, PPO
+    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+
+    init = str(data["policy_class"].get("__init__", "")) if isinstance(data["policy_class"], dict) else ""
+    name = init.split("<function ", 1)[-1].split(".", 1)[0]
+    classes = _policy_classes()
+    if name not in classes:
+        raise LinefollowError(f"{path}: policy {name or '?'} is not one linefollow drives "
+                              f"({', '.join(classes)})")
+    algo = DQN if name == "DQNPolicy" else PPO if "clip_range" in data else A2C
+    custom: dict[str, Any] = {"policy_class": classes[name],
+                              "observation_space": _space(data.get("observation_space"), path),
+                              "action_space": spaces.Discrete(7)}
+    for key, value in data.items():
+        if key in custom or key == "policy_kwargs" or not isinstance(value, dict) \
+                or ":serialized:" not in value:
+            continue
+        custom[key] = (TrainFreq(1, TrainFrequencyUnit.STEP) if key == "train_freq"
+                       else (lambda _: 0.0) if "Schedule" in value.get(":type:", "")
+                       or "function" in value.get(":type:", "") else None)
+    return algo, custom
+
+
+def load_model(path: str | Path):
+    """A saved SB3 model (PPO, A2C or DQN on this env), on the CPU, with one torch thread."""
+    path = Path(path)
+    data = _read_data(path)
+    algo, custom = _custom_objects(data, path)
+    torch.set_num_threads(1)
+    try:
+        return algo.load(str(path), device="cpu", custom_objects=custom)
+    except Exception as exc:  # a corrupt or foreign zip: SB3 raises many kinds
+        raise LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: "
+                              f"{str(exc).splitlines()[0][:120] if str(exc) else ''})") from None
+
+
+class SB3Policy(DQNPolicy):
+    """Greedy driving from an SB3 model: the env's observation built from each frame."""
+
+    def __init__(self, model, sim_cfg, name: str):
+        space = model.observation_space
+        width = sim_cfg.camera.width
+        if isinstance(space, spaces.Discrete):
+            obs, k = "state", 1
+        else:
+            k, rest = divmod(int(space.shape[0]), 3 * width)
+            if rest or k < 1:
+                raise LinefollowError(f"the model's observations ({space.shape[0]} bytes) are not "
+                                      f"rows of this {width}-pixel camera")
+            obs = "row" if k == 1 else "rows"
+        super().__init__(model.policy, obs, k, sim_cfg, name=name)
+        self.model = model
+
+    def actions(self, frame) -> np.ndarray:
+        x = frame.state if self.obs_mode == "state" else np.repeat(self.inputs(frame), 3, axis=1)
+        action, _ = self.model.predict(x, deterministic=True)
+        return np.asarray(action, dtype=np.int64).reshape(-1)
+
+
+def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
+    """The greedy policy of a saved SB3 model, for ``drive --model X.zip`` and ``compare``."""
+    from linefollow.config import SimConfig
+
+    model = load_model(path)
+    return SB3Policy(model, sim_cfg or SimConfig(), name=f"sb3-{type(model).__name__.lower()}")
+
+
+# -- benchmark ---------------------------------------------------------------------------------
+
+# One PPO for both rows, set up as for many parallel envs (docs/toolchain.md has the measures):
+# a big rollout (N x 32 steps), four minibatches, 2 epochs, so few gradient steps per sample and
+# hence a learning rate above SB3's 3e-4 (with it, 2 M steps left every action probability at
+# 0.14-0.17, near uniform); and for obs="state", a one-hot of 8 line states, no hidden layers:
+# a linear layer on a one-hot is a table of logits (and of values), which can hold any policy
+# over the 8 states, as Q-learning's table does.
+BENCH_PPO = {"n_steps": 32, "batch_size": 8192, "n_epochs": 2, "learning_rate": 0.01,
+             "policy_kwargs": {"net_arch": []}}
+
+
+def ppo_rates(num_envs: int = 1024, timesteps: int | None = None, seed: int = 0,
+              rounds: int = 5, ppo: dict | None = None, **env_kwargs) -> dict:
+    """Steps per second of the same PPO (``ppo``, default ``BENCH_PPO``; one torch thread)
+    learning on this adapter and on SB3's DummyVecEnv of ``num_envs`` single envs for
+    ``timesteps`` (default: two rollouts), in ``rounds`` alternating rounds (native, dummy,
+    native, ...), so that a change of the machine's load hits both alike, after one untimed
+    round of each; the medians and their ratio."""
+    setup = copy.deepcopy(BENCH_PPO if ppo is None else ppo)
+    timesteps = timesteps or 2 * setup["n_steps"] * num_envs
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.logger import Logger
+
+    import linefollow  # noqa: F401  (registers the env)
+
+    kwargs = {"obs": "state", **env_kwargs}
+    torch.set_num_threads(1)
+    models = {}
+    for name in ("native", "dummy"):
+        venv = (make_vec(num_envs, **kwargs) if name == "native" else
+                make_vec_env(lambda: gym.make("linefollow/LineFollow-v0", **kwargs),
+                             n_envs=num_envs, seed=seed))
+        models[name] = PPO("MlpPolicy", venv, seed=seed, verbose=0, **copy.deepcopy(setup))
+        # SB3's default logger makes a folder /tmp/SB3-<time> even when it writes nothing
+        models[name].set_logger(Logger(None, []))
+        # an untimed round of each first: numba loads its kernels, torch makes its first
+        # passes, SB3 allocates its buffers
+        models[name].learn(timesteps)
+    rates: dict[str, list[float]] = {"native": [], "dummy": []}
+    for _ in range(max(1, rounds)):
+        for name, model in models.items():
+            torch.set_num_threads(1)
+            t0 = time.perf_counter()
+            model.learn(timesteps)
+            rates[name].append(model.num_timesteps / (time.perf_counter() - t0))
+    for model in models.values():
+        model.get_env().close()
+    out = {"num_envs": num_envs, "timesteps": timesteps, "rounds": max(1, rounds),
+           "ppo": setup, "native_runs": [round(r) for r in rates["native"]],
+           "dummy_runs": [round(r) for r in rates["dummy"]],
+           "native_steps_per_s": float(np.median(rates["native"])),
+           "dummy_steps_per_s": float(np.median(rates["dummy"]))}
+    out["ratio"] = out["native_steps_per_s"] / out["dummy_steps_per_s"]
+    # each round's pair ran back to back: its ratio holds when the machine's load drifts
+    out["round_ratios"] = [n / d for n, d in zip(rates["native"], rates["dummy"])]
+    return out

@@ -1,0 +1,257 @@
+"""PNG plots of a run folder: learning curve, Q-matrix heatmap, driven trajectory on the map."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from linefollow.common.errors import LinefollowError
+from linefollow.common.extras import install_hint
+
+
+def _pyplot():
+    try:
+        import matplotlib
+    except ImportError as exc:
+        raise LinefollowError("plotting needs matplotlib: " + install_hint("plot")) from exc
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _read_csv(path: Path) -> dict[str, np.ndarray]:
+    """Column name -> values; {} when the file is missing or has no complete row."""
+    if not path.is_file():
+        return {}
+    with open(path, newline="") as fh:
+        # a row cut short (a run still writing, or killed while writing) is left out
+        rows = [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
+    if not rows:
+        return {}
+    out = {}
+    for k in rows[0]:
+        try:
+            out[k] = np.array([float(r[k]) for r in rows])
+        except ValueError:
+            out[k] = np.array([r[k] for r in rows])
+    return out
+
+
+def _smooth(v: np.ndarray, k: int) -> np.ndarray:
+    k = max(1, min(k, len(v)))
+    return np.convolve(v, np.ones(k) / k, mode="valid")
+
+
+def plot_learning_curve(run_dir: Path, plt) -> Path | None:
+    """Return and laps per episode over environment steps (every learner's episodes.csv)."""
+    ep = _read_csv(run_dir / "episodes.csv")
+    if not ep:
+        return None
+    # x: environment steps when the episode ended (older CSVs: the running sum of steps)
+    x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
+    k = int(min(100, max(1, len(x) // 10)))
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
+                                      gridspec_kw={"height_ratios": [3, 2]})
+    top.plot(x, ep["ret"], ".", ms=2, alpha=0.25, color="tab:blue", label="return of an episode")
+    top.plot(x[k - 1:], _smooth(ep["ret"], k), color="tab:blue", lw=2,
+             label=f"mean of the last {k}")
+    top.set_ylabel("return (sum of rewards)")
+    top.legend(loc="lower right", fontsize=8)
+    top.grid(alpha=0.3)
+    bottom.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
+                label=f"laps per episode, mean of {k}")
+    bottom.set_ylabel("laps per episode", color="tab:green")
+    bottom.set_xlabel("environment steps (one per camera frame)")
+    bottom.set_ylim(bottom=0)
+    bottom.grid(alpha=0.3)
+    if "epsilon" in ep:
+        eps = bottom.twinx()
+        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1, label="epsilon")
+        eps.set_ylabel("epsilon", color="tab:orange")
+        eps.set_ylim(0, 1.05)
+    title = f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)"
+    if _wall_axis(top, run_dir) is not None:
+        title += ", top axis: learning wall time"
+    top.set_title(title)
+    fig.tight_layout()
+    out = run_dir / "learning_curve.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _wall_axis(ax, run_dir: Path):
+    """A top x axis in seconds of learning wall time, from the (steps, wall s) points a DQN run
+    keeps in records.json (``wall_curve``); None for runs without them."""
+    try:
+        records = json.loads((run_dir / "records.json").read_text())
+    except (OSError, ValueError):
+        return None
+    curve = records.get("wall_curve") if isinstance(records, dict) else None
+    try:
+        steps, wall = np.asarray(curve, dtype=float).reshape(-1, 2).T
+    except (TypeError, ValueError):
+        return None
+    if len(steps) < 2 or (np.diff(steps) <= 0).any() or (np.diff(wall) < 0).any():
+        return None
+    sec = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps, wall),
+                                               lambda w: np.interp(w, wall, steps)))
+    sec.set_xlabel("learning wall time [s]")
+    return sec
+
+
+def plot_q_table(run_dir: Path, plt) -> Path | None:
+    from linefollow.learners.qtable import QTable
+    from linefollow.world.actions import ACTION_NAMES, NUM_ACTIONS
+    from linefollow.world.perception import STATE_NAMES
+
+    path = run_dir / "q_table.npy"
+    if not path.is_file():
+        return None
+    q = QTable.load(path).q
+    fig, ax = plt.subplots(figsize=(8, 5))
+    shown = np.sign(q) * np.log10(1 + np.abs(q))   # -1000 would drown the rest on a linear scale
+    im = ax.imshow(shown, cmap="viridis", aspect="auto")
+    ax.set_xticks(range(NUM_ACTIONS), ACTION_NAMES[:NUM_ACTIONS], rotation=30, ha="right")
+    ax.set_yticks(range(len(STATE_NAMES)), [f"{i} {n}" for i, n in enumerate(STATE_NAMES)])
+    for s in range(q.shape[0]):
+        best = int(np.argmax(q[s])) if s < 7 else -1
+        for a in range(q.shape[1]):
+            ax.text(a, s, f"{q[s, a]:.1f}" + ("*" if a == best else ""), ha="center",
+                    va="center", fontsize=7, color="white" if shown[s, a] < shown.mean() else "black")
+    fig.colorbar(im, ax=ax, label="sign(Q) log10(1 + |Q|)")
+    ax.set_title("Q-matrix (* = greedy action)")
+    fig.tight_layout()
+    out = run_dir / "q_table.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def _draw_track(ax, track, plt, arrows: int = 12) -> None:
+    """The floor (faint), the line on top of it, arrows in the driving direction, the start."""
+    ax.imshow(track.floor.image, cmap="gray", vmin=0, vmax=255, extent=track.floor.extent,
+              alpha=0.35)
+    pts = track.line.points
+    ax.plot(pts[:, 0], pts[:, 1], "-", color="black", lw=0.8, label="the line", zorder=3)
+    s = np.linspace(0, track.length, arrows, endpoint=False) + track.length / (2 * arrows)
+    xy, yaw = track.line.point_at(s)
+    size = 0.04 * max(np.ptp(pts[:, 0]), np.ptp(pts[:, 1]))   # arrow length: 4 % of the map
+    ax.quiver(xy[:, 0], xy[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale_units="xy",
+              scale=1 / size, color="tab:blue", width=0.006, headwidth=4, headlength=4,
+              headaxislength=3.5, zorder=4)
+    p = track.start_poses[0]
+    ax.plot([p.x], [p.y], "o", color="tab:green", ms=8, zorder=5, label="start")
+    ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
+                xytext=(p.x, p.y),
+                arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2}, zorder=5)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+
+
+def _run_track(run_dir: Path):
+    from linefollow.world.track import load_track
+
+    track_name, scale = "race_city", None
+    cfg_path = run_dir / "drive_config.json"
+    if cfg_path.is_file():
+        track_name = json.loads(cfg_path.read_text()).get("track", track_name)
+    train_cfg = run_dir / "config.json"
+    if train_cfg.is_file():
+        c = json.loads(train_cfg.read_text())
+        if c.get("track") and Path(str(c["track"])).name == track_name:
+            track_name, scale = c["track"], c.get("scale")
+    return load_track(track_name, scale)
+
+
+def plot_trajectory(run_dir: Path, plt) -> Path | None:
+    """The driven path coloured by its cross-track error, under the line; the error over time."""
+    from matplotlib.collections import LineCollection
+
+    from linefollow.driving.drive import along_line
+
+    tr = _read_csv(run_dir / "trajectory.csv")
+    if not tr:
+        return None
+    track = _run_track(run_dir)
+    rows = list(zip(tr["t"], tr["x"], tr["y"], tr["yaw"], tr["state"]))
+    cross_mm = 1000 * along_line(track, rows)[0]
+    fig, (ax, err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
+    _draw_track(ax, track, plt)
+    xy = np.stack([tr["x"], tr["y"]], axis=1)
+    segs = np.stack([xy[:-1], xy[1:]], axis=1)
+    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < 0.5       # no stroke across a reset
+    lim = max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
+    lc = LineCollection(segs[keep], cmap="plasma", norm=plt.Normalize(0, lim), lw=4, zorder=2,
+                        alpha=0.9)
+    lc.set_array(np.abs(cross_mm[1:])[keep])
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, shrink=0.7, label="|cross-track error| [mm]")
+    lost = tr["state"] == 7
+    if lost.any():
+        ax.plot(tr["x"][lost], tr["y"][lost], "x", color="red", ms=8, zorder=6, label="line lost")
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"Driven path on {track.name} (arrows: driving direction)")
+    err.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
+    err.axhline(0, color="black", lw=0.8)
+    err.set_xlabel("time [s]")
+    err.set_ylabel("cross-track error [mm] (left of the line > 0)")
+    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
+    err.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm")
+    err.grid(alpha=0.3)
+    fig.tight_layout()
+    out = run_dir / "trajectory.png"
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def plot_track(track, out: str | Path) -> Path:
+    """A track as a map: axes in metres, the line, its direction and the start pose."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(8, 8))
+    _draw_track(ax, track, plt)
+    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title(f"{track.name}: line {track.length:.2f} m, {1000 * track.line_width:.0f} mm "
+                 "wide (arrows: driving direction)", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return Path(out)
+
+
+def plot_run(run_dir: str | Path) -> list[Path]:
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise LinefollowError(f"{run_dir}: no such run folder")
+    plt = _pyplot()
+    written = [p for p in (plot_learning_curve(run_dir, plt), plot_q_table(run_dir, plt),
+                           plot_trajectory(run_dir, plt)) if p is not None]
+    if not written:
+        raise LinefollowError(f"{run_dir}: nothing to plot (no episodes.csv, q_table.npy or "
+                              "trajectory.csv)")
+    return written
+
+
+def limit_chart(prof, info: dict, path: Path) -> None:
+    """The speed profile of ``limit --out`` (``driving.limit.Profile``) as a PNG."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    ax.plot(prof.s, np.minimum(prof.v_max, prof.top_speed * 1.05), color="#bbbbbb", lw=1,
+            label="corner limit sqrt(mu g / kappa), capped at the top speed")
+    ax.plot(prof.s, prof.v, color="#C44E52", lw=1.6, label="speed profile")
+    ax.set_xlabel("distance along the lap [m]")
+    ax.set_ylabel("speed [m/s]")
+    circle = ", friction circle" if info["friction_circle"] else ""
+    ax.set_title(f"{info['track']}: limit {info['limit_lap_s']:.2f} s per lap at "
+                 f"{info['max_wheel_speed']:g} rad/s{circle}", fontsize=10)
+    ax.set_ylim(0, prof.top_speed * 1.15)
+    ax.legend(fontsize=8, loc="lower right")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)

@@ -1,0 +1,333 @@
+"""Train one learner from ``linefollow train``'s options and write its run folder.
+
+One set of options for every learner (``add_options``); ``--algo`` chooses which, and the
+options of the other learners are refused (``refuse_other_learners_options``). Each learner's
+module is the algorithm alone (``learners.qlearning``, ``learners.qspeed``, ``learners.dqn``,
+``learners.cem``); here its options become its config, and its result is written by
+``records.trainrun.TrainingRun``. The ``train`` command (``cli.commands.train``), ``train
+--seeds`` and sweeps' trials (``sweeps.trials``) all call ``train``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+
+from linefollow import __version__, argtypes
+from linefollow.common.errors import LinefollowError
+from linefollow.config import CEMConfig, DQNConfig, QLearningConfig, SpeedQConfig
+from linefollow.options import (
+    MAX_ROBOTS,
+    add_config_options,
+    add_sim_options,
+    add_track_options,
+    config_from_options,
+    load_track_from,
+    safe_name,
+    sim_config_from_options,
+)
+
+ALGOS = ("qlearning", "q-speed", "dqn", "double-dqn", "cem")
+
+
+def add_options(p) -> None:
+    """Every option of ``linefollow train`` on the parser ``p``."""
+    add_track_options(p)
+    from linefollow import presets
+
+    p.add_argument("--preset", default=None, metavar="NAME",
+                   help="a named set of the options below; options given explicitly override "
+                        "it. " + presets.describe())
+    p.add_argument("--algo", default=None, choices=list(ALGOS),
+                   help="learning algorithm (default: qlearning, the original's; q-speed: the "
+                        "original's speed learner Speed_4, 30 line x speed states, 10 actions, "
+                        "100-step episodes by default; cem: the racing driver of --preset race)")
+    p.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default: 0)")
+    p.add_argument("--seeds", default=None, metavar="1..K",
+                   help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
+                        "runs DIR/seed<S>/ and DIR/summary.json, DIR from --out "
+                        "(default: runs/<algo>-<track>-seeds)")
+    p.add_argument("--jobs", type=argtypes.int_in(1, 1024), default=None, metavar="J",
+                   help="with --seeds: processes training at the same time (default: CPUs)")
+    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+                   help="run folder (default: runs/<algo>-<track>-seed<S>)")
+    p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=None, metavar="N",
+                   help="robots learning in parallel on one table (default: 1, the original; "
+                        f"dqn: {DQNConfig().num_envs})")
+    p.add_argument("--backend", choices=["numba", "numpy"], default=None,
+                   help="simulator implementation (default: numba when installed)")
+    p.add_argument("--quiet", action="store_true", help="no progress display")
+    add_config_options(p, QLearningConfig)
+    add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
+    p.add_argument("--steps", type=int, default=None, metavar="N",
+                   help="dqn: learning budget in environment steps (default: "
+                        f"{DQNConfig().steps})")
+    from linefollow.config import OBS_MODES
+
+    p.add_argument("--obs", choices=list(OBS_MODES), default=None,
+                   help="dqn: network input, the last k camera rows, one row, or the line state "
+                        "(default: rows)")
+    add_config_options(p, DQNConfig, prefix="dqn-",
+                       skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
+    add_config_options(p, CEMConfig, prefix="cem-")
+    add_sim_options(p)
+
+
+def prepare(args) -> None:
+    """Fill in what the options leave to a preset or a default; refuse the options of another
+    learner than ``--algo``'s."""
+    from linefollow import presets
+
+    presets.apply(args)
+    args.algo = args.algo or "qlearning"
+    if args.num_envs is None and args.algo not in ("dqn", "double-dqn"):
+        args.num_envs = 1                            # the DQN's default is its config's
+    refuse_other_learners_options(args)
+
+
+def train(args) -> int:
+    """Train the learner of ``args.algo`` into ``args.out``; the exit code."""
+    prepare(args)
+    if args.algo in ("dqn", "double-dqn"):
+        return _run_dqn(args)
+    if args.algo == "cem":
+        return _run_cem(args)
+    return _run_tabular(args)
+
+
+# -- which learner reads which option ------------------------------------------------------------
+
+
+def _options_of_learners() -> dict[str, set[str]]:
+    """algo -> the option destinations of ``train`` that it reads (besides track and sim)."""
+    names = lambda cls, prefix="": {prefix + f.name for f in dataclasses.fields(cls)}  # noqa: E731
+    episode = {"max_steps", "random_start"}          # shared by the learners with episodes
+    table = names(QLearningConfig) - episode
+    dqn = names(DQNConfig, "dqn_") | {"steps", "obs"} | episode
+    return {"qlearning": table | episode, "q-speed": table | episode | names(SpeedQConfig, "q_speed_"),
+            "dqn": dqn, "double-dqn": dqn, "cem": names(CEMConfig, "cem_")}
+
+
+def refuse_other_learners_options(args) -> None:
+    """``train --algo dqn --alpha 0.5`` is one error line, not a silently ignored option."""
+    uses = _options_of_learners()
+    every = set().union(*uses.values())
+    given = sorted(d for d in every - uses.get(args.algo, every) if getattr(args, d, None) is not None)
+    if given:
+        opts = ", ".join("--" + d.replace("_", "-") for d in given)
+        raise LinefollowError(f"{opts}: not an option of --algo {args.algo} (see linefollow "
+                              "train --help for which learner reads which option)")
+
+
+def _default_out(args, track) -> Path:
+    return args.out or Path("runs") / f"{args.algo}-{safe_name(track.name)}-seed{args.seed}"
+
+
+def _interrupted_note(result) -> str:
+    return " (interrupted: saved what was learned)" if result.interrupted else ""
+
+
+# -- qlearning, q-speed --------------------------------------------------------------------------
+
+
+def _speed_config(args) -> SpeedQConfig | None:
+    """q-speed's settings (its episodes are 100 steps unless --max-steps says otherwise)."""
+    if args.algo != "q-speed":
+        return None
+    from linefollow.learners import qspeed
+
+    qspeed.check_options(args)
+    return config_from_options(args, SpeedQConfig, "q-speed-")
+
+
+def _tabular_setup(args):
+    """(Q-learning config, q-speed config or None, sim config, track, the learner's task)."""
+    speed_cfg = _speed_config(args)
+    base = QLearningConfig(max_steps=speed_cfg.max_steps) if speed_cfg else None
+    cfg = config_from_options(args, QLearningConfig, base=base)
+    sim_cfg = sim_config_from_options(args)
+    if sim_cfg.actions.actions != "steer":
+        raise LinefollowError(f"--actions {sim_cfg.actions.actions}: the tabular learners "
+                              f"(--algo {args.algo}) have their own discrete actions only "
+                              "(--actions steer)")
+    track = load_track_from(args)
+    task = None
+    if speed_cfg is not None:
+        from linefollow.learners import qspeed
+
+        task = qspeed.task(speed_cfg, sim_cfg, track)
+    return cfg, speed_cfg, sim_cfg, track, task
+
+
+def _tabular_progress(bar):
+    """The on_episode callback that shows the last 100 episodes on the progress bar."""
+    recent: list = []
+    rate_from: list = []   # (time, steps) at the first finished episode: set-up is not counted
+
+    def on_episode(ep, res):
+        recent.append(ep)
+        del recent[:-100]
+        if bar is not None:
+            steps = sum(e.steps for e in recent) / len(recent)
+            laps = max(e.laps for e in recent)
+            bar.update(len(res.episodes),
+                       f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
+                       f" | {_rate(rate_from, res.steps)}", elapsed=res.wall_time_s,
+                       mean_return=res.metrics.mean_return())
+
+    return on_episode
+
+
+def _run_tabular(args) -> int:
+    """``linefollow train`` (--algo qlearning or q-speed): learn a Q-table, write the run folder."""
+    from linefollow.common.progress import Progress
+    from linefollow.learners.qlearning import train_qlearning
+    from linefollow.records.trainrun import TrainingRun
+
+    cfg, speed_cfg, sim_cfg, track, task = _tabular_setup(args)
+    bar = None if args.quiet else Progress(cfg.episodes, "train")
+    config = {"algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
+              "num_envs": args.num_envs, "qlearning": dataclasses.asdict(cfg),
+              **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
+              "sim": dataclasses.asdict(sim_cfg), "version": __version__}
+    with TrainingRun(_default_out(args, track), config) as run:
+        result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
+                                 on_episode=_tabular_progress(bar), backend=args.backend,
+                                 task=task, metrics=run.metrics)
+        if bar is not None:
+            bar.close()
+        result.table.save(run.path("q_table.npy"))
+        run.write_text("q_table.txt", result.table.to_text())
+        run.save({"track": track.name, "seed": args.seed, "algo": args.algo,
+                  "num_envs": args.num_envs, **result.records()})
+    r = result.records()
+    print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
+          f"simulated) in {result.wall_time_s:.2f} s{_interrupted_note(result)}")
+    print(result.table.to_text(), end="")
+    print(run.saved())
+    return 130 if result.interrupted else 0
+
+
+def _rate(start: list, steps: int) -> str:
+    """Steps per second since the first call (which only records its time and step count)."""
+    now = time.perf_counter()
+    if not start:
+        start.extend((now, steps))
+        return "- steps/s"
+    return f"{(steps - start[1]) / max(now - start[0], 1e-9):.0f} steps/s"
+
+
+# -- dqn, double-dqn -----------------------------------------------------------------------------
+
+
+def dqn_config(args) -> DQNConfig:
+    """The DQN's config from ``train``'s options (--dqn-*, and the ones it shares)."""
+    cfg = config_from_options(args, DQNConfig, "dqn-")
+    changes = {"double": args.algo == "double-dqn"}
+    for name in ("steps", "obs", "max_steps", "random_start", "num_envs"):
+        v = getattr(args, name, None)
+        if v is not None:
+            changes[name] = v
+    return dataclasses.replace(cfg, **changes)
+
+
+def _dqn_progress(bar, cfg, report, metrics):
+    """(on_episode, on_progress): the last 20 episodes on the bar, each one to a sweep's report."""
+    recent: list = []
+
+    def on_episode(log, res):
+        recent.append(log)
+        del recent[:-20]
+        if report is not None:
+            report(log, res)
+
+    def on_progress(step, res):
+        if bar is not None and recent:
+            laps = sum(e.laps for e in recent) / len(recent)
+            steps = sum(e.steps for e in recent) / len(recent)
+            bar.update(step, f"eps {cfg.epsilon(step):.3f} steps/ep {steps:.0f} laps/ep {laps:.1f} "
+                             f"| {step / max(res.wall_time_s, 1e-9):.0f} steps/s",
+                       elapsed=res.wall_time_s, mean_return=metrics.mean_return())
+
+    return on_episode, on_progress
+
+
+def _run_dqn(args) -> int:
+    """``linefollow train --algo dqn|double-dqn``: learn, then write the run folder."""
+    from linefollow.common.progress import Progress
+    from linefollow.learners import dqn
+    from linefollow.records.trainrun import TrainingRun
+
+    dqn._torch()   # one line saying how to install torch, before anything is built
+    cfg = dqn_config(args)
+    sim_cfg = sim_config_from_options(args)
+    dqn.discrete_actions(sim_cfg)
+    track = load_track_from(args)
+    bar = None if args.quiet else Progress(cfg.steps, f"train {args.algo}")
+    config = {"algo": args.algo, "track": args.track, "scale": args.scale, "seed": args.seed,
+              "num_envs": cfg.num_envs, "dqn": dataclasses.asdict(cfg),
+              "sim": dataclasses.asdict(sim_cfg), "version": __version__}
+    with TrainingRun(_default_out(args, track), config) as run:
+        on_episode, on_progress = _dqn_progress(bar, cfg, getattr(args, "report_episode", None),
+                                                run.metrics)
+        result = dqn.train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
+                               on_progress=on_progress, backend=args.backend, metrics=run.metrics)
+        if bar is not None:
+            bar.update(result.steps, force=True, elapsed=result.wall_time_s,
+                       mean_return=run.metrics.mean_return())
+            bar.close()
+        dqn.save_model(dict(result.model, track_spec=args.track, scale=args.scale),
+                       run.path("model.pt"))
+        run.save({"track": track.name, "seed": args.seed, "algo": args.algo,
+                  "num_envs": cfg.num_envs, **result.records()})
+    r = result.records()
+    print(f"learned {r['steps']} steps, {r['episodes']} episodes, {r['gradient_steps']} gradient "
+          f"steps in {r['learning_time_s']:.1f} s ({r['steps_per_second']} steps/s)"
+          f"{_interrupted_note(result)}")
+    if r["episodes"]:
+        print(f"last 10 episodes: mean return {r['last10_mean_return']}, "
+              f"mean laps {r['last10_mean_laps']}")
+    print(run.saved())
+    return 130 if result.interrupted else 0
+
+
+# -- cem -----------------------------------------------------------------------------------------
+
+
+def _run_cem(args) -> int:
+    """``linefollow train --algo cem`` (``--preset race``): learn, then write the run folder."""
+    from linefollow.common.progress import Progress
+    from linefollow.learners import cem, dqn
+    from linefollow.records.trainrun import TrainingRun
+
+    cfg = config_from_options(args, CEMConfig, "cem-")
+    sim_cfg = sim_config_from_options(args)
+    cem.check_config(cfg, sim_cfg)
+    dqn._torch()    # model.pt is a torch file: fail before learning, not after
+    bar = None if args.quiet else Progress(cfg.generations, "train cem")
+    config = {"algo": "cem", "track": "race_city", "scale": None, "seed": args.seed,
+              "preset": getattr(args, "preset", None), "cem": dataclasses.asdict(cfg),
+              "sim": dataclasses.asdict(sim_cfg), "version": __version__}
+    with TrainingRun(args.out or f"runs/cem-seed{args.seed}", config) as run:
+        t0 = time.perf_counter()
+
+        def on_generation(gen, res):
+            cem.log_generation(run.metrics, gen, res.steps, time.perf_counter() - t0)
+            if bar is not None:
+                bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} "
+                                               f"m, lost {100 * gen.lost:.0f} %")
+
+        result = cem.train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
+                               backend=args.backend)
+        if bar is not None:
+            bar.close()
+        dqn.save_model(result.model, run.path("model.pt"))
+        run.write_text("generations.csv", result.generations_csv())
+        run.save({"algo": "cem", "seed": args.seed, **result.records()}, result.episodes_csv())
+    r = result.records()
+    print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
+          f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){_interrupted_note(result)}; "
+          f"last generation: mean return {r['last_mean_return']}, best {r['last_best_return']}")
+    print(run.saved())
+    return 130 if result.interrupted else 0

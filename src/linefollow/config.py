@@ -45,6 +45,9 @@ class ConfigError(LinefollowError):
 OBS_MODES = ("state", "row", "rows")
 ACTION_MODES = ("steer", "steer-speed", "wheels")
 REWARD_MODES = ("table", "progress")
+# The simulation engines a robot can be driven in (engines/): the batched core (our 2-D model,
+# calibrated to Gazebo's laps) and MuJoCo (a rigid-body engine, extra `mujoco`).
+ENGINES = ("core", "mujoco")
 
 
 def _one_of(name: str, value: str, choices: tuple[str, ...]) -> None:

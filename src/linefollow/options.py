@@ -92,6 +92,15 @@ def add_sim_options(parser) -> None:
     add_config_options(parser, RewardConfig)
 
 
+def add_engine_option(parser) -> None:
+    from linefollow.config import ENGINES
+
+    parser.add_argument("--engine", choices=list(ENGINES), default="core",
+                        help="simulation engine: core (the batched simulator, calibrated to "
+                             "Gazebo's laps) or mujoco (the MuJoCo rigid-body engine, extra "
+                             "mujoco) (default: core)")
+
+
 # -- tracks --------------------------------------------------------------------------------------
 
 

@@ -14,6 +14,7 @@ import numpy as np
 
 from linefollow.common.errors import LinefollowError
 from linefollow.config import MAX_DRIVE_TIME_S, SimConfig
+from linefollow.engines import simulator
 from linefollow.engines.core.simulator import Simulator
 from linefollow.engines.frame import Frame
 from linefollow.world.perception import LOST, middle_rows
@@ -54,6 +55,7 @@ class DriveReport:
     mean_speed_m_per_s: float = 0.0
     steering_smoothness: float = 0.0   # mean |change of turn rate| per step [rad/s]
     limit_lap_s: float = 0.0           # the track's limit (``limit.lap_limit``) [s]
+    engine: str = "core"               # the simulation engine driven in (engines.ENGINES)
 
     @property
     def lap_ratios(self) -> list[float]:
@@ -68,12 +70,15 @@ class DriveReport:
         for k in ("rms_cross_track_mm", "simulated_time_s", "distance_m", "mean_speed_m_per_s",
                   "steering_smoothness"):
             d[k] = round(d[k], 4)
+        if self.engine == "core":   # the default engine goes unnamed, as before engines were two
+            del d["engine"]
         return d
 
     def summary(self) -> str:
         laps = ", ".join(f"{t:.2f} s = {r:.3f} x" for t, r in zip(self.lap_times_s, self.lap_ratios))
         laps = f"{laps or 'none'}; limit {self.limit_lap_s:.2f} s"
-        return (f"{self.policy} on {self.track}: {self.laps_completed}/{self.laps_requested} laps "
+        where = self.track if self.engine == "core" else f"{self.track} ({self.engine})"
+        return (f"{self.policy} on {where}: {self.laps_completed}/{self.laps_requested} laps "
                 f"(lap times {laps}), RMS cross-track {self.rms_cross_track_mm:.1f} mm, "
                 f"line lost {self.line_lost}x, {self.distance_m:.1f} m in {self.simulated_time_s:.1f} s "
                 f"({self.mean_speed_m_per_s:.3f} m/s)")
@@ -144,15 +149,16 @@ class _Tally:
 
 def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
           max_time_s: float | None = None, start: Pose | None = None,
-          trajectory: list | None = None) -> DriveReport:
-    """Drive until ``laps`` laps are completed or the simulated time budget is used up.
+          trajectory: list | None = None, engine: str = "core") -> DriveReport:
+    """Drive until ``laps`` laps are completed or the simulated time budget is used up, in the
+    simulation engine ``engine`` (``engines.ENGINES``).
 
     ``trajectory``, when a list, receives (t, x, y, yaw, state) of every frame.
     """
     if laps < 1:
         raise ValueError("laps must be at least 1")
     sim_cfg = sim_cfg or SimConfig()
-    sim = Simulator(track, 1, sim_cfg, max_steps=None)
+    sim = simulator(track, 1, sim_cfg, max_steps=None, engine=engine)
     if max_time_s is not None and not (0 < max_time_s <= MAX_DRIVE_TIME_S):
         raise LinefollowError(f"--max-time {max_time_s}: give simulated seconds in "
                               f"(0, {MAX_DRIVE_TIME_S:g}]")
@@ -163,8 +169,8 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     policy_reset()
     from linefollow.driving.limit import lap_limit
 
-    tally = _Tally(DriveReport(track.name, policy.name, laps,
-                               limit_lap_s=lap_limit(track, sim_cfg)), sim_cfg)
+    tally = _Tally(DriveReport(track.name, policy.name, laps, limit_lap_s=lap_limit(track, sim_cfg),
+                               engine=engine), sim_cfg)
     t = 0.0
     if trajectory is not None:
         trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))

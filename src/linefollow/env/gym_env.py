@@ -1,6 +1,6 @@
 """Gymnasium environments: one robot (``LineFollowEnv``) or N robots (``LineFollowVectorEnv``).
 
-Both are thin layers over one batched ``sim.Simulator`` (a single env is its N = 1 case) and
+Both are thin layers over one batched ``engines.core.simulator.Simulator`` (a single env is its N = 1 case) and
 share every rule through ``_Fleet``: start poses, observations, info. Registered on
 ``import linefollow`` as ``linefollow/LineFollow-v0``::
 
@@ -30,7 +30,7 @@ from linefollow.config import (
     STEP_LIMIT,
     SimConfig,
 )
-from linefollow.engines.core.simulator import Simulator
+from linefollow.engines import simulator
 from linefollow.engines.frame import Frame
 from linefollow.world import modes
 from linefollow.world.track import Pose, Track, load_track
@@ -87,13 +87,15 @@ class _Fleet:
     def __init__(self, n: int, track: str | Track, obs: str, k: int, max_steps: int | None,
                  random_start: bool, start_lateral: float, start_yaw: float,
                  sim_cfg: SimConfig | None, scale: float | None, backend: str | None,
-                 trails: bool):
+                 trails: bool, engine: str = "core"):
         if max_steps is not None and max_steps < 1:
             raise ValueError("max_steps must be at least 1 (or None for no limit)")
         if start_lateral < 0 or start_yaw < 0:
             raise ValueError("start_lateral and start_yaw are non-negative ranges")
         self.track = _as_track(track, scale)
-        self.sim = Simulator(self.track, n, sim_cfg, max_steps=max_steps, backend=backend)
+        self.engine = engine
+        self.sim = simulator(self.track, n, sim_cfg, max_steps=max_steps, engine=engine,
+                             backend=backend)
         self.n = n
         self.random_start = bool(random_start)
         self.start_lateral = float(start_lateral)
@@ -238,6 +240,8 @@ _ARGS_DOC = """
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (pygame window).
         actions: ``"steer"``, ``"steer-speed"`` or ``"wheels"`` (default: ``sim_cfg``'s, steer).
         reward: ``"table"`` or ``"progress"`` (default: ``sim_cfg``'s, table).
+        engine: ``"core"`` (the batched simulator) or ``"mujoco"`` (the MuJoCo rigid-body
+            engine, extra ``mujoco``): the same spaces, modes and ``info`` keys in both.
 """
 
 
@@ -311,13 +315,13 @@ class LineFollowEnv(gym.Env):
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
-                 actions: str | None = None, reward: str | None = None):
+                 actions: str | None = None, reward: str | None = None, engine: str = "core"):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self._fleet = _Fleet(1, track, obs, k, max_steps, random_start, start_lateral, start_yaw,
                              _with_modes(sim_cfg, actions, reward), scale, backend,
-                             trails=render_mode is not None)
+                             trails=render_mode is not None, engine=engine)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.observation_space = self._fleet.space
@@ -332,7 +336,8 @@ class LineFollowEnv(gym.Env):
         """The default modes without rendering: ``Simulator.single_stepper`` (one compiled call
         per step, no arrays built), else None. The general path gives the same numbers."""
         f = self._fleet
-        if (self.render_mode is not None or type(f.obs) is not modes.StateObservation
+        if (self.render_mode is not None or f.engine != "core"
+                or type(f.obs) is not modes.StateObservation
                 or type(f.act) is not modes.SteerActions or type(f.rew) is not modes.TableReward):
             return None
         return self.sim.single_stepper(f.act._clamped)
@@ -417,7 +422,7 @@ class LineFollowVectorEnv(VectorEnv):
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
                  max_episode_steps: int | None = None, actions: str | None = None,
-                 reward: str | None = None):
+                 reward: str | None = None, engine: str = "core"):
         if num_envs < 1:
             raise ValueError("num_envs must be at least 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -427,7 +432,7 @@ class LineFollowVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,
                              start_yaw, _with_modes(sim_cfg, actions, reward), scale, backend,
-                             trails=render_mode is not None)
+                             trails=render_mode is not None, engine=engine)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.single_observation_space = self._fleet.space

@@ -137,7 +137,7 @@ def _add_drive(rsub) -> None:
 
 
 def _add_sim(rsub) -> None:
-    from linefollow.options import add_sim_options, add_track_options
+    from linefollow.options import add_engine_option, add_sim_options, add_track_options
 
     sp = rsub.add_parser("sim", help="the simulator as a ROS node in place of the Gazebo world")
     add_track_options(sp)
@@ -153,6 +153,7 @@ def _add_sim(rsub) -> None:
     _add_ros_names(sp, SIM_PARAMS, _numbers("sim"))
     _common(sp)
     add_sim_options(sp)
+    add_engine_option(sp)
     sp.set_defaults(run=_run_sim)
 
 
@@ -420,7 +421,8 @@ def _sim_options(rospy, args, sim_cfg):
         convention=_convention(rospy, args, sim_cfg.robot, nums.twist_scale),
         sim_time=sim_time, real_time_factor=nums.real_time_factor,
         lockstep=lockstep, lockstep_timeout=nums.lockstep_timeout, frame_prefix=frame_prefix(rospy),
-        max_frames=args.max_frames, spawn=Pose(*args.spawn) if args.spawn else None)
+        max_frames=args.max_frames, spawn=Pose(*args.spawn) if args.spawn else None,
+        engine=args.engine)
 
 
 def _run_sim(args) -> int:

@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linefollow.engines import simulator
 from linefollow.engines.core import robot
-from linefollow.engines.core.simulator import Simulator
 from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
 from linefollow.ros.params import SIM_PARAMS, WHEEL_JOINTS, SimNumbers
 from linefollow.world.camera import to_rgb
@@ -69,6 +69,7 @@ class SimOptions:
     lockstep_timeout: float = _NUMBERS.lockstep_timeout
     max_frames: int = 0                    # 0 = until shut down
     spawn: Pose | None = None
+    engine: str = "core"                   # engines.ENGINES: the core or MuJoCo
 
 
 class SimNode:
@@ -85,7 +86,7 @@ class SimNode:
         self.rospy = rospy
         self.opts = opts
         self.stats_path = stats_path
-        self.sim = Simulator(track, 1, sim_cfg, max_steps=None)
+        self.sim = simulator(track, 1, sim_cfg, max_steps=None, engine=opts.engine)
         self.robot_cfg = self.sim.cfg.robot
         self.spawn = opts.spawn or track.start_poses[0]
         self.lock = threading.Lock()

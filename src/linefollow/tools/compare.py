@@ -200,8 +200,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness | None = None) -> list[dict]:
-    """Every driver on every track (same start), one row of metrics per driver."""
+            robustness: Robustness | None = None, engine: str = "core") -> list[dict]:
+    """Every driver on every track (same start) in the engine ``engine``, one row of metrics
+    per driver."""
     robustness = robustness or Robustness()
     from linefollow.driving.drive import drive
 
@@ -211,7 +212,7 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
         t = robustness.track(tr)
         for name, factory in drivers.items():
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
-            rep = drive(t, factory(), laps=laps, sim_cfg=cfg)
+            rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine)
             rows[name].add(rep)
     return [r.metrics() for r in rows.values()]
 
@@ -272,7 +273,7 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from linefollow.options import add_sim_options
+    from linefollow.options import add_engine_option, add_sim_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     where = p.add_mutually_exclusive_group()
@@ -305,6 +306,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write compare.md, compare.csv and compare.png here")
     add_sim_options(p)
+    add_engine_option(p)
     p.set_defaults(run=run, _parser=p)
 
 
@@ -359,11 +361,14 @@ def run(args) -> int:
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
     results = []
     for rb in settings:
-        rows = compare(tracks, drivers, sim_cfg, laps, rb)
+        rows = compare(tracks, drivers, sim_cfg, laps, rb, engine=args.engine)
         results.append((rb, rows))
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
+    if args.engine != "core":
+        sim_label = f"{args.engine} engine"
     if args.json:
         print(json.dumps({"tracks": names, "laps_per_track": laps, "sim": sim_label,
+                          **({"engine": args.engine} if args.engine != "core" else {}),
                           "physics": dataclasses.asdict(sim_cfg.physics),
                           "results": [{"setting": rb.label(), "rows": rows}
                                       for rb, rows in results]}, indent=2))

@@ -12,6 +12,7 @@ from linefollow.config import MAX_DRIVE_TIME_S
 from linefollow.driving.hand import DEFAULT_SPEEDS
 from linefollow.options import (
     MAX_LAPS,
+    add_engine_option,
     add_sim_options,
     add_track_options,
     load_track_from,
@@ -44,6 +45,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
                         "the video extra; .gif), one frame per camera frame")
     add_sim_options(p)
+    add_engine_option(p)
     p.set_defaults(run=run)
 
 
@@ -75,7 +77,7 @@ def run(args) -> int:
     policy = _policy(args, trained, sim_cfg)
     traj: list = []
     rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                trajectory=traj)
+                trajectory=traj, engine=args.engine)
     if args.out is not None:
         _write_drive(args.out, rep, traj, track, policy, sim_cfg)
     if args.video is not None:

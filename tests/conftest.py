@@ -30,6 +30,13 @@ def trained_q(race_city):
     return train_qlearning(race_city, seed=0)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _own_cache(tmp_path_factory):
+    # linefollow's cache (common/cache.py: the floors) in the session's tmp folder, not ~/.cache
+    os.environ["LINEFOLLOW_CACHE_DIR"] = str(tmp_path_factory.mktemp("linefollow-cache"))
+    yield
+
+
 @pytest.fixture(autouse=True)
 def _headless(monkeypatch, tmp_path):
     # SB3's default logger makes a folder in the temp dir for every model: keep it in the test's

@@ -9,7 +9,7 @@ from linefollow.tools import bench
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
-        "--no-libm"]   # its kernels' first compilation alone takes about half a minute
+        "--no-libm", "--no-commands"]   # its kernels' first compilation alone takes about half a minute
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +110,31 @@ def test_the_libm_rows_time_the_texture_with_libms_sines(monkeypatch, capsys):
                              "pair": True, "renderer": "texture", "trig": "libm"}))
     assert made[0][1]["sim_cfg"].physics.trig == "libm"
     assert json.loads(capsys.readouterr().out)["ratio"] == 0.5
+
+
+def test_the_commands_row_times_each_command_beside_a_bare_python(monkeypatch):
+    from linefollow.tools import command_times as ct
+
+    ran = []
+
+    def fake_best(argv, repeats, cwd):
+        ran.append(argv[1:])
+        return 0.5 if argv[1] == "-c" else 1.0
+    monkeypatch.setattr(ct, "_best", fake_best)
+    res = ct.command_times(2)
+    assert [r["command"] for r in res["rows"]] == [
+        "linefollow train --seed 0", "linefollow drive --laps 3", "linefollow compare",
+        "linefollow --help"]
+    assert all(r["ratio"] == 2.0 for r in res["rows"])
+    assert res["rows"][-1]["versus"] == ct.BARE_NUMPY and res["rows"][0]["versus"] == ct.BARE
+    assert ["-c", ct.BARE] in ran and ["-m", "linefollow", "--help"] in ran
+    line = ct.lines(res)
+    assert "`linefollow drive --laps 3` 1.00 s (2.0 x)" in line and "best of 2" in line
+
+
+def test_the_machine_line_names_the_cpu_and_avx512(results):
+    cpu = results["machine"]["cpu"]
+    assert set(cpu) == {"model", "avx512", "avx2"}
+    if cpu["model"]:
+        wide = "with AVX-512" if cpu["avx512"] else "without AVX-512"
+        assert f"{cpu['model']} {wide}" in bench.table(results)

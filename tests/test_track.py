@@ -120,3 +120,19 @@ def test_our_race_city_lines_lie_on_the_original_texture():
         col = np.floor((pts[:, 0] + 6.75654) / 0.01).astype(int)
         row = np.floor((5.43495 - pts[:, 1]) / 0.01).astype(int)
         assert np.mean(grey[row, col] < 50) > 0.995, track.name
+
+
+def test_a_floor_from_the_cache_is_the_floor_painted_again(tmp_path, monkeypatch):
+    from linefollow.world.track import Centreline, render_floor
+
+    monkeypatch.setenv("LINEFOLLOW_CACHE_DIR", str(tmp_path))
+    t = np.linspace(0, 2 * np.pi, 200, endpoint=False)
+    line = Centreline(np.stack([np.cos(t), np.sin(t)], axis=1))
+    painted = render_floor([(line, 0.02)], line, 0.3).image
+    (kept,) = (tmp_path / "floors").iterdir()
+    assert np.array_equal(render_floor([(line, 0.02)], line, 0.3).image, painted)
+    assert not np.array_equal(render_floor([(line, 0.04)], line, 0.3).image, painted)
+    kept.write_bytes(b"not a npy")   # a broken entry is painted again, not an error
+    assert np.array_equal(render_floor([(line, 0.02)], line, 0.3).image, painted)
+    np.save(kept, painted[:-1])      # nor is one of another shape used
+    assert np.array_equal(render_floor([(line, 0.02)], line, 0.3).image, painted)

@@ -12,6 +12,8 @@ The public API, imported on first use (``import linefollow`` stays light)::
 
 from __future__ import annotations
 
+import sys
+
 __version__ = "0.1.0"
 
 # name -> the module that defines it
@@ -44,8 +46,6 @@ __all__ = ["__version__", *_API]
 def __getattr__(name: str):
     if name not in _API:
         raise AttributeError(f"module 'linefollow' has no attribute {name!r}")
-    import sys
-
     __import__(_API[name])
     value = getattr(sys.modules[_API[name]], name)
     globals()[name] = value
@@ -55,10 +55,8 @@ def __getattr__(name: str):
 def _register() -> None:
     """Register ``linefollow/LineFollow-v0`` with Gymnasium (entry-point strings: nothing heavy
     is imported until an environment is made)."""
-    try:
-        from gymnasium.envs.registration import register, registry
-    except ImportError:  # gymnasium is a dependency, but keep `import linefollow` working
-        return
+    from gymnasium.envs.registration import register, registry
+
     from linefollow.config import STEP_LIMIT
 
     if "linefollow/LineFollow-v0" not in registry:
@@ -70,4 +68,35 @@ def _register() -> None:
                  max_episode_steps=STEP_LIMIT, kwargs={"max_steps": None})
 
 
-_register()
+_REGISTRY = "gymnasium.envs.registration"
+
+
+class _RegisterWhenImported:
+    """Registers the env as soon as Gymnasium's registry is imported, not before: importing
+    gymnasium takes a quarter of a second, which ``linefollow --help``, ``tracks`` and the
+    Q-learning's ``train`` and ``drive`` do not need. (Gymnasium 1.x has no plugin entry
+    points; this finder only wraps the loader of that one module.)"""
+
+    @classmethod
+    def find_spec(cls, name, path=None, target=None):
+        if name != _REGISTRY:
+            return None
+        import importlib.util
+
+        sys.meta_path.remove(cls)          # find the real module, once
+        spec = importlib.util.find_spec(name)
+        if spec is not None and spec.loader is not None:
+            exec_module = spec.loader.exec_module
+
+            def exec_then_register(module):
+                exec_module(module)
+                _register()   # the registry exists now, while gymnasium's import goes on
+
+            spec.loader.exec_module = exec_then_register
+        return spec
+
+
+if _REGISTRY in sys.modules:
+    _register()
+else:
+    sys.meta_path.insert(0, _RegisterWhenImported)

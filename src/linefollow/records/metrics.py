@@ -26,7 +26,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
-from dataclasses import astuple, dataclass, fields
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 from linefollow.common.extras import install_hint
@@ -61,43 +61,34 @@ _FORMATS = {"epsilon": ".6f", "ret": ".1f", "progress_m": ".3f", "loss": ".6g",
 
 def csv_text(rows: list[EpisodeRow]) -> str:
     """``episodes.csv``: header ``COLUMNS``, one line per episode."""
-    fmts = [_FORMATS.get(c) for c in COLUMNS]
+    fmts = [(c, _FORMATS.get(c)) for c in COLUMNS]
     lines = [",".join(COLUMNS)]
-    for r in rows:
-        lines.append(",".join(format(v, f) if f else str(v) for v, f in zip(astuple(r), fmts)))
+    for r in rows:   # getattr, not astuple: astuple deep-copies each field (0.1 s a 2000 rows)
+        lines.append(",".join(format(getattr(r, c), f) if f else str(getattr(r, c))
+                              for c, f in fmts))
     return "\n".join(lines) + "\n"
 
 
 class _Writer:
-    """Scalars and hyperparameters into one TensorBoard event file (tensorboard's own writer)."""
+    """Scalars and hyperparameters into one TensorBoard event file (``tfevents``)."""
 
     def __init__(self, folder: Path):
-        from tensorboard.summary.writer.event_file_writer import EventFileWriter
+        from linefollow.records.tfevents import EventFile
 
-        folder.mkdir(parents=True, exist_ok=True)
-        self._file = EventFileWriter(str(folder))
+        self._file = EventFile(folder)
 
     def scalars(self, events: list[tuple[str, float, int, float]]) -> None:
-        from tensorboard.compat.proto.event_pb2 import Event
-        from tensorboard.compat.proto.summary_pb2 import Summary
+        from linefollow.records.tfevents import scalar_events
 
-        for tag, value, step, wall in events:
-            summary = Summary(value=[Summary.Value(tag=tag, simple_value=float(value))])
-            self._file.add_event(Event(wall_time=wall, step=int(step), summary=summary))
+        self._file.write(scalar_events(events))
 
     def hparams(self, hparams: dict, metrics: list[str], start: float) -> None:
-        from tensorboard.compat.proto.event_pb2 import Event
-        from tensorboard.plugins.hparams import summary_v2 as hp
+        from linefollow.records.tfevents import hparams_summaries
 
         values = {k: _hparam_value(v) for k, v in sorted(hparams.items())}
-        config = hp.hparams_config_pb([hp.HParam(k) for k in values],
-                                      [hp.Metric(m) for m in metrics], time_created_secs=start)
-        trial = hp.hparams_pb(values, start_time_secs=start)
-        for summary in (config, trial):
-            self._file.add_event(Event(wall_time=time.time(), step=0, summary=summary))
+        self._file.summaries(hparams_summaries(values, metrics, start))
 
     def close(self) -> None:
-        self._file.flush()
         self._file.close()
 
 
@@ -122,8 +113,7 @@ def preload() -> None:
     when it writes its run folder (``ros learn``: the simulator waits for every answer)."""
     if tensorboard_available():
         import tensorboard.compat.proto.event_pb2  # noqa: F401
-        import tensorboard.plugins.hparams.summary_v2  # noqa: F401
-        import tensorboard.summary.writer.event_file_writer  # noqa: F401
+        import tensorboard.plugins.hparams.plugin_data_pb2  # noqa: F401
 
 
 def tensorboard_available() -> bool:

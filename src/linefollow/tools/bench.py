@@ -62,6 +62,8 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="skip the rows with libm's sines (PhysicsConfig(trig='libm'))")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
+    p.add_argument("--no-commands", action="store_true",
+                   help="skip the commands' wall times (train, drive, compare, --help)")
     p.add_argument("--out", default=None, metavar="FILE",
                    help="also write the JSON results to this file")
     p.set_defaults(run=run)
@@ -334,7 +336,7 @@ LIBM = "native vector env, libm sines"
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True, sb3_n: int = 0, libm: bool = True) -> dict:
+            ros: bool = True, sb3_n: int = 0, libm: bool = True, commands: bool = False) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -382,6 +384,11 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     if ros:
         say("ROS latency, 600 frames at 60 Hz ...")
         res["ros_latency"] = _ros_latency()
+    if commands:
+        from linefollow.tools.command_times import command_times
+
+        say("commands: train, drive, compare, --help, each best of 3 ...")
+        res["commands"] = command_times()
     res["load_after"] = _load()
     return res
 
@@ -389,11 +396,12 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
 def _header(seconds: float, repeats: int) -> dict:
     """The run's command, machine, versions and load, and an empty list of rows."""
     from linefollow.engines.core import _kernels
+    from linefollow.tools.command_times import cpu
 
     command = "linefollow bench " + " ".join(sys.argv[2:]) if sys.argv[1:2] == ["bench"] else ""
     return {"command": command,
             "machine": {"cpus": os.cpu_count(), "platform": platform.platform(),
-                        "processor": platform.processor() or platform.machine()},
+                        "processor": platform.processor() or platform.machine(), "cpu": cpu()},
             "versions": _versions(), "load_before": _load(),
             "backend": "numba" if _kernels.AVAILABLE else "numpy",
             "seconds": seconds, "repeats": repeats, "rows": []}
@@ -560,6 +568,10 @@ def table(res: dict) -> str:
                 f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
                 f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
     out += _ppo_line(res.get("sb3_ppo"))
+    if res.get("commands"):
+        from linefollow.tools.command_times import lines
+
+        out += lines(res["commands"])
     lat = res.get("ros_latency")
     if lat and "skipped" in lat:
         out += f"- ROS latency: skipped ({lat['skipped']})\n"
@@ -569,10 +581,18 @@ def table(res: dict) -> str:
                 f"{lat['p99_ms']:.2f} ms; inside the node (callback to publish) median "
                 f"{lat['node_median_ms']:.2f} ms, p99 {lat['node_p99_ms']:.2f} ms\n")
     v = res["versions"]
-    out += (f"- machine: {res['machine']['cpus']} CPUs, {res['machine']['processor']}; load "
+    out += (f"- machine: {res['machine']['cpus']} CPUs, {res['machine']['processor']}"
+            f"{_cpu_text(res['machine'].get('cpu'))}; load "
             f"average before {res['load_before']}, after {res.get('load_after')}; backend "
             f"{res['backend']}; " + ", ".join(f"{k} {x}" for k, x in v.items()) + "\n")
     return out
+
+
+def _cpu_text(c: dict | None) -> str:
+    if not c or not c.get("model"):
+        return ""
+    wide = {True: "with AVX-512", False: "without AVX-512", None: "AVX-512 unknown"}[c["avx512"]]
+    return f", {c['model']} {wide}"
 
 
 def _ppo_line(ppo: dict | None) -> str:
@@ -605,7 +625,7 @@ def run(args) -> int:
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                   ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
-                  sb3_n=args.sb3_n, libm=not args.no_libm)
+                  sb3_n=args.sb3_n, libm=not args.no_libm, commands=not args.no_commands)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

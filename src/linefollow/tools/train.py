@@ -10,6 +10,7 @@ module is the algorithm alone (``learners.qlearning``, ``learners.qspeed``, ``le
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import time
 from pathlib import Path
@@ -162,14 +163,17 @@ def _tabular_setup(args):
 
 def _tabular_progress(bar):
     """The on_episode callback that shows the last 100 episodes on the progress bar."""
-    recent: list = []
+    recent: collections.deque = collections.deque(maxlen=100)
+    total = [0]            # steps of the episodes in ``recent``: a sum kept, not redone
     rate_from: list = []   # (time, steps) at the first finished episode: set-up is not counted
 
     def on_episode(ep, res):
+        if len(recent) == recent.maxlen:
+            total[0] -= recent[0].steps
         recent.append(ep)
-        del recent[:-100]
+        total[0] += ep.steps
         if bar is not None:
-            steps = sum(e.steps for e in recent) / len(recent)
+            steps = total[0] / len(recent)
             laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
                        f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"

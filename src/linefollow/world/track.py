@@ -22,11 +22,13 @@ from pathlib import Path as FsPath
 
 import numpy as np
 
+from linefollow.common.cache import cached_array, key_of
 from linefollow.common.errors import LinefollowError
 
 ROAD_GREY = 74
 LINE_BLACK = 0
 BEYOND_ROAD = 178
+_SOURCE = FsPath(__file__).read_bytes()   # what paints a floor: a cached floor's key
 
 
 class TrackError(LinefollowError):
@@ -261,17 +263,27 @@ def render_floor(lines, road: Centreline | None, road_width: float, texel: float
     y_max = float(np.ceil((allpts[:, 1].max() + reach) / texel) * texel)
     w = int(math.ceil((allpts[:, 0].max() + reach - x_min) / texel))
     h = int(math.ceil((y_max - (allpts[:, 1].min() - reach)) / texel))
-    if road is None:
-        image = np.full((h, w), ROAD_GREY, np.uint8)
-    else:
-        # The road edge only matters far from the line: paint it on a 4x coarser grid.
-        f = 4
-        coarse = np.full((-(-h // f), -(-w // f)), BEYOND_ROAD, np.uint8)
-        _stamp_band(coarse, (x_min, y_max, texel * f), road, road_width / 2, ROAD_GREY)
-        image = np.repeat(np.repeat(coarse, f, axis=0), f, axis=1)[:h, :w].copy()
-    for line, width in lines:
-        _stamp_band(image, (x_min, y_max, texel), line, width / 2, LINE_BLACK)
-    return Floor(image, x_min, y_max, texel)
+    geom = (x_min, y_max, texel)
+
+    def paint() -> np.ndarray:
+        if road is None:
+            image = np.full((h, w), ROAD_GREY, np.uint8)
+        else:
+            # The road edge only matters far from the line: paint it on a 4x coarser grid.
+            f = 4
+            coarse = np.full((-(-h // f), -(-w // f)), BEYOND_ROAD, np.uint8)
+            _stamp_band(coarse, (x_min, y_max, texel * f), road, road_width / 2, ROAD_GREY)
+            image = np.repeat(np.repeat(coarse, f, axis=0), f, axis=1)[:h, :w].copy()
+        for line, width in lines:
+            _stamp_band(image, geom, line, width / 2, LINE_BLACK)
+        return image
+
+    # Painting race_city takes 0.4 s, which every command paid: the texture is kept in the
+    # cache, keyed by what paints it (this module's source included).
+    parts = [ln.points.tobytes() + np.float64(wd).tobytes() for ln, wd in lines]
+    key = key_of(_SOURCE, np.array([road_width, texel, margin]).tobytes(),
+                 road.points.tobytes() if road is not None else b"", *parts)
+    return Floor(cached_array("floors", key, (h, w), np.uint8, paint), x_min, y_max, texel)
 
 
 @dataclass(frozen=True)

@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import types
 from collections import namedtuple
 
@@ -94,8 +95,34 @@ def bind(kernel, *args):
     compiled code does not check them.
     """
     sig = tuple(kernel.typeof_pyval(a) for a in args)
+    if sig not in kernel.overloads and not _cached(kernel, sig):
+        _note_compiling()
     kernel.compile(sig)
     return kernel.overloads[sig].entry_point
+
+
+# A first run compiles the kernels it needs (seconds each; the default Q-learning's, about
+# FIRST_COMPILE_S on a 2-core EPYC), then numba's cache keeps them: say so once, before.
+FIRST_COMPILE_S = 30
+_noted: list = []
+
+
+def _cached(kernel, sig) -> bool:
+    """Whether numba's cache holds ``kernel`` compiled for ``sig`` (and for this source): what
+    ``Dispatcher.compile`` looks up first. Private names of numba's: if they move, no note."""
+    try:
+        cache = kernel._cache
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001 (numba's internals changed: only the note is lost)
+        return True
+
+
+def _note_compiling() -> None:
+    if not _noted:
+        _noted.append(True)
+        print(f"linefollow: compiling the simulator once, about {FIRST_COMPILE_S} s "
+              "(numba; later runs load it from its cache)", file=sys.stderr, flush=True)
 
 
 def _robot_step(i, right, left, robots, drive, line, move):

@@ -1,0 +1,153 @@
+"""TensorBoard's event file, written directly: TFRecord framing around ``Event`` protobufs.
+
+tensorboard's own ``EventFileWriter`` hands every event to a thread through a queue and frames
+it with a pure-Python CRC32C: 2000 Q-learning episodes (14,000 scalars) took 1.6-3.4 s of a 3 s
+``train``. Here the scalars of one step share one ``Event`` (one ``Summary`` with a value per
+tag, which TensorBoard reads as the same scalars) and a batch of records is framed at once, the
+CRC32C computed over all records together with numpy.
+
+A TFRecord is: uint64 length, uint32 masked CRC32C of the length's 8 bytes, the data, uint32
+masked CRC32C of the data (all little-endian). The hyperparameters are the two summaries
+tensorboard's ``hparams.summary_v2`` builds, made here from the same protobufs (that module
+imports tensorboard's TensorFlow stub: half a second).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import os
+import socket
+import time
+from pathlib import Path
+
+import numpy as np
+
+CRC32C_POLY = 0x82F63B78     # CRC-32C (Castagnoli), bit-reflected
+CRC_MASK_DELTA = 0xA282EAD8  # TFRecord's masked CRC: rotate right by 15, add this
+FILE_VERSION = "brain.Event:2"
+WRITER_NAME = "linefollow.records.tfevents"
+HPARAMS_PLUGIN = "hparams"   # tensorboard.plugins.hparams.metadata's names
+EXPERIMENT_TAG = "_hparams_/experiment"
+SESSION_START_TAG = "_hparams_/session_start_info"
+
+_uid = itertools.count()     # tensorboard's file names end in a per-process counter too
+
+
+def _crc_table() -> np.ndarray:
+    table = np.arange(256, dtype=np.uint32)
+    for _ in range(8):
+        table = np.where(table & 1, (table >> 1) ^ np.uint32(CRC32C_POLY), table >> 1)
+    return table.astype(np.uint32)
+
+
+_TABLE = _crc_table()
+
+
+def masked_crc32c(records: list[bytes]) -> np.ndarray:
+    """The masked CRC32C of each record, computed for all of them a byte column at a time."""
+    lengths = np.fromiter((len(r) for r in records), dtype=np.int64, count=len(records))
+    width = int(lengths.max()) if len(records) else 0
+    padded = np.zeros((len(records), width), dtype=np.uint8)
+    flat = np.frombuffer(b"".join(records), dtype=np.uint8)
+    padded[np.arange(width) < lengths[:, None]] = flat   # row-major: each record's bytes in order
+    crc = np.full(len(records), 0xFFFFFFFF, dtype=np.uint32)
+    for j in range(width):
+        stepped = _TABLE[(crc ^ padded[:, j]) & 0xFF] ^ (crc >> 8)
+        crc = np.where(lengths > j, stepped, crc)
+    crc ^= np.uint32(0xFFFFFFFF)
+    rotated = (crc >> 15) | (crc << 17)
+    return (rotated.astype(np.uint64) + CRC_MASK_DELTA).astype(np.uint32)
+
+
+def frame(records: list[bytes]) -> bytes:
+    """The TFRecord framing of each record, concatenated."""
+    if not records:
+        return b""
+    lengths = np.array([len(r) for r in records], dtype="<u8")
+    heads = [h.tobytes() for h in lengths]
+    head_crc = masked_crc32c(heads).astype("<u4")
+    data_crc = masked_crc32c(records).astype("<u4")
+    return b"".join(h + hc.tobytes() + r + dc.tobytes()
+                    for h, hc, r, dc in zip(heads, head_crc, records, data_crc))
+
+
+def scalar_events(scalars: list[tuple[str, float, int, float]]) -> list[bytes]:
+    """Serialised ``Event``s of ``(tag, value, step, wall_time)``: consecutive scalars of the
+    same step and wall time share one event."""
+    from tensorboard.compat.proto.event_pb2 import Event
+    from tensorboard.compat.proto.summary_pb2 import Summary
+
+    out = []
+    for (step, wall), group in itertools.groupby(scalars, key=lambda s: (s[2], s[3])):
+        values = [Summary.Value(tag=tag, simple_value=float(v)) for tag, v, _, _ in group]
+        out.append(Event(wall_time=wall, step=int(step),
+                         summary=Summary(value=values)).SerializeToString())
+    return out
+
+
+def _plugin_summary(tag: str, data) -> bytes:
+    """A ``Summary`` holding the hparams plugin's data, as ``summary_v2._summary_pb`` makes it."""
+    from tensorboard.compat.proto import summary_pb2, tensor_pb2, tensor_shape_pb2, types_pb2
+
+    meta = summary_pb2.SummaryMetadata(plugin_data=summary_pb2.SummaryMetadata.PluginData(
+        plugin_name=HPARAMS_PLUGIN, content=data.SerializeToString()))
+    null = tensor_pb2.TensorProto(dtype=types_pb2.DT_FLOAT, tensor_shape=tensor_shape_pb2.
+                                  TensorShapeProto(dim=[tensor_shape_pb2.TensorShapeProto.Dim()]))
+    return summary_pb2.Summary(value=[summary_pb2.Summary.Value(tag=tag, metadata=meta,
+                                                                tensor=null)])
+
+
+def hparams_summaries(hparams: dict, metrics: list[str], start: float) -> list:
+    """The experiment (names of the hyperparameters and metrics) and the session start (their
+    values) summaries, as ``hparams_config_pb`` and ``hparams_pb`` of ``summary_v2`` make them.
+    ``hparams`` values are bool, int, float or str."""
+    from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
+
+    experiment = api_pb2.Experiment(
+        hparam_infos=[api_pb2.HParamInfo(name=k) for k in hparams],
+        metric_infos=[api_pb2.MetricInfo(name=api_pb2.MetricName(tag=m)) for m in metrics],
+        time_created_secs=start)
+    group = hashlib.sha256(json.dumps(hparams, sort_keys=True, separators=(",", ":"))
+                           .encode("utf-8")).hexdigest()
+    session = plugin_data_pb2.SessionStartInfo(group_name=group, start_time_secs=start)
+    for name in sorted(hparams):
+        value = hparams[name]
+        field = ("bool_value" if isinstance(value, bool) else
+                 "string_value" if isinstance(value, str) else "number_value")
+        setattr(session.hparams[name], field, value)
+    return [_plugin_summary(EXPERIMENT_TAG, plugin_data_pb2.HParamsPluginData(experiment=experiment)),
+            _plugin_summary(SESSION_START_TAG,
+                            plugin_data_pb2.HParamsPluginData(session_start_info=session))]
+
+
+class EventFile:
+    """One event file in ``folder``, named as tensorboard names its own."""
+
+    def __init__(self, folder: Path):
+        from tensorboard.compat.proto import event_pb2
+
+        folder.mkdir(parents=True, exist_ok=True)
+        name = "events.out.tfevents.%010d.%s.%s.%s" % (time.time(), socket.gethostname(),
+                                                       os.getpid(), next(_uid))
+        self.path = folder / name
+        self._file = open(self.path, "wb")   # noqa: SIM115 (closed in close())
+        first = event_pb2.Event(wall_time=time.time(), file_version=FILE_VERSION,
+                                source_metadata=event_pb2.SourceMetadata(writer=WRITER_NAME))
+        self.write([first.SerializeToString()])
+
+    def write(self, events: list[bytes]) -> None:
+        """Append serialised ``Event``s and flush them to the file."""
+        self._file.write(frame(events))
+        self._file.flush()
+
+    def summaries(self, summaries: list, step: int = 0) -> None:
+        """Append one event per ``Summary`` at ``step``."""
+        from tensorboard.compat.proto.event_pb2 import Event
+
+        self.write([Event(wall_time=time.time(), step=step, summary=s).SerializeToString()
+                    for s in summaries])
+
+    def close(self) -> None:
+        self._file.close()

@@ -1,0 +1,85 @@
+"""How long the commands take from the shell, beside a bare Python that imports numpy and
+gymnasium, and the CPU they ran on (``make bench``'s "commands" row and machine line).
+
+Each command runs as a user runs it (a new process, warm caches: one run first that is not
+counted), best of ``repeats`` wall times. What a command costs beyond its work is mostly start-up:
+Python and numpy, numba's import and the first kernel it loads from its cache (docs/benchmarks.md).
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+BARE = "import numpy, gymnasium"          # the yardstick of train, drive and compare
+BARE_NUMPY = "import numpy"               # the yardstick of --help
+REPEATS = 3
+TIMEOUT_S = 600
+
+
+def cpu() -> dict:
+    """The CPU's model name and whether it has AVX-512 (``/proc/cpuinfo``; Linux only)."""
+    model, flags = "", set()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key.strip() == "model name" and not model:
+                model = value.strip()
+            elif key.strip() == "flags" and not flags:
+                flags = set(value.split())
+    except OSError:
+        return {"model": "", "avx512": None, "avx2": None}
+    return {"model": model, "avx512": "avx512f" in flags, "avx2": "avx2" in flags}
+
+
+def _best(argv: list[str], repeats: int, cwd: str) -> float:
+    """Best wall time of ``repeats`` runs of ``argv`` after one that warms the caches."""
+    best = float("inf")
+    for i in range(repeats + 1):
+        start = time.perf_counter()
+        done = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S)
+        wall = time.perf_counter() - start
+        if done.returncode != 0:
+            tail = (done.stderr.strip().splitlines() or ["no message"])[-1]
+            raise RuntimeError(f"{' '.join(argv[2:])} failed: {tail}")
+        if i:
+            best = min(best, wall)
+    return best
+
+
+def command_times(repeats: int = REPEATS) -> dict:
+    """Wall seconds of ``train --seed 0``, ``drive`` 3 laps of its Q-table, ``compare`` and
+    ``--help``, and of the bare imports they are compared with (ratios in ``rows``)."""
+    py = sys.executable
+    with tempfile.TemporaryDirectory(prefix="linefollow-commands-") as tmp:
+        cli = [py, "-m", "linefollow"]
+        run = str(Path(tmp) / "run")
+        commands = {
+            "train --seed 0": cli + ["train", "--seed", "0", "--out", run],
+            "drive --laps 3": cli + ["drive", "--q-table", str(Path(run) / "q_table.npy"),
+                                     "--laps", "3"],
+            "compare": cli + ["compare"],
+            "--help": cli + ["--help"],
+        }
+        bare = {BARE: _best([py, "-c", BARE], repeats, tmp),
+                BARE_NUMPY: _best([py, "-c", BARE_NUMPY], repeats, tmp)}
+        rows = []
+        for name, argv in commands.items():
+            base = BARE_NUMPY if name == "--help" else BARE
+            wall = _best(argv, repeats, tmp)
+            rows.append({"command": f"linefollow {name}", "wall_s": round(wall, 3),
+                         "versus": base, "ratio": round(wall / bare[base], 2)})
+    return {"repeats": repeats, "bare_s": {k: round(v, 3) for k, v in bare.items()},
+            "rows": rows}
+
+
+def lines(res: dict) -> str:
+    """The Markdown line of ``make bench``'s table for the commands."""
+    bare = res["bare_s"]
+    parts = [f"`{r['command']}` {r['wall_s']:.2f} s ({r['ratio']:.1f} x)" for r in res["rows"]]
+    return (f"- commands, best of {res['repeats']} wall times, warm caches: " + ", ".join(parts)
+            + f"; the ratio to a bare `python -c \"{BARE}\"` ({bare[BARE]:.2f} s), for --help to "
+            f"`python -c \"{BARE_NUMPY}\"` ({bare[BARE_NUMPY]:.2f} s)\n")

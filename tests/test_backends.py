@@ -278,7 +278,8 @@ def test_a_heading_changed_without_a_look_drives_from_the_new_heading(race_city)
 
 def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
     """The loop-or-threads choice: threads until their steps take THREADS_MARGIN times a
-    loop's, the other path re-tried every PROBE_EVERY steps, timings smoothed."""
+    loop's, the other path re-tried every PROBE_EVERY steps, each path's time the median of its
+    last PACE_WINDOW steps."""
     from linefollow.engines.core import simulator as simmod
 
     sim = Simulator(race_city, 1, backend="numpy")
@@ -291,6 +292,9 @@ def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
     assert noisy.count(False) == 2 and not noisy[simmod.PROBE_EVERY - 1]
     slow = choices(1.0, 2.0)                # another process holds a core: the loop
     assert slow.count(True) == 2 and slow[simmod.PROBE_EVERY - 1]
-    sim._pace = [1.0, 2.0]
-    sim._clock(1, 0.5)                      # one fast threaded step moves the estimate
-    assert sim._pace[1] == pytest.approx(0.7 * 2.0 + 0.3 * 0.5)
+    for dt in (1.0, 1.0, 9.0):              # one preempted step does not move the estimate
+        sim._clock(0, dt)
+    assert sim._pace[0] == 1.0
+    for dt in (0.5, 0.5, 0.5):              # a majority of faster ones does
+        sim._clock(0, dt)
+    assert sim._pace[0] == 0.5

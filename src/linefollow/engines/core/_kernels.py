@@ -35,6 +35,14 @@ import numpy as np
 
 from linefollow.world import trig
 
+# numba's threads are GNU OpenMP's where libgomp is installed (its "omp" layer comes before
+# "workqueue"), and libgomp's idle threads spin for their next task after every parallel step by
+# default: with another busy process on a 2-core host the spinning thread took the core the
+# Python between steps needed (N = 4096, two cores: 1/16 to 1/22 of CartPole at load 9-10, 1/3.1
+# to 1/3.5 with passive waiting; scripts/cpu_ratios.py --clock wall). libgomp reads this when it
+# loads, at the first parallel step; a value the user set stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
 try:
     if os.environ.get("LINEFOLLOW_BACKEND", "").lower() == "numpy":
         raise ImportError("numba disabled by LINEFOLLOW_BACKEND=numpy")

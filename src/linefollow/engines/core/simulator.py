@@ -13,6 +13,7 @@ thin layers over this class.
 
 from __future__ import annotations
 
+import collections
 import threading
 import time
 
@@ -34,6 +35,7 @@ _PARALLEL = threading.Lock()
 # steps take this many times a loop's; the other path is timed again every PROBE_EVERY steps.
 THREADS_MARGIN = 1.25
 PROBE_EVERY = 64
+PACE_WINDOW = 5   # a path's estimate: the median of its last steps' times
 
 
 class Simulator:
@@ -83,6 +85,7 @@ class Simulator:
         self._view: tuple[np.ndarray, np.ndarray] | None = None  # last (image, state) of all robots
         self._start_proj: dict[tuple[float, float], tuple[float, float, int]] = {}
         self._pace: list[float | None] = [None, None]   # seconds per step: one loop, threads
+        self._paces = (collections.deque(maxlen=PACE_WINDOW), collections.deque(maxlen=PACE_WINDOW))
         self._probes = 0
         self.physics = self.cfg.physics
         self.drivetrain = robot.Drivetrain(self.cfg.robot, self.physics, self.dt, n)
@@ -469,9 +472,14 @@ class Simulator:
         return favour
 
     def _clock(self, k: int, dt: float) -> None:
-        """A step's duration into the running estimate of its path (0: one loop, 1: threads)."""
-        old = self._pace[k]
-        self._pace[k] = dt if old is None else 0.7 * old + 0.3 * dt
+        """A step's duration into the estimate of its path (0: one loop, 1: threads): the median
+        of its last ``PACE_WINDOW``. A smoothed mean let one preempted loop step (the loop is
+        timed once in ``PROBE_EVERY`` steps) keep threads in use at twice the loop's time with
+        other processes busy (loop median 0.75 ms, threads 1.5 ms, 1400 of 1500 steps threaded,
+        N = 4096 at load 11 on 2 cores)."""
+        times = self._paces[k]
+        times.append(dt)
+        self._pace[k] = sorted(times)[len(times) // 2]
 
     # -- measurements ------------------------------------------------------------------------
 

@@ -140,7 +140,8 @@ def test_every_command_module_has_add_parser_and_run():
 
     parser = cli.build_parser()   # every command builds its options without a heavy import
     assert parser.prog == "linefollow"
-    for name, module, _ in cli.COMMANDS:
+    for name, load, _ in cli.COMMANDS:
+        module = load()
         assert callable(module.add_parser), name
         if name != "ros":   # ros: each sub-command sets its own run
             assert callable(module.run), name

@@ -117,19 +117,21 @@ def test_the_commands_row_times_each_command_beside_a_bare_python(monkeypatch):
 
     ran = []
 
-    def fake_best(argv, repeats, cwd):
+    def fake_wall(argv, cwd):
         ran.append(argv[1:])
-        return 0.5 if argv[1] == "-c" else 1.0
-    monkeypatch.setattr(ct, "_best", fake_best)
+        return 0.5 if argv[1] == "-c" else 1.0 + 0.1 * (len(ran) < 3)   # the first run: slower
+    monkeypatch.setattr(ct, "_wall", fake_wall)
     res = ct.command_times(2)
     assert [r["command"] for r in res["rows"]] == [
         "linefollow train --seed 0", "linefollow drive --laps 3", "linefollow compare",
         "linefollow --help"]
-    assert all(r["ratio"] == 2.0 for r in res["rows"])
+    assert all(r["ratio"] == 2.0 and r["wall_s"] == 1.0 for r in res["rows"])   # best of each
     assert res["rows"][-1]["versus"] == ct.BARE_NUMPY and res["rows"][0]["versus"] == ct.BARE
-    assert ["-c", ct.BARE] in ran and ["-m", "linefollow", "--help"] in ran
+    assert ran[:2] == [["-c", ct.BARE], ["-m", "linefollow", "train", "--seed", "0", "--out",
+                                         ran[1][-1]]]          # in turn: bare, then the command
+    assert len(ran) == 4 * 2 * 3 and ["-m", "linefollow", "--help"] in ran
     line = ct.lines(res)
-    assert "`linefollow drive --laps 3` 1.00 s (2.0 x)" in line and "best of 2" in line
+    assert "`linefollow drive --laps 3` 1.00 s (2.0 x 0.50 s)" in line and "best of 2" in line
 
 
 def test_the_machine_line_names_the_cpu_and_avx512(results):

@@ -2,7 +2,7 @@
 gymnasium, and the CPU they ran on (``make bench``'s "commands" row and machine line).
 
 Each command runs as a user runs it (a new process, warm caches: one run first that is not
-counted), best of ``repeats`` wall times. What a command costs beyond its work is mostly start-up:
+counted), in turn with the bare Python it is compared with, best of ``repeats`` wall times each. What a command costs beyond its work is mostly start-up:
 Python and numpy, numba's import and the first kernel it loads from its cache (docs/benchmarks.md).
 """
 
@@ -35,24 +35,31 @@ def cpu() -> dict:
     return {"model": model, "avx512": "avx512f" in flags, "avx2": "avx2" in flags}
 
 
-def _best(argv: list[str], repeats: int, cwd: str) -> float:
-    """Best wall time of ``repeats`` runs of ``argv`` after one that warms the caches."""
-    best = float("inf")
+def _wall(argv: list[str], cwd: str) -> float:
+    """Wall seconds of one run of ``argv``; a failed run is an error."""
+    start = time.perf_counter()
+    done = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        tail = (done.stderr.strip().splitlines() or ["no message"])[-1]
+        raise RuntimeError(f"{' '.join(argv[1:])} failed: {tail}")
+    return wall
+
+
+def _best_pair(argv: list[str], bare: list[str], repeats: int, cwd: str) -> tuple[float, float]:
+    """Best wall times of ``argv`` and of ``bare``, run in turn ``repeats`` times after one
+    uncounted run of each (which warms the caches): on a busy host both see the same load."""
+    best_cmd = best_bare = float("inf")
     for i in range(repeats + 1):
-        start = time.perf_counter()
-        done = subprocess.run(argv, cwd=cwd, capture_output=True, text=True, timeout=TIMEOUT_S)
-        wall = time.perf_counter() - start
-        if done.returncode != 0:
-            tail = (done.stderr.strip().splitlines() or ["no message"])[-1]
-            raise RuntimeError(f"{' '.join(argv[2:])} failed: {tail}")
+        b, c = _wall(bare, cwd), _wall(argv, cwd)
         if i:
-            best = min(best, wall)
-    return best
+            best_bare, best_cmd = min(best_bare, b), min(best_cmd, c)
+    return best_cmd, best_bare
 
 
 def command_times(repeats: int = REPEATS) -> dict:
     """Wall seconds of ``train --seed 0``, ``drive`` 3 laps of its Q-table, ``compare`` and
-    ``--help``, and of the bare imports they are compared with (ratios in ``rows``)."""
+    ``--help``, each beside the bare imports it is compared with, run in turn."""
     py = sys.executable
     with tempfile.TemporaryDirectory(prefix="linefollow-commands-") as tmp:
         cli = [py, "-m", "linefollow"]
@@ -64,22 +71,20 @@ def command_times(repeats: int = REPEATS) -> dict:
             "compare": cli + ["compare"],
             "--help": cli + ["--help"],
         }
-        bare = {BARE: _best([py, "-c", BARE], repeats, tmp),
-                BARE_NUMPY: _best([py, "-c", BARE_NUMPY], repeats, tmp)}
         rows = []
         for name, argv in commands.items():
             base = BARE_NUMPY if name == "--help" else BARE
-            wall = _best(argv, repeats, tmp)
+            wall, bare = _best_pair(argv, [py, "-c", base], repeats, tmp)
             rows.append({"command": f"linefollow {name}", "wall_s": round(wall, 3),
-                         "versus": base, "ratio": round(wall / bare[base], 2)})
-    return {"repeats": repeats, "bare_s": {k: round(v, 3) for k, v in bare.items()},
-            "rows": rows}
+                         "versus": base, "bare_s": round(bare, 3),
+                         "ratio": round(wall / bare, 2)})
+    return {"repeats": repeats, "rows": rows}
 
 
 def lines(res: dict) -> str:
     """The Markdown line of ``make bench``'s table for the commands."""
-    bare = res["bare_s"]
-    parts = [f"`{r['command']}` {r['wall_s']:.2f} s ({r['ratio']:.1f} x)" for r in res["rows"]]
-    return (f"- commands, best of {res['repeats']} wall times, warm caches: " + ", ".join(parts)
-            + f"; the ratio to a bare `python -c \"{BARE}\"` ({bare[BARE]:.2f} s), for --help to "
-            f"`python -c \"{BARE_NUMPY}\"` ({bare[BARE_NUMPY]:.2f} s)\n")
+    parts = [f"`{r['command']}` {r['wall_s']:.2f} s ({r['ratio']:.1f} x {r['bare_s']:.2f} s)"
+             for r in res["rows"]]
+    return (f"- commands, best of {res['repeats']} wall times, warm caches, each run in turn with "
+            f"a bare `python -c \"{BARE}\"` (for --help `python -c \"{BARE_NUMPY}\"`): "
+            + ", ".join(parts) + "\n")

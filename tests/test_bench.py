@@ -9,7 +9,7 @@ from linefollow.tools import bench
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
-        "--no-libm"]   # its kernels' first compilation alone takes about half a minute
+        "--no-libm", "--no-commands"]   # its kernels' first compilation alone takes about half a minute
 
 
 @pytest.fixture(scope="module")
@@ -110,3 +110,33 @@ def test_the_libm_rows_time_the_texture_with_libms_sines(monkeypatch, capsys):
                              "pair": True, "renderer": "texture", "trig": "libm"}))
     assert made[0][1]["sim_cfg"].physics.trig == "libm"
     assert json.loads(capsys.readouterr().out)["ratio"] == 0.5
+
+
+def test_the_commands_row_times_each_command_beside_a_bare_python(monkeypatch):
+    from linefollow.tools import command_times as ct
+
+    ran = []
+
+    def fake_wall(argv, cwd):
+        ran.append(argv[1:])
+        return 0.5 if argv[1] == "-c" else 1.0 + 0.1 * (len(ran) < 3)   # the first run: slower
+    monkeypatch.setattr(ct, "_wall", fake_wall)
+    res = ct.command_times(2)
+    assert [r["command"] for r in res["rows"]] == [
+        "linefollow train --seed 0", "linefollow drive --laps 3", "linefollow compare",
+        "linefollow --help"]
+    assert all(r["ratio"] == 2.0 and r["wall_s"] == 1.0 for r in res["rows"])   # best of each
+    assert res["rows"][-1]["versus"] == ct.BARE_NUMPY and res["rows"][0]["versus"] == ct.BARE
+    assert ran[:2] == [["-c", ct.BARE], ["-m", "linefollow", "train", "--seed", "0", "--out",
+                                         ran[1][-1]]]          # in turn: bare, then the command
+    assert len(ran) == 4 * 2 * 3 and ["-m", "linefollow", "--help"] in ran
+    line = ct.lines(res)
+    assert "`linefollow drive --laps 3` 1.00 s (2.0 x 0.50 s)" in line and "best of 2" in line
+
+
+def test_the_machine_line_names_the_cpu_and_avx512(results):
+    cpu = results["machine"]["cpu"]
+    assert set(cpu) == {"model", "avx512", "avx2"}
+    if cpu["model"]:
+        wide = "with AVX-512" if cpu["avx512"] else "without AVX-512"
+        assert f"{cpu['model']} {wide}" in bench.table(results)

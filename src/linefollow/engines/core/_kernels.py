@@ -27,12 +27,21 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import types
 from collections import namedtuple
 
 import numpy as np
 
 from linefollow.world import trig
+
+# numba's threads are GNU OpenMP's where libgomp is installed (its "omp" layer comes before
+# "workqueue"), and libgomp's idle threads spin for their next task after every parallel step by
+# default: with another busy process on a 2-core host the spinning thread took the core the
+# Python between steps needed (N = 4096, two cores: 1/16 to 1/22 of CartPole at load 9-10, 1/3.1
+# to 1/3.5 with passive waiting; scripts/cpu_ratios.py --clock wall). libgomp reads this when it
+# loads, at the first parallel step; a value the user set stays.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 try:
     if os.environ.get("LINEFOLLOW_BACKEND", "").lower() == "numpy":
@@ -94,8 +103,34 @@ def bind(kernel, *args):
     compiled code does not check them.
     """
     sig = tuple(kernel.typeof_pyval(a) for a in args)
+    if sig not in kernel.overloads and not _cached(kernel, sig):
+        _note_compiling()
     kernel.compile(sig)
     return kernel.overloads[sig].entry_point
+
+
+# A first run compiles the kernels it needs (seconds each; the default Q-learning's, about
+# FIRST_COMPILE_S on a 2-core EPYC), then numba's cache keeps them: say so once, before.
+FIRST_COMPILE_S = 30
+_noted: list = []
+
+
+def _cached(kernel, sig) -> bool:
+    """Whether numba's cache holds ``kernel`` compiled for ``sig`` (and for this source): what
+    ``Dispatcher.compile`` looks up first. Private names of numba's: if they move, no note."""
+    try:
+        cache = kernel._cache
+        key = cache._index_key(sig, kernel.targetctx.codegen())
+        return key in cache._cache_file._load_index()
+    except Exception:  # noqa: BLE001 (numba's internals changed: only the note is lost)
+        return True
+
+
+def _note_compiling() -> None:
+    if not _noted:
+        _noted.append(True)
+        print(f"linefollow: compiling the simulator once, about {FIRST_COMPILE_S} s "
+              "(numba; later runs load it from its cache)", file=sys.stderr, flush=True)
 
 
 def _robot_step(i, right, left, robots, drive, line, move):

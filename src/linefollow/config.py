@@ -43,7 +43,7 @@ class ConfigError(LinefollowError):
 # The names of the observation, action and reward modes: what a config may choose. Each is one
 # class in world/modes.py, whose tables implement exactly these (checked when it is imported).
 OBS_MODES = ("state", "row", "rows")
-ACTION_MODES = ("steer", "steer-speed", "wheels")
+ACTION_MODES = ("steer", "steer-speed", "wheels", "wheels-normalised")
 REWARD_MODES = ("table", "progress")
 
 

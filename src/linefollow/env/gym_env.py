@@ -236,7 +236,7 @@ _ARGS_DOC = """
         scale: metres per pixel of a PNG drawing given as ``track``.
         backend: ``"numba"`` or ``"numpy"`` simulator (default numba when installed).
         render_mode: ``None``, ``"rgb_array"`` or ``"human"`` (pygame window).
-        actions: ``"steer"``, ``"steer-speed"`` or ``"wheels"`` (default: ``sim_cfg``'s, steer).
+        actions: ``"steer"``, ``"steer-speed"``, ``"wheels"`` or ``"wheels-normalised"`` (default: ``sim_cfg``'s, steer).
         reward: ``"table"`` or ``"progress"`` (default: ``sim_cfg``'s, table).
 """
 
@@ -265,8 +265,10 @@ class LineFollowEnv(gym.Env):
     That is ``actions="steer"``, the default. ``actions="steer-speed"``: ``Discrete(21)``, action
     = 3 x steering + speed change (slower, keep, faster by ``speed_step``; each episode starts at
     the base speed). ``actions="wheels"``: ``Box(0, max_wheel_speed, (2,))``, the (right, left)
-    wheel speeds. Commands are clamped to [0, ``max_wheel_speed``]. When speed is learned
-    (steer-speed, wheels) the observation is a Dict: ``camera`` (below) and ``wheels``, the two
+    wheel speeds; ``actions="wheels-normalised"``: the same as ``Box(-1, 1, (2,))`` (-1 stopped,
+    1 ``max_wheel_speed``), the normalised Box SB3's SAC and PPO want (``check_env`` passes it
+    without a warning). Commands are clamped to [0, ``max_wheel_speed``]. When speed is learned
+    (steer-speed, wheels, wheels-normalised) the observation is a Dict: ``camera`` (below) and ``wheels``, the two
     wheel speeds the encoders read after the last step (the command for a kinematic robot; 0
     after a reset). All modes: modes.py.
 

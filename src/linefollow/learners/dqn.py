@@ -61,8 +61,9 @@ def _torch():
 
 def discrete_actions(sim_cfg: SimConfig) -> None:
     """LinefollowError unless the action mode is discrete (a Q-network scores each action)."""
-    if sim_cfg.actions.actions == "wheels":
-        raise LinefollowError("--actions wheels is continuous: a Q-network needs discrete actions "
+    if sim_cfg.actions.actions.startswith("wheels"):
+        raise LinefollowError(f"--actions {sim_cfg.actions.actions} is continuous: a Q-network "
+                              "needs discrete actions "
                               "(steer or steer-speed; --algo cem learns wheel speeds)")
 
 

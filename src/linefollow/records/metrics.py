@@ -149,8 +149,9 @@ class Metrics:
             if tensorboard_available():
                 self._writer = _Writer(Path(tb_dir))
             else:
-                self.note = "no TensorBoard events (tensorboard missing: " + \
-                    install_hint("tensorboard") + ")"
+                # optional: a note on what the extra would add, not an error
+                self.note = ("TensorBoard events are optional (the tensorboard extra adds them: "
+                             + install_hint("tensorboard") + ")")
         self._tb = self._writer is not None
         self._pending: list[tuple[str, float, int, float]] = []
         self._recent_ret: deque = deque(maxlen=WINDOW)

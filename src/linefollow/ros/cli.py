@@ -1,4 +1,4 @@
-"""``linefollow ros learn|drive|sim|record``: the agent and the simulator as ROS 1 nodes.
+"""``linefollow ros learn|drive|sim|record|launch``: the agent and the simulator as ROS 1 nodes.
 
 Importing this module imports neither rospy nor numpy-heavy code: only running a command does.
 Every ROS name, the model name and the Twist convention are options; an option not given is read
@@ -86,10 +86,18 @@ def _common(p) -> None:
                    help="ROS remappings and private parameters (as rosrun/roslaunch pass them)")
 
 
+# ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
+DESCRIPTION = ("linefollow ros learn|drive|sim|record|launch: the agent and the simulator as ROS 1 "
+               "nodes (learn a Q-table, drive a learned policy, the simulator in place of "
+               "Gazebo, record a bag, roslaunch learn.launch or drive.launch). Names and "
+               "conventions are options, else the node's private parameters, else the "
+               "original's defaults; ROS remappings (from:=to) are accepted at the end.")
+
+
 def add_parser(sub, name: str, help_text: str) -> None:
     from linefollow.options import Parser
 
-    p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
+    p = sub.add_parser(name, help=help_text, description=DESCRIPTION)
     rsub = p.add_subparsers(dest="ros_command", required=True, metavar="COMMAND",
                             parser_class=Parser)
     _add_learn(rsub)

@@ -249,11 +249,13 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
     names = [r["driver"] for r in rows]
     panels = [("laps completed", [r["laps"] / max(r["laps_requested"], 1) * 100 for r in rows], "%"),
               ("mean lap time", [r["mean_lap_s"] or 0 for r in rows], "s"),
+              ("x limit", [r.get("mean_ratio_to_limit") or 0 for r in rows],
+               "lap time / the track's limit"),
               ("RMS cross-track", [r["rms_cross_track_mm"] for r in rows], "mm"),
               ("smoothness", [r["smoothness"] for r in rows], "rad/s per step"),
               ("line lost", [r["line_lost"] for r in rows], "count")]
     fig, axes = plt.subplots(1, len(panels), figsize=(3.0 * len(panels), 3.2))
-    colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3"]
+    colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860"]
     for ax, (label, vals, unit) in zip(axes, panels):
         bars = ax.bar(names, vals, color=colours[:len(names)])
         ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=8, padding=2)
@@ -316,7 +318,7 @@ def command_line(args) -> str:
         return parts[0]
     for action in parser._actions:
         dest = action.dest
-        if dest in ("help", "json", "out") or not action.option_strings:
+        if dest == "help" or not action.option_strings:
             continue
         v = getattr(args, dest, None)
         if v is None or v == action.default:

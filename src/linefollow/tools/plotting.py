@@ -10,6 +10,7 @@ import numpy as np
 
 from linefollow.common.errors import LinefollowError
 from linefollow.common.extras import install_hint
+from linefollow.world.track import LINE_BLACK
 
 
 def _pyplot():
@@ -132,8 +133,9 @@ def plot_q_table(run_dir: Path, plt) -> Path | None:
     return out
 
 
-def _draw_track(ax, track, plt, arrows: int = 12) -> None:
-    """The floor (faint), the line on top of it, arrows in the driving direction, the start."""
+def _draw_track(ax, track, plt, arrows: int = 12, every_start: bool = False) -> None:
+    """The floor (faint), the line on top of it, arrows in the driving direction, the start
+    (``every_start``: every start pose, numbered in the track's order)."""
     ax.imshow(track.floor.image, cmap="gray", vmin=0, vmax=255, extent=track.floor.extent,
               alpha=0.35)
     pts = track.line.points
@@ -144,11 +146,19 @@ def _draw_track(ax, track, plt, arrows: int = 12) -> None:
     ax.quiver(xy[:, 0], xy[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale_units="xy",
               scale=1 / size, color="tab:blue", width=0.006, headwidth=4, headlength=4,
               headaxislength=3.5, zorder=4)
-    p = track.start_poses[0]
-    ax.plot([p.x], [p.y], "o", color="tab:green", ms=8, zorder=5, label="start")
-    ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
-                xytext=(p.x, p.y),
-                arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2}, zorder=5)
+    poses = track.start_poses if every_start else track.start_poses[:1]
+    for i, p in enumerate(poses):
+        first = i == 0
+        colour = "tab:green" if first else "tab:olive"
+        ax.plot([p.x], [p.y], "o", color=colour, ms=8 if first else 6, zorder=5,
+                label="start" if first else ("other start poses (--random-start)" if i == 1
+                                             else None))
+        ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
+                    xytext=(p.x, p.y),
+                    arrowprops={"arrowstyle": "->", "color": colour, "lw": 2}, zorder=5)
+        if every_start:
+            ax.annotate(str(i), (p.x, p.y), textcoords="offset points", xytext=(6, 6),
+                        fontsize=8, color=colour, zorder=6)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
@@ -211,15 +221,30 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     return out
 
 
+def other_line_note(track) -> str:
+    """What the floor's second black line is, for a track whose floor has two (race_city)."""
+    bands = track.bands
+    lines = sum(1 for *_, grey in bands.bands if grey == LINE_BLACK) if bands is not None else 0
+    if lines < 2:
+        return ""
+    other = "race_city_inner" if track.name == "race_city" else "race_city"
+    return (f"the floor's other line (faint grey) is {other}'s: this track follows the black line "
+            "drawn on top")
+
+
 def plot_track(track, out: str | Path) -> Path:
     """A track as a map: axes in metres, the line, its direction and the start pose."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
-    _draw_track(ax, track, plt)
+    _draw_track(ax, track, plt, every_start=True)
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"{track.name}: line {track.length:.2f} m, {1000 * track.line_width:.0f} mm "
-                 "wide (arrows: driving direction)", fontsize=10)
-    fig.tight_layout()
+                 f"wide, {len(track.start_poses)} start pose(s) (arrows: driving direction)",
+                 fontsize=10)
+    note = other_line_note(track)
+    if note:
+        fig.text(0.5, 0.01, note, ha="center", fontsize=8, color="dimgray")
+    fig.tight_layout(rect=(0, 0.025 if note else 0, 1, 1))
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return Path(out)

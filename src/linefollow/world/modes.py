@@ -13,7 +13,8 @@ its table.
   its encoders saw between two frames since the episode began (a fraction of the cap): the grip
   the robot has found (see ``Observation.step``).
 * Actions (``ActionConfig.actions``): ``steer`` (the original's 7 at the fixed base speed),
-  ``steer-speed`` (7 steering x 3 speed changes), ``wheels`` (a Box of both wheel speeds).
+  ``steer-speed`` (7 steering x 3 speed changes), ``wheels`` (a Box of both wheel speeds),
+  ``wheels-normalised`` (the same in [-1, 1], for SB3's SAC and PPO).
   Every command is clamped to ``[0, PhysicsConfig.max_wheel_speed]``.
 * Rewards (``RewardConfig.reward``): ``table`` (the original's, per line state) or
   ``progress`` (metres along the line per step, a penalty for losing the line).
@@ -333,7 +334,27 @@ class WheelActions(ActionMode):
         return actions.copy()
 
 
-_ACTIONS = {"steer": SteerActions, "steer-speed": SteerSpeedActions, "wheels": WheelActions}
+class NormalisedWheelActions(WheelActions):
+    """``Box(-1, 1, (2,), float32)``: the two wheel speeds (right, left) with -1 = stopped and
+    1 = ``max_wheel_speed``, the symmetric, normalised Box that SB3's SAC and PPO expect (their
+    Gaussian policies sample around 0); outside [-1, 1] is clamped, as ``wheels`` clamps."""
+
+    name = "wheels-normalised"
+
+    def __init__(self, cfg, n):
+        super().__init__(cfg, n)
+        self.space = spaces.Box(-1.0, 1.0, (2,), np.float32)
+
+    @property
+    def size(self) -> int:
+        raise ValueError("actions='wheels-normalised' is continuous: it has no number of actions")
+
+    def command(self, actions):
+        return (np.clip(actions, -1.0, 1.0) + 1.0) * (0.5 * self.max)
+
+
+_ACTIONS = {"steer": SteerActions, "steer-speed": SteerSpeedActions, "wheels": WheelActions,
+            "wheels-normalised": NormalisedWheelActions}
 
 
 def action_mode(cfg: SimConfig, n: int = 1) -> ActionMode:

@@ -12,6 +12,8 @@ left, as the camera delivers it).
 from __future__ import annotations
 
 import math
+import os
+import sys
 
 import numpy as np
 
@@ -129,8 +131,28 @@ class TopDownRenderer:
 # -- "human": a pygame window ----------------------------------------------------------------
 
 
+def no_display_reason() -> str:
+    """Why a window cannot open here ("" when it can): no X11 or Wayland display on Linux."""
+    if not sys.platform.startswith("linux"):
+        return ""
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return ""
+    return "no display here (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+
+
+def quiet_sdl() -> None:
+    """Before pygame is imported: SDL's dummy drivers where there is no display, and no sound
+    ever (nothing here plays any), so that a headless machine prints no XDG_RUNTIME_DIR or
+    ALSA errors. Settings the user made are kept."""
+    os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+    if no_display_reason():
+        os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+    os.environ.setdefault("PYGAME_HIDE_SUPPORT_PROMPT", "1")
+
+
 def show_human(img: np.ndarray, window, clock, fps: float):
     """Show ``img`` in a pygame window (opened on first use); returns (window, clock)."""
+    quiet_sdl()
     try:
         import pygame
     except ImportError as exc:
@@ -143,8 +165,7 @@ def show_human(img: np.ndarray, window, clock, fps: float):
             + ' (or use render_mode="rgb_array")'
         ) from exc
     if window is None:
-        pygame.init()
-        pygame.display.init()
+        pygame.display.init()      # the display alone: pygame.init() would open the sound too
         window = pygame.display.set_mode((img.shape[1], img.shape[0]))
         pygame.display.set_caption("linefollow")
         clock = pygame.time.Clock()

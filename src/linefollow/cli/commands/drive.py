@@ -27,7 +27,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     src.add_argument("--model", type=Path, metavar="FILE",
                      help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
                           "DQN; SB3 zips hold pickles: load only your own)")
-    src.add_argument("--policy", choices=["hand"], help="a built-in controller")
+    src.add_argument("--policy", choices=["hand", "pid"],
+                     help="a built-in controller: hand (the original's ladder on the camera row) "
+                          "or pid (a PID on the line's centre, the one compare shows)")
     p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller wheel speeds biggest..smallest in rad/s "
                         "(default: the fastest recorded set)")
@@ -57,6 +59,10 @@ def _policy(args, trained: dict, sim_cfg):
         return table_policy(args.q_table, trained, sim_cfg)
     if args.model is not None:
         return model_policy(args.model, sim_cfg)
+    if args.policy == "pid":
+        from linefollow.driving.pid import PIDPolicy
+
+        return PIDPolicy(sim_cfg=sim_cfg)
     return HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
 
 

@@ -11,7 +11,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p = sub.add_parser(name, help=help_text)
     p.add_argument("--png", type=Path, default=None, metavar="FILE",
                    help="draw --track as a map to this PNG: axes in metres, the line, its "
-                        "direction, the start pose (needs the plot extra)")
+                        "direction, every start pose numbered (needs the plot extra)")
     add_track_options(p)
     p.set_defaults(run=run)
 
@@ -20,11 +20,14 @@ def run(args) -> int:
     from linefollow.world.track import BUILTIN, load_track, track_names
 
     if args.png is not None:
-        from linefollow.tools.plotting import plot_track
+        from linefollow.tools.plotting import other_line_note, plot_track
 
         track = load_track_from(args)
         plot_track(track, args.png)
-        print(f"wrote {args.png} ({track.describe()})")
+        print(f"wrote {args.png} ({track.describe()}, every one drawn and numbered)")
+        note = other_line_note(track)
+        if note:
+            print(note)
         return 0
     for name in BUILTIN:
         print(load_track(name).describe())

@@ -85,7 +85,7 @@ def test_progress_line_shows_return_time_left_and_the_summarys_time(tmp_path, ca
     assert main(["train", "--episodes", "200", "--out", str(tmp_path / "r")]) == 0
     cap = capsys.readouterr()
     last = cap.err.strip().splitlines()[-1]
-    assert "200/200" in last and "return -" in last and "left" in last
+    assert "200/200" in last and "return -" in last and last.endswith("done")
     shown = re.search(r"\| (\d+\.\d\d) s, ", last).group(1)
     summary = re.search(r"in (\d+\.\d\d) s", cap.out).group(1)
     assert shown == summary

@@ -1,22 +1,56 @@
-"""A dependency-free progress line on stderr: redrawn in place on a terminal, else every 10 %."""
+"""A dependency-free progress line on stderr: redrawn in place on a terminal, else a line at
+every tenth of the work and at least every ``NOT_A_TTY_EVERY_S`` seconds.
+
+A heartbeat thread keeps the line alive while the work between two updates is long (numba
+compiling, one slow generation, a video encoder): on a terminal the elapsed time ticks every
+``TTY_TICK_S``, elsewhere the last line is repeated with the time spent. So no command that
+shows a Progress is silent for more than a few seconds on a terminal, or 30 s in a log.
+"""
 
 from __future__ import annotations
 
 import sys
+import threading
 import time
+
+NOT_A_TTY_EVERY_S = 30.0   # longest gap between two lines in a log (output not a terminal)
+TTY_TICK_S = 1.0           # a terminal's line is redrawn at least this often
+BAR_WIDTH = 24
+LINE_WIDTH = 160           # a terminal line is cut here (a redraw in place must fit one row)
 
 
 class Progress:
-    def __init__(self, total: int, label: str, stream=None, min_interval: float = 0.1):
+    """``update(done)`` of ``total``; ``close()`` when the work ends (stops the heartbeat).
+
+    ``clock``: "wall" (time left from the wall time per unit so far) or "cpu" (from this
+    process's CPU time per unit: steady when other jobs share the cores; the line says so).
+    """
+
+    def __init__(self, total: int, label: str, stream=None, min_interval: float = 0.1,
+                 clock: str = "wall", heartbeat: bool = True,
+                 log_every_s: float = NOT_A_TTY_EVERY_S):
         self.total = max(total, 1)
         self.label = label
         self.stream = stream or sys.stderr
         self.tty = hasattr(self.stream, "isatty") and self.stream.isatty()
         self.min_interval = min_interval
+        self.clock = clock
+        self.log_every_s = log_every_s
         self._last = 0.0
         self._last_decile = -1
         self._last_line = ""
+        self.shown = -1                          # ``done`` of the last line written
+        self._state = (0, "", None, None)        # the last update's (done, text, elapsed, ret)
+        self._state_t = time.perf_counter()
+        self._lock = threading.Lock()
+        self._stop = threading.Event()
         self.t0 = time.perf_counter()
+        self.c0 = time.process_time()
+        self._thread = None
+        if heartbeat:
+            self._thread = threading.Thread(target=self._beat, daemon=True,
+                                            name=f"progress {label}")
+            self._thread.start()
 
     def update(self, done: int, text: str = "", force: bool = False,
                elapsed: float | None = None, mean_return: float | None = None) -> None:
@@ -24,37 +58,76 @@ class Progress:
         the last line shows what its summary shows; default: since this bar was made);
         ``mean_return``: mean return of the last 100 episodes."""
         now = time.perf_counter()
-        decile = 10 * done // self.total
-        if self.tty:
-            if not force and now - self._last < self.min_interval and done < self.total:
+        with self._lock:
+            self._state, self._state_t = (done, text, elapsed, mean_return), now
+            decile = 10 * done // self.total
+            if self.tty:
+                if not force and now - self._last < self.min_interval and done < self.total:
+                    return
+            elif not force and decile == self._last_decile \
+                    and now - self._last < self.log_every_s:
                 return
-        elif not force and decile == self._last_decile:
-            return
-        self._last, self._last_decile = now, decile
-        width = 24
-        fill = int(width * done / self.total)
-        bar = "#" * fill + "-" * (width - fill)
+            self._last_decile = decile
+            self._write(done, self._line(done, text, elapsed, mean_return, now), now)
+
+    def _line(self, done: int, text: str, elapsed, mean_return, now: float) -> str:
+        fill = int(BAR_WIDTH * min(done, self.total) / self.total)
+        bar = "#" * fill + "-" * (BAR_WIDTH - fill)
         spent = now - self.t0 if elapsed is None else elapsed
         parts = [f"{self.label} [{bar}] {done}/{self.total}"]
         if mean_return is not None and mean_return == mean_return:     # not nan
             parts.append(f"return {mean_return:.1f}")
         if text:
             parts.append(text)
+        return " | ".join(parts) + f" | {spent:.2f} s, {self._left(done, spent)}"
+
+    def _left(self, done: int, spent: float) -> str:
+        if done >= self.total:
+            return "done"
+        if self.clock == "cpu":
+            cpu = time.process_time() - self.c0
+            left = cpu * (self.total - done) / done if done > 0 else float("nan")
+            return f"{_duration(left)} of CPU left"
         left = spent * (self.total - done) / done if done > 0 else float("nan")
-        line = " | ".join(parts) + f" | {spent:.2f} s, {_duration(left)} left"
+        return f"{_duration(left)} left"
+
+    def _write(self, done: int, line: str, now: float) -> None:
         if line == self._last_line:      # the final redraw repeats the last 100 % line
             return
-        self._last_line = line
+        self._last, self._last_line, self.shown = now, line, done
         if self.tty:
-            self.stream.write("\r" + line[:160].ljust(120))
+            self.stream.write("\r" + line[:LINE_WIDTH].ljust(120))
         else:
             self.stream.write(line + "\n")
         self.stream.flush()
 
+    def _beat(self) -> None:
+        """Between updates: tick the elapsed time (terminal) or repeat the line (a log)."""
+        every = TTY_TICK_S if self.tty else self.log_every_s
+        while not self._stop.wait(min(every, TTY_TICK_S)):
+            now = time.perf_counter()
+            with self._lock:
+                if self._stop.is_set() or now - self._last < every:
+                    continue
+                done, text, elapsed, ret = self._state
+                if elapsed is not None:               # the learner's clock, run on since
+                    elapsed += now - self._state_t
+                self._write(done, self._line(done, text, elapsed, ret, now), now)
+
     def close(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join()
         if self.tty:
-            self.stream.write("\n")
-            self.stream.flush()
+            with self._lock:
+                self.stream.write("\n")
+                self.stream.flush()
+
+    def __enter__(self) -> "Progress":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
 
 
 def _duration(s: float) -> str:

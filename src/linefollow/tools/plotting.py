@@ -47,42 +47,127 @@ def _smooth(v: np.ndarray, k: int) -> np.ndarray:
     return np.convolve(v, np.ones(k) / k, mode="valid")
 
 
+def _read_json(path: Path) -> dict:
+    """A run's records.json or config.json; {} when missing or not a JSON object."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def _return_unit(config: dict) -> str:
+    """The return axis's label: what a reward is in the run's reward mode."""
+    reward = (config.get("sim") or {}).get("reward") or {}
+    if reward.get("reward") == "progress":
+        return ("return [m along the line, minus "
+                f"{reward.get('lost_penalty', '?')} when the line is lost]")
+    return "return [reward points: the original's table per line state, -1000 lost]"
+
+
+def _steps_axis(ax, label: str) -> None:
+    from matplotlib.ticker import FuncFormatter
+
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+    ax.set_xlabel(label)
+
+
 def plot_learning_curve(run_dir: Path, plt) -> Path | None:
-    """Return and laps per episode over environment steps (every learner's episodes.csv)."""
+    """Return and laps per episode over environment steps (every learner's episodes.csv); for
+    the racing driver (CEM) one row per generation: its candidates' mean return, distance and
+    speed, and the search's standard deviation; the greedy drive after learning, when the run
+    recorded one (records.json ``greedy``)."""
     ep = _read_csv(run_dir / "episodes.csv")
     if not ep:
         return None
+    records, config = _read_json(run_dir / "records.json"), _read_json(run_dir / "config.json")
+    cem = (records.get("algo") or config.get("algo")) == "cem"
     # x: environment steps when the episode ended (older CSVs: the running sum of steps)
     x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
     k = int(min(100, max(1, len(x) // 10)))
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
-                                      gridspec_kw={"height_ratios": [3, 2]})
-    top.plot(x, ep["ret"], ".", ms=2, alpha=0.25, color="tab:blue", label="return of an episode")
+    rows = 3 if cem else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 1), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 2, 2][:rows]})
+    top = axes[0]
+    what = "a generation's mean over its candidates" if cem else "an episode"
+    top.plot(x, ep["ret"], ".", ms=2 if not cem else 4, alpha=0.25 if not cem else 0.6,
+             color="tab:blue", label=f"return of {what}")
     top.plot(x[k - 1:], _smooth(ep["ret"], k), color="tab:blue", lw=2,
              label=f"mean of the last {k}")
-    top.set_ylabel("return (sum of rewards)")
-    top.legend(loc="lower right", fontsize=8)
+    top.set_ylabel(_return_unit(config), fontsize=8)
+    top.legend(loc="best", fontsize=8, framealpha=0.7)
     top.grid(alpha=0.3)
-    bottom.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
-                label=f"laps per episode, mean of {k}")
-    bottom.set_ylabel("laps per episode", color="tab:green")
-    bottom.set_xlabel("environment steps (one per camera frame)")
-    bottom.set_ylim(bottom=0)
-    bottom.grid(alpha=0.3)
-    if "epsilon" in ep:
-        eps = bottom.twinx()
-        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1, label="epsilon")
-        eps.set_ylabel("epsilon", color="tab:orange")
-        eps.set_ylim(0, 1.05)
-    title = f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)"
+    if cem:
+        _cem_panels(axes[1], axes[2], x, ep, config)
+    else:
+        _laps_panel(axes[1], x, ep, k)
+    _greedy_note(axes[-1], records, float(x[-1]), cem)
+    _steps_axis(axes[-1], "robot steps simulated, every candidate's (one per camera frame)"
+                if cem else "environment steps (one per camera frame)")
+    unit = "generations" if cem else "episodes"
+    steps = int(records.get("steps") or x[-1])
+    title = f"Learning curve: {run_dir.name} ({len(x):,} {unit}, {steps:,} steps)"
     if _wall_axis(top, run_dir) is not None:
         title += ", top axis: learning wall time"
-    top.set_title(title)
+    top.set_title(title, fontsize=10)
     fig.tight_layout()
     out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _laps_panel(ax, x, ep, k: int) -> None:
+    """Laps per episode (its mean over ``k``) and the exploration epsilon on the right."""
+    ax.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
+            label=f"laps per episode (exploring), mean of {k}")
+    ax.set_ylabel("laps per episode", color="tab:green")
+    ax.set_ylim(bottom=0, top=max(1.0, float(ep["laps"].max()) * 1.15))
+    ax.grid(alpha=0.3)
+    if "epsilon" in ep:
+        eps = ax.twinx()
+        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1)
+        eps.set_ylabel("exploration epsilon", color="tab:orange")
+        eps.set_ylim(0, 1.05)
+
+
+def _cem_panels(dist, speed, x, ep, config: dict) -> None:
+    """The racing driver's generations: mean distance along the line per episode with the
+    search's standard deviation on the right; the mean speed along the line."""
+    dist.plot(x, ep["progress_m"], color="tab:green", lw=1.5,
+              label="distance along the line per episode (candidates' mean)")
+    dist.set_ylabel("distance [m]", color="tab:green")
+    dist.set_ylim(bottom=0)
+    dist.grid(alpha=0.3)
+    if "epsilon" in ep:          # CEM's episodes.csv keeps its search's sigma there
+        sd = dist.twinx()
+        sd.plot(x, ep["epsilon"], color="tab:orange", lw=1)
+        sd.set_ylabel("search std. dev. (mean over weights)", color="tab:orange", fontsize=8)
+        sd.set_ylim(bottom=0)
+    rate = float(((config.get("sim") or {}).get("camera") or {}).get("rate", 14.0))
+    v = ep["progress_m"] / np.maximum(ep["steps"] / rate, 1e-9)
+    speed.plot(x, v, color="tab:red", lw=1.5, label="mean speed along the line per episode")
+    speed.set_ylabel("speed [m/s]", color="tab:red")
+    speed.set_ylim(bottom=0)
+    speed.grid(alpha=0.3)
+
+
+def _greedy_note(ax, records: dict, x_end: float, cem: bool) -> None:
+    """The greedy drive after learning (records.json ``greedy``): a star at the last step (its
+    laps on the laps panel, its mean speed on the racing driver's speed panel) and the panel's
+    title."""
+    g = records.get("greedy")
+    if not isinstance(g, dict) or "laps_completed" not in g:
+        return
+    from linefollow.tools.greedy import curve_label
+
+    y = g.get("mean_speed_m_per_s", 0.0) if cem else g["laps_completed"]
+    ax.plot([x_end], [y], "*", color="black", ms=14, zorder=6,
+            label="greedy drive after learning")
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, max(hi, 1.15 * y))
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.7)
+    ax.set_title(curve_label(g) + (f", {y:.3f} m/s" if cem else ""), fontsize=9, loc="left")
 
 
 def _wall_axis(ax, run_dir: Path):

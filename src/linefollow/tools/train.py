@@ -11,6 +11,7 @@ module is the algorithm alone (``learners.qlearning``, ``learners.qspeed``, ``le
 from __future__ import annotations
 
 import dataclasses
+import sys
 import time
 from pathlib import Path
 
@@ -183,6 +184,7 @@ def _run_tabular(args) -> int:
     """``linefollow train`` (--algo qlearning or q-speed): learn a Q-table, write the run folder."""
     from linefollow.common.progress import Progress
     from linefollow.learners.qlearning import train_qlearning
+    from linefollow.policies import table_policy
     from linefollow.records.trainrun import TrainingRun
 
     cfg, speed_cfg, sim_cfg, track, task = _tabular_setup(args)
@@ -192,21 +194,49 @@ def _run_tabular(args) -> int:
               **({"q_speed": dataclasses.asdict(speed_cfg)} if speed_cfg else {}),
               "sim": dataclasses.asdict(sim_cfg), "version": __version__}
     with TrainingRun(_default_out(args, track), config) as run:
-        result = train_qlearning(track, cfg, sim_cfg, seed=args.seed, num_robots=args.num_envs,
-                                 on_episode=_tabular_progress(bar), backend=args.backend,
-                                 task=task, metrics=run.metrics)
-        if bar is not None:
-            bar.close()
-        result.table.save(run.path("q_table.npy"))
+        try:
+            result = train_qlearning(track, cfg, sim_cfg, seed=args.seed,
+                                     num_robots=args.num_envs, on_episode=_tabular_progress(bar),
+                                     backend=args.backend, task=task, metrics=run.metrics)
+        finally:
+            _close(bar)
+        table_path = run.path("q_table.npy")
+        result.table.save(table_path)
         run.write_text("q_table.txt", result.table.to_text())
+        policy = table_policy(table_path, config, sim_cfg)
+        greedy = _greedy(args, track, policy, sim_cfg)
         run.save({"track": track.name, "seed": args.seed, "algo": args.algo,
-                  "num_envs": args.num_envs, **result.records()})
+                  "num_envs": args.num_envs, **result.records(), "greedy": greedy})
     r = result.records()
     print(f"learned {r['episodes']} episodes, {r['steps']} steps ({r['simulated_time_s']:.0f} s "
           f"simulated) in {result.wall_time_s:.2f} s{_interrupted_note(result)}")
     print(result.table.to_text(), end="")
-    print(run.saved())
+    _report_end(run, greedy, f"--q-table {run.out}/q_table.npy")
     return 130 if result.interrupted else 0
+
+
+def _close(bar) -> None:
+    if bar is not None:
+        bar.close()
+
+
+def _greedy(args, track, policy, sim_cfg) -> dict:
+    """The greedy drive of the saved driver (tools.greedy), with a line while it drives."""
+    from linefollow.tools import greedy
+
+    if not args.quiet:
+        print(f"driving the learned driver greedily: {greedy.GREEDY_LAPS} laps of {track.name}",
+              file=sys.stderr, flush=True)
+    return greedy.evaluate(track, policy, sim_cfg)
+
+
+def _report_end(run, greedy: dict, source: str) -> None:
+    """The run's last lines: the greedy drive, what was saved, what to run next."""
+    from linefollow.tools import greedy as greedy_drive
+
+    print(greedy_drive.summary(greedy))
+    print(run.saved())
+    print(greedy_drive.next_commands(run.out, source))
 
 
 def _rate(start: list, steps: int) -> str:
@@ -257,6 +287,7 @@ def _run_dqn(args) -> int:
     """``linefollow train --algo dqn|double-dqn``: learn, then write the run folder."""
     from linefollow.common.progress import Progress
     from linefollow.learners import dqn
+    from linefollow.policies import policy_from_model
     from linefollow.records.trainrun import TrainingRun
 
     dqn._torch()   # one line saying how to install torch, before anything is built
@@ -271,24 +302,25 @@ def _run_dqn(args) -> int:
     with TrainingRun(_default_out(args, track), config) as run:
         on_episode, on_progress = _dqn_progress(bar, cfg, getattr(args, "report_episode", None),
                                                 run.metrics)
-        result = dqn.train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
-                               on_progress=on_progress, backend=args.backend, metrics=run.metrics)
-        if bar is not None:
-            bar.update(result.steps, force=True, elapsed=result.wall_time_s,
-                       mean_return=run.metrics.mean_return())
-            bar.close()
-        dqn.save_model(dict(result.model, track_spec=args.track, scale=args.scale),
-                       run.path("model.pt"))
+        try:
+            result = dqn.train_dqn(track, cfg, sim_cfg, seed=args.seed, on_episode=on_episode,
+                                   on_progress=on_progress, backend=args.backend,
+                                   metrics=run.metrics)
+            if bar is not None and bar.shown != result.steps:   # not the last line again
+                bar.update(result.steps, force=True, elapsed=result.wall_time_s,
+                           mean_return=run.metrics.mean_return())
+        finally:
+            _close(bar)
+        model = dict(result.model, track_spec=args.track, scale=args.scale)
+        dqn.save_model(model, run.path("model.pt"))
+        greedy = _greedy(args, track, policy_from_model(model, sim_cfg), sim_cfg)
         run.save({"track": track.name, "seed": args.seed, "algo": args.algo,
-                  "num_envs": cfg.num_envs, **result.records()})
+                  "num_envs": cfg.num_envs, **result.records(), "greedy": greedy})
     r = result.records()
     print(f"learned {r['steps']} steps, {r['episodes']} episodes, {r['gradient_steps']} gradient "
           f"steps in {r['learning_time_s']:.1f} s ({r['steps_per_second']} steps/s)"
           f"{_interrupted_note(result)}")
-    if r["episodes"]:
-        print(f"last 10 episodes: mean return {r['last10_mean_return']}, "
-              f"mean laps {r['last10_mean_laps']}")
-    print(run.saved())
+    _report_end(run, greedy, f"--model {run.out}/model.pt")
     return 130 if result.interrupted else 0
 
 
@@ -299,13 +331,15 @@ def _run_cem(args) -> int:
     """``linefollow train --algo cem`` (``--preset race``): learn, then write the run folder."""
     from linefollow.common.progress import Progress
     from linefollow.learners import cem, dqn
+    from linefollow.policies import policy_from_model
     from linefollow.records.trainrun import TrainingRun
 
     cfg = config_from_options(args, CEMConfig, "cem-")
     sim_cfg = sim_config_from_options(args)
-    cem.check_config(cfg, sim_cfg)
+    tracks = cem.check_config(cfg, sim_cfg)
     dqn._torch()    # model.pt is a torch file: fail before learning, not after
-    bar = None if args.quiet else Progress(cfg.generations, "train cem")
+    # CPU time per generation: a steady estimate when other jobs share the cores
+    bar = None if args.quiet else Progress(cfg.generations, "train cem", clock="cpu")
     config = {"algo": "cem", "track": "race_city", "scale": None, "seed": args.seed,
               "preset": getattr(args, "preset", None), "cem": dataclasses.asdict(cfg),
               "sim": dataclasses.asdict(sim_cfg), "version": __version__}
@@ -318,16 +352,38 @@ def _run_cem(args) -> int:
                 bar.update(gen.generation + 1, f"return best {gen.best:.1f} mean {gen.mean:.1f} "
                                                f"m, lost {100 * gen.lost:.0f} %")
 
-        result = cem.train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
-                               backend=args.backend)
-        if bar is not None:
-            bar.close()
+        try:
+            result = cem.train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
+                                   backend=args.backend)
+        finally:
+            _close(bar)
         dqn.save_model(result.model, run.path("model.pt"))
         run.write_text("generations.csv", result.generations_csv())
-        run.save({"algo": "cem", "seed": args.seed, **result.records()}, result.episodes_csv())
+        greedy = _greedy(args, tracks[0], policy_from_model(result.model, sim_cfg), sim_cfg)
+        run.save({"algo": "cem", "seed": args.seed, **result.records(), "greedy": greedy},
+                 result.episodes_csv())
     r = result.records()
-    print(f"learned {r['generations']} generations, {r['steps']} robot steps in "
+    print(f"learned {r['generations']} generations, {r['steps']:,} robot steps in "
           f"{r['learning_time_s']:.1f} s ({r['cpu_time_s']:.1f} CPU s){_interrupted_note(result)}; "
-          f"last generation: mean return {r['last_mean_return']}, best {r['last_best_return']}")
-    print(run.saved())
+          f"last generation: mean return {r['last_mean_return']} m, best {r['last_best_return']} m")
+    print(selection_line(r.get("selection"), cfg.select))
+    _report_end(run, greedy, f"--model {run.out}/model.pt")
     return 130 if result.interrupted else 0
+
+
+def selection_line(sel: dict | None, select: int) -> str:
+    """Which generation's mean the racing run kept, and why (records.json ``selection``)."""
+    if not sel:
+        return "kept: the search's last mean (interrupted before the selection)"
+    checked = sel.get("checked") or []
+    first = checked[0]["generation"] if checked else "?"
+    last = checked[-1]["generation"] if checked else "?"
+    g = sel["chosen_generation"]
+    if not sel.get("clean"):
+        return (f"kept generation {g}, the last: none of generations {first}-{last} drove 3 clean "
+                f"laps of {sel['track']} in every training physics")
+    row = next((c for c in checked if c["generation"] == g), {"slowest_lap_s": []})
+    laps = ", ".join(f"{t:.2f} s" for t in row["slowest_lap_s"] if t is not None)
+    return (f"kept generation {g}: of the last {len(checked)} (generations {first}-{last}, "
+            f"--cem-select {select}), the fastest that drove 3 clean laps of {sel['track']} in "
+            f"every training physics (its slowest lap: {laps})")

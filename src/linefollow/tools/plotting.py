@@ -264,8 +264,22 @@ def _run_track(run_dir: Path):
     return load_track(track_name, scale)
 
 
+# Drivers whose path is coloured by speed (a racer is judged by its speed along the lap); the
+# others by their cross-track error.
+RACING_POLICIES = ("cem",)
+RESET_JUMP_M = 0.5           # a step longer than this is a reset to the start, not driven
+
+
+def _speeds(tr: dict) -> np.ndarray:
+    """Speed [m/s] over each trajectory step (0 across a reset)."""
+    d = np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))
+    dt = np.maximum(np.diff(tr["t"]), 1e-9)
+    return np.where(d < RESET_JUMP_M, d / dt, 0.0)
+
+
 def plot_trajectory(run_dir: Path, plt) -> Path | None:
-    """The driven path coloured by its cross-track error, under the line; the error over time."""
+    """The driven path under the line, coloured by its cross-track error (a racing driver's: by
+    its speed); beside it the error (the racer's speed) over time, with the lap times."""
     from matplotlib.collections import LineCollection
 
     from linefollow.driving.drive import along_line
@@ -274,36 +288,81 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     if not tr:
         return None
     track = _run_track(run_dir)
+    drive_cfg, report = _read_json(run_dir / "drive_config.json"), _read_json(run_dir / "drive.json")
+    racing = drive_cfg.get("policy") in RACING_POLICIES
     rows = list(zip(tr["t"], tr["x"], tr["y"], tr["yaw"], tr["state"]))
-    cross_mm = 1000 * along_line(track, rows)[0]
-    fig, (ax, err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
+    cross, laps = along_line(track, rows)
+    cross_mm = 1000 * cross
+    fig, (ax, side) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
     _draw_track(ax, track, plt)
     xy = np.stack([tr["x"], tr["y"]], axis=1)
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
-    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < 0.5       # no stroke across a reset
-    lim = max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
-    lc = LineCollection(segs[keep], cmap="plasma", norm=plt.Normalize(0, lim), lw=4, zorder=2,
+    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < RESET_JUMP_M   # no stroke across a reset
+    if racing:
+        value, label, cmap = _speeds(tr), "speed [m/s]", "viridis"
+        lo, hi = 0.0, max(float(value.max()), 0.1)
+    else:
+        value, label, cmap = np.abs(cross_mm[1:]), "|cross-track error| [mm]", "plasma"
+        lo, hi = 0.0, max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
+    lc = LineCollection(segs[keep], cmap=cmap, norm=plt.Normalize(lo, hi), lw=4, zorder=2,
                         alpha=0.9)
-    lc.set_array(np.abs(cross_mm[1:])[keep])
+    lc.set_array(value[keep])
     ax.add_collection(lc)
-    fig.colorbar(lc, ax=ax, shrink=0.7, label="|cross-track error| [mm]")
+    fig.colorbar(lc, ax=ax, shrink=0.7, label=label)
     lost = tr["state"] == 7
     if lost.any():
         ax.plot(tr["x"][lost], tr["y"][lost], "x", color="red", ms=8, zorder=6, label="line lost")
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"Driven path on {track.name} (arrows: driving direction)")
-    err.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
-    err.axhline(0, color="black", lw=0.8)
-    err.set_xlabel("time [s]")
-    err.set_ylabel("cross-track error [mm] (left of the line > 0)")
-    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
-    err.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm")
-    err.grid(alpha=0.3)
+    if racing:
+        _speed_panel(side, tr, laps, report)
+    else:
+        _error_panel(side, tr, cross_mm, laps, report)
     fig.tight_layout()
     out = run_dir / "trajectory.png"
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _lap_text(report: dict) -> str:
+    """The drive's lap times (drive.json), e.g. "laps 31.20, 30.95 s (1.005 x limit)"."""
+    times = report.get("lap_times_s") or []
+    if not times:
+        return "no whole lap"
+    ratios = report.get("lap_ratios_to_limit") or []
+    text = "laps " + ", ".join(f"{t:.2f}" for t in times) + " s"
+    return text + (f" (mean {sum(ratios) / len(ratios):.3f} x limit)" if ratios else "")
+
+
+def _lap_marks(ax, tr: dict, laps: np.ndarray) -> None:
+    """Dashed lines where a lap ended (whole laps since the last reset went up)."""
+    for t in tr["t"][1:][np.diff(laps) > 0]:
+        ax.axvline(t, color="gray", ls="--", lw=0.8)
+
+
+def _error_panel(ax, tr: dict, cross_mm: np.ndarray, laps: np.ndarray, report: dict) -> None:
+    ax.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
+    ax.axhline(0, color="black", lw=0.8)
+    _lap_marks(ax, tr, laps)
+    ax.set_xlabel("time [s] (dashed: a lap ends)")
+    ax.set_ylabel("cross-track error [mm] (left of the line > 0)")
+    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
+    ax.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm; "
+                 f"{_lap_text(report)}", fontsize=9)
+    ax.grid(alpha=0.3)
+
+
+def _speed_panel(ax, tr: dict, laps: np.ndarray, report: dict) -> None:
+    v = _speeds(tr)
+    ax.plot(tr["t"][1:], v, color="tab:green", lw=0.8)
+    _lap_marks(ax, tr, laps)
+    ax.set_xlabel("time [s] (dashed: a lap ends)")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"Speed: mean {report.get('mean_speed_m_per_s', float(v.mean())):.2f} m/s, "
+                 f"max {v.max():.2f} m/s; {_lap_text(report)}", fontsize=9)
+    ax.grid(alpha=0.3)
 
 
 def other_line_note(track) -> str:

@@ -42,6 +42,7 @@ class Progress:
         self.shown = -1                          # ``done`` of the last line written
         self._state = (0, "", None, None)        # the last update's (done, text, elapsed, ret)
         self._state_t = time.perf_counter()
+        self._cpu_at_update = 0.0
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self.t0 = time.perf_counter()
@@ -60,6 +61,7 @@ class Progress:
         now = time.perf_counter()
         with self._lock:
             self._state, self._state_t = (done, text, elapsed, mean_return), now
+            self._cpu_at_update = time.process_time() - self.c0
             decile = 10 * done // self.total
             if self.tty:
                 if not force and now - self._last < self.min_interval and done < self.total:
@@ -82,14 +84,19 @@ class Progress:
         return " | ".join(parts) + f" | {spent:.2f} s, {self._left(done, spent)}"
 
     def _left(self, done: int, spent: float) -> str:
+        """Time left: the time per unit up to the last update times the units left, less what
+        was spent since that update (so a heartbeat between two updates counts down)."""
         if done >= self.total:
             return "done"
+        if done <= 0:
+            return "? left"
         if self.clock == "cpu":
-            cpu = time.process_time() - self.c0
-            left = cpu * (self.total - done) / done if done > 0 else float("nan")
-            return f"{_duration(left)} of CPU left"
-        left = spent * (self.total - done) / done if done > 0 else float("nan")
-        return f"{_duration(left)} left"
+            cpu_now = time.process_time() - self.c0
+            left = self._cpu_at_update * (self.total - done) / done - (cpu_now - self._cpu_at_update)
+            return f"{_duration(max(left, 0.0))} of CPU left"
+        at_update = spent - (time.perf_counter() - self._state_t)
+        left = at_update * (self.total - done) / done - (spent - at_update)
+        return f"{_duration(max(left, 0.0))} left"
 
     def _write(self, done: int, line: str, now: float) -> None:
         if line == self._last_line:      # the final redraw repeats the last 100 % line

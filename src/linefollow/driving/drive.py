@@ -144,10 +144,13 @@ class _Tally:
 
 def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
           max_time_s: float | None = None, start: Pose | None = None,
-          trajectory: list | None = None) -> DriveReport:
+          trajectory: list | None = None, on_frame=None) -> DriveReport:
     """Drive until ``laps`` laps are completed or the simulated time budget is used up.
 
-    ``trajectory``, when a list, receives (t, x, y, yaw, state) of every frame.
+    ``trajectory``, when a list, receives (t, x, y, yaw, state, right, left) of every frame:
+    the pose, the line state and the wheel speeds [rad/s] the encoders read (the command where
+    nothing measures them; 0 at a start). ``on_frame(t, sim, frame)``, when given, is called
+    after every frame (a live view); it returns False to stop the drive there.
     """
     if laps < 1:
         raise ValueError("laps must be at least 1")
@@ -167,7 +170,9 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
                                limit_lap_s=lap_limit(track, sim_cfg)), sim_cfg)
     t = 0.0
     if trajectory is not None:
-        trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
+        trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0]), 0.0, 0.0))
+    if on_frame is not None and on_frame(t, sim, frame) is False:
+        return tally.finish(sim, t)
     for _ in range(int(math.ceil(budget / sim.dt))):
         cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
         tally.command(cmd)
@@ -175,8 +180,10 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
         t += sim.dt
         done = tally.frame(sim, t)
         if trajectory is not None:
-            trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))
-        if done:
+            w = cmd[0] if frame.wheel_speeds is None else frame.wheel_speeds[0]
+            trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0]),
+                               float(w[0]), float(w[1])))
+        if (on_frame is not None and on_frame(t, sim, frame) is False) or done:
             break
         if frame.lost[0]:
             tally.lost(sim, t)

@@ -200,8 +200,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness | None = None) -> list[dict]:
-    """Every driver on every track (same start), one row of metrics per driver."""
+            robustness: Robustness | None = None, on_drive=None) -> list[dict]:
+    """Every driver on every track (same start), one row of metrics per driver;
+    ``on_drive(driver, track)`` after each drive (a progress line)."""
     robustness = robustness or Robustness()
     from linefollow.driving.drive import drive
 
@@ -213,6 +214,8 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
             rep = drive(t, factory(), laps=laps, sim_cfg=cfg)
             rows[name].add(rep)
+            if on_drive is not None:
+                on_drive(name, tr.name)
     return [r.metrics() for r in rows.values()]
 
 
@@ -335,6 +338,17 @@ def command_line(args) -> str:
     return " ".join(parts)
 
 
+def _drive_all(settings, tracks, drivers: dict, sim_cfg, laps: int, bar) -> list:
+    """(setting, rows) of every robustness setting, a progress line counting the drives."""
+    done = [0]
+
+    def on_drive(driver: str, track: str) -> None:
+        done[0] += 1
+        bar.update(done[0], f"{driver} on {track}")
+
+    return [(rb, compare(tracks, drivers, sim_cfg, laps, rb, on_drive)) for rb in settings]
+
+
 def run(args) -> int:
     from linefollow.options import sim_config_from_options
     from linefollow.world.track import load_track
@@ -351,18 +365,24 @@ def run(args) -> int:
     unknown = [w for w in which if w not in DRIVERS]
     if unknown or not which:
         raise LinefollowError(f"--drivers {args.drivers!r}: choose from {', '.join(DRIVERS)}")
-    drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table, args.q_seed,
-                           args.model, which)
-    where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     # Noise, motor gain and latency are the simulator's --sensor-noise, --motor-gain, --latency.
     phys, calibrated = sim_cfg.physics, PhysicsConfig()
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results = []
-    for rb in settings:
-        rows = compare(tracks, drivers, sim_cfg, laps, rb)
-        results.append((rb, rows))
+    from linefollow.common.progress import Progress
+
+    bar = Progress(len(settings) * len(tracks) * max(len(which), 1), "compare")
+    try:
+        if "q-table" in which and args.q_table is None:
+            bar.update(0, f"learning the q-table driver first (race_city, --q-seed {args.q_seed})")
+        drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table,
+                               args.q_seed, args.model, which)
+        bar.total = len(settings) * len(tracks) * len(drivers)
+        results = _drive_all(settings, tracks, drivers, sim_cfg, laps, bar)
+    finally:
+        bar.close()
+    where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.json:
         print(json.dumps({"tracks": names, "laps_per_track": laps, "sim": sim_label,

@@ -10,6 +10,7 @@ trajectory: the camera row of a pose is what the simulator's camera sees there.
 from __future__ import annotations
 
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -72,7 +73,7 @@ class FrameDrawer:
         self.shape = (h + h % 2, w + PANEL_WIDTH + (w + PANEL_WIDTH) % 2, 3)
 
     def draw(self, t: float, pose: Pose, trail: np.ndarray, state: int, laps: int,
-             cross_m: float) -> np.ndarray:
+             cross_m: float, motion: "Motion | None" = None) -> np.ndarray:
         from PIL import Image, ImageDraw
 
         frame = self.sim.reset(poses=[pose])           # the camera's view from this pose
@@ -95,20 +96,64 @@ class FrameDrawer:
                  font=self._big)
         pen.text((x0, 190), f"t = {t:6.2f} s   laps {laps}", fill=INK, font=self._font)
         pen.text((x0, 212), f"cross-track {1000 * cross_m:+.0f} mm", fill=INK, font=self._font)
+        if motion is not None:
+            for i, line in enumerate(motion.lines()):
+                pen.text((x0, 244 + 22 * i), line, fill=INK, font=self._font)
         return np.asarray(pic)
+
+
+@dataclass
+class Motion:
+    """What the overlay says of the robot's speed and laps at one frame."""
+
+    speed: float                  # m/s over the last frame (0 after a reset)
+    wheels: tuple | None          # (right, left) rad/s, None when the trajectory has none
+    lap_s: float                  # time into the current lap
+    lap_times: list               # the laps finished so far [s]
+
+    def lines(self) -> list[str]:
+        out = [f"speed {self.speed:.2f} m/s"]
+        if self.wheels is not None:
+            out.append(f"wheels R {self.wheels[0]:5.1f}  L {self.wheels[1]:5.1f} rad/s")
+        out.append(f"this lap {self.lap_s:6.2f} s")
+        if self.lap_times:
+            out.append(f"last lap {self.lap_times[-1]:.2f} s, best {min(self.lap_times):.2f} s")
+        return out
+
+
+def motions(trajectory: list, laps: np.ndarray) -> list[Motion]:
+    """Each trajectory row's Motion: speed from the pose change, the wheel speeds the drive
+    recorded (rows of 7), and the lap times from where the laps since the last reset went up."""
+    rows = np.array([r[:5] for r in trajectory], dtype=np.float64).reshape(-1, 5)
+    step = np.hypot(np.diff(rows[:, 1]), np.diff(rows[:, 2]))
+    dt = np.maximum(np.diff(rows[:, 0]), 1e-9)
+    after_reset = rows[:-1, 4] == NUM_STATES - 1
+    speed = np.r_[0.0, np.where(after_reset, 0.0, step / dt)]
+    out, lap_times, lap_start = [], [], 0.0
+    for i, r in enumerate(trajectory):
+        t = float(r[0])
+        if i and after_reset[i - 1]:
+            lap_start = t                      # timing starts again at the start pose
+        elif i and laps[i] > laps[i - 1]:
+            lap_times.append(t - lap_start)
+            lap_start = t
+        wheels = (float(r[5]), float(r[6])) if len(r) >= 7 else None
+        out.append(Motion(float(speed[i]), wheels, t - lap_start, list(lap_times)))
+    return out
 
 
 def frames(track: Track, sim: Simulator, trajectory: list, title: str = ""):
     """The video frames of a trajectory of (t, x, y, yaw, state) rows, one per camera frame."""
     drawer = FrameDrawer(track, sim, title)
     cross, laps = along_line(track, trajectory)
-    xy = np.array([(x, y) for _, x, y, _, _ in trajectory], dtype=np.float64).reshape(-1, 2)
+    moves = motions(trajectory, laps)
+    xy = np.array([r[1:3] for r in trajectory], dtype=np.float64).reshape(-1, 2)
     start = 0
-    for i, (t, x, y, yaw, state) in enumerate(trajectory):
+    for i, (t, x, y, yaw, state, *_) in enumerate(trajectory):
         if i and trajectory[i - 1][4] == NUM_STATES - 1:   # reset after the line was lost
             start = i
         yield drawer.draw(t, Pose(x, y, yaw, "video"), xy[start:i + 1], int(state),
-                          int(laps[i]), float(cross[i]))
+                          int(laps[i]), float(cross[i]), moves[i])
 
 
 def write_video(path: str | Path, images, fps: float) -> int:
@@ -155,7 +200,24 @@ def _write_gif(path: Path, images, fps: float) -> int:
     return len(pics)
 
 
-def drive_video(path: str | Path, track: Track, sim_cfg, trajectory: list, title: str) -> int:
-    """The video of a drive (``driving.drive``'s trajectory) at the camera's frame rate."""
+def drive_video(path: str | Path, track: Track, sim_cfg, trajectory: list, title: str,
+                progress: bool = True) -> int:
+    """The video of a drive (``driving.drive``'s trajectory) at the camera's frame rate, with a
+    progress line on stderr (``progress``) while the frames are drawn and encoded."""
+    from linefollow.common.progress import Progress
+
     sim = Simulator(track, 1, sim_cfg, max_steps=None)
-    return write_video(path, frames(track, sim, trajectory, title), sim_cfg.camera.rate)
+    bar = Progress(len(trajectory), f"writing {Path(path).name}") if progress else None
+
+    def counted(images):
+        for i, img in enumerate(images):
+            yield img
+            if bar is not None:
+                bar.update(i + 1, "frames")
+
+    try:
+        return write_video(path, counted(frames(track, sim, trajectory, title)),
+                           sim_cfg.camera.rate)
+    finally:
+        if bar is not None:
+            bar.close()

@@ -137,7 +137,7 @@ def no_display_reason() -> str:
         return ""
     if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
         return ""
-    return "no display here (neither DISPLAY nor WAYLAND_DISPLAY is set)"
+    return "no display (neither DISPLAY nor WAYLAND_DISPLAY is set)"
 
 
 def quiet_sdl() -> None:

@@ -45,6 +45,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--video", type=Path, default=None, metavar="FILE",
                    help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
                         "the video extra; .gif), one frame per camera frame")
+    p.add_argument("--render", "--watch", action="store_true",
+                   help="show the drive live in a window, in real time (needs a display and the "
+                        "human extra; where there is none, one line says why and the drive goes "
+                        "on; closing the window stops the drive)")
     add_sim_options(p)
     p.set_defaults(run=run)
 
@@ -80,8 +84,13 @@ def run(args) -> int:
     track = load_track_from(args)
     policy = _policy(args, trained, sim_cfg)
     traj: list = []
-    rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                trajectory=traj)
+    view = _live_view(args, track, sim_cfg)
+    try:
+        rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
+                    trajectory=traj, on_frame=view)
+    finally:
+        if view is not None:
+            view.close()
     if args.out is not None:
         _write_drive(args.out, rep, traj, track, policy, sim_cfg)
     if args.video is not None:
@@ -97,6 +106,20 @@ def run(args) -> int:
     return 0 if rep.laps_completed >= args.laps else 1
 
 
+def _live_view(args, track, sim_cfg):
+    """--render's window (tools.watch.LiveView), or None with one line saying why not."""
+    if not args.render:
+        return None
+    from linefollow.tools import watch
+
+    why = watch.unavailable()
+    if why:
+        print(f"drive --render: no window here, {why}; driving without one (--video FILE "
+              "records the drive to watch later)", file=sys.stderr)
+        return None
+    return watch.LiveView(track, sim_cfg, sim_cfg.camera.rate)
+
+
 def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
     """drive.json, trajectory.csv and drive_config.json, added to the folder ``out``."""
     from linefollow.records.rundir import RunFolder
@@ -104,7 +127,7 @@ def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
     with RunFolder(out, keep_others=True) as run:
         run.write_json("drive.json", rep.to_dict())
         lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
-                                       for t, x, y, yaw, s in traj]
+                                       for t, x, y, yaw, s, *_ in traj]
         run.write_text("trajectory.csv", "\n".join(lines) + "\n")
         run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
                                              "sim": dataclasses.asdict(sim_cfg)})

@@ -20,7 +20,8 @@ LINE_WIDTH = 160           # a terminal line is cut here (a redraw in place must
 
 
 class Progress:
-    """``update(done)`` of ``total``; ``close()`` when the work ends (stops the heartbeat).
+    """``update(done)`` of ``total`` (0: work of no known size, the line says what it does and
+    the time spent); ``close()`` when the work ends (stops the heartbeat).
 
     ``clock``: "wall" (time left from the wall time per unit so far) or "cpu" (from this
     process's CPU time per unit: steady when other jobs share the cores; the line says so).
@@ -29,6 +30,7 @@ class Progress:
     def __init__(self, total: int, label: str, stream=None, min_interval: float = 0.1,
                  clock: str = "wall", heartbeat: bool = True,
                  log_every_s: float = NOT_A_TTY_EVERY_S):
+        self.unknown = total <= 0          # work of no known size: no bar, no time left
         self.total = max(total, 1)
         self.label = label
         self.stream = stream or sys.stderr
@@ -63,6 +65,9 @@ class Progress:
             self._state, self._state_t = (done, text, elapsed, mean_return), now
             self._cpu_at_update = time.process_time() - self.c0
             decile = 10 * done // self.total
+            if self.unknown and not self.tty and not force \
+                    and now - self._last < self.log_every_s:
+                return          # a log gets the heartbeat's line; ``say`` wrote the news
             if self.tty:
                 if not force and now - self._last < self.min_interval and done < self.total:
                     return
@@ -73,9 +78,11 @@ class Progress:
             self._write(done, self._line(done, text, elapsed, mean_return, now), now)
 
     def _line(self, done: int, text: str, elapsed, mean_return, now: float) -> str:
+        spent = now - self.t0 if elapsed is None else elapsed
+        if self.unknown:            # no count to show: what it does and the time spent
+            return f"{self.label} | {text} | {spent:.0f} s" if text else f"{self.label} | {spent:.0f} s"
         fill = int(BAR_WIDTH * min(done, self.total) / self.total)
         bar = "#" * fill + "-" * (BAR_WIDTH - fill)
-        spent = now - self.t0 if elapsed is None else elapsed
         parts = [f"{self.label} [{bar}] {done}/{self.total}"]
         if mean_return is not None and mean_return == mean_return:     # not nan
             parts.append(f"return {mean_return:.1f}")
@@ -120,6 +127,21 @@ class Progress:
                 if elapsed is not None:               # the learner's clock, run on since
                     elapsed += now - self._state_t
                 self._write(done, self._line(done, text, elapsed, ret, now), now)
+
+    def say(self, message: str, stream=None) -> None:
+        """Print ``message`` (to ``stream``, default stdout) as a line of its own: on a terminal
+        the progress line is cleared first and drawn again below it."""
+        out = stream or sys.stdout
+        with self._lock:
+            if self.tty and self._last_line:
+                self.stream.write("\r" + " " * 120 + "\r")
+                self.stream.flush()
+            out.write(message + "\n")
+            out.flush()
+            self._last = time.perf_counter()     # a line was written: the heartbeat waits
+            if self.tty and self._last_line:
+                self.stream.write("\r" + self._last_line[:LINE_WIDTH].ljust(120))
+                self.stream.flush()
 
     def close(self) -> None:
         self._stop.set()

@@ -57,13 +57,21 @@ def run_seeds(args) -> int:
     t0 = time.perf_counter()
     results: dict[int, tuple[int, str]] = {}
 
+    from linefollow.common.progress import Progress
+
+    bar = Progress(len(seeds), f"train --seeds ({jobs} processes)")
+
     def record(seed: int, rc: int | None, text: str) -> None:
         if rc is None:   # never started: the run was interrupted first
             return
         results[seed] = (rc, text)
-        print(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0], flush=True)
+        bar.say(f"seed {seed}: " + (text.splitlines() or ["(no output)"])[0])
+        bar.update(len(results), f"seed {seed} done")
 
-    interrupted = _train_all(_seed_runs(args, seeds, base), jobs, record, results)
+    try:
+        interrupted = _train_all(_seed_runs(args, seeds, base), jobs, record, results)
+    finally:
+        bar.close()
     wall = time.perf_counter() - t0
     _write_summary(args, track, seeds, jobs, wall, interrupted, results, base)
     ok = sum(results[s][0] == 0 for s in results)

@@ -143,12 +143,23 @@ def batch_trainable(config: dict) -> None:
 
 
 class Progress(tune.Callback):
-    """One readable line per finished trial (Tune's own table is switched off)."""
+    """One readable line per finished trial (Tune's own table is switched off), and between
+    them linefollow's progress line (trials done, time left; a heartbeat while trials run)."""
 
     def __init__(self, total: int):
         self.total = total
         self.seen: set[str] = set()
         self.run_time = 0.0
+        self.bar = None
+
+    def __getstate__(self):          # Tune saves its callbacks: the line's thread stays here
+        return {**self.__dict__, "bar": None}
+
+    def setup(self, **info):
+        from linefollow.common.progress import Progress as Line
+
+        self.bar = Line(self.total, "sweep")
+        self.bar.update(len(self.seen), "trials running")
 
     def on_trial_result(self, iteration, trials, trial, result, **info):
         if not result.get("final") or result["trial"] in self.seen:
@@ -157,8 +168,17 @@ class Progress(tune.Callback):
         self.run_time += 0.0 if result.get("skipped") else result.get("trial_time_s", 0.0)
         how = "already done" if result.get("skipped") else \
             f"{result.get('trial_time_s', 0.0):.2f} s on node {str(result.get('node_id'))[:8]}"
-        print(f"[{len(self.seen)}/{self.total}] {result['trial']}: {result['score']:.0f} laps ({how})",
-              flush=True)
+        line = f"[{len(self.seen)}/{self.total}] {result['trial']}: {result['score']:.0f} laps ({how})"
+        if self.bar is None:
+            print(line, flush=True)
+            return
+        self.bar.say(line)
+        self.bar.update(len(self.seen), "trials done")
+
+    def on_experiment_end(self, trials, **info):
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
 
 
 # -- in the driver --------------------------------------------------------------------------------

@@ -602,10 +602,22 @@ def run(args) -> int:
         raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}") from None
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_N:
         raise LinefollowError(f"--sizes needs at least one size, each in [1, {MAX_N}]")
-    log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
-                  ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
-                  sb3_n=args.sb3_n, libm=not args.no_libm)
+    from linefollow.common.progress import Progress
+
+    # every stage's line on stderr (--json too: its stdout stays JSON), and between two lines
+    # a heartbeat with the stage and the time spent
+    bar = Progress(0, "bench")
+
+    def log(msg: str) -> None:
+        bar.say(msg, sys.stderr)
+        bar.update(0, msg.strip(" ."))
+
+    try:
+        res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
+                      ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
+                      sb3_n=args.sb3_n, libm=not args.no_libm)
+    finally:
+        bar.close()
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

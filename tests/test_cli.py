@@ -122,10 +122,11 @@ def test_ctrl_c_saves_what_was_learned(tmp_path):
                              "100000000", "--out", str(out)], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=default_sigint)
-    # wait until learning has started (the first progress line), then interrupt
+    # wait until learning has started (the first progress line of an episode: the heartbeat's
+    # lines before it show the set-up), then interrupt
     deadline = time.time() + 120
     line = ""
-    while time.time() < deadline and "train [" not in line:
+    while time.time() < deadline and "eps " not in line:
         line = proc.stderr.readline()
     time.sleep(1.0)
     proc.send_signal(signal.SIGINT)

@@ -84,7 +84,7 @@ def test_without_tensorboard_the_csv_is_still_written(tmp_path, monkeypatch, cap
 def test_progress_line_shows_return_time_left_and_the_summarys_time(tmp_path, capsys):
     assert main(["train", "--episodes", "200", "--out", str(tmp_path / "r")]) == 0
     cap = capsys.readouterr()
-    last = cap.err.strip().splitlines()[-1]
+    last = [line for line in cap.err.splitlines() if line.startswith("train [")][-1]
     assert "200/200" in last and "return -" in last and last.endswith("done")
     shown = re.search(r"\| (\d+\.\d\d) s, ", last).group(1)
     summary = re.search(r"in (\d+\.\d\d) s", cap.out).group(1)

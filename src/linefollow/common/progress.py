@@ -23,13 +23,14 @@ class Progress:
     """``update(done)`` of ``total`` (0: work of no known size, the line says what it does and
     the time spent); ``close()`` when the work ends (stops the heartbeat).
 
+    ``text``: what the heartbeat's lines say before the first update.
     ``clock``: "wall" (time left from the wall time per unit so far) or "cpu" (from this
     process's CPU time per unit: steady when other jobs share the cores; the line says so).
     """
 
     def __init__(self, total: int, label: str, stream=None, min_interval: float = 0.1,
                  clock: str = "wall", heartbeat: bool = True,
-                 log_every_s: float = NOT_A_TTY_EVERY_S):
+                 log_every_s: float = NOT_A_TTY_EVERY_S, text: str = "starting"):
         self.unknown = total <= 0          # work of no known size: no bar, no time left
         self.total = max(total, 1)
         self.label = label
@@ -42,7 +43,7 @@ class Progress:
         self._last_decile = -1
         self._last_line = ""
         self.shown = -1                          # ``done`` of the last line written
-        self._state = (0, "", None, None)        # the last update's (done, text, elapsed, ret)
+        self._state = (0, text, None, None)      # the last update's (done, text, elapsed, ret)
         self._state_t = time.perf_counter()
         self._cpu_at_update = 0.0
         self._lock = threading.Lock()
@@ -99,8 +100,11 @@ class Progress:
             return "? left"
         if self.clock == "cpu":
             cpu_now = time.process_time() - self.c0
-            left = self._cpu_at_update * (self.total - done) / done - (cpu_now - self._cpu_at_update)
-            return f"{_duration(max(left, 0.0))} of CPU left"
+            left = max(self._cpu_at_update * (self.total - done) / done
+                       - (cpu_now - self._cpu_at_update), 0.0)
+            # wall seconds per CPU second so far: what sharing the cores costs
+            share = spent / cpu_now if cpu_now > 0 else float("nan")
+            return f"{_duration(left)} of CPU left, ~{_duration(left * share)} at this load"
         at_update = spent - (time.perf_counter() - self._state_t)
         left = at_update * (self.total - done) / done - (spent - at_update)
         return f"{_duration(max(left, 0.0))} left"

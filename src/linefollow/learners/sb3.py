@@ -38,6 +38,7 @@ from linefollow.common.extras import install_hint
 try:
     import torch
     from gymnasium import spaces
+    from stable_baselines3.common.callbacks import BaseCallback
     from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 except ImportError as _exc:   # one line from the CLI; a clear ImportError for `import linefollow.learners.sb3`
@@ -46,6 +47,33 @@ except ImportError as _exc:   # one line from the CLI; a clear ImportError for `
 
 from linefollow.env.gym_env import LineFollowVectorEnv
 from linefollow.learners.dqn import DQNPolicy
+
+
+class ProgressLine(BaseCallback):
+    """``model.learn(N, callback=ProgressLine(N))``: linefollow's progress line (steps done,
+    steps per second, time left, on stderr) instead of silence at ``verbose=0``; SB3's own
+    ``progress_bar=True`` needs tqdm and rich, which the sb3 extra does not install."""
+
+    def __init__(self, total_timesteps: int, label: str = "learn"):
+        super().__init__()
+        self.total, self.label = int(total_timesteps), label
+        self.bar = None
+
+    def _on_training_start(self) -> None:
+        from linefollow.common.progress import Progress
+
+        self.start = self.num_timesteps            # learn() may go on from an earlier call
+        self.bar = Progress(self.total, self.label)
+
+    def _on_step(self) -> bool:
+        done = self.num_timesteps - self.start
+        rate = done / max(time.perf_counter() - self.bar.t0, 1e-9)
+        self.bar.update(done, f"{rate:.0f} steps/s")
+        return True
+
+    def _on_training_end(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
 
 
 def _pick(obs, i: int):

@@ -243,6 +243,17 @@ def to_csv(rows: list[dict], extra: dict | None = None) -> str:
     return buf.getvalue()
 
 
+def chart_panels(rows: list[dict]) -> list[tuple[str, list, str]]:
+    """compare.png's panels, the columns of compare.md: (title, a value per driver, unit)."""
+    return [("laps completed", [r["laps"] / max(r["laps_requested"], 1) * 100 for r in rows], "%"),
+            ("mean lap time", [r["mean_lap_s"] or 0 for r in rows], "s"),
+            ("x limit", [r.get("mean_ratio_to_limit") or 0 for r in rows],
+             "lap time / the track's limit"),
+            ("RMS cross-track", [r["rms_cross_track_mm"] for r in rows], "mm"),
+            ("smoothness", [r["smoothness"] for r in rows], "rad/s per step"),
+            ("line lost", [r["line_lost"] for r in rows], "count")]
+
+
 def chart(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib
 
@@ -250,13 +261,7 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     names = [r["driver"] for r in rows]
-    panels = [("laps completed", [r["laps"] / max(r["laps_requested"], 1) * 100 for r in rows], "%"),
-              ("mean lap time", [r["mean_lap_s"] or 0 for r in rows], "s"),
-              ("x limit", [r.get("mean_ratio_to_limit") or 0 for r in rows],
-               "lap time / the track's limit"),
-              ("RMS cross-track", [r["rms_cross_track_mm"] for r in rows], "mm"),
-              ("smoothness", [r["smoothness"] for r in rows], "rad/s per step"),
-              ("line lost", [r["line_lost"] for r in rows], "count")]
+    panels = chart_panels(rows)
     fig, axes = plt.subplots(1, len(panels), figsize=(3.0 * len(panels), 3.2))
     colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860"]
     for ax, (label, vals, unit) in zip(axes, panels):
@@ -338,15 +343,27 @@ def command_line(args) -> str:
     return " ".join(parts)
 
 
-def _drive_all(settings, tracks, drivers: dict, sim_cfg, laps: int, bar) -> list:
-    """(setting, rows) of every robustness setting, a progress line counting the drives."""
+def _drive_all(args, settings, tracks, which, sim_cfg, laps: int) -> list:
+    """(setting, rows) of every robustness setting, with a progress line that counts the
+    drives (and says so while the q-table driver is learned first)."""
+    from linefollow.common.progress import Progress
+
+    bar = Progress(len(settings) * len(tracks) * max(len(which), 1), "compare")
     done = [0]
 
     def on_drive(driver: str, track: str) -> None:
         done[0] += 1
         bar.update(done[0], f"{driver} on {track}")
 
-    return [(rb, compare(tracks, drivers, sim_cfg, laps, rb, on_drive)) for rb in settings]
+    try:
+        if "q-table" in which and args.q_table is None:
+            bar.update(0, f"learning the q-table driver first (race_city, --q-seed {args.q_seed})")
+        drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table,
+                               args.q_seed, args.model, which)
+        bar.total = len(settings) * len(tracks) * len(drivers)
+        return [(rb, compare(tracks, drivers, sim_cfg, laps, rb, on_drive)) for rb in settings]
+    finally:
+        bar.close()
 
 
 def run(args) -> int:
@@ -370,18 +387,7 @@ def run(args) -> int:
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    from linefollow.common.progress import Progress
-
-    bar = Progress(len(settings) * len(tracks) * max(len(which), 1), "compare")
-    try:
-        if "q-table" in which and args.q_table is None:
-            bar.update(0, f"learning the q-table driver first (race_city, --q-seed {args.q_seed})")
-        drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table,
-                               args.q_seed, args.model, which)
-        bar.total = len(settings) * len(tracks) * len(drivers)
-        results = _drive_all(settings, tracks, drivers, sim_cfg, laps, bar)
-    finally:
-        bar.close()
+    results = _drive_all(args, settings, tracks, which, sim_cfg, laps)
     where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.json:

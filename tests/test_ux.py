@@ -81,12 +81,13 @@ def test_train_ends_with_a_greedy_drive_and_the_next_commands(tmp_path, capsys):
 def test_the_dqn_reports_its_greedy_drive_and_its_last_line_once(tmp_path, capsys):
     pytest.importorskip("torch")
     out = tmp_path / "d"
-    assert main(["train", "--algo", "dqn", "--steps", "400", "--out", str(out)]) == 0
+    # 1000 steps: the last progress tick is at the end, where the final line came again
+    assert main(["train", "--algo", "dqn", "--steps", "1000", "--out", str(out)]) == 0
     cap = capsys.readouterr()
     records = json.loads((out / "records.json").read_text())
     assert records["greedy"]["laps_requested"] == 3
     assert "last 10 episodes" not in cap.out and "greedy drive on race_city" in cap.out
-    final = [line for line in cap.err.splitlines() if f"{records['steps']}/400" in line]
+    final = [line for line in cap.err.splitlines() if f"{records['steps']}/1000" in line]
     assert len(final) == 1
 
 

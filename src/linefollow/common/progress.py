@@ -52,8 +52,15 @@ class Progress:
         self.c0 = time.process_time()
         self._thread = None
         if heartbeat:
+            self.start_heartbeat()
+
+    def start_heartbeat(self) -> None:
+        """Start the heartbeat thread (the constructor does, unless ``heartbeat=False``: a
+        caller that forks worker processes starts it after them, so that no child is forked
+        while the thread holds the stream's lock)."""
+        if self._thread is None:
             self._thread = threading.Thread(target=self._beat, daemon=True,
-                                            name=f"progress {label}")
+                                            name=f"progress {self.label}")
             self._thread.start()
 
     def update(self, done: int, text: str = "", force: bool = False,

@@ -33,16 +33,19 @@ def _seed_runs(args, seeds: list[int], base: Path) -> list[argparse.Namespace]:
     return runs
 
 
-def _train_all(runs: list, jobs: int, record, results: dict) -> bool:
-    """Train every run (in ``jobs`` processes); True when interrupted."""
+def _train_all(runs: list, jobs: int, record, results: dict, on_started=None) -> bool:
+    """Train every run (in ``jobs`` processes); True when interrupted. ``on_started()`` once
+    every worker process is there."""
+    on_started = on_started or (lambda: None)
     try:
         if jobs == 1:
+            on_started()
             for one in runs:
                 record(*_train_one(one))
                 if results[one.seed][0] == 130:   # interrupted (and saved): no further seed
                     raise KeyboardInterrupt
         else:
-            _train_in_pool(runs, jobs, record)
+            _train_in_pool(runs, jobs, record, on_started)
     except KeyboardInterrupt:   # Ctrl-C, SIGTERM, SIGHUP: the seeds begun are saved, no new one
         return True
     return False
@@ -59,7 +62,8 @@ def run_seeds(args) -> int:
 
     from linefollow.common.progress import Progress
 
-    bar = Progress(len(seeds), f"train --seeds ({jobs} processes)")
+    # its heartbeat thread starts once the workers are forked (_train_all's on_started)
+    bar = Progress(len(seeds), f"train --seeds ({jobs} processes)", heartbeat=False)
 
     def record(seed: int, rc: int | None, text: str) -> None:
         if rc is None:   # never started: the run was interrupted first
@@ -69,7 +73,8 @@ def run_seeds(args) -> int:
         bar.update(len(results), f"seed {seed} done")
 
     try:
-        interrupted = _train_all(_seed_runs(args, seeds, base), jobs, record, results)
+        interrupted = _train_all(_seed_runs(args, seeds, base), jobs, record, results,
+                                 bar.start_heartbeat)
     finally:
         bar.close()
     wall = time.perf_counter() - t0
@@ -115,7 +120,7 @@ def _train_one_unless_stopped(args) -> tuple[int, int | None, str]:
     return _train_one(args)
 
 
-def _train_in_pool(runs: list, jobs: int, record) -> None:
+def _train_in_pool(runs: list, jobs: int, record, on_started) -> None:
     import concurrent.futures as cf
     import multiprocessing as mp
 
@@ -124,6 +129,7 @@ def _train_in_pool(runs: list, jobs: int, record) -> None:
     pool = cf.ProcessPoolExecutor(jobs, mp_context=ctx, initializer=_seed_worker,
                                   initargs=(stop,))
     futures = [pool.submit(_train_one_unless_stopped, one) for one in runs]
+    on_started()        # the first submit forked every worker (the pool makes no more)
     try:
         for fut in cf.as_completed(futures):
             record(*fut.result())

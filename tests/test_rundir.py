@@ -104,7 +104,8 @@ def test_sigterm_and_sighup_save_what_was_learned(tmp_path, sig, code):
                              "100000000", "--out", str(out)], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals)
     deadline, line = time.time() + 120, ""
-    while time.time() < deadline and "train [" not in line:   # learning has started
+    # learning has started: a line of an episode (the heartbeat's lines before it: the set-up)
+    while time.time() < deadline and "eps " not in line:
         line = proc.stderr.readline()
     time.sleep(0.5)
     proc.send_signal(sig)

@@ -100,7 +100,7 @@ def test_the_racing_runs_selection_is_said_in_words():
                        {"generation": 99, "slowest_lap_s": [32.0, 33.5]}]}
     line = selection_line(sel, 3)
     assert line.startswith("kept generation 98:") and "generations 97-99" in line
-    assert "31.50 s, 33.00 s" in line
+    assert "31.50 s without the friction circle, 33.00 s with it" in line
     sel = dict(sel, chosen_generation=99, clean=False)
     assert "kept generation 99, the last: none of generations 97-99" in selection_line(sel, 3)
     assert "interrupted" in selection_line(None, 3)

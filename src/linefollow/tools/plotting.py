@@ -66,8 +66,9 @@ def _return_unit(config: dict) -> str:
 
 
 def _steps_axis(ax, label: str) -> None:
-    from matplotlib.ticker import FuncFormatter
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
 
+    ax.xaxis.set_major_locator(MaxNLocator(5))        # 175,000,000: room for each label
     ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
     ax.set_xlabel(label)
 

@@ -383,7 +383,10 @@ def selection_line(sel: dict | None, select: int) -> str:
         return (f"kept generation {g}, the last: none of generations {first}-{last} drove 3 clean "
                 f"laps of {sel['track']} in every training physics")
     row = next((c for c in checked if c["generation"] == g), {"slowest_lap_s": []})
-    laps = ", ".join(f"{t:.2f} s" for t in row["slowest_lap_s"] if t is not None)
+    times = [t for t in row["slowest_lap_s"] if t is not None]
+    # learners.cem._physics: without the friction circle, then with it (--cem-both-physics)
+    names = ["without the friction circle", "with it"] if len(times) == 2 else [""] * len(times)
+    laps = ", ".join(f"{t:.2f} s {n}".rstrip() for t, n in zip(times, names))
     return (f"kept generation {g}: of the last {len(checked)} (generations {first}-{last}, "
             f"--cem-select {select}), the fastest that drove 3 clean laps of {sel['track']} in "
             f"every training physics (its slowest lap: {laps})")

@@ -200,9 +200,10 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness | None = None, engine: str = "core") -> list[dict]:
+            robustness: Robustness | None = None, on_drive=None,
+            engine: str = "core") -> list[dict]:
     """Every driver on every track (same start) in the engine ``engine``, one row of metrics
-    per driver."""
+    per driver; ``on_drive(driver, track)`` after each drive (a progress line)."""
     robustness = robustness or Robustness()
     from linefollow.driving.drive import drive
 
@@ -214,6 +215,8 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
             rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine)
             rows[name].add(rep)
+            if on_drive is not None:
+                on_drive(name, tr.name)
     return [r.metrics() for r in rows.values()]
 
 
@@ -241,6 +244,17 @@ def to_csv(rows: list[dict], extra: dict | None = None) -> str:
     return buf.getvalue()
 
 
+def chart_panels(rows: list[dict]) -> list[tuple[str, list, str]]:
+    """compare.png's panels, the columns of compare.md: (title, a value per driver, unit)."""
+    return [("laps completed", [r["laps"] / max(r["laps_requested"], 1) * 100 for r in rows], "%"),
+            ("mean lap time", [r["mean_lap_s"] or 0 for r in rows], "s"),
+            ("x limit", [r.get("mean_ratio_to_limit") or 0 for r in rows],
+             "lap time / the track's limit"),
+            ("RMS cross-track", [r["rms_cross_track_mm"] for r in rows], "mm"),
+            ("smoothness", [r["smoothness"] for r in rows], "rad/s per step"),
+            ("line lost", [r["line_lost"] for r in rows], "count")]
+
+
 def chart(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib
 
@@ -248,13 +262,9 @@ def chart(rows: list[dict], path: Path, title: str) -> None:
     import matplotlib.pyplot as plt
 
     names = [r["driver"] for r in rows]
-    panels = [("laps completed", [r["laps"] / max(r["laps_requested"], 1) * 100 for r in rows], "%"),
-              ("mean lap time", [r["mean_lap_s"] or 0 for r in rows], "s"),
-              ("RMS cross-track", [r["rms_cross_track_mm"] for r in rows], "mm"),
-              ("smoothness", [r["smoothness"] for r in rows], "rad/s per step"),
-              ("line lost", [r["line_lost"] for r in rows], "count")]
+    panels = chart_panels(rows)
     fig, axes = plt.subplots(1, len(panels), figsize=(3.0 * len(panels), 3.2))
-    colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3"]
+    colours = ["#4C72B0", "#DD8452", "#55A868", "#C44E52", "#8172B3", "#937860"]
     for ax, (label, vals, unit) in zip(axes, panels):
         bars = ax.bar(names, vals, color=colours[:len(names)])
         ax.bar_label(bars, labels=[f"{v:.3g}" for v in vals], fontsize=8, padding=2)
@@ -318,7 +328,7 @@ def command_line(args) -> str:
         return parts[0]
     for action in parser._actions:
         dest = action.dest
-        if dest in ("help", "json", "out") or not action.option_strings:
+        if dest == "help" or not action.option_strings:
             continue
         v = getattr(args, dest, None)
         if v is None or v == action.default:
@@ -333,6 +343,30 @@ def command_line(args) -> str:
         else:
             parts.append(f"{opt} {v}")
     return " ".join(parts)
+
+
+def _drive_all(args, settings, tracks, which, sim_cfg, laps: int) -> list:
+    """(setting, rows) of every robustness setting, with a progress line that counts the
+    drives (and says so while the q-table driver is learned first)."""
+    from linefollow.common.progress import Progress
+
+    bar = Progress(len(settings) * len(tracks) * max(len(which), 1), "compare")
+    done = [0]
+
+    def on_drive(driver: str, track: str) -> None:
+        done[0] += 1
+        bar.update(done[0], f"{driver} on {track}")
+
+    try:
+        if "q-table" in which and args.q_table is None:
+            bar.update(0, f"learning the q-table driver first (race_city, --q-seed {args.q_seed})")
+        drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table,
+                               args.q_seed, args.model, which)
+        bar.total = len(settings) * len(tracks) * len(drivers)
+        return [(rb, compare(tracks, drivers, sim_cfg, laps, rb, on_drive, engine=args.engine))
+                for rb in settings]
+    finally:
+        bar.close()
 
 
 def run(args) -> int:
@@ -351,18 +385,13 @@ def run(args) -> int:
     unknown = [w for w in which if w not in DRIVERS]
     if unknown or not which:
         raise LinefollowError(f"--drivers {args.drivers!r}: choose from {', '.join(DRIVERS)}")
-    drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table, args.q_seed,
-                           args.model, which)
-    where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     # Noise, motor gain and latency are the simulator's --sensor-noise, --motor-gain, --latency.
     phys, calibrated = sim_cfg.physics, PhysicsConfig()
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results = []
-    for rb in settings:
-        rows = compare(tracks, drivers, sim_cfg, laps, rb, engine=args.engine)
-        results.append((rb, rows))
+    results = _drive_all(args, settings, tracks, which, sim_cfg, laps)
+    where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":
         sim_label = f"{args.engine} engine"

@@ -10,6 +10,7 @@ import numpy as np
 
 from linefollow.common.errors import LinefollowError
 from linefollow.common.extras import install_hint
+from linefollow.world.track import LINE_BLACK
 
 
 def _pyplot():
@@ -46,42 +47,128 @@ def _smooth(v: np.ndarray, k: int) -> np.ndarray:
     return np.convolve(v, np.ones(k) / k, mode="valid")
 
 
+def _read_json(path: Path) -> dict:
+    """A run's records.json or config.json; {} when missing or not a JSON object."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+    return d if isinstance(d, dict) else {}
+
+
+def _return_unit(config: dict) -> str:
+    """The return axis's label: what a reward is in the run's reward mode."""
+    reward = (config.get("sim") or {}).get("reward") or {}
+    if reward.get("reward") == "progress":
+        return ("return [m along the line, minus "
+                f"{reward.get('lost_penalty', '?')} when the line is lost]")
+    return "return [reward points: the original's table per line state, -1000 lost]"
+
+
+def _steps_axis(ax, label: str) -> None:
+    from matplotlib.ticker import FuncFormatter, MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(5))        # 175,000,000: room for each label
+    ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:,.0f}"))
+    ax.set_xlabel(label)
+
+
 def plot_learning_curve(run_dir: Path, plt) -> Path | None:
-    """Return and laps per episode over environment steps (every learner's episodes.csv)."""
+    """Return and laps per episode over environment steps (every learner's episodes.csv); for
+    the racing driver (CEM) one row per generation: its candidates' mean return, distance and
+    speed, and the search's standard deviation; the greedy drive after learning, when the run
+    recorded one (records.json ``greedy``)."""
     ep = _read_csv(run_dir / "episodes.csv")
     if not ep:
         return None
+    records, config = _read_json(run_dir / "records.json"), _read_json(run_dir / "config.json")
+    cem = (records.get("algo") or config.get("algo")) == "cem"
     # x: environment steps when the episode ended (older CSVs: the running sum of steps)
     x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
     k = int(min(100, max(1, len(x) // 10)))
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
-                                      gridspec_kw={"height_ratios": [3, 2]})
-    top.plot(x, ep["ret"], ".", ms=2, alpha=0.25, color="tab:blue", label="return of an episode")
+    rows = 3 if cem else 2
+    fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 1), sharex=True,
+                             gridspec_kw={"height_ratios": [3, 2, 2][:rows]})
+    top = axes[0]
+    what = "a generation's mean over its candidates" if cem else "an episode"
+    top.plot(x, ep["ret"], ".", ms=2 if not cem else 4, alpha=0.25 if not cem else 0.6,
+             color="tab:blue", label=f"return of {what}")
     top.plot(x[k - 1:], _smooth(ep["ret"], k), color="tab:blue", lw=2,
              label=f"mean of the last {k}")
-    top.set_ylabel("return (sum of rewards)")
-    top.legend(loc="lower right", fontsize=8)
+    top.set_ylabel(_return_unit(config), fontsize=8)
+    top.legend(loc="best", fontsize=8, framealpha=0.7)
     top.grid(alpha=0.3)
-    bottom.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
-                label=f"laps per episode, mean of {k}")
-    bottom.set_ylabel("laps per episode", color="tab:green")
-    bottom.set_xlabel("environment steps (one per camera frame)")
-    bottom.set_ylim(bottom=0)
-    bottom.grid(alpha=0.3)
-    if "epsilon" in ep:
-        eps = bottom.twinx()
-        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1, label="epsilon")
-        eps.set_ylabel("epsilon", color="tab:orange")
-        eps.set_ylim(0, 1.05)
-    title = f"Learning curve: {run_dir.name} ({len(x)} episodes, {int(x[-1])} steps)"
+    if cem:
+        _cem_panels(axes[1], axes[2], x, ep, config)
+    else:
+        _laps_panel(axes[1], x, ep, k)
+    _greedy_note(axes[-1], records, float(x[-1]), cem)
+    _steps_axis(axes[-1], "robot steps simulated, every candidate's (one per camera frame)"
+                if cem else "environment steps (one per camera frame)")
+    unit = "generations" if cem else "episodes"
+    steps = int(records.get("steps") or x[-1])
+    title = f"Learning curve: {run_dir.name} ({len(x):,} {unit}, {steps:,} steps)"
     if _wall_axis(top, run_dir) is not None:
         title += ", top axis: learning wall time"
-    top.set_title(title)
+    top.set_title(title, fontsize=10)
     fig.tight_layout()
     out = run_dir / "learning_curve.png"
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return out
+
+
+def _laps_panel(ax, x, ep, k: int) -> None:
+    """Laps per episode (its mean over ``k``) and the exploration epsilon on the right."""
+    ax.plot(x[k - 1:], _smooth(ep["laps"], k), color="tab:green", lw=2,
+            label=f"laps per episode (exploring), mean of {k}")
+    ax.set_ylabel("laps per episode", color="tab:green")
+    ax.set_ylim(bottom=0, top=max(1.0, float(ep["laps"].max()) * 1.15))
+    ax.grid(alpha=0.3)
+    if "epsilon" in ep:
+        eps = ax.twinx()
+        eps.plot(x, ep["epsilon"], color="tab:orange", lw=1)
+        eps.set_ylabel("exploration epsilon", color="tab:orange")
+        eps.set_ylim(0, 1.05)
+
+
+def _cem_panels(dist, speed, x, ep, config: dict) -> None:
+    """The racing driver's generations: mean distance along the line per episode with the
+    search's standard deviation on the right; the mean speed along the line."""
+    dist.plot(x, ep["progress_m"], color="tab:green", lw=1.5,
+              label="distance along the line per episode (candidates' mean)")
+    dist.set_ylabel("distance [m]", color="tab:green")
+    dist.set_ylim(bottom=0)
+    dist.grid(alpha=0.3)
+    if "epsilon" in ep:          # CEM's episodes.csv keeps its search's sigma there
+        sd = dist.twinx()
+        sd.plot(x, ep["epsilon"], color="tab:orange", lw=1)
+        sd.set_ylabel("search std. dev. (mean over weights)", color="tab:orange", fontsize=8)
+        sd.set_ylim(bottom=0)
+    rate = float(((config.get("sim") or {}).get("camera") or {}).get("rate", 14.0))
+    v = ep["progress_m"] / np.maximum(ep["steps"] / rate, 1e-9)
+    speed.plot(x, v, color="tab:red", lw=1.5, label="mean speed along the line per episode")
+    speed.set_ylabel("speed [m/s]", color="tab:red")
+    speed.set_ylim(bottom=0)
+    speed.grid(alpha=0.3)
+
+
+def _greedy_note(ax, records: dict, x_end: float, cem: bool) -> None:
+    """The greedy drive after learning (records.json ``greedy``): a star at the last step (its
+    laps on the laps panel, its mean speed on the racing driver's speed panel) and the panel's
+    title."""
+    g = records.get("greedy")
+    if not isinstance(g, dict) or "laps_completed" not in g:
+        return
+    from linefollow.tools.greedy import curve_label
+
+    y = g.get("mean_speed_m_per_s", 0.0) if cem else g["laps_completed"]
+    ax.plot([x_end], [y], "*", color="black", ms=14, zorder=6,
+            label="greedy drive after learning")
+    lo, hi = ax.get_ylim()
+    ax.set_ylim(lo, max(hi, 1.15 * y))
+    ax.legend(loc="lower right", fontsize=8, framealpha=0.7)
+    ax.set_title(curve_label(g) + (f", {y:.3f} m/s" if cem else ""), fontsize=9, loc="left")
 
 
 def _wall_axis(ax, run_dir: Path):
@@ -132,8 +219,9 @@ def plot_q_table(run_dir: Path, plt) -> Path | None:
     return out
 
 
-def _draw_track(ax, track, plt, arrows: int = 12) -> None:
-    """The floor (faint), the line on top of it, arrows in the driving direction, the start."""
+def _draw_track(ax, track, plt, arrows: int = 12, every_start: bool = False) -> None:
+    """The floor (faint), the line on top of it, arrows in the driving direction, the start
+    (``every_start``: every start pose, numbered in the track's order)."""
     ax.imshow(track.floor.image, cmap="gray", vmin=0, vmax=255, extent=track.floor.extent,
               alpha=0.35)
     pts = track.line.points
@@ -144,11 +232,19 @@ def _draw_track(ax, track, plt, arrows: int = 12) -> None:
     ax.quiver(xy[:, 0], xy[:, 1], np.cos(yaw), np.sin(yaw), angles="xy", scale_units="xy",
               scale=1 / size, color="tab:blue", width=0.006, headwidth=4, headlength=4,
               headaxislength=3.5, zorder=4)
-    p = track.start_poses[0]
-    ax.plot([p.x], [p.y], "o", color="tab:green", ms=8, zorder=5, label="start")
-    ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
-                xytext=(p.x, p.y),
-                arrowprops={"arrowstyle": "->", "color": "tab:green", "lw": 2}, zorder=5)
+    poses = track.start_poses if every_start else track.start_poses[:1]
+    for i, p in enumerate(poses):
+        first = i == 0
+        colour = "tab:green" if first else "tab:olive"
+        ax.plot([p.x], [p.y], "o", color=colour, ms=8 if first else 6, zorder=5,
+                label="start" if first else ("other start poses (--random-start)" if i == 1
+                                             else None))
+        ax.annotate("", xy=(p.x + 1.5 * size * np.cos(p.yaw), p.y + 1.5 * size * np.sin(p.yaw)),
+                    xytext=(p.x, p.y),
+                    arrowprops={"arrowstyle": "->", "color": colour, "lw": 2}, zorder=5)
+        if every_start:
+            ax.annotate(str(i), (p.x, p.y), textcoords="offset points", xytext=(6, 6),
+                        fontsize=8, color=colour, zorder=6)
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
@@ -169,8 +265,22 @@ def _run_track(run_dir: Path):
     return load_track(track_name, scale)
 
 
+# Drivers whose path is coloured by speed (a racer is judged by its speed along the lap); the
+# others by their cross-track error.
+RACING_POLICIES = ("cem",)
+RESET_JUMP_M = 0.5           # a step longer than this is a reset to the start, not driven
+
+
+def _speeds(tr: dict) -> np.ndarray:
+    """Speed [m/s] over each trajectory step (0 across a reset)."""
+    d = np.hypot(np.diff(tr["x"]), np.diff(tr["y"]))
+    dt = np.maximum(np.diff(tr["t"]), 1e-9)
+    return np.where(d < RESET_JUMP_M, d / dt, 0.0)
+
+
 def plot_trajectory(run_dir: Path, plt) -> Path | None:
-    """The driven path coloured by its cross-track error, under the line; the error over time."""
+    """The driven path under the line, coloured by its cross-track error (a racing driver's: by
+    its speed); beside it the error (the racer's speed) over time, with the lap times."""
     from matplotlib.collections import LineCollection
 
     from linefollow.driving.drive import along_line
@@ -179,31 +289,36 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     if not tr:
         return None
     track = _run_track(run_dir)
+    drive_cfg, report = _read_json(run_dir / "drive_config.json"), _read_json(run_dir / "drive.json")
+    racing = drive_cfg.get("policy") in RACING_POLICIES
     rows = list(zip(tr["t"], tr["x"], tr["y"], tr["yaw"], tr["state"]))
-    cross_mm = 1000 * along_line(track, rows)[0]
-    fig, (ax, err) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
+    cross, laps = along_line(track, rows)
+    cross_mm = 1000 * cross
+    fig, (ax, side) = plt.subplots(1, 2, figsize=(13, 6), gridspec_kw={"width_ratios": [1, 1]})
     _draw_track(ax, track, plt)
     xy = np.stack([tr["x"], tr["y"]], axis=1)
     segs = np.stack([xy[:-1], xy[1:]], axis=1)
-    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < 0.5       # no stroke across a reset
-    lim = max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
-    lc = LineCollection(segs[keep], cmap="plasma", norm=plt.Normalize(0, lim), lw=4, zorder=2,
+    keep = np.hypot(*(segs[:, 1] - segs[:, 0]).T) < RESET_JUMP_M   # no stroke across a reset
+    if racing:
+        value, label, cmap = _speeds(tr), "speed [m/s]", "viridis"
+        lo, hi = 0.0, max(float(value.max()), 0.1)
+    else:
+        value, label, cmap = np.abs(cross_mm[1:]), "|cross-track error| [mm]", "plasma"
+        lo, hi = 0.0, max(float(np.percentile(np.abs(cross_mm), 99)), 5.0)
+    lc = LineCollection(segs[keep], cmap=cmap, norm=plt.Normalize(lo, hi), lw=4, zorder=2,
                         alpha=0.9)
-    lc.set_array(np.abs(cross_mm[1:])[keep])
+    lc.set_array(value[keep])
     ax.add_collection(lc)
-    fig.colorbar(lc, ax=ax, shrink=0.7, label="|cross-track error| [mm]")
+    fig.colorbar(lc, ax=ax, shrink=0.7, label=label)
     lost = tr["state"] == 7
     if lost.any():
         ax.plot(tr["x"][lost], tr["y"][lost], "x", color="red", ms=8, zorder=6, label="line lost")
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"Driven path on {track.name} (arrows: driving direction)")
-    err.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
-    err.axhline(0, color="black", lw=0.8)
-    err.set_xlabel("time [s]")
-    err.set_ylabel("cross-track error [mm] (left of the line > 0)")
-    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
-    err.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm")
-    err.grid(alpha=0.3)
+    if racing:
+        _speed_panel(side, tr, laps, report)
+    else:
+        _error_panel(side, tr, cross_mm, laps, report)
     fig.tight_layout()
     out = run_dir / "trajectory.png"
     fig.savefig(out, dpi=110)
@@ -211,15 +326,70 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     return out
 
 
+def _lap_text(report: dict) -> str:
+    """The drive's lap times (drive.json), e.g. "laps 31.20, 30.95 s (1.005 x limit)"."""
+    times = report.get("lap_times_s") or []
+    if not times:
+        return "no whole lap"
+    ratios = report.get("lap_ratios_to_limit") or []
+    text = "laps " + ", ".join(f"{t:.2f}" for t in times) + " s"
+    return text + (f" (mean {sum(ratios) / len(ratios):.3f} x limit)" if ratios else "")
+
+
+def _lap_marks(ax, tr: dict, laps: np.ndarray) -> None:
+    """Dashed lines where a lap ended (whole laps since the last reset went up)."""
+    for t in tr["t"][1:][np.diff(laps) > 0]:
+        ax.axvline(t, color="gray", ls="--", lw=0.8)
+
+
+def _error_panel(ax, tr: dict, cross_mm: np.ndarray, laps: np.ndarray, report: dict) -> None:
+    ax.plot(tr["t"], cross_mm, color="tab:purple", lw=0.8)
+    ax.axhline(0, color="black", lw=0.8)
+    _lap_marks(ax, tr, laps)
+    ax.set_xlabel("time [s] (dashed: a lap ends)")
+    ax.set_ylabel("cross-track error [mm] (left of the line > 0)")
+    rms = float(np.sqrt(np.mean(cross_mm ** 2)))
+    ax.set_title(f"Distance to the line: RMS {rms:.1f} mm, max {np.abs(cross_mm).max():.0f} mm; "
+                 f"{_lap_text(report)}", fontsize=9)
+    ax.grid(alpha=0.3)
+
+
+def _speed_panel(ax, tr: dict, laps: np.ndarray, report: dict) -> None:
+    v = _speeds(tr)
+    ax.plot(tr["t"][1:], v, color="tab:green", lw=0.8)
+    _lap_marks(ax, tr, laps)
+    ax.set_xlabel("time [s] (dashed: a lap ends)")
+    ax.set_ylabel("speed [m/s]")
+    ax.set_ylim(bottom=0)
+    ax.set_title(f"Speed: mean {report.get('mean_speed_m_per_s', float(v.mean())):.2f} m/s, "
+                 f"max {v.max():.2f} m/s; {_lap_text(report)}", fontsize=9)
+    ax.grid(alpha=0.3)
+
+
+def other_line_note(track) -> str:
+    """What the floor's second black line is, for a track whose floor has two (race_city)."""
+    bands = track.bands
+    lines = sum(1 for *_, grey in bands.bands if grey == LINE_BLACK) if bands is not None else 0
+    if lines < 2:
+        return ""
+    other = "race_city_inner" if track.name == "race_city" else "race_city"
+    return (f"the floor's other line (faint grey) is {other}'s: this track follows the black line "
+            "drawn on top")
+
+
 def plot_track(track, out: str | Path) -> Path:
     """A track as a map: axes in metres, the line, its direction and the start pose."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(8, 8))
-    _draw_track(ax, track, plt)
+    _draw_track(ax, track, plt, every_start=True)
     ax.legend(loc="upper right", fontsize=8)
     ax.set_title(f"{track.name}: line {track.length:.2f} m, {1000 * track.line_width:.0f} mm "
-                 "wide (arrows: driving direction)", fontsize=10)
-    fig.tight_layout()
+                 f"wide, {len(track.start_poses)} start pose(s) (arrows: driving direction)",
+                 fontsize=10)
+    note = other_line_note(track)
+    if note:
+        fig.text(0.5, 0.01, note, ha="center", fontsize=8, color="dimgray")
+    fig.tight_layout(rect=(0, 0.025 if note else 0, 1, 1))
     fig.savefig(out, dpi=110)
     plt.close(fig)
     return Path(out)

@@ -28,7 +28,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     src.add_argument("--model", type=Path, metavar="FILE",
                      help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
                           "DQN; SB3 zips hold pickles: load only your own)")
-    src.add_argument("--policy", choices=["hand"], help="a built-in controller")
+    src.add_argument("--policy", choices=["hand", "pid"],
+                     help="a built-in controller: hand (the original's ladder on the camera row) "
+                          "or pid (a PID on the line's centre, the one compare shows)")
     p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller wheel speeds biggest..smallest in rad/s "
                         "(default: the fastest recorded set)")
@@ -44,6 +46,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--video", type=Path, default=None, metavar="FILE",
                    help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
                         "the video extra; .gif), one frame per camera frame")
+    p.add_argument("--render", "--watch", action="store_true",
+                   help="show the drive live in a window, in real time (needs a display and the "
+                        "human extra; where there is none, one line says why and the drive goes "
+                        "on; closing the window stops the drive)")
     add_sim_options(p)
     add_engine_option(p)
     p.set_defaults(run=run)
@@ -59,6 +65,10 @@ def _policy(args, trained: dict, sim_cfg):
         return table_policy(args.q_table, trained, sim_cfg)
     if args.model is not None:
         return model_policy(args.model, sim_cfg)
+    if args.policy == "pid":
+        from linefollow.driving.pid import PIDPolicy
+
+        return PIDPolicy(sim_cfg=sim_cfg)
     return HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
 
 
@@ -76,8 +86,13 @@ def run(args) -> int:
     track = load_track_from(args)
     policy = _policy(args, trained, sim_cfg)
     traj: list = []
-    rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                trajectory=traj, engine=args.engine)
+    view = _live_view(args, track, sim_cfg)
+    try:
+        rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
+                    trajectory=traj, on_frame=view, engine=args.engine)
+    finally:
+        if view is not None:
+            view.close()
     if args.out is not None:
         _write_drive(args.out, rep, traj, track, policy, sim_cfg)
     if args.video is not None:
@@ -93,6 +108,20 @@ def run(args) -> int:
     return 0 if rep.laps_completed >= args.laps else 1
 
 
+def _live_view(args, track, sim_cfg):
+    """--render's window (tools.watch.LiveView), or None with one line saying why not."""
+    if not args.render:
+        return None
+    from linefollow.tools import watch
+
+    why = watch.unavailable()
+    if why:
+        print(f"drive --render: no window here, {why}; driving without one (--video FILE "
+              "records the drive to watch later)", file=sys.stderr)
+        return None
+    return watch.LiveView(track, sim_cfg, sim_cfg.camera.rate)
+
+
 def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
     """drive.json, trajectory.csv and drive_config.json, added to the folder ``out``."""
     from linefollow.records.rundir import RunFolder
@@ -100,7 +129,7 @@ def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
     with RunFolder(out, keep_others=True) as run:
         run.write_json("drive.json", rep.to_dict())
         lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
-                                       for t, x, y, yaw, s in traj]
+                                       for t, x, y, yaw, s, *_ in traj]
         run.write_text("trajectory.csv", "\n".join(lines) + "\n")
         run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
                                              "sim": dataclasses.asdict(sim_cfg)})

@@ -29,7 +29,7 @@ $(VENV)/.core: pyproject.toml | $(BIN)/python
 $(VENV)/.full: $(VENV)/.core
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q torch==2.13.0
-	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,tensorboard,video,test,sweep]'
+	$(BIN)/pip install -q -e '.[fast,plot,dqn,ros,sb3,human,tensorboard,video,test,sweep,mujoco]'
 	@$(ROS_LINK)
 	touch $@
 
@@ -40,6 +40,7 @@ run: $(VENV)/.core
 
 test: $(VENV)/.full
 	@$(ROS_LINK)
+	bash scripts/gl-deps.sh
 	$(BIN)/ruff check src tests scripts
 	$(BIN)/python -m pytest -q -ra
 

@@ -287,6 +287,58 @@ class PhysicsConfig(_Checked):
 
 
 
+# MuJoCo's integrators and the wheel's contact shapes (MujocoConfig); the floor texture's sampling.
+MUJOCO_INTEGRATORS = ("implicitfast", "implicit", "Euler", "RK4")
+WHEEL_CONTACTS = ("sphere", "cylinder")
+# "linear": bilinear without mipmaps (line edges one pixel wide, as in the recorded Gazebo
+# frames); "nearest": the core's texel lookup; "mipmap": MuJoCo's own trilinear sampling, which
+# blurs a 50 x 1 row's line edges over 4-5 pixels.
+TEXTURE_FILTERS = ("linear", "nearest", "mipmap")
+
+
+@dataclass(frozen=True)
+class MujocoConfig(_Checked):
+    """What the original's Gazebo world leaves open in the MuJoCo engine (engines/mujoco).
+
+    The defaults are the calibrated fit (``linefollow calibrate --engine mujoco``,
+    docs/fidelity.md): a gentle servo with a viscous loss in the wheel joints, the contact as
+    rigid as MuJoCo's recommended stiffest, and a low wheel grip with which the fifth recorded
+    speed set leaves the line as in Gazebo. ``MujocoConfig.original()`` has the original's
+    contact values (mu 1, rigid, a stiff servo). The PhysicsConfig options the MuJoCo engine reads
+    are the facts (plugin_rate, motor_torque, mass, latency) and the robustness settings; its
+    slip and grip come from the contact below, not from wheel_slip or lateral_friction.
+    """
+
+    friction: float = _f(0.092, "wheel-floor sliding friction coefficient (the caster has none; "
+                         "the original's is 1)", 0.0, 10.0)
+    servo_gain: float = _f(1.0, "wheel velocity servo gain [N m per rad/s] (under motor_torque)",
+                           1e-6, 1e4)
+    wheel_damping: float = _f(0.085, "viscous loss in each wheel joint [N m s/rad]: the wheel turns "
+                              "at servo-gain / (servo-gain + this) of its target", 0.0, 1e3)
+    armature: float = _f(0.0, "rotor inertia added to each wheel joint [kg m^2]", 0.0, 10.0)
+    contact_time_constant: float = _f(0.002, "contact time constant (solref) [s]; MuJoCo's stiffest "
+                                      "recommended is two 1 ms steps", 1e-4, 1.0)
+    contact_damping_ratio: float = _f(1.0, "contact damping ratio (solref)", 0.0, 100.0)
+    contact_dmin: float = _f(0.9, "contact impedance at zero penetration (solimp)", 1e-4, 0.9999)
+    contact_dmax: float = _f(0.95, "contact impedance at full penetration (solimp)", 1e-4, 0.9999)
+    contact_width: float = _f(0.001, "penetration over which the impedance goes from dmin to dmax "
+                              "[m] (solimp)", 0.0, 1.0)
+    impratio: float = _f(1.0, "friction-to-normal impedance ratio (elliptic cone)", 1e-3, 1e3)
+    integrator: str = _f("implicitfast", "MuJoCo integrator (implicit in the servo's velocity "
+                         "term: stable at any gain)", choices=MUJOCO_INTEGRATORS)
+    wheel_contact: str = _f("sphere", "the wheel's contact shape: sphere (one point under the "
+                            "axle) or cylinder (the true shape: two rim points)",
+                            choices=WHEEL_CONTACTS)
+    texture_filter: str = _f("linear", "sampling of the floor texture by the camera: linear, "
+                             "nearest (the core's) or mipmap (MuJoCo's default)",
+                             choices=TEXTURE_FILTERS)
+
+    @classmethod
+    def original(cls) -> "MujocoConfig":
+        """The original's contact values: mu 1, rigid contact, a stiff servo, no joint loss."""
+        return cls(friction=1.0, servo_gain=10.0, wheel_damping=0.0)
+
+
 @dataclass(frozen=True)
 class DQNConfig(_Checked):
     """Deep Q-learning from camera rows (DQN / Double DQN, PyTorch; the [dqn] extra)."""

@@ -18,6 +18,7 @@ from linefollow.config import (
     MAX_SEED,
     ActionConfig,
     CameraConfig,
+    MujocoConfig,
     PhysicsConfig,
     RewardConfig,
     SimConfig,
@@ -93,12 +94,23 @@ def add_sim_options(parser) -> None:
 
 
 def add_engine_option(parser) -> None:
+    """``--engine`` and the MuJoCo engine's own options (``--mujoco-*``, MujocoConfig)."""
     from linefollow.config import ENGINES
 
     parser.add_argument("--engine", choices=list(ENGINES), default="core",
                         help="simulation engine: core (the batched simulator, calibrated to "
                              "Gazebo's laps) or mujoco (the MuJoCo rigid-body engine, extra "
                              "mujoco) (default: core)")
+    parser.add_argument("--mujoco-original", action="store_true",
+                        help="the MuJoCo engine with the original's contact values "
+                             "(MujocoConfig.original(); --mujoco-* options apply on top)")
+    add_config_options(parser, MujocoConfig, prefix="mujoco-")
+
+
+def mujoco_config_from_options(args) -> MujocoConfig:
+    """The MuJoCo engine's config the options give (the calibrated one by default)."""
+    base = MujocoConfig.original() if getattr(args, "mujoco_original", False) else MujocoConfig()
+    return config_from_options(args, MujocoConfig, "mujoco-", base)
 
 
 # -- tracks --------------------------------------------------------------------------------------

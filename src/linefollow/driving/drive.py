@@ -13,7 +13,7 @@ from typing import Protocol
 import numpy as np
 
 from linefollow.common.errors import LinefollowError
-from linefollow.config import MAX_DRIVE_TIME_S, SimConfig
+from linefollow.config import MAX_DRIVE_TIME_S, MujocoConfig, SimConfig
 from linefollow.engines import simulator
 from linefollow.engines.core.simulator import Simulator
 from linefollow.engines.frame import Frame
@@ -149,16 +149,17 @@ class _Tally:
 
 def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None = None,
           max_time_s: float | None = None, start: Pose | None = None,
-          trajectory: list | None = None, engine: str = "core") -> DriveReport:
+          trajectory: list | None = None, engine: str = "core",
+          mujoco: MujocoConfig | None = None) -> DriveReport:
     """Drive until ``laps`` laps are completed or the simulated time budget is used up, in the
-    simulation engine ``engine`` (``engines.ENGINES``).
+    simulation engine ``engine`` (``engines.ENGINES``; ``mujoco``: the MuJoCo engine's config).
 
     ``trajectory``, when a list, receives (t, x, y, yaw, state) of every frame.
     """
     if laps < 1:
         raise ValueError("laps must be at least 1")
     sim_cfg = sim_cfg or SimConfig()
-    sim = simulator(track, 1, sim_cfg, max_steps=None, engine=engine)
+    sim = simulator(track, 1, sim_cfg, max_steps=None, engine=engine, mujoco=mujoco)
     if max_time_s is not None and not (0 < max_time_s <= MAX_DRIVE_TIME_S):
         raise LinefollowError(f"--max-time {max_time_s}: give simulated seconds in "
                               f"(0, {MAX_DRIVE_TIME_S:g}]")

@@ -28,6 +28,7 @@ from linefollow import config
 from linefollow.config import (
     OBS_MODES,  # noqa: F401 - the public name of the observation modes
     STEP_LIMIT,
+    MujocoConfig,
     SimConfig,
 )
 from linefollow.engines import simulator
@@ -87,7 +88,7 @@ class _Fleet:
     def __init__(self, n: int, track: str | Track, obs: str, k: int, max_steps: int | None,
                  random_start: bool, start_lateral: float, start_yaw: float,
                  sim_cfg: SimConfig | None, scale: float | None, backend: str | None,
-                 trails: bool, engine: str = "core"):
+                 trails: bool, engine: str = "core", mujoco: MujocoConfig | None = None):
         if max_steps is not None and max_steps < 1:
             raise ValueError("max_steps must be at least 1 (or None for no limit)")
         if start_lateral < 0 or start_yaw < 0:
@@ -95,7 +96,7 @@ class _Fleet:
         self.track = _as_track(track, scale)
         self.engine = engine
         self.sim = simulator(self.track, n, sim_cfg, max_steps=max_steps, engine=engine,
-                             backend=backend)
+                             backend=backend, mujoco=mujoco)
         self.n = n
         self.random_start = bool(random_start)
         self.start_lateral = float(start_lateral)
@@ -242,6 +243,7 @@ _ARGS_DOC = """
         reward: ``"table"`` or ``"progress"`` (default: ``sim_cfg``'s, table).
         engine: ``"core"`` (the batched simulator) or ``"mujoco"`` (the MuJoCo rigid-body
             engine, extra ``mujoco``): the same spaces, modes and ``info`` keys in both.
+        mujoco: the MuJoCo engine's ``MujocoConfig`` (default: the calibrated one).
 """
 
 
@@ -315,13 +317,14 @@ class LineFollowEnv(gym.Env):
                  start_lateral: float = 0.0, start_yaw: float = 0.0,
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
-                 actions: str | None = None, reward: str | None = None, engine: str = "core"):
+                 actions: str | None = None, reward: str | None = None, engine: str = "core",
+                 mujoco: MujocoConfig | None = None):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.render_mode = render_mode
         self._fleet = _Fleet(1, track, obs, k, max_steps, random_start, start_lateral, start_yaw,
                              _with_modes(sim_cfg, actions, reward), scale, backend,
-                             trails=render_mode is not None, engine=engine)
+                             trails=render_mode is not None, engine=engine, mujoco=mujoco)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.observation_space = self._fleet.space
@@ -422,7 +425,8 @@ class LineFollowVectorEnv(VectorEnv):
                  sim_cfg: SimConfig | None = None, scale: float | None = None,
                  backend: str | None = None, render_mode: str | None = None,
                  max_episode_steps: int | None = None, actions: str | None = None,
-                 reward: str | None = None, engine: str = "core"):
+                 reward: str | None = None, engine: str = "core",
+                 mujoco: MujocoConfig | None = None):
         if num_envs < 1:
             raise ValueError("num_envs must be at least 1")
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -432,7 +436,7 @@ class LineFollowVectorEnv(VectorEnv):
         self.render_mode = render_mode
         self._fleet = _Fleet(num_envs, track, obs, k, max_steps, random_start, start_lateral,
                              start_yaw, _with_modes(sim_cfg, actions, reward), scale, backend,
-                             trails=render_mode is not None, engine=engine)
+                             trails=render_mode is not None, engine=engine, mujoco=mujoco)
         self.sim = self._fleet.sim
         self.track = self._fleet.track
         self.single_observation_space = self._fleet.space

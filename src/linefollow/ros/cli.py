@@ -402,6 +402,7 @@ def _run_drive(args) -> int:
 
 
 def _sim_options(rospy, args, sim_cfg):
+    from linefollow.options import mujoco_config_from_options
     from linefollow.ros.params import numbers
     from linefollow.ros.rosutil import frame_prefix, param
     from linefollow.ros.simnode import SimOptions
@@ -422,7 +423,7 @@ def _sim_options(rospy, args, sim_cfg):
         sim_time=sim_time, real_time_factor=nums.real_time_factor,
         lockstep=lockstep, lockstep_timeout=nums.lockstep_timeout, frame_prefix=frame_prefix(rospy),
         max_frames=args.max_frames, spawn=Pose(*args.spawn) if args.spawn else None,
-        engine=args.engine)
+        engine=args.engine, mujoco=mujoco_config_from_options(args))
 
 
 def _run_sim(args) -> int:

@@ -11,7 +11,9 @@ Gazebo world.
 * publishes the ground-truth pose on ``/odom`` (``nav_msgs/Odometry``, frame ``odom`` = the
   track's frame, child ``base_link``) and as TF: ``odom -> base_link`` on ``/tf`` with every
   frame, ``base_link -> camera`` (the camera's pose and pitch from ``CameraConfig``) once on the
-  latched ``/tf_static`` (``tfmsgs.py``);
+  latched ``/tf_static`` (``tfmsgs.py``); with ``--engine mujoco`` the camera's pose is the
+  settled MuJoCo robot's and odom's twist is MuJoCo's body velocity (the core: the command's
+  kinematics);
 * publishes the wheel encoders on ``/joint_states`` (``sensor_msgs/JointState``, velocities of
   ``right_wheel_joint`` and ``left_wheel_joint`` in rad/s, ``Frame.wheel_speeds``) just before
   each frame, with the frame's stamp;
@@ -38,6 +40,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linefollow.config import MujocoConfig
 from linefollow.engines import simulator
 from linefollow.engines.core import robot
 from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
@@ -70,6 +73,7 @@ class SimOptions:
     max_frames: int = 0                    # 0 = until shut down
     spawn: Pose | None = None
     engine: str = "core"                   # engines.ENGINES: the core or MuJoCo
+    mujoco: MujocoConfig | None = None     # the MuJoCo engine's config (None: the calibrated)
 
 
 class SimNode:
@@ -86,7 +90,8 @@ class SimNode:
         self.rospy = rospy
         self.opts = opts
         self.stats_path = stats_path
-        self.sim = simulator(track, 1, sim_cfg, max_steps=None, engine=opts.engine)
+        self.sim = simulator(track, 1, sim_cfg, max_steps=None, engine=opts.engine,
+                             mujoco=opts.mujoco)
         self.robot_cfg = self.sim.cfg.robot
         self.spawn = opts.spawn or track.start_poses[0]
         self.lock = threading.Lock()
@@ -111,7 +116,9 @@ class SimNode:
                                          tcp_nodelay=True)
         from linefollow.ros.tfmsgs import TfPublisher
 
-        self.tf = TfPublisher(rospy, sim_cfg.camera, opts.frame_prefix + opts.world_frame,
+        # MuJoCo's settled robot gives the camera's pose (its rest tilt measured, not assumed).
+        camera = getattr(self.sim, "camera_at_rest", lambda: sim_cfg.camera)()
+        self.tf = TfPublisher(rospy, camera, opts.frame_prefix + opts.world_frame,
                               opts.frame_prefix + opts.base_frame,
                               opts.frame_prefix + opts.camera_frame)
         self.cmd_sub = rospy.Subscriber(opts.cmd_topic, Twist, self._on_cmd, tcp_nodelay=True)
@@ -191,9 +198,16 @@ class SimNode:
         p.position.x, p.position.y = float(sim.x[0]), float(sim.y[0])
         p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = \
             yaw_to_quaternion(float(sim.yaw[0]))
-        v, omega = robot.body_velocity(self.robot_cfg, self.cmd[0, 0], self.cmd[0, 1])
-        msg.twist.twist.linear.x, msg.twist.twist.angular.z = float(v), float(omega)
+        msg.twist.twist.linear.x, msg.twist.twist.angular.z = self._twist()
         return msg
+
+    def _twist(self) -> tuple[float, float]:
+        """Forward speed and turn rate: MuJoCo's body state, else the command's kinematics."""
+        if hasattr(self.sim, "body_state"):
+            b = self.sim.body_state(0)
+            return b["v"], b["yaw_rate"]
+        v, omega = robot.body_velocity(self.robot_cfg, self.cmd[0, 0], self.cmd[0, 1])
+        return float(v), float(omega)
 
     # -- the loop -----------------------------------------------------------------------------------
 

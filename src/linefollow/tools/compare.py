@@ -200,7 +200,8 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness | None = None, engine: str = "core") -> list[dict]:
+            robustness: Robustness | None = None, engine: str = "core",
+            mujoco=None) -> list[dict]:
     """Every driver on every track (same start) in the engine ``engine``, one row of metrics
     per driver."""
     robustness = robustness or Robustness()
@@ -212,7 +213,7 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
         t = robustness.track(tr)
         for name, factory in drivers.items():
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
-            rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine)
+            rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine, mujoco=mujoco)
             rows[name].add(rep)
     return [r.metrics() for r in rows.values()]
 
@@ -336,7 +337,7 @@ def command_line(args) -> str:
 
 
 def run(args) -> int:
-    from linefollow.options import sim_config_from_options
+    from linefollow.options import mujoco_config_from_options, sim_config_from_options
     from linefollow.world.track import load_track
 
     sim_cfg = sim_config_from_options(args)
@@ -361,7 +362,8 @@ def run(args) -> int:
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
     results = []
     for rb in settings:
-        rows = compare(tracks, drivers, sim_cfg, laps, rb, engine=args.engine)
+        rows = compare(tracks, drivers, sim_cfg, laps, rb, engine=args.engine,
+                       mujoco=mujoco_config_from_options(args))
         results.append((rb, rows))
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":

@@ -16,6 +16,7 @@ from linefollow.options import (
     add_sim_options,
     add_track_options,
     load_track_from,
+    mujoco_config_from_options,
     trained_config,
     trained_sim_config,
 )
@@ -77,7 +78,7 @@ def run(args) -> int:
     policy = _policy(args, trained, sim_cfg)
     traj: list = []
     rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                trajectory=traj, engine=args.engine)
+                trajectory=traj, engine=args.engine, mujoco=mujoco_config_from_options(args))
     if args.out is not None:
         _write_drive(args.out, rep, traj, track, policy, sim_cfg)
     if args.video is not None:

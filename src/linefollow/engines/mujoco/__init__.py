@@ -1,0 +1,1 @@
+"""The MuJoCo engine: the original's robot and track in the MuJoCo rigid-body engine (extra mujoco)."""

@@ -60,6 +60,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
     p.add_argument("--no-libm", action="store_true",
                    help="skip the rows with libm's sines (PhysicsConfig(trig='libm'))")
+    p.add_argument("--mujoco-n", type=int_in(0, 4096), default=8, metavar="N",
+                   help="robots of the MuJoCo engine's batched row, beside the core's (default: "
+                        "8; 0 = skip the MuJoCo rows; needs the mujoco extra)")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--out", default=None, metavar="FILE",
@@ -334,7 +337,7 @@ LIBM = "native vector env, libm sines"
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True, sb3_n: int = 0, libm: bool = True) -> dict:
+            ros: bool = True, sb3_n: int = 0, libm: bool = True, mujoco_n: int = 0) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -379,6 +382,11 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     if sb3_n:
         say(f"SB3 PPO, N = {sb3_n}: native vector env, then DummyVecEnv ...")
         res["sb3_ppo"] = _sb3_ppo(sb3_n)
+    if mujoco_n:
+        from linefollow.tools import bench_mujoco
+
+        say(f"MuJoCo engine beside the core: one robot on one core, {mujoco_n} batched ...")
+        res["mujoco"] = bench_mujoco.measure(mujoco_n, seconds, repeats)
     if ros:
         say("ROS latency, 600 frames at 60 Hz ...")
         res["ros_latency"] = _ros_latency()
@@ -560,6 +568,10 @@ def table(res: dict) -> str:
                 f"{mem['cartpole_peak_rss_mb']:.0f} MB (after imports "
                 f"{mem['cartpole_baseline_rss_mb']:.0f} MB)\n")
     out += _ppo_line(res.get("sb3_ppo"))
+    if res.get("mujoco"):
+        from linefollow.tools.bench_mujoco import lines
+
+        out += lines(res["mujoco"])
     lat = res.get("ros_latency")
     if lat and "skipped" in lat:
         out += f"- ROS latency: skipped ({lat['skipped']})\n"
@@ -605,7 +617,7 @@ def run(args) -> int:
     log = None if args.json else (lambda msg: print(msg, file=sys.stderr, flush=True))
     res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                   ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
-                  sb3_n=args.sb3_n, libm=not args.no_libm)
+                  sb3_n=args.sb3_n, libm=not args.no_libm, mujoco_n=args.mujoco_n)
     if args.out:
         with open(args.out, "w") as fh:
             json.dump(res, fh, indent=2)

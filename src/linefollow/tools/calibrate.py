@@ -71,20 +71,22 @@ def objective(results: list[SetResult]) -> float:
     return rms + WRONG_OUTCOME_PENALTY * sum(not r.outcome_ok for r in results)
 
 
-def hand_sets(sim_cfg: SimConfig, max_time_s: float = 120.0, track=None) -> list[SetResult]:
-    """One lap of race_city per recorded speed set, all sets as robots of one simulator.
+def hand_sets(sim_cfg: SimConfig, max_time_s: float = 120.0, track=None, engine: str = "core",
+              mujoco=None) -> list[SetResult]:
+    """One lap of race_city per recorded speed set, all sets as robots of one simulator (of the
+    engine ``engine``; ``mujoco``: the MuJoCo engine's MujocoConfig).
 
     Robot i is driven exactly as ``driving.drive(track, HandPolicy(...), laps=1)`` would drive it
     until its first lap or line loss (robots do not interact and each robot's arithmetic does
     not depend on the others), so the result equals those single drives.
     """
     from linefollow.driving.hand import RECORDED, HandController
-    from linefollow.engines.core.simulator import Simulator
+    from linefollow.engines import simulator
     from linefollow.world.track import race_city
 
     track = track or race_city()
     n = len(RECORDED)
-    sim = Simulator(track, n, sim_cfg, max_steps=None)
+    sim = simulator(track, n, sim_cfg, max_steps=None, engine=engine, mujoco=mujoco)
     ctrls = [HandController(sp) for sp, _ in RECORDED]
     frame = sim.reset()
     lap = [None] * n
@@ -197,24 +199,32 @@ def reproduce_command(phys: PhysicsConfig, grid_args: dict[str, str]) -> str:
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
-    from linefollow.options import add_config_options
+    from linefollow.options import add_config_options, add_engine_option
+    from linefollow.tools.calibrate_mujoco import add_grid_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     for k in FITTED:
         p.add_argument(f"--grid-{k.replace('_', '-')}", default=DEFAULT_GRID[k], metavar="G",
                        help=f"values of {k} to try: a,b,c or start:stop:step "
-                            f"(default: {DEFAULT_GRID[k]}); one value fixes it")
+                            f"(default: {DEFAULT_GRID[k]}); one value fixes it (engine core)")
+    add_grid_options(p)
     p.add_argument("--qlearning-seeds", type=int_in(0, 1000), default=5, metavar="S",
                    help="the winner's Q-learning must drive 3 laps for seeds 0..S-1 "
                         "(default: 5; 0 = no such check)")
     p.add_argument("--json", action="store_true", help="print the fit as JSON")
     add_config_options(p, PhysicsConfig, skip=FITTED + ("sensor_noise", "noise_seed"))
+    add_engine_option(p)
     p.set_defaults(run=run)
 
 
 def run(args) -> int:
     from linefollow.common.errors import LinefollowError
     from linefollow.options import config_from_options
+
+    if args.engine == "mujoco":
+        from linefollow.tools.calibrate_mujoco import run as run_mujoco
+
+        return run_mujoco(args)
 
     base = SimConfig(physics=config_from_options(args, PhysicsConfig, "", PhysicsConfig()))
     grid_args = {k: getattr(args, "grid_" + k) for k in FITTED}

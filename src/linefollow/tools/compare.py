@@ -159,6 +159,8 @@ class Row:
 
 # Every driver compare knows, in the order of its table.
 DRIVERS = ("hand", "pid", "q-table", "dqn")
+# --hand-speeds this: one hand driver per recorded Gazebo speed set (driving.hand.RECORDED).
+RECORDED_SETS = "recorded"
 
 
 def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
@@ -171,12 +173,26 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
     from linefollow.policies import QTablePolicy, model_policy, table_policy
 
     drivers = {}
-    if "hand" in which:
+    if "hand" in which and hand_speeds == RECORDED_SETS:
+        from linefollow.driving.hand import RECORDED
+
+        for speeds, _ in RECORDED:
+            drivers[f"hand {speeds.text()}"] = (lambda s: lambda: HandPolicy(HandController(s)))(
+                speeds)
+    elif "hand" in which:
         speeds = HandSpeeds.parse(hand_speeds)
         drivers["hand"] = lambda: HandPolicy(HandController(speeds))
     if "pid" in which:
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
-    if "q-table" in which:
+    tables = list(q_table) if isinstance(q_table, (list, tuple)) else []
+    if "q-table" in which and len(tables) > 1:   # each named after its folder
+        from linefollow.options import trained_config
+
+        for path in tables:
+            policy = table_policy(path, trained_config(path), sim_cfg)
+            drivers[f"{policy.name} {Path(path).parent.name}"] = (lambda p: lambda: p)(policy)
+    elif "q-table" in which:
+        q_table = tables[0] if tables else q_table
         if q_table is not None:   # a q-speed table is driven with its own speed states
             from linefollow.options import trained_config
 
@@ -204,7 +220,12 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
             mujoco=None) -> list[dict]:
     """Every driver on every track (same start) in the engine ``engine``, one row of metrics
     per driver."""
-    robustness = robustness or Robustness()
+    rows = _drive_rows(tracks, drivers, sim_cfg, laps, robustness or Robustness(), engine, mujoco)
+    return [r.metrics() for r in rows.values()]
+
+
+def _drive_rows(tracks, drivers: dict, sim_cfg: SimConfig, laps: int, robustness: Robustness,
+                engine: str, mujoco) -> dict:
     from linefollow.driving.drive import drive
 
     cfg = robustness.sim_config(sim_cfg)
@@ -215,7 +236,38 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
             rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine, mujoco=mujoco)
             rows[name].add(rep)
-    return [r.metrics() for r in rows.values()]
+    return rows
+
+
+def transfer_table(core: dict, other: dict) -> list[dict]:
+    """Every driver's rows in the core and in another engine (``_drive_rows``): laps, lap times,
+    line losses, and the engine's mean lap time as a ratio to the core's (the transfer table)."""
+    out = []
+    for name in core:
+        c, o = core[name].metrics(), other[name].metrics()
+        ratio = (o["mean_lap_s"] / c["mean_lap_s"]
+                 if o["mean_lap_s"] is not None and c["mean_lap_s"] is not None else None)
+        out.append({"driver": name, "laps_requested": c["laps_requested"],
+                    "core_laps": c["laps"], "core_mean_lap_s": c["mean_lap_s"],
+                    "core_line_lost": c["line_lost"], "laps": o["laps"],
+                    "lap_times_s": [round(t, 2) for t in other[name].lap_times],
+                    "line_lost": o["line_lost"], "rms_cross_track_mm": o["rms_cross_track_mm"],
+                    "ratio_to_core": None if ratio is None else round(ratio, 3)})
+    return out
+
+
+def transfer_markdown(rows: list[dict], engine: str) -> str:
+    lines = [f"| driver | core: laps, mean lap | {engine}: laps | {engine}: lap times [s] | "
+             f"{engine}: line lost | RMS cross-track [mm] | ratio to core |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        core = f"{r['core_laps']}/{r['laps_requested']}, " + (
+            f"{r['core_mean_lap_s']:.2f} s" if r["core_mean_lap_s"] is not None else "-")
+        laps = ", ".join(f"{t:.2f}" for t in r["lap_times_s"]) or "-"
+        ratio = f"{r['ratio_to_core']:.3f}" if r["ratio_to_core"] is not None else "-"
+        lines.append(f"| {r['driver']} | {core} | {r['laps']}/{r['laps_requested']} | {laps} | "
+                     f"{r['line_lost']} | {r['rms_cross_track_mm']:.1f} | {ratio} |")
+    return "\n".join(lines)
 
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
@@ -285,11 +337,13 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--laps", type=int_in(1, 10_000), default=None,
                    help="laps per track (default: 3 on one track, 1 per suite track)")
     p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
-                   help="hand controller speeds in rad/s (default: the fastest recorded set)")
+                   help="hand controller speeds in rad/s (default: the fastest recorded set); "
+                        f"{RECORDED_SETS}: one hand driver per recorded Gazebo set, all five")
     p.add_argument("--pid-speed", type=float_in(0.0, 1e4), default=None, metavar="W",
                    help="PID base wheel speed in rad/s (default: --speed, 15)")
-    p.add_argument("--q-table", type=Path, default=None, metavar="FILE",
-                   help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
+    p.add_argument("--q-table", type=Path, action="append", default=None, metavar="FILE",
+                   help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed); "
+                        "give it again for more (each a driver named after its folder)")
     p.add_argument("--q-seed", type=seed, default=0, help="seed of that learning (default: 0)")
     p.add_argument("--model", type=Path, action="append", default=None, metavar="FILE",
                    help="a model.pt (train --algo dqn, or --preset race) or a Stable-Baselines3 "
@@ -360,11 +414,14 @@ def run(args) -> int:
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results = []
+    results, moved = [], None
+    mujoco = mujoco_config_from_options(args)
     for rb in settings:
-        rows = compare(tracks, drivers, sim_cfg, laps, rb, engine=args.engine,
-                       mujoco=mujoco_config_from_options(args))
-        results.append((rb, rows))
+        rows = _drive_rows(tracks, drivers, sim_cfg, laps, rb, args.engine, mujoco)
+        results.append((rb, [r.metrics() for r in rows.values()]))
+        if args.engine != "core" and rb.label() == "nominal":   # the same drives in the core
+            moved = transfer_table(_drive_rows(tracks, drivers, sim_cfg, laps, rb, "core", None),
+                                   rows)
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":
         sim_label = f"{args.engine} engine"
@@ -373,11 +430,15 @@ def run(args) -> int:
                           **({"engine": args.engine} if args.engine != "core" else {}),
                           "physics": dataclasses.asdict(sim_cfg.physics),
                           "results": [{"setting": rb.label(), "rows": rows}
-                                      for rb, rows in results]}, indent=2))
+                                      for rb, rows in results],
+                          **({"transfer": moved} if moved is not None else {})}, indent=2))
     md = []
     for rb, rows in results:
         title = f"{where}, {laps} lap(s) per track, {sim_label}, {rb.label()}"
         md.append(markdown(rows, title))
+    if moved is not None:
+        md.append(f"**{where}, {laps} lap(s): trained in the core, driven in {args.engine}**\n\n"
+                  + transfer_markdown(moved, args.engine))
     text = "\n\n".join(md) + f"\n\ncommand: `{command_line(args)}`\n"
     if not args.json:
         print(text, end="")

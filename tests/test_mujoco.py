@@ -23,7 +23,7 @@ def _why_not() -> str | None:
         from linefollow.engines.mujoco import gl
 
         mujoco = gl.mujoco_module()
-        gl.renderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 1, 1).close()
+        gl.OffscreenRenderer(mujoco.MjModel.from_xml_string("<mujoco/>"), 1, 1, "mipmap").close()
     except LinefollowError as exc:
         return str(exc)
     return None

@@ -592,3 +592,46 @@ def test_encoders_wait_for_a_frame_s_own_reading_once_stamps_match():
     t0 = time.perf_counter()
     assert other.at(0.1).tolist() == [3.0, 3.0] and other.at(0.2).tolist() == [3.0, 3.0]
     assert time.perf_counter() - t0 < 1.0          # never waited its 5 s
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.slow
+def test_learn_over_ros_against_the_mujoco_engine(ros, race_city, tmp_path):
+    """`ros sim --engine mujoco` serves the same topics and services in lock-step: a short
+    learning run over ROS learns exactly what the same learner learns in-process against
+    MuJoCo robots (every frame answered once, so nothing depends on timing)."""
+    from linefollow.common.errors import LinefollowError
+    from linefollow.config import QLearningConfig
+    from linefollow.engines.mujoco.gl import mujoco_module
+    from linefollow.engines.mujoco.simulator import MujocoSimulator
+    from linefollow.learners.online import OnlineLearner
+    from linefollow.learners.qtable import QTable
+
+    try:
+        mujoco_module()      # (it chooses the GL backend before mujoco is imported)
+    except LinefollowError as exc:
+        pytest.skip(str(exc))
+    episodes, max_steps = 12, 200
+    out = tmp_path / "run"
+    sim = ros.spawn(["ros", "sim", "--engine", "mujoco", "--use-sim-time", "--stats",
+                     str(tmp_path / "sim.json")], "sim-mujoco")
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", str(episodes),
+                         "--max-steps", str(max_steps), "--seed", "3", "--out", str(out)],
+                        "learn-mujoco")
+    rc = _wait(learner, 300, ros, "ros learn")
+    assert rc == 0, ros.output(learner)[-3000:] + ros.output(sim)[-3000:]
+    ros.stop(sim)
+    records = json.loads((out / "records.json").read_text())
+    sim_stats = json.loads((tmp_path / "sim.json").read_text())
+    assert records["episodes"] == episodes and records["reset_failures"] == 0
+    assert sim_stats["lockstep_timeouts"] <= 1
+    assert sim_stats["commands"] >= sim_stats["frames"] - 1
+    ref = OnlineLearner(QLearningConfig(episodes=episodes, max_steps=max_steps), seed=3)
+    mj = MujocoSimulator(race_city, 1, max_steps=None)
+    frame = mj.reset()
+    while not ref.done:
+        d = ref.step(int(frame.state[0]))
+        frame = mj.reset() if d.end else mj.step(np.array([d.action]))
+    assert np.array_equal(QTable.load(out / "q_table.npy").q, ref.table.q)
+    assert records["steps"] == sum(e.steps for e in ref.episodes)

@@ -10,7 +10,11 @@ from __future__ import annotations
 
 import atexit
 import os
+import queue
+import sys
+import threading
 import weakref
+from concurrent.futures import Future
 
 from linefollow.common.errors import LinefollowError
 from linefollow.common.extras import install_hint
@@ -28,7 +32,8 @@ class MujocoWarning(LinefollowError):
 def mujoco_module():
     """The ``mujoco`` module, with ``MUJOCO_GL`` defaulting to EGL; a one-line error when the
     extra is missing or the GL backend named is not one MuJoCo knows."""
-    os.environ.setdefault("MUJOCO_GL", DEFAULT_GL)
+    if "mujoco" not in sys.modules:   # once imported, its backend is chosen
+        os.environ.setdefault("MUJOCO_GL", DEFAULT_GL)
     try:
         import mujoco
     except ImportError:
@@ -49,17 +54,67 @@ def _close_open() -> None:
         r.close()
 
 
-def renderer(model, height: int, width: int):
-    """An offscreen renderer of ``model``; a one-line error when no GL context can be made."""
-    mujoco = mujoco_module()
-    try:
-        r = mujoco.Renderer(model, height, width)
-        _OPEN.add(r)
+class _Worker:
+    """One daemon thread running the calls given to it in order. (Not a ThreadPoolExecutor:
+    that refuses work once the interpreter begins to exit, and closing a renderer is such work;
+    a daemon thread still runs while the atexit handlers do.)"""
+
+    def __init__(self, name: str):
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        threading.Thread(target=self._loop, name=name, daemon=True).start()
+
+    def _loop(self) -> None:
+        while True:
+            fut, fn, args = self._calls.get()
+            try:
+                fut.set_result(fn(*args))
+            except BaseException as exc:   # handed to the caller, raised there
+                fut.set_exception(exc)
+
+    def call(self, fn, *args):
+        fut: Future = Future()
+        self._calls.put((fut, fn, args))
+        return fut.result()
+
+
+class OffscreenRenderer:
+    """MuJoCo's offscreen renderer on a thread of its own.
+
+    A GL context is current on one thread at a time (EGL refuses another), and a caller may
+    render from several (the ROS sim node resets the robot in its service thread): every GL call
+    runs on this one thread.
+    """
+
+    def __init__(self, model, height: int, width: int, texture_filter: str):
+        self._thread = _Worker("mujoco-gl")
+        self._model = model
+        self._r = self._thread.call(self._make, height, width, texture_filter)
+        _OPEN.add(self)
+
+    def _make(self, height: int, width: int, texture_filter: str):
+        mujoco = mujoco_module()
+        try:
+            r = mujoco.Renderer(self._model, height, width)
+        except Exception as exc:   # EGL/OSMesa missing: ImportError, RuntimeError, OpenGL's errors
+            gl = os.environ.get("MUJOCO_GL", "unset: mujoco was imported before linefollow")
+            raise LinefollowError(f"MuJoCo cannot render with MUJOCO_GL={gl} "
+                                  f"({type(exc).__name__}): {GL_HINT}") from None
+        if texture_filter != "mipmap":
+            set_texture_filter(self._model, r, "floor", texture_filter)
         return r
-    except Exception as exc:   # EGL/OSMesa missing: ImportError, RuntimeError, OpenGL's errors
-        gl = os.environ.get("MUJOCO_GL", DEFAULT_GL)
-        raise LinefollowError(f"MuJoCo cannot render with MUJOCO_GL={gl} "
-                              f"({type(exc).__name__}): {GL_HINT}") from None
+
+    def _render(self, data, camera: int):
+        self._r.update_scene(data, camera=camera)
+        return self._r.render()
+
+    def render(self, data, camera: int):
+        """The (H, W, 3) RGB image of ``camera`` in ``data``."""
+        return self._thread.call(self._render, data, camera)
+
+    def close(self) -> None:
+        if self._r is not None:
+            self._thread.call(self._r.close)
+            self._r = None
 
 
 def set_texture_filter(model, renderer, texture: str, name: str) -> None:

@@ -19,7 +19,7 @@ import numpy as np
 from linefollow.config import STEP_LIMIT, MujocoConfig, SimConfig
 from linefollow.engines.frame import Frame
 from linefollow.engines.mujoco import world
-from linefollow.engines.mujoco.gl import MujocoWarning, mujoco_module, renderer, set_texture_filter
+from linefollow.engines.mujoco.gl import MujocoWarning, OffscreenRenderer, mujoco_module
 from linefollow.world import perception
 from linefollow.world.actions import wheel_table
 from linefollow.world.camera import Camera
@@ -133,12 +133,9 @@ class MujocoSimulator:
         return dataclasses.replace(self.cfg.camera, forward_of_axle=ahead,
                                    height_above_ground=height, pitch=pitch)
 
-    def _make_renderer(self, texture_filter: str):
+    def _make_renderer(self, texture_filter: str) -> OffscreenRenderer:
         h, w = self.camera.shape
-        r = renderer(self.model, h, w)
-        if texture_filter != "mipmap":
-            set_texture_filter(self.model, r, "floor", texture_filter)
-        return r
+        return OffscreenRenderer(self.model, h, w, texture_filter)
 
     # -- poses -------------------------------------------------------------------------------
 
@@ -320,8 +317,7 @@ class MujocoSimulator:
         """Robot i's camera image (H, W) grey: the largest of R, G, B, so that a grey pixel is
         line (<= 50) exactly when every channel of the RGB frame is, as perception reads a
         colour frame."""
-        self._renderer.update_scene(self.datas[i], camera=self._cam)
-        return self._renderer.render().max(axis=2)
+        return self._renderer.render(self.datas[i], self._cam).max(axis=2)
 
     def encoders(self) -> np.ndarray:
         """(N, 2) wheel joint speeds (right, left) [rad/s]."""

@@ -143,13 +143,15 @@ def test_the_robot_rests_on_its_caster_as_in_gazebo(race_city):
     assert math.degrees(sim.body_state(0)["pitch"]) == pytest.approx(pitch, abs=1e-6)
 
 
-def test_an_unstable_simulation_is_an_error_not_a_silent_reset(race_city):
+def test_an_unstable_simulation_is_an_error_not_a_silent_reset(race_city, tmp_path,
+                                                               monkeypatch):
     """MuJoCo only warns when a simulation blows up: the engine checks every frame. (An
     explicit integrator with a stiff servo and no torque limit: kv h / I is about 10^4.)"""
     from linefollow.config import MujocoConfig, PhysicsConfig, SimConfig
     from linefollow.engines.mujoco.gl import MujocoWarning
     from linefollow.engines.mujoco.simulator import MujocoSimulator
 
+    monkeypatch.chdir(tmp_path)      # MuJoCo writes MUJOCO_LOG.TXT where it runs
     cfg = SimConfig(physics=PhysicsConfig(motor_torque=0.0))
     with pytest.raises(MujocoWarning, match="MuJoCo warnings"):
         sim = MujocoSimulator(race_city, 1, cfg, mujoco=MujocoConfig(integrator="Euler",

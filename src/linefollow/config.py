@@ -300,20 +300,20 @@ TEXTURE_FILTERS = ("linear", "nearest", "mipmap")
 class MujocoConfig(_Checked):
     """What the original's Gazebo world leaves open in the MuJoCo engine (engines/mujoco).
 
-    The defaults are the calibrated fit (``linefollow calibrate --engine mujoco``,
-    docs/fidelity.md): a gentle servo with a viscous loss in the wheel joints, the contact as
-    rigid as MuJoCo's recommended stiffest, and a low wheel grip with which the fifth recorded
-    speed set leaves the line as in Gazebo. ``MujocoConfig.original()`` has the original's
+    The defaults are the calibrated fit (``linefollow calibrate --engine mujoco``, the best of
+    its default grid by the core's objective, docs/fidelity.md): a gentle servo with a viscous
+    loss in the wheel joints, the contact as rigid as MuJoCo's recommended stiffest, and a low
+    wheel grip with which the fifth recorded speed set leaves the line as in Gazebo. ``MujocoConfig.original()`` has the original's
     contact values (mu 1, rigid, a stiff servo). The PhysicsConfig options the MuJoCo engine reads
     are the facts (plugin_rate, motor_torque, mass, latency) and the robustness settings; its
     slip and grip come from the contact below, not from wheel_slip or lateral_friction.
     """
 
-    friction: float = _f(0.092, "wheel-floor sliding friction coefficient (the caster has none; "
+    friction: float = _f(0.098, "wheel-floor sliding friction coefficient (the caster has none; "
                          "the original's is 1)", 0.0, 10.0)
     servo_gain: float = _f(1.0, "wheel velocity servo gain [N m per rad/s] (under motor_torque)",
                            1e-6, 1e4)
-    wheel_damping: float = _f(0.085, "viscous loss in each wheel joint [N m s/rad]: the wheel turns "
+    wheel_damping: float = _f(0.08, "viscous loss in each wheel joint [N m s/rad]: the wheel turns "
                               "at servo-gain / (servo-gain + this) of its target", 0.0, 1e3)
     armature: float = _f(0.0, "rotor inertia added to each wheel joint [kg m^2]", 0.0, 10.0)
     contact_time_constant: float = _f(0.002, "contact time constant (solref) [s]; MuJoCo's stiffest "

@@ -9,7 +9,8 @@ from linefollow.tools import bench
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
-        "--no-libm"]   # its kernels' first compilation alone takes about half a minute
+        "--no-libm",   # its kernels' first compilation alone takes about half a minute
+        "--mujoco-n", "2"]
 
 
 @pytest.fixture(scope="module")
@@ -48,6 +49,19 @@ def test_bench_table_has_the_ratios_and_the_other_figures(results):
     assert sum(ln.startswith("| native vector env |") for ln in lines) == 2
     for word in ("reset", "Q-learning", "peak resident memory", "load average"):
         assert word in text
+
+
+def test_bench_has_the_mujoco_rows_beside_the_core_s_or_says_why_not(results):
+    mj = results["mujoco"]
+    text = bench.table(results)
+    if "skipped" in mj:              # no mujoco or no GL here: the reason, in one line
+        assert f"MuJoCo engine: skipped ({mj['skipped']})" in text
+        return
+    one, batch = mj["one_robot"], mj["batch"]
+    assert one["mujoco"] > 0 and one["core"] > 0 and one["wall"]["mujoco"] > 0
+    assert one["mujoco_real_time"] == pytest.approx(one["mujoco"] / 14.0)
+    assert batch["n"] == 2 and batch["mujoco"] > 0 and batch["core"] > 0
+    assert "one robot with its camera, one core" in text and "2 robots batched" in text
 
 
 def test_bench_table_reports_the_ros_latency_or_why_not(results):

@@ -14,13 +14,13 @@ import signal
 import sys
 
 from linefollow import __version__
-from linefollow.cli.commands import drive, limit, perceive, plot, tracks, train
+from linefollow.cli.commands import calibrate, drive, limit, perceive, plot, tracks, train
 from linefollow.common.errors import LinefollowError
 from linefollow.options import Parser
 from linefollow.ros import cli as ros_cli
 from linefollow.ros import replay
 from linefollow.sweeps import sweep
-from linefollow.tools import bench, calibrate, compare
+from linefollow.tools import bench, compare
 
 # (name, module, one-line help), in the order of ``linefollow --help``.
 COMMANDS = (

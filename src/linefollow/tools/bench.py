@@ -386,7 +386,7 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
         from linefollow.tools import bench_mujoco
 
         say(f"MuJoCo engine beside the core: one robot on one core, {mujoco_n} batched ...")
-        res["mujoco"] = bench_mujoco.measure(mujoco_n, seconds, repeats)
+        res["mujoco"] = bench_mujoco.measure(_alternating, mujoco_n, seconds, repeats)
     if ros:
         say("ROS latency, 600 frames at 60 Hz ...")
         res["ros_latency"] = _ros_latency()

@@ -59,17 +59,17 @@ def _drive_work(engine: str, n: int, threads: int = 1):
     return work, sim
 
 
-def _pair(n: int, seconds: float, repeats: int, threads: int, clock=time.perf_counter) -> dict:
-    from linefollow.tools.bench import _alternating
-
+def _pair(alternating, n: int, seconds: float, repeats: int, threads: int,
+          clock=time.perf_counter) -> dict:
+    """``alternating``: ``bench._alternating`` (passed in: bench imports this module)."""
     mj, _ = _drive_work("mujoco", n, threads)
     core, _ = _drive_work("core", n)
-    r = _alternating(mj, core, seconds, repeats, clock)
+    r = alternating(mj, core, seconds, repeats, clock)
     return {"mujoco": r["linefollow"], "core": r["cartpole"], "ratio": r["ratio"],
             "ratio_low": r["ratio_low"], "ratio_high": r["ratio_high"]}
 
 
-def _child(spec_json: str) -> None:
+def _child(spec_json: str, alternating) -> None:
     """The one-robot pair, pinned to one CPU, printed as JSON: timed on the process's CPU
     clock (every thread of it, Mesa's rasteriser's too), so that other jobs sharing the core
     do not count, and on the wall clock."""
@@ -77,13 +77,14 @@ def _child(spec_json: str) -> None:
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     t = (spec["seconds"], spec["repeats"], 1)
-    cpu = _pair(1, *t, clock=time.process_time)
-    wall = _pair(1, *t)
+    cpu = _pair(alternating, 1, *t, clock=time.process_time)
+    wall = _pair(alternating, 1, *t)
     print(json.dumps({**cpu, "wall": wall}))
 
 
 def _one_core(seconds: float, repeats: int) -> dict:
-    code = "import sys, linefollow.tools.bench_mujoco as b; b._child(sys.argv[1])"
+    code = ("import sys, linefollow.tools.bench as b, linefollow.tools.bench_mujoco as m; "
+            "m._child(sys.argv[1], b._alternating)")
     env = dict(os.environ, NUMBA_NUM_THREADS="1")
     spec = json.dumps({"seconds": seconds, "repeats": repeats})
     out = subprocess.run([sys.executable, "-c", code, spec], capture_output=True, text=True,
@@ -93,8 +94,9 @@ def _one_core(seconds: float, repeats: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def measure(n: int, seconds: float, repeats: int) -> dict:
-    """Both rows, or why they were skipped (no mujoco, no GL)."""
+def measure(alternating, n: int, seconds: float, repeats: int) -> dict:
+    """Both rows, or why they were skipped (no mujoco, no GL); ``alternating``:
+    ``bench._alternating``."""
     from linefollow.common.errors import LinefollowError
     from linefollow.config import CameraConfig
     from linefollow.engines.mujoco.gl import mujoco_module
@@ -102,7 +104,7 @@ def measure(n: int, seconds: float, repeats: int) -> dict:
     try:
         mujoco_module()
         one = _one_core(seconds, repeats)
-        batch = _pair(n, seconds, repeats, BATCH_THREADS)
+        batch = _pair(alternating, n, seconds, repeats, BATCH_THREADS)
     except (LinefollowError, RuntimeError) as exc:
         return {"skipped": str(exc)}
     rate = CameraConfig().rate

@@ -198,33 +198,27 @@ def reproduce_command(phys: PhysicsConfig, grid_args: dict[str, str]) -> str:
 # -- command line ------------------------------------------------------------------------------
 
 
-def add_parser(sub, name: str, help_text: str) -> None:
-    from linefollow.options import add_config_options, add_engine_option
-    from linefollow.tools.calibrate_mujoco import add_grid_options
+def add_parser(sub, name: str, help_text: str):
+    """The command's parser (returned: ``cli/commands/calibrate`` adds the MuJoCo engine's)."""
+    from linefollow.options import add_config_options
 
     p = sub.add_parser(name, help=help_text, description=__doc__.split("\n\n")[0])
     for k in FITTED:
         p.add_argument(f"--grid-{k.replace('_', '-')}", default=DEFAULT_GRID[k], metavar="G",
                        help=f"values of {k} to try: a,b,c or start:stop:step "
                             f"(default: {DEFAULT_GRID[k]}); one value fixes it (engine core)")
-    add_grid_options(p)
     p.add_argument("--qlearning-seeds", type=int_in(0, 1000), default=5, metavar="S",
                    help="the winner's Q-learning must drive 3 laps for seeds 0..S-1 "
                         "(default: 5; 0 = no such check)")
     p.add_argument("--json", action="store_true", help="print the fit as JSON")
     add_config_options(p, PhysicsConfig, skip=FITTED + ("sensor_noise", "noise_seed"))
-    add_engine_option(p)
     p.set_defaults(run=run)
+    return p
 
 
 def run(args) -> int:
     from linefollow.common.errors import LinefollowError
     from linefollow.options import config_from_options
-
-    if args.engine == "mujoco":
-        from linefollow.tools.calibrate_mujoco import run as run_mujoco
-
-        return run_mujoco(args)
 
     base = SimConfig(physics=config_from_options(args, PhysicsConfig, "", PhysicsConfig()))
     grid_args = {k: getattr(args, "grid_" + k) for k in FITTED}

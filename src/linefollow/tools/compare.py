@@ -239,6 +239,19 @@ def _drive_rows(tracks, drivers: dict, sim_cfg: SimConfig, laps: int, robustness
     return rows
 
 
+def _run_settings(tracks, drivers: dict, sim_cfg: SimConfig, laps: int, settings, engine: str,
+                  mujoco):
+    """[(setting, metrics rows)] in ``engine``, and its transfer table (None in the core)."""
+    results, moved = [], None
+    for rb in settings:
+        rows = _drive_rows(tracks, drivers, sim_cfg, laps, rb, engine, mujoco)
+        results.append((rb, [r.metrics() for r in rows.values()]))
+        if engine != "core" and rb.label() == "nominal":   # the same drives in the core
+            moved = transfer_table(_drive_rows(tracks, drivers, sim_cfg, laps, rb, "core", None),
+                                   rows)
+    return results, moved
+
+
 def transfer_table(core: dict, other: dict) -> list[dict]:
     """Every driver's rows in the core and in another engine (``_drive_rows``): laps, lap times,
     line losses, and the engine's mean lap time as a ratio to the core's (the transfer table)."""
@@ -414,14 +427,8 @@ def run(args) -> int:
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results, moved = [], None
-    mujoco = mujoco_config_from_options(args)
-    for rb in settings:
-        rows = _drive_rows(tracks, drivers, sim_cfg, laps, rb, args.engine, mujoco)
-        results.append((rb, [r.metrics() for r in rows.values()]))
-        if args.engine != "core" and rb.label() == "nominal":   # the same drives in the core
-            moved = transfer_table(_drive_rows(tracks, drivers, sim_cfg, laps, rb, "core", None),
-                                   rows)
+    results, moved = _run_settings(tracks, drivers, sim_cfg, laps, settings, args.engine,
+                                   mujoco_config_from_options(args))
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":
         sim_label = f"{args.engine} engine"

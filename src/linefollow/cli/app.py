@@ -57,7 +57,7 @@ def _replay():
 
 
 def _calibrate():
-    from linefollow.tools import calibrate
+    from linefollow.cli.commands import calibrate
     return calibrate
 
 

@@ -60,6 +60,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="skip the rows with the purely kinematic robot (PhysicsConfig.ideal())")
     p.add_argument("--no-libm", action="store_true",
                    help="skip the rows with libm's sines (PhysicsConfig(trig='libm'))")
+    p.add_argument("--mujoco-n", type=int_in(0, 4096), default=8, metavar="N",
+                   help="robots of the MuJoCo engine's batched row, beside the core's (default: "
+                        "8; 0 = skip the MuJoCo rows; needs the mujoco extra)")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--no-commands", action="store_true",
@@ -336,7 +339,8 @@ LIBM = "native vector env, libm sines"
 
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
-            ros: bool = True, sb3_n: int = 0, libm: bool = True, commands: bool = False) -> dict:
+            ros: bool = True, sb3_n: int = 0, libm: bool = True, commands: bool = False,
+            mujoco_n: int = 0) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -381,6 +385,11 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     if sb3_n:
         say(f"SB3 PPO, N = {sb3_n}: native vector env, then DummyVecEnv ...")
         res["sb3_ppo"] = _sb3_ppo(sb3_n)
+    if mujoco_n:
+        from linefollow.tools import bench_mujoco
+
+        say(f"MuJoCo engine beside the core: one robot on one core, {mujoco_n} batched ...")
+        res["mujoco"] = bench_mujoco.measure(_alternating, mujoco_n, seconds, repeats)
     if ros:
         say("ROS latency, 600 frames at 60 Hz ...")
         res["ros_latency"] = _ros_latency()
@@ -572,6 +581,10 @@ def table(res: dict) -> str:
         from linefollow.tools.command_times import lines
 
         out += lines(res["commands"])
+    if res.get("mujoco"):
+        from linefollow.tools.bench_mujoco import lines
+
+        out += lines(res["mujoco"])
     lat = res.get("ros_latency")
     if lat and "skipped" in lat:
         out += f"- ROS latency: skipped ({lat['skipped']})\n"
@@ -636,7 +649,7 @@ def run(args) -> int:
         res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                       ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
                       sb3_n=args.sb3_n, libm=not args.no_libm,
-                      commands=not args.no_commands)
+                      commands=not args.no_commands, mujoco_n=args.mujoco_n)
     finally:
         bar.close()
     if args.out:

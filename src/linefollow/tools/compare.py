@@ -159,6 +159,8 @@ class Row:
 
 # Every driver compare knows, in the order of its table.
 DRIVERS = ("hand", "pid", "q-table", "dqn")
+# --hand-speeds this: one hand driver per recorded Gazebo speed set (driving.hand.RECORDED).
+RECORDED_SETS = "recorded"
 
 
 def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
@@ -171,12 +173,26 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
     from linefollow.policies import QTablePolicy, model_policy, table_policy
 
     drivers = {}
-    if "hand" in which:
+    if "hand" in which and hand_speeds == RECORDED_SETS:
+        from linefollow.driving.hand import RECORDED
+
+        for speeds, _ in RECORDED:
+            drivers[f"hand {speeds.text()}"] = (lambda s: lambda: HandPolicy(HandController(s)))(
+                speeds)
+    elif "hand" in which:
         speeds = HandSpeeds.parse(hand_speeds)
         drivers["hand"] = lambda: HandPolicy(HandController(speeds))
     if "pid" in which:
         drivers["pid"] = lambda: PIDPolicy(sim_cfg=sim_cfg, speed=pid_speed)
-    if "q-table" in which:
+    tables = list(q_table) if isinstance(q_table, (list, tuple)) else []
+    if "q-table" in which and len(tables) > 1:   # each named after its folder
+        from linefollow.options import trained_config
+
+        for path in tables:
+            policy = table_policy(path, trained_config(path), sim_cfg)
+            drivers[f"{policy.name} {Path(path).parent.name}"] = (lambda p: lambda: p)(policy)
+    elif "q-table" in which:
+        q_table = tables[0] if tables else q_table
         if q_table is not None:   # a q-speed table is driven with its own speed states
             from linefollow.options import trained_config
 
@@ -200,11 +216,17 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
 
 
 def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
-            robustness: Robustness | None = None, on_drive=None,
-            engine: str = "core") -> list[dict]:
+            robustness: Robustness | None = None, engine: str = "core",
+            mujoco=None, on_drive=None) -> list[dict]:
     """Every driver on every track (same start) in the engine ``engine``, one row of metrics
     per driver; ``on_drive(driver, track)`` after each drive (a progress line)."""
-    robustness = robustness or Robustness()
+    rows = _drive_rows(tracks, drivers, sim_cfg, laps, robustness or Robustness(), engine, mujoco,
+                       on_drive)
+    return [r.metrics() for r in rows.values()]
+
+
+def _drive_rows(tracks, drivers: dict, sim_cfg: SimConfig, laps: int, robustness: Robustness,
+                engine: str, mujoco, on_drive=None) -> dict:
     from linefollow.driving.drive import drive
 
     cfg = robustness.sim_config(sim_cfg)
@@ -213,11 +235,55 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
         t = robustness.track(tr)
         for name, factory in drivers.items():
             # Lap budget: driving.default_budget_s (each lap at half the base speed, >= 60 s).
-            rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine)
+            rep = drive(t, factory(), laps=laps, sim_cfg=cfg, engine=engine, mujoco=mujoco)
             rows[name].add(rep)
             if on_drive is not None:
                 on_drive(name, tr.name)
-    return [r.metrics() for r in rows.values()]
+    return rows
+
+
+def _run_settings(tracks, drivers: dict, sim_cfg: SimConfig, laps: int, settings, engine: str,
+                  mujoco, on_drive=None):
+    """[(setting, metrics rows)] in ``engine``, and its transfer table (None in the core)."""
+    results, moved = [], None
+    for rb in settings:
+        rows = _drive_rows(tracks, drivers, sim_cfg, laps, rb, engine, mujoco, on_drive)
+        results.append((rb, [r.metrics() for r in rows.values()]))
+        if engine != "core" and rb.label() == "nominal":   # the same drives in the core
+            core = _drive_rows(tracks, drivers, sim_cfg, laps, rb, "core", None, on_drive)
+            moved = transfer_table(core, rows)
+    return results, moved
+
+
+def transfer_table(core: dict, other: dict) -> list[dict]:
+    """Every driver's rows in the core and in another engine (``_drive_rows``): laps, lap times,
+    line losses, and the engine's mean lap time as a ratio to the core's (the transfer table)."""
+    out = []
+    for name in core:
+        c, o = core[name].metrics(), other[name].metrics()
+        ratio = (o["mean_lap_s"] / c["mean_lap_s"]
+                 if o["mean_lap_s"] is not None and c["mean_lap_s"] is not None else None)
+        out.append({"driver": name, "laps_requested": c["laps_requested"],
+                    "core_laps": c["laps"], "core_mean_lap_s": c["mean_lap_s"],
+                    "core_line_lost": c["line_lost"], "laps": o["laps"],
+                    "lap_times_s": [round(t, 2) for t in other[name].lap_times],
+                    "line_lost": o["line_lost"], "rms_cross_track_mm": o["rms_cross_track_mm"],
+                    "ratio_to_core": None if ratio is None else round(ratio, 3)})
+    return out
+
+
+def transfer_markdown(rows: list[dict], engine: str) -> str:
+    lines = [f"| driver | core: laps, mean lap | {engine}: laps | {engine}: lap times [s] | "
+             f"{engine}: line lost | RMS cross-track [mm] | ratio to core |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        core = f"{r['core_laps']}/{r['laps_requested']}, " + (
+            f"{r['core_mean_lap_s']:.2f} s" if r["core_mean_lap_s"] is not None else "-")
+        laps = ", ".join(f"{t:.2f}" for t in r["lap_times_s"]) or "-"
+        ratio = f"{r['ratio_to_core']:.3f}" if r["ratio_to_core"] is not None else "-"
+        lines.append(f"| {r['driver']} | {core} | {r['laps']}/{r['laps_requested']} | {laps} | "
+                     f"{r['line_lost']} | {r['rms_cross_track_mm']:.1f} | {ratio} |")
+    return "\n".join(lines)
 
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
@@ -294,11 +360,13 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--laps", type=int_in(1, 10_000), default=None,
                    help="laps per track (default: 3 on one track, 1 per suite track)")
     p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
-                   help="hand controller speeds in rad/s (default: the fastest recorded set)")
+                   help="hand controller speeds in rad/s (default: the fastest recorded set); "
+                        f"{RECORDED_SETS}: one hand driver per recorded Gazebo set, all five")
     p.add_argument("--pid-speed", type=float_in(0.0, 1e4), default=None, metavar="W",
                    help="PID base wheel speed in rad/s (default: --speed, 15)")
-    p.add_argument("--q-table", type=Path, default=None, metavar="FILE",
-                   help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed)")
+    p.add_argument("--q-table", type=Path, action="append", default=None, metavar="FILE",
+                   help="a q_table.npy (default: learn race_city, 2000 episodes, --q-seed); "
+                        "give it again for more (each a driver named after its folder)")
     p.add_argument("--q-seed", type=seed, default=0, help="seed of that learning (default: 0)")
     p.add_argument("--model", type=Path, action="append", default=None, metavar="FILE",
                    help="a model.pt (train --algo dqn, or --preset race) or a Stable-Baselines3 "
@@ -345,12 +413,15 @@ def command_line(args) -> str:
     return " ".join(parts)
 
 
-def _drive_all(args, settings, tracks, which, sim_cfg, laps: int) -> list:
-    """(setting, rows) of every robustness setting, with a progress line that counts the
-    drives (and says so while the q-table driver is learned first)."""
+def _drive_all(args, settings, tracks, which, sim_cfg, laps: int):
+    """[(setting, rows)] of every robustness setting and the transfer table (``_run_settings``),
+    with a progress line that counts the drives (and says so while the q-table driver is
+    learned first)."""
     from linefollow.common.progress import Progress
+    from linefollow.options import mujoco_config_from_options
 
-    bar = Progress(len(settings) * len(tracks) * max(len(which), 1), "compare")
+    engines = 1 if args.engine == "core" else 2   # another engine is driven in the core too
+    bar = Progress(engines * len(settings) * len(tracks) * max(len(which), 1), "compare")
     done = [0]
 
     def on_drive(driver: str, track: str) -> None:
@@ -362,9 +433,9 @@ def _drive_all(args, settings, tracks, which, sim_cfg, laps: int) -> list:
             bar.update(0, f"learning the q-table driver first (race_city, --q-seed {args.q_seed})")
         drivers = make_drivers(sim_cfg, args.hand_speeds, args.pid_speed, args.q_table,
                                args.q_seed, args.model, which)
-        bar.total = len(settings) * len(tracks) * len(drivers)
-        return [(rb, compare(tracks, drivers, sim_cfg, laps, rb, on_drive, engine=args.engine))
-                for rb in settings]
+        bar.total = engines * len(settings) * len(tracks) * len(drivers)
+        return _run_settings(tracks, drivers, sim_cfg, laps, settings, args.engine,
+                             mujoco_config_from_options(args), on_drive)
     finally:
         bar.close()
 
@@ -390,7 +461,7 @@ def run(args) -> int:
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results = _drive_all(args, settings, tracks, which, sim_cfg, laps)
+    results, moved = _drive_all(args, settings, tracks, which, sim_cfg, laps)
     where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":
@@ -400,11 +471,15 @@ def run(args) -> int:
                           **({"engine": args.engine} if args.engine != "core" else {}),
                           "physics": dataclasses.asdict(sim_cfg.physics),
                           "results": [{"setting": rb.label(), "rows": rows}
-                                      for rb, rows in results]}, indent=2))
+                                      for rb, rows in results],
+                          **({"transfer": moved} if moved is not None else {})}, indent=2))
     md = []
     for rb, rows in results:
         title = f"{where}, {laps} lap(s) per track, {sim_label}, {rb.label()}"
         md.append(markdown(rows, title))
+    if moved is not None:
+        md.append(f"**{where}, {laps} lap(s): trained in the core, driven in {args.engine}**\n\n"
+                  + transfer_markdown(moved, args.engine))
     text = "\n\n".join(md) + f"\n\ncommand: `{command_line(args)}`\n"
     if not args.json:
         print(text, end="")

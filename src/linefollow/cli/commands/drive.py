@@ -16,6 +16,7 @@ from linefollow.options import (
     add_sim_options,
     add_track_options,
     load_track_from,
+    mujoco_config_from_options,
     trained_config,
     trained_sim_config,
 )
@@ -89,7 +90,8 @@ def run(args) -> int:
     view = _live_view(args, track, sim_cfg)
     try:
         rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                    trajectory=traj, on_frame=view, engine=args.engine)
+                    trajectory=traj, on_frame=view, engine=args.engine,
+                    mujoco=mujoco_config_from_options(args))
     finally:
         if view is not None:
             view.close()

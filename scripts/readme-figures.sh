@@ -72,6 +72,13 @@ say "SB3: the bench's PPO before and after (ratios), and that it learns (docs/to
   | tee "$OUT/sb3-learn.txt"
 $LF drive --model runs/figures/ppo_bench.zip --laps 3 | tee -a "$OUT/sb3-learn.txt"
 
+say "MuJoCo: calibration, and every driver trained in the core driven in MuJoCo (the transfer table)"
+$LF calibrate --engine mujoco | tee "$OUT/calibrate-mujoco.txt" | tail -n 20
+$LF compare --engine mujoco --hand-speeds recorded --laps 3 \
+  $(for s in 0 1 2 3 4; do printf -- '--q-table runs/figures/q%s/q_table.npy ' "$s"; done) \
+  $(for s in 0 1 2; do printf -- '--model runs/figures/dqn%s/model.pt ' "$s"; done) \
+  --model runs/figures/ppo_bench.zip | tee "$OUT/mujoco-transfer.txt"
+
 say "learning over ROS: ros sim + ros learn, 2000 episodes (needs make ros-deps)"
 if command -v roscore > /dev/null; then
   export ROS_HOME=$(mktemp -d) ROS_LOG_DIR=$(mktemp -d) ROS_IP=127.0.0.1
@@ -91,3 +98,23 @@ if command -v roscore > /dev/null; then
 else
   echo "roscore not installed: run make ros-deps" | tee "$OUT/ros-learn.txt"
 fi
+
+say "README's results table: each driver in each physics (core, --friction-circle, --engine mujoco)"
+for phys in core circle mujoco; do
+  case $phys in core) opt=();; circle) opt=(--friction-circle);; mujoco) opt=(--engine mujoco);; esac
+  $LF drive --policy hand --laps 3 "${opt[@]}" > "$OUT/hand-$phys.txt"
+  $LF drive --policy pid --laps 3 "${opt[@]}" > "$OUT/pid-$phys.txt"
+  : > "$OUT/q-$phys.txt"; : > "$OUT/qs-$phys.txt"; : > "$OUT/dqn-$phys.txt"; : > "$OUT/race-$phys.txt"
+  for s in 0 1 2 3 4; do
+    $LF drive --q-table "runs/figures/q$s/q_table.npy" --laps 3 "${opt[@]}" >> "$OUT/q-$phys.txt"
+    $LF drive --q-table "runs/figures/qs6000/seed$s/q_table.npy" --laps 3 "${opt[@]}" >> "$OUT/qs-$phys.txt"
+  done
+  for s in 0 1 2; do
+    $LF drive --model "runs/figures/dqn$s/model.pt" --laps 3 "${opt[@]}" >> "$OUT/dqn-$phys.txt"
+    [ -f "runs/figures/race$s/model.pt" ] && \
+      $LF drive --model "runs/figures/race$s/model.pt" --laps 3 "${opt[@]}" >> "$OUT/race-$phys.txt"
+  done
+done
+
+say "README's results table (scripts/readme-table.py), to paste"
+.venv/bin/python scripts/readme-table.py "$OUT" | tee "$OUT/readme-table.md"

@@ -56,7 +56,7 @@ def cell(path: Path) -> str:
         return "not measured"
     reps = reports(path)
     if not reps:
-        return "no drive report"
+        return "not measured"
     clean = sum(1 for done, asked, _ in reps if done >= asked)
     laps = "/".join(sorted({f"{d}/{a}" for d, a, _ in reps}))
     head = f"{laps}" if len(reps) == 1 else f"{clean} of {len(reps)} laps all ({laps})"

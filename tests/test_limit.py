@@ -8,7 +8,8 @@ import pytest
 
 from linefollow.cli import app as cli
 from linefollow.config import PhysicsConfig, SimConfig
-from linefollow.driving.limit import curvature, lap_limit, profile
+from linefollow.driving.limit import (camera_lap_limit, camera_profile, curvature, lap_limit,
+                                      look_ahead, profile)
 from linefollow.engines.core.robot import GRAVITY
 from linefollow.world.track import Centreline, Pose, Track, render_floor
 
@@ -87,3 +88,46 @@ def test_drive_and_compare_give_every_lap_as_a_ratio_to_the_limit(race_city, cap
     row = json.loads(capsys.readouterr().out)["results"][0]["rows"][0]
     ratio = row["mean_lap_s"] / lap_limit(race_city)
     assert row["mean_ratio_to_limit"] == pytest.approx(ratio, abs=1e-3)
+    assert rep.camera_limit_lap_s == camera_lap_limit(race_city)
+    assert d["lap_ratios_to_camera_limit"] == [round(r, 4) for r in rep.camera_lap_ratios]
+    assert row["mean_ratio_to_camera_limit"] == pytest.approx(
+        row["mean_lap_s"] / camera_lap_limit(race_city), abs=1e-3)
+
+
+def _circle_cfg(circle: bool = True) -> SimConfig:
+    return SimConfig(physics=PhysicsConfig(friction_circle=circle))
+
+
+@pytest.mark.parametrize("circle", [False, True])
+def test_the_camera_only_limit_of_a_circle_is_its_limit(circle):
+    """Every corner is the slowest: being ready for it costs nothing."""
+    track = _circle(1.0)
+    assert camera_lap_limit(track, _circle_cfg(circle)) == pytest.approx(
+        lap_limit(track, _circle_cfg(circle)), rel=1e-9)
+
+
+def test_the_camera_only_limit_brakes_within_what_the_camera_sees(race_city):
+    """With the circle, on a straight: at most sqrt(v_c^2 + 2 mu g L), the slowest corner
+    speed v_c reached by braking over the look-ahead L; without it the torque brakes in time."""
+    cfg = _circle_cfg()
+    mu_g, ahead = cfg.physics.lateral_friction * GRAVITY, look_ahead(cfg)
+    assert ahead == pytest.approx(0.329, abs=1e-3)
+    cam, lim = camera_profile(race_city, cfg), profile(race_city, cfg)
+    v_c = lim.v_max.min()
+    assert cam.v.max() == pytest.approx(math.sqrt(v_c ** 2 + 2 * mu_g * ahead), rel=1e-3)
+    assert np.all(cam.v <= lim.v + 1e-12) and round(cam.lap_s, 2) == 38.90
+    assert camera_lap_limit(race_city, _circle_cfg(False)) == lap_limit(race_city, _circle_cfg(False))
+
+
+def test_a_camera_that_sees_nothing_ahead_drives_at_the_slowest_corner_speed(race_city):
+    cam = camera_profile(race_city, _circle_cfg(), ahead=0.0)
+    assert np.allclose(cam.v, cam.v_max.min())
+    assert cam.lap_s == pytest.approx(race_city.length / cam.v_max.min(), rel=1e-6)
+
+
+def test_limit_cli_camera(capsys):
+    assert cli.main(["limit", "--camera", "--friction-circle", "--json"]) == 0
+    info = json.loads(capsys.readouterr().out)
+    assert info["camera_limit_lap_s"] == 38.899 and info["limit_lap_s"] == 33.662
+    assert cli.main(["limit", "--camera"]) == 0
+    assert "camera-only limit 30.92 s per lap (look-ahead 0.329 m" in capsys.readouterr().out

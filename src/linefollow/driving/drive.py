@@ -54,25 +54,36 @@ class DriveReport:
     mean_speed_m_per_s: float = 0.0
     steering_smoothness: float = 0.0   # mean |change of turn rate| per step [rad/s]
     limit_lap_s: float = 0.0           # the track's limit (``limit.lap_limit``) [s]
+    camera_limit_lap_s: float = 0.0    # the camera-only limit (``limit.camera_lap_limit``) [s]
 
     @property
     def lap_ratios(self) -> list[float]:
         """Every lap time as a multiple of the limit."""
         return [t / self.limit_lap_s for t in self.lap_times_s] if self.limit_lap_s else []
 
+    @property
+    def camera_lap_ratios(self) -> list[float]:
+        """Every lap time as a multiple of the camera-only limit."""
+        lim = self.camera_limit_lap_s
+        return [t / lim for t in self.lap_times_s] if lim else []
+
     def to_dict(self) -> dict:
         d = asdict(self)
         d["lap_times_s"] = [round(t, 3) for t in self.lap_times_s]
         d["limit_lap_s"] = round(self.limit_lap_s, 3)
         d["lap_ratios_to_limit"] = [round(r, 4) for r in self.lap_ratios]
+        d["camera_limit_lap_s"] = round(self.camera_limit_lap_s, 3)
+        d["lap_ratios_to_camera_limit"] = [round(r, 4) for r in self.camera_lap_ratios]
         for k in ("rms_cross_track_mm", "simulated_time_s", "distance_m", "mean_speed_m_per_s",
                   "steering_smoothness"):
             d[k] = round(d[k], 4)
         return d
 
     def summary(self) -> str:
-        laps = ", ".join(f"{t:.2f} s = {r:.3f} x" for t, r in zip(self.lap_times_s, self.lap_ratios))
-        laps = f"{laps or 'none'}; limit {self.limit_lap_s:.2f} s"
+        laps = ", ".join(f"{t:.2f} s = {r:.3f} x ({c:.3f} x camera)" for t, r, c in
+                         zip(self.lap_times_s, self.lap_ratios, self.camera_lap_ratios))
+        laps = (f"{laps or 'none'}; limit {self.limit_lap_s:.2f} s, camera-only "
+                f"{self.camera_limit_lap_s:.2f} s")
         return (f"{self.policy} on {self.track}: {self.laps_completed}/{self.laps_requested} laps "
                 f"(lap times {laps}), RMS cross-track {self.rms_cross_track_mm:.1f} mm, "
                 f"line lost {self.line_lost}x, {self.distance_m:.1f} m in {self.simulated_time_s:.1f} s "
@@ -161,10 +172,10 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     policy_reset = getattr(policy, "reset", lambda: None)   # policies with a memory (rows)
     frame = sim.reset(poses=poses)
     policy_reset()
-    from linefollow.driving.limit import lap_limit
+    from linefollow.driving.limit import camera_lap_limit, lap_limit
 
-    tally = _Tally(DriveReport(track.name, policy.name, laps,
-                               limit_lap_s=lap_limit(track, sim_cfg)), sim_cfg)
+    tally = _Tally(DriveReport(track.name, policy.name, laps, limit_lap_s=lap_limit(track, sim_cfg),
+                               camera_limit_lap_s=camera_lap_limit(track, sim_cfg)), sim_cfg)
     t = 0.0
     if trajectory is not None:
         trajectory.append((t, sim.x[0], sim.y[0], sim.yaw[0], int(frame.state[0])))

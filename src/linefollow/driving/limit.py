@@ -80,41 +80,105 @@ def _pass(v_max: np.ndarray, kappa: np.ndarray, ds: np.ndarray, accel, v0: float
     return v
 
 
+@dataclass
+class _Lap:
+    """A track's centreline as the limit sees it, with the physics' acceleration."""
+
+    s: np.ndarray          # arc length of each point [m]
+    kappa: np.ndarray      # curvature [1/m]
+    seg: np.ndarray        # from each point to the next [m]
+    v_max: np.ndarray      # the corner speed, at most the top speed [m/s]
+    top: float             # [m/s]
+    accel: object          # (speed, curvature) -> the longitudinal acceleration allowed [m/s^2]
+
+
+def _lap(track, sim_cfg: SimConfig, window: int) -> _Lap:
+    points = track.line.points   # its own vertices: an arc's are exact (resampling adds kinks)
+    kappa, _ = curvature(points, window)
+    seg = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
+    s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
+    top, mu_g, torque = _limits(sim_cfg)
+    with np.errstate(divide="ignore"):
+        v_max = np.minimum(np.sqrt(mu_g / np.abs(kappa)), top)
+    circle = sim_cfg.physics.friction_circle and math.isfinite(mu_g)
+
+    def accel(v, k):
+        """Scalars or arrays alike (numpy's square root is libm's, correctly rounded)."""
+        if not circle:
+            return torque + 0.0 * v
+        lat = v * v * np.abs(k)
+        return np.minimum(torque, np.sqrt(np.maximum(mu_g * mu_g - lat * lat, 0.0)))
+
+    return _Lap(s, kappa, seg, v_max, top, accel)
+
+
+def _fastest(lap: _Lap, v_cap: np.ndarray) -> tuple[np.ndarray, float]:
+    """The forward-backward pass under the speed cap ``v_cap``: (speed at each point, lap [s])."""
+    n = len(v_cap)
+    start = int(np.argmin(v_cap))     # the slowest point: the profile meets its cap there
+    order = np.roll(np.arange(n), -start)
+    vm, kp = np.append(v_cap[order], v_cap[start]), np.append(lap.kappa[order], lap.kappa[start])
+    ds = lap.seg[order]               # ds[i]: from point order[i] to the next
+    fwd = _pass(vm, kp, ds, lap.accel, vm[0])
+    bwd = _pass(vm[::-1], kp[::-1], ds[::-1], lap.accel, vm[-1])[::-1]
+    v_lap = np.minimum(fwd, bwd)
+    v = np.empty(n)
+    v[order] = v_lap[:-1]
+    return v, float(np.sum(2.0 * ds / (v_lap[:-1] + v_lap[1:])))
+
+
 def profile(track, sim_cfg: SimConfig | None = None, window: int = 0) -> Profile:
     """The limit's speed profile on ``track`` with the physics of ``sim_cfg``.
 
     ``window``: vertices on either side over which the curvature is averaged (0: each vertex's
     own turn, exact on the built-in tracks' arcs; more for a jittery traced drawing).
     """
+    lap = _lap(track, sim_cfg or SimConfig(), window)
+    v, lap_s = _fastest(lap, lap.v_max)
+    return Profile(lap.s, lap.kappa, lap.v_max, v, lap_s, lap.top)
+
+
+def look_ahead(sim_cfg: SimConfig) -> float:
+    """How far ahead of the axle the camera sees the floor [m] (its farthest row)."""
+    from linefollow.world.camera import Camera
+
+    return Camera(sim_cfg.camera).look_ahead()
+
+
+def _seen_braking(lap: _Lap, ahead: float) -> np.ndarray:
+    """At each point, the fastest speed from which the grip left after cornering brakes to the
+    track's slowest corner speed within ``ahead`` metres along the line (at the first vertex
+    at least that far ahead): all points' backward braking passes side by side."""
+    n = len(lap.s)
+    length = float(lap.s[-1] + lap.seg[-1])
+    j = np.searchsorted(np.concatenate([lap.s, lap.s + length]), lap.s + ahead)
+    i = np.arange(n)
+    v = np.full(n, float(lap.v_max.min()))
+    for back in range(int((j - i).max())):
+        k = j - 1 - back                   # the vertex before the one v is the speed at
+        active = k >= i
+        kk = k % n
+        braked = np.sqrt(v * v + 2.0 * lap.accel(v, lap.kappa[kk]) * lap.seg[kk])
+        v = np.where(active, np.minimum(lap.v_max[kk], braked), v)
+    return v
+
+
+def camera_profile(track, sim_cfg: SimConfig | None = None, ahead: float | None = None,
+                   window: int = 0) -> Profile:
+    """The camera-only limit: ``profile`` with, at every point, the speed also at most one
+    that can brake to the track's slowest corner speed within ``ahead`` metres (the camera's
+    look-ahead, ``look_ahead``, by default): a point mass that knows only what the camera
+    has seen must be ready for the tightest corner just beyond it (docs/fidelity.md)."""
     sim_cfg = sim_cfg or SimConfig()
-    line = track.line
-    points = line.points      # its own vertices: an arc's are exact (resampling adds kinks)
-    kappa, length = curvature(points, window)
-    seg = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
-    s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
-    n = len(points)
-    top, mu_g, torque = _limits(sim_cfg)
-    with np.errstate(divide="ignore"):
-        v_max = np.minimum(np.sqrt(mu_g / np.abs(kappa)), top)
-    circle = sim_cfg.physics.friction_circle and math.isfinite(mu_g)
+    lap = _lap(track, sim_cfg, window)
+    seen = _seen_braking(lap, look_ahead(sim_cfg) if ahead is None else ahead)
+    v, lap_s = _fastest(lap, np.minimum(lap.v_max, seen))
+    return Profile(lap.s, lap.kappa, lap.v_max, v, lap_s, lap.top)
 
-    def accel(v: float, k: float) -> float:
-        if not circle:
-            return torque
-        lat = v * v * abs(k)
-        return min(torque, math.sqrt(max(mu_g * mu_g - lat * lat, 0.0)))
 
-    start = int(np.argmin(v_max))     # the slowest point: the profile meets v_max there
-    order = np.roll(np.arange(n), -start)
-    vm, kp = np.append(v_max[order], v_max[start]), np.append(kappa[order], kappa[start])
-    ds = seg[order]                   # ds[i]: from point order[i] to the next
-    fwd = _pass(vm, kp, ds, accel, vm[0])
-    bwd = _pass(vm[::-1], kp[::-1], ds[::-1], accel, vm[-1])[::-1]
-    v_lap = np.minimum(fwd, bwd)
-    lap = float(np.sum(2.0 * ds / (v_lap[:-1] + v_lap[1:])))
-    v = np.empty(n)
-    v[order] = v_lap[:-1]
-    return Profile(s, kappa, v_max, v, lap, top)
+def camera_lap_limit(track, sim_cfg: SimConfig | None = None) -> float:
+    """The camera-only limit's lap time [s] (``camera_profile``)."""
+    return camera_profile(track, sim_cfg).lap_s
 
 
 def lap_limit(track, sim_cfg: SimConfig | None = None) -> float:

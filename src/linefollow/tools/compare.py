@@ -33,8 +33,8 @@ from linefollow.config import PhysicsConfig, SimConfig
 from linefollow.driving.hand import DEFAULT_SPEEDS
 
 SUITE_SEED = 9000        # compare --suite N uses random:9000 .. random:9000+N-1
-METRICS = ("laps", "mean_lap_s", "mean_ratio_to_limit", "rms_cross_track_mm", "smoothness",
-           "line_lost")
+METRICS = ("laps", "mean_lap_s", "mean_ratio_to_limit", "mean_ratio_to_camera_limit",
+           "rms_cross_track_mm", "smoothness", "line_lost")
 
 
 @dataclass
@@ -131,6 +131,7 @@ class Row:
     smooth_sum: float = 0.0
     line_lost: int = 0
     ratios: list = field(default_factory=list)     # lap time / the track's limit, every lap
+    camera_ratios: list = field(default_factory=list)   # / the camera-only limit, every lap
 
     def add(self, rep) -> None:
         self.tracks += 1
@@ -142,6 +143,7 @@ class Row:
         self.smooth_sum += rep.steering_smoothness * max(rep.steps - 1, 1)
         self.line_lost += rep.line_lost
         self.ratios += rep.lap_ratios
+        self.camera_ratios += rep.camera_lap_ratios
 
     def metrics(self) -> dict:
         return {
@@ -151,6 +153,8 @@ class Row:
             "laps_requested": self.laps_requested,
             "mean_lap_s": round(float(np.mean(self.lap_times)), 2) if self.lap_times else None,
             "mean_ratio_to_limit": round(float(np.mean(self.ratios)), 3) if self.ratios else None,
+            "mean_ratio_to_camera_limit": (round(float(np.mean(self.camera_ratios)), 3)
+                                           if self.camera_ratios else None),
             "rms_cross_track_mm": round(math.sqrt(self.sq_sum / max(self.steps, 1)), 1),
             "smoothness": round(self.smooth_sum / max(self.steps - self.tracks, 1), 4),
             "line_lost": self.line_lost,
@@ -217,14 +221,16 @@ def compare(tracks, drivers: dict, sim_cfg: SimConfig, laps: int = 1,
 
 
 def markdown(rows: list[dict], title: str | None = None) -> str:
-    head = ("| driver | laps | mean lap [s] | x limit | RMS cross-track [mm] | smoothness "
-            "[rad/s/step] | line lost |\n|---|---|---|---|---|---|---|")
+    head = ("| driver | laps | mean lap [s] | x limit | x camera-only limit | RMS cross-track [mm] "
+            "| smoothness [rad/s/step] | line lost |\n|---|---|---|---|---|---|---|---|")
     lines = [f"**{title}**\n"] if title else []
     lines.append(head)
     for r in rows:
         lap = f"{r['mean_lap_s']:.2f}" if r["mean_lap_s"] is not None else "-"
         ratio = r.get("mean_ratio_to_limit")
         lap += f" | {ratio:.3f}" if ratio is not None else " | -"
+        cam = r.get("mean_ratio_to_camera_limit")
+        lap += f" | {cam:.3f}" if cam is not None else " | -"
         lines.append(f"| {r['driver']} | {r['laps']}/{r['laps_requested']} | {lap} | "
                      f"{r['rms_cross_track_mm']:.1f} | {r['smoothness']:.3f} | {r['line_lost']} |")
     return "\n".join(lines)

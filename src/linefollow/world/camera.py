@@ -66,6 +66,10 @@ class Camera:
         return {"ahead_of_axle": float(gx.mean()), "width": per_pixel * self.cfg.width,
                 "metres_per_pixel": per_pixel}
 
+    def look_ahead(self) -> float:
+        """How far ahead of the axle the farthest row that meets the floor sees it (metres)."""
+        return float(self.row_x[self.row_any_hit].max()) if self.row_any_hit.any() else 0.0
+
     def render(self, floor: Floor, x: np.ndarray, y: np.ndarray, yaw: np.ndarray,
                portable: bool) -> np.ndarray:
         """Grey images (N, height, width) uint8 of robots at poses (N,): each row stepped from

@@ -18,6 +18,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="write limit.json and limit.png (the speed profile) here")
+    p.add_argument("--camera", action="store_true",
+                   help="also the camera-only limit: a point mass that must be able to brake to "
+                        "the track's slowest corner speed within the camera's look-ahead")
     p.add_argument("--ideal", action="store_true",
                    help="every PhysicsConfig effect off (no slip, friction or torque limit)")
     add_config_options(p, PhysicsConfig)
@@ -31,6 +34,11 @@ def run(args) -> int:
     track = load_track_from(args)
     prof = limit.profile(track, sim_cfg)
     info = limit.summary(track, sim_cfg, prof)
+    if args.camera:
+        cam = limit.camera_profile(track, sim_cfg)
+        info["camera_look_ahead_m"] = round(limit.look_ahead(sim_cfg), 4)
+        info["camera_limit_lap_s"] = round(cam.lap_s, 3)
+        info["camera_top_speed_m_per_s"] = round(float(cam.v.max()), 4)
     if args.json:
         print(json.dumps(info, indent=2))
     else:
@@ -39,6 +47,10 @@ def run(args) -> int:
               f"at {info['max_wheel_speed']:g} rad/s{circle} (top speed "
               f"{info['top_speed_m_per_s']:.3f} m/s, mean {info['mean_speed_m_per_s']:.3f} m/s, "
               f"slowest {info['min_speed_m_per_s']:.3f} m/s)")
+        if args.camera:
+            print(f"camera-only limit {info['camera_limit_lap_s']:.2f} s per lap (look-ahead "
+                  f"{info['camera_look_ahead_m']:.3f} m, fastest "
+                  f"{info['camera_top_speed_m_per_s']:.3f} m/s)")
     if args.out is not None:
         from linefollow.records.rundir import RunFolder
 

@@ -8,8 +8,14 @@ import pytest
 
 from linefollow.cli import app as cli
 from linefollow.config import PhysicsConfig, SimConfig
-from linefollow.driving.limit import (camera_lap_limit, camera_profile, curvature, lap_limit,
-                                      look_ahead, profile)
+from linefollow.driving.limit import (
+    camera_lap_limit,
+    camera_profile,
+    curvature,
+    lap_limit,
+    look_ahead,
+    profile,
+)
 from linefollow.engines.core.robot import GRAVITY
 from linefollow.world.track import Centreline, Pose, Track, render_floor
 

@@ -103,6 +103,10 @@ def test_presets_fill_in_only_what_was_not_given():
     presets.apply(args)
     assert (args.algo, args.actions, args.reward, args.lost_penalty) == ("cem", "wheels",
                                                                         "progress", 5.0)
+    args = build_parser().parse_args(["train", "--preset", "race-circle", "--cem-starts", "2"])
+    presets.apply(args)
+    assert (args.friction_circle, args.cem_both_physics, args.cem_starts, args.lost_penalty) == \
+        (True, False, 2, 200.0)
     args = build_parser().parse_args(["train", "--preset", "speed4"])
     presets.apply(args)
     assert args.algo == "q-speed"
@@ -114,6 +118,7 @@ def test_presets_fill_in_only_what_was_not_given():
 def test_help_says_what_each_preset_sets(capsys):
     assert main(["train", "--help"]) == 0
     text = " ".join(capsys.readouterr().out.split())
+    text += " " + text.replace("- ", "-")     # argparse may wrap a name after its hyphen
     for name in presets.PRESETS:
         assert f"{name}:" in text
     assert "--actions wheels" in text and "--algo q-speed" in text
@@ -286,3 +291,17 @@ def test_half_the_starts_roll_and_the_driver_reads_their_speed():
     obs = modes.observation("rows", 1, 50, 4, 60.0)
     obs.reset(np.arange(1), frame)
     assert obs.wheels[0].tolist() == pytest.approx([speeds[3]] * 2) and obs.peak[0] == 0.0
+
+
+def test_the_run_folder_keeps_the_last_means_and_each_drives(short_race):
+    """last_means.json: the last --cem-select generations' means (8 generations, select 10:
+    all 8), each a model of the saved network; the kept one is among them."""
+    model = policies.load_model(short_race / "model.pt")
+    means = json.loads((short_race / "last_means.json").read_text())
+    models = cem.means_models(model, means)
+    assert [g for g, _ in models] == list(range(8))
+    chosen = json.loads((short_race / "records.json").read_text())["selection"]["chosen_generation"]
+    assert dict(models)[chosen]["weights"] == model["weights"]
+    sim_cfg = SimConfig(actions=ActionConfig(actions="wheels"))
+    policy = cem.policy_from_model(models[0][1], sim_cfg)
+    assert policy.wheels(Simulator(race_city(), 1, sim_cfg).reset()).shape == (1, 2)

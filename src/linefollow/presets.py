@@ -18,6 +18,12 @@ PRESETS: dict[str, tuple[str, dict]] = {
              "model laps in both physics; trained on race_city and random tracks, never the "
              "held-out random:9000-9019)",
              {"algo": "cem", "actions": "wheels", "reward": "progress", "lost_penalty": 20.0}),
+    "race-circle": ("the racing driver trained only where braking and cornering share one grip "
+                    "(the friction circle on, every start from rest or rolling, 40 s episodes, 4 "
+                    "starts a track, a line loss costing 200 m of progress), 40 generations",
+                    {"algo": "cem", "actions": "wheels", "reward": "progress",
+                     "lost_penalty": 200.0, "friction_circle": True, "cem_both_physics": False,
+                     "cem_circle_horizon_s": 40.0, "cem_starts": 4, "cem_generations": 40}),
     "speed4": ("the original's speed learner Speed_4", {"algo": "q-speed"}),
 }
 

@@ -122,6 +122,9 @@ class CEMResult:
     cpu_time_s: float = 0.0
     interrupted: bool = False
     selection: dict | None = None  # which of the last means was kept (train_cem's _select)
+    # the last cfg.select generations' means, (generation, weights): what the search holds at
+    # its end, for checking each of them over long drives (``means_models``)
+    last_means: list = field(default_factory=list)
 
     def records(self) -> dict:
         last = self.generations[-1] if self.generations else None
@@ -334,6 +337,7 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
             means.append((g, search.mean.copy()))
             if on_generation is not None:
                 on_generation(result.generations[-1], result)
+        result.last_means = [(g, m.tolist()) for g, m in means]
         if means:
             result.model, result.selection = _select(means, tracks[0], cfg, sim_cfg, seed, n_in)
     except KeyboardInterrupt:
@@ -364,6 +368,18 @@ def _select(means, track: Track, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, 
     chosen, model = (best[1], best[2]) if best else (g, model)
     return model, {"track": track.name, "chosen_generation": chosen, "clean": best is not None,
                    "checked": checked}
+
+
+def means_json(result: CEMResult) -> dict:
+    """``last_means.json``: the last generations' means, each a weight vector of model.pt."""
+    return {"generations": [g for g, _ in result.last_means],
+            "weights": [w for _, w in result.last_means]}
+
+
+def means_models(model: dict, last_means: dict) -> list[tuple[int, dict]]:
+    """(generation, model) of each mean in ``last_means.json``, in the network of ``model``."""
+    return [(g, {**model, "weights": w})
+            for g, w in zip(last_means["generations"], last_means["weights"])]
 
 
 def _model(mean: np.ndarray, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, n_in: int) -> dict:

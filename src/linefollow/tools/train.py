@@ -11,6 +11,7 @@ module is the algorithm alone (``learners.qlearning``, ``learners.qspeed``, ``le
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from pathlib import Path
 
@@ -324,6 +325,7 @@ def _run_cem(args) -> int:
             bar.close()
         dqn.save_model(result.model, run.path("model.pt"))
         run.write_text("generations.csv", result.generations_csv())
+        run.write_text("last_means.json", json.dumps(cem.means_json(result)) + "\n")
         run.save({"algo": "cem", "seed": args.seed, **result.records()}, result.episodes_csv())
     r = result.records()
     print(f"learned {r['generations']} generations, {r['steps']} robot steps in "

@@ -305,3 +305,17 @@ def test_the_run_folder_keeps_the_last_means_and_each_drives(short_race):
     sim_cfg = SimConfig(actions=ActionConfig(actions="wheels"))
     policy = cem.policy_from_model(models[0][1], sim_cfg)
     assert policy.wheels(Simulator(race_city(), 1, sim_cfg).reset()).shape == (1, 2)
+
+
+def test_ctrl_c_keeps_the_means_learned_so_far():
+    cfg = CEMConfig(generations=5, population=4, tracks="race_city", starts=1, horizon_s=1.0,
+                    circle_horizon_s=1.0, both_physics=False)
+    sim_cfg = SimConfig(actions=ActionConfig(actions="wheels"), reward=RewardConfig(reward="progress"))
+
+    def stop_after_two(gen, result):
+        if gen.generation == 1:
+            raise KeyboardInterrupt
+
+    res = cem.train_cem(cfg, sim_cfg, seed=0, on_generation=stop_after_two)
+    assert res.interrupted and [g for g, _ in res.last_means] == [0, 1]
+    assert res.model["weights"] == res.last_means[-1][1]

@@ -337,11 +337,11 @@ def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, se
             means.append((g, search.mean.copy()))
             if on_generation is not None:
                 on_generation(result.generations[-1], result)
-        result.last_means = [(g, m.tolist()) for g, m in means]
         if means:
             result.model, result.selection = _select(means, tracks[0], cfg, sim_cfg, seed, n_in)
     except KeyboardInterrupt:
         result.interrupted = True
+    result.last_means = [(g, m.tolist()) for g, m in means]     # also when interrupted
     if not result.model:
         result.model = _model(search.mean, cfg, sim_cfg, seed, n_in)
     result.wall_time_s = time.perf_counter() - t0

@@ -45,7 +45,8 @@ def braking(traj: list, dt: float) -> dict:
     lateral = np.abs(v * turn / dt)
     a = np.diff(v) / dt
     start = int(round(1.0 / dt))
-    driven = rows[1:, 3] != LOST                  # the step into a frame that kept the line
+    kept = rows[:, 3] != LOST
+    driven = kept[1:] & kept[:-1]      # neither the step that lost the line nor the reset after
     keep_v, keep_a = driven[start:], (driven[1:] & driven[:-1])[start:]
     return {"peak_decel_m_s2": round(float(-a[start:][keep_a].min()), 2),
             "max_lateral_m_s2": round(float(lateral[start:][keep_v].max()), 3),

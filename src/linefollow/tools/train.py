@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import json
 import sys
 import time
 from pathlib import Path
@@ -363,6 +364,7 @@ def _run_cem(args) -> int:
             _close(bar)
         dqn.save_model(result.model, run.path("model.pt"))
         run.write_text("generations.csv", result.generations_csv())
+        run.write_text("last_means.json", json.dumps(cem.means_json(result)) + "\n")
         greedy = _greedy(args, tracks[0], policy_from_model(result.model, sim_cfg), sim_cfg)
         run.save({"algo": "cem", "seed": args.seed, **result.records(), "greedy": greedy},
                  result.episodes_csv())

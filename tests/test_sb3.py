@@ -249,3 +249,85 @@ def test_the_info_of_a_running_robot_is_read_only():
         mine["mine"] = 1              # a copy is the user's
         assert type(mine) is dict
     assert infos[2] == {"TimeLimit.truncated": False}
+
+
+class _Marker:
+    """A pickle that would create a file when unpickled (what a hostile .zip holds)."""
+
+    def __init__(self, path):
+        self.path = str(path)
+
+    def __reduce__(self):
+        return (open, (self.path, "w"))
+
+
+def _hostile_copy(src, dst, marker, entry: str) -> None:
+    """``src`` with ``entry`` ("policy_kwargs", "observation_space" or "policy.pth") replaced by
+    a pickle that would create ``marker``."""
+    import base64
+
+    with zipfile.ZipFile(src) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    evil = pickle.dumps(_Marker(marker))
+    if entry == "policy.pth":
+        parts[entry] = evil
+    else:
+        data = json.loads(parts["data"])
+        old = data.get(entry) if isinstance(data.get(entry), dict) else {}
+        data[entry] = {":type:": "<class 'dict'>", **old,
+                       ":serialized:": base64.b64encode(evil).decode()}
+        parts["data"] = json.dumps(data).encode()
+    with zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as z:
+        for n, b in parts.items():
+            z.writestr(n, b)
+
+
+def test_an_sb3_zip_never_runs_code_on_load(tmp_path, capsys):
+    """Every pickle in a .zip is left unread: a hostile one in policy_kwargs, in a space or as
+    the weights creates no file, and the weights one is refused with one line."""
+    from stable_baselines3 import DQN
+
+    good = tmp_path / "good.zip"
+    DQN("MlpPolicy", make_vec(num_envs=2, obs="state"), learning_starts=10, seed=0).save(good)
+    for entry in ("policy_kwargs", "observation_space", "policy.pth"):
+        marker, path = tmp_path / f"ran-{entry}", tmp_path / f"evil-{entry}.zip"
+        _hostile_copy(good, path, marker, entry)
+        code = main(["drive", "--model", str(path), "--laps", "1", "--max-time", "1"])
+        err = capsys.readouterr().err.strip().splitlines()
+        assert not marker.exists(), entry
+        if entry == "policy.pth":
+            assert code == 2 and len(err) == 1 and "not a loadable SB3 model" in err[0], err
+        else:       # the JSON beside the pickle says all we need: it drives
+            assert code in (0, 1), err
+
+
+def test_an_sb3_zip_bomb_is_refused_before_it_is_read(tmp_path, capsys):
+    from linefollow.learners import sb3
+
+    bomb = tmp_path / "bomb.zip"
+    with zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as z:
+        z.writestr("data", b" " * (sb3.MAX_DATA_BYTES + 1))
+    assert bomb.stat().st_size < sb3.MAX_DATA_BYTES // 100
+    assert main(["drive", "--model", str(bomb)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "too big" in err[0], err
+
+
+def test_an_sb3_zip_with_settings_we_cannot_read_is_one_line(tmp_path, capsys):
+    from stable_baselines3 import DQN
+
+    good = tmp_path / "good.zip"
+    DQN("MlpPolicy", make_vec(num_envs=2, obs="state"), learning_starts=10, seed=0).save(good)
+    with zipfile.ZipFile(good) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    data = json.loads(parts["data"])
+    for key, value in (("policy_kwargs", {"features_extractor_class": "<class 'os.system'>"}),
+                       ("policy_kwargs", {"net_arch": [10**9]}),
+                       ("observation_space", {**data["observation_space"], "n": "nan"})):
+        path = tmp_path / "odd.zip"
+        with zipfile.ZipFile(path, "w") as z:
+            for n, b in parts.items():
+                z.writestr(n, json.dumps({**data, key: value}) if n == "data" else b)
+        assert main(["drive", "--model", str(path)]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and str(path) in err[0], err

@@ -14,16 +14,17 @@ Camera rows for a CNN: ``RowsExtractor`` is a features extractor that reads the 
 observation as k grey rows (k channels of a 1-D image 50 pixels wide) through two 1-D
 convolutions; ``policy_kwargs=rows_policy_kwargs(k)`` plugs it into ``"MlpPolicy"``.
 
-Loading a ``.zip``: SB3 zips hold pickles. ``load_model`` replaces every pickled entry it can by
-a known object (``custom_objects``: spaces, schedules, buffers, the policy class from a short
-list), so none of them is unpickled; the weights are read by SB3 with ``weights_only``. One
-entry stays a pickle when a model was made with a custom network (``policy_kwargs`` with a
-class in it, e.g. ``RowsExtractor``): load only SB3 files you made yourself.
+Loading a ``.zip``: SB3 zips hold pickles, and ``load_model`` unpickles none of them. It reads
+the JSON SB3 writes beside each pickle (the spaces' shapes, the policy class's name, the
+layers, the features extractor's name among a short list), builds the policy itself and reads
+its weights with ``torch.load(weights_only=True)``; whatever it cannot read so is refused with
+one line. Every entry's size is checked before it is read (a zip bomb is refused).
 """
 
 from __future__ import annotations
 
 import copy
+import io
 import json
 import time
 import zipfile
@@ -38,7 +39,7 @@ from linefollow.common.extras import install_hint
 try:
     import torch
     from gymnasium import spaces
-    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+    from stable_baselines3.common.torch_layers import BaseFeaturesExtractor, FlattenExtractor
     from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 except ImportError as _exc:   # one line from the CLI; a clear ImportError for `import linefollow.learners.sb3`
     raise LinefollowError("Stable-Baselines3 support needs torch and stable-baselines3: "
@@ -239,6 +240,19 @@ def rows_policy_kwargs(k: int = 4, features_dim: int = 64) -> dict:
 # -- driving a saved model -------------------------------------------------------------------
 
 
+# What a .zip may hold before we read it: SB3's ``data`` of these models is tens of KB and their
+# weights a few MB; a zip entry that unpacks far beyond its packed size is a zip bomb.
+MAX_DATA_BYTES = 8 * 2**20
+MAX_WEIGHTS_BYTES = 256 * 2**20
+MAX_UNPACK_RATIO = 200
+MAX_LAYER = 65536
+# The pieces of a policy we build ourselves, by the names SB3 writes into ``data``.
+_ACTIVATIONS = ("Tanh", "ReLU", "LeakyReLU", "ELU", "SiLU", "GELU", "Sigmoid")
+_EXTRACTORS = ("linefollow.learners.sb3.RowsExtractor",
+               "stable_baselines3.common.torch_layers.FlattenExtractor")
+_PLAIN_KWARGS = ("share_features_extractor", "ortho_init", "normalize_images")
+
+
 def _policy_classes() -> dict:
     from stable_baselines3.common.policies import ActorCriticPolicy
     from stable_baselines3.dqn.policies import DQNPolicy as SB3DQNPolicy
@@ -246,66 +260,163 @@ def _policy_classes() -> dict:
     return {"ActorCriticPolicy": ActorCriticPolicy, "DQNPolicy": SB3DQNPolicy}
 
 
-def _read_data(path: Path) -> dict:
+def _read_entry(z: zipfile.ZipFile, name: str, limit: int, path: Path) -> bytes:
+    """One entry of the zip, refused before it is read when it is too big or packed too tightly
+    (the header can lie: at most ``limit`` bytes are read whatever it says)."""
+    try:
+        info = z.getinfo(name)
+    except KeyError:
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model (no readable {name})") from None
+    ratio = info.file_size / max(info.compress_size, 1)
+    if info.file_size > limit or (info.file_size > 2**20 and ratio > MAX_UNPACK_RATIO):
+        raise LinefollowError(f"{path}: its {name} ({info.file_size} bytes unpacked from "
+                              f"{info.compress_size}) is too big for a linefollow model")
+    with z.open(info) as f:
+        raw = f.read(limit + 1)
+    if len(raw) > limit:
+        raise LinefollowError(f"{path}: its {name} is bigger than its zip header says")
+    return raw
+
+
+def _read_zip(path: Path, name: str, limit: int) -> bytes:
+    """One entry of an SB3 zip as bytes, nothing deserialised."""
     if not path.is_file():
         raise LinefollowError(f"{path}: no such model file")
     if not zipfile.is_zipfile(path):
         raise LinefollowError(f"{path}: not a Stable-Baselines3 .zip")
     try:
         with zipfile.ZipFile(path) as z:
-            data = json.loads(z.read("data"))
-    except (KeyError, ValueError, zipfile.BadZipFile, OSError):
-        raise LinefollowError(f"{path}: not a Stable-Baselines3 model (no readable data)") from None
-    if not isinstance(data, dict) or "policy_class" not in data:
-        raise LinefollowError(f"{path}: not a Stable-Baselines3 model")
+            return _read_entry(z, name, limit, path)
+    except (zipfile.BadZipFile, OSError, EOFError, NotImplementedError, RuntimeError) as exc:
+        raise LinefollowError(f"{path}: not a readable zip ({type(exc).__name__})") from None
+
+
+def _read_data(path: Path) -> dict:
+    """The ``data`` JSON of an SB3 zip (SB3 writes a JSON reading beside every pickle)."""
+    raw = _read_zip(path, "data", MAX_DATA_BYTES)
+    try:
+        data = json.loads(raw)
+    except (ValueError, RecursionError):
+        data = None
+    if not isinstance(data, dict) or not isinstance(data.get("policy_class"), dict):
+        raise LinefollowError(f"{path}: not a Stable-Baselines3 model (no readable data)")
     return data
+
+
+def _count(value: Any, lo: int, hi: int, what: str, path: Path) -> int:
+    """A whole number SB3 wrote (as a number or as its str), checked to lie in [lo, hi]."""
+    try:
+        n = int(str(value)) if not isinstance(value, bool) else None
+    except ValueError:
+        n = None
+    if n is None or not lo <= n <= hi:
+        raise LinefollowError(f"{path}: its {what} ({str(value)[:40]}) is not a whole number "
+                              f"in [{lo}, {hi}]")
+    return n
 
 
 def _space(desc: Any, path: Path):
     kind = str(desc.get(":type:", "")) if isinstance(desc, dict) else ""
-    if "Discrete" in kind:
-        return spaces.Discrete(int(desc["n"]))
-    if "Box" in kind and desc.get("dtype") == "uint8" and len(desc.get("_shape", [])) == 1:
-        return spaces.Box(0, 255, (int(desc["_shape"][0]),), np.uint8)
-    raise LinefollowError(f"{path}: its observations are not linefollow's ({kind or 'unknown'})")
+    if kind == "<class 'gymnasium.spaces.discrete.Discrete'>":
+        return spaces.Discrete(_count(desc.get("n"), 1, MAX_LAYER, "space size", path))
+    shape = desc.get("_shape") if isinstance(desc, dict) else None
+    if kind == "<class 'gymnasium.spaces.box.Box'>" and desc.get("dtype") == "uint8" \
+            and isinstance(shape, list) and len(shape) == 1:
+        return spaces.Box(0, 255, (_count(shape[0], 1, 3 * 4096 * 64, "row bytes", path),),
+                          np.uint8)
+    raise LinefollowError(f"{path}: its observations are not linefollow's ({kind[:80] or 'unknown'})")
 
 
-def _custom_objects(data: dict, path: Path) -> tuple[type, dict]:
-    """(algorithm class, custom_objects) with a safe object for every pickled entry we know."""
-    from stable_baselines3 import A2C, DQN, PPO
-    from stable_baselines3.common.type_aliases import TrainFreq, TrainFrequencyUnit
+def _class_name(text: Any) -> str:
+    """``a.b.C`` of SB3's ``"<class 'a.b.C'>"``, else ''."""
+    s = str(text)
+    return s[len("<class '"):-2] if s.startswith("<class '") and s.endswith("'>") else ""
 
-    init = str(data["policy_class"].get("__init__", "")) if isinstance(data["policy_class"], dict) else ""
+
+def _net_arch(value: Any, path: Path):
+    layers = value.get("pi", []) + value.get("vf", []) if isinstance(value, dict) \
+        and set(value) <= {"pi", "vf", "qf"} and all(isinstance(v, list) for v in value.values()) \
+        else value
+    if not isinstance(layers, list) or not all(
+            isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_LAYER for n in layers):
+        raise LinefollowError(f"{path}: its net_arch ({str(value)[:60]}) is not a list of layer sizes")
+    return value
+
+
+def _policy_kwargs(data: dict, path: Path) -> dict:
+    """The policy's settings as read from the JSON SB3 writes beside its pickle (never the
+    pickle): the layers, the activation, the features extractor among the ones we know."""
+    given = data.get("policy_kwargs") or {}
+    if not isinstance(given, dict):
+        raise LinefollowError(f"{path}: its policy_kwargs are not readable")
+    kwargs: dict[str, Any] = {}
+    for key, value in given.items():
+        if key in (":type:", ":serialized:", "optimizer_class", "optimizer_kwargs"):
+            continue     # the optimizer does not drive
+        if key == "net_arch":
+            kwargs[key] = _net_arch(value, path)
+        elif key == "activation_fn" and _class_name(value).rsplit(".", 1)[-1] in _ACTIVATIONS \
+                and _class_name(value).startswith("torch.nn."):
+            kwargs[key] = getattr(torch.nn, _class_name(value).rsplit(".", 1)[-1])
+        elif key == "features_extractor_class" and _class_name(value) in _EXTRACTORS:
+            kwargs[key] = RowsExtractor if _class_name(value) == _EXTRACTORS[0] else FlattenExtractor
+        elif key == "features_extractor_kwargs" and isinstance(value, dict) and all(
+                k in ("k", "features_dim") for k in value):
+            kwargs[key] = {k: _count(v, 1, MAX_LAYER, k, path) for k, v in value.items()}
+        elif key in _PLAIN_KWARGS and isinstance(value, bool):
+            kwargs[key] = value
+        else:
+            raise LinefollowError(f"{path}: its policy setting {key} = {str(value)[:60]} is not "
+                                  "one linefollow can read without running code from the file")
+    return kwargs
+
+
+class SB3Model:
+    """What driving needs of a saved SB3 model: its policy network and observation space,
+    built by us from the zip's JSON and weights (``load_model``)."""
+
+    def __init__(self, algo: str, policy, observation_space):
+        self.algo, self.policy, self.observation_space = algo, policy, observation_space
+
+    def predict(self, obs, deterministic: bool = True):
+        return self.policy.predict(obs, deterministic=deterministic)
+
+
+def _algorithm(data: dict, path: Path) -> tuple[str, type]:
+    init = str(data["policy_class"].get("__init__", ""))
     name = init.split("<function ", 1)[-1].split(".", 1)[0]
     classes = _policy_classes()
     if name not in classes:
-        raise LinefollowError(f"{path}: policy {name or '?'} is not one linefollow drives "
+        raise LinefollowError(f"{path}: policy {name[:40] or '?'} is not one linefollow drives "
                               f"({', '.join(classes)})")
-    algo = DQN if name == "DQNPolicy" else PPO if "clip_range" in data else A2C
-    custom: dict[str, Any] = {"policy_class": classes[name],
-                              "observation_space": _space(data.get("observation_space"), path),
-                              "action_space": spaces.Discrete(7)}
-    for key, value in data.items():
-        if key in custom or key == "policy_kwargs" or not isinstance(value, dict) \
-                or ":serialized:" not in value:
-            continue
-        custom[key] = (TrainFreq(1, TrainFrequencyUnit.STEP) if key == "train_freq"
-                       else (lambda _: 0.0) if "Schedule" in value.get(":type:", "")
-                       or "function" in value.get(":type:", "") else None)
-    return algo, custom
+    algo = "dqn" if name == "DQNPolicy" else "ppo" if "clip_range" in data else "a2c"
+    return algo, classes[name]
 
 
-def load_model(path: str | Path):
-    """A saved SB3 model (PPO, A2C or DQN on this env), on the CPU, with one torch thread."""
+def load_model(path: str | Path) -> SB3Model:
+    """A saved SB3 model (PPO, A2C or DQN on this env), on the CPU, with one torch thread, read
+    without unpickling anything from the file: the policy is built from the JSON fields of
+    ``data`` and its weights read with ``weights_only``."""
     path = Path(path)
     data = _read_data(path)
-    algo, custom = _custom_objects(data, path)
+    algo, policy_class = _algorithm(data, path)
+    observation_space = _space(data.get("observation_space"), path)
+    action_space = _space(data.get("action_space"), path)
+    if not isinstance(action_space, spaces.Discrete):
+        raise LinefollowError(f"{path}: its actions are not linefollow's discrete ones")
+    kwargs = _policy_kwargs(data, path)
+    weights = _read_zip(path, "policy.pth", MAX_WEIGHTS_BYTES)
     torch.set_num_threads(1)
     try:
-        return algo.load(str(path), device="cpu", custom_objects=custom)
-    except Exception as exc:  # a corrupt or foreign zip: SB3 raises many kinds
+        policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
+        state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
+        policy.load_state_dict(state)
+    except Exception as exc:  # a corrupt or foreign zip: torch raises many kinds
+        first = " ".join(str(exc).split())[:120]
         raise LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: "
-                              f"{str(exc).splitlines()[0][:120] if str(exc) else ''})") from None
+                              f"{first})") from None
+    policy.set_training_mode(False)
+    return SB3Model(algo, policy, observation_space)
 
 
 class SB3Policy(DQNPolicy):
@@ -336,7 +447,7 @@ def load_policy(path: str | Path, sim_cfg=None) -> SB3Policy:
     from linefollow.config import SimConfig
 
     model = load_model(path)
-    return SB3Policy(model, sim_cfg or SimConfig(), name=f"sb3-{type(model).__name__.lower()}")
+    return SB3Policy(model, sim_cfg or SimConfig(), name=f"sb3-{model.algo}")
 
 
 # -- benchmark ---------------------------------------------------------------------------------

@@ -582,8 +582,9 @@ def test_encoders_wait_for_a_frame_s_own_reading_once_stamps_match():
     from linefollow.ros.node import Encoders
 
     enc = Encoders(wait_s=5.0)
-    assert enc.at(0.0) is None                     # nothing yet, no wait
-    enc.update(np.array([1.0, 1.0]), 0.0)          # frame 0's reading, after frame 0
+    first = threading.Timer(0.05, enc.update, (np.array([1.0, 1.0]), 0.0))
+    first.start()
+    assert enc.at(0.0).tolist() == [1.0, 1.0]      # the first frame waited for its reading
     later = threading.Timer(0.05, enc.update, (np.array([2.0, 2.0]), 0.1))
     later.start()
     assert enc.at(0.1).tolist() == [2.0, 2.0]      # waited for frame 1's own reading
@@ -592,3 +593,9 @@ def test_encoders_wait_for_a_frame_s_own_reading_once_stamps_match():
     t0 = time.perf_counter()
     assert other.at(0.1).tolist() == [3.0, 3.0] and other.at(0.2).tolist() == [3.0, 3.0]
     assert time.perf_counter() - t0 < 1.0          # never waited its 5 s
+    starting = Encoders(wait_s=5.0)
+    starting.update(np.array([4.0, 4.0]), 0.0)
+    starting.note(0.0)                             # a frame answered while the node started
+    later = threading.Timer(0.05, starting.update, (np.array([5.0, 5.0]), 0.1))
+    later.start()
+    assert starting.at(0.1).tolist() == [5.0, 5.0]  # the first decided frame waits for its own

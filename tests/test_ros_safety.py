@@ -219,16 +219,19 @@ def test_after_a_sim_restart_the_learner_recovers(ros, tmp_path):
 @needs_ros
 @pytest.mark.ros
 def test_a_failed_learn_leaves_an_earlier_run_as_it_was(ros, tmp_path):
+    from linefollow.records.rundir import RunFolder
+
     out = tmp_path / "run"
-    out.mkdir()
-    (out / "q_table.npy").write_bytes(b"earlier run")
-    (out / "config.json").write_text("{}")   # a run folder (rundir.py replaces only those)
+    with RunFolder(out) as earlier:   # a run folder (rundir.py replaces only those)
+        earlier.path("q_table.npy").write_bytes(b"earlier run")
+        earlier.write_text("config.json", "{}")
     # no simulator: the reset service never comes
     res = _run(ros, ["ros", "learn", "--episodes", "5", "--out", str(out), "--service-timeout",
                      "0.5"])
     assert res.returncode == 2, res.stderr
     assert (out / "q_table.npy").read_bytes() == b"earlier run"
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "q_table.npy"]
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "config.json",
+                                                      "q_table.npy"]
     # interrupted before any step (SIGTERM while it waits for the service): nothing written
     p = ros.spawn(["ros", "learn", "--episodes", "5", "--out", str(out)], "learn")
     master = xmlrpc.client.ServerProxy(ros.uri)

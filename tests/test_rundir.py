@@ -24,7 +24,7 @@ def test_a_training_run_replaces_the_folder_whole(tmp_path):
     out = tmp_path / "run"
     _write(out, **{"config.json": "{}", "drive.json": "old"})
     _write(out, **{"config.json": "{\"new\": 1}"})
-    assert sorted(p.name for p in out.iterdir()) == ["config.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "config.json"]
     assert json.loads((out / "config.json").read_text()) == {"new": 1}
 
 
@@ -32,12 +32,13 @@ def test_a_drive_into_a_run_folder_keeps_the_training_files(tmp_path):
     out = tmp_path / "run"
     _write(out, **{"config.json": "{}", "q_table.npy": "table"})
     _write(out, keep_others=True, **{"drive.json": "{}"})
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "drive.json", "q_table.npy"]
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "config.json",
+                                                      "drive.json", "q_table.npy"]
 
 
 def test_a_folder_that_is_not_a_run_is_never_replaced(tmp_path):
     (tmp_path / "notes.txt").write_text("mine")
-    with pytest.raises(LinefollowError, match="not a linefollow run"):
+    with pytest.raises(LinefollowError, match="linefollow did not write"):
         RunFolder(tmp_path)
     assert (tmp_path / "notes.txt").read_text() == "mine"
 
@@ -123,3 +124,96 @@ def test_train_into_a_folder_being_written_is_one_error_line(tmp_path):
                               timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.count("\n") == 1 and "being written by another run" in proc.stderr
+
+
+def test_a_folder_with_a_foreign_config_is_never_replaced(tmp_path):
+    """A config.json of someone else's does not make a run folder: only our list does."""
+    out = tmp_path / "thesis"
+    (out / "src").mkdir(parents=True)
+    for name, text in (("config.json", "{}"), ("thesis.tex", "x"), ("src/main.c", "y")):
+        (out / name).write_text(text)
+    proc = subprocess.run([sys.executable, "-m", "linefollow", "train", "--episodes", "2",
+                           "--out", str(out), "--quiet"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "did not write" in proc.stderr
+    assert sorted(p.name for p in out.rglob("*")) == ["config.json", "main.c", "src", "thesis.tex"]
+
+
+def test_a_drive_into_notes_does_not_make_them_ours(tmp_path):
+    notes = tmp_path / "notes"
+    notes.mkdir()
+    (notes / "notes.txt").write_text("mine")
+    _write(notes, keep_others=True, **{"drive.json": "{}"})
+    with pytest.raises(LinefollowError, match="did not write"):
+        RunFolder(notes)                     # a later training run is refused
+    with pytest.raises(LinefollowError, match="not written by linefollow"):
+        _write(notes, keep_others=True, **{"notes.txt": "theirs"})
+    assert (notes / "notes.txt").read_text() == "mine"
+    _write(notes, keep_others=True, **{"drive.json": "again"})   # ours: replaced
+    assert (notes / "drive.json").read_text() == "again"
+
+
+def test_files_that_appear_during_a_run_are_kept_and_the_run_goes_beside(tmp_path, capsys):
+    out = tmp_path / "run"
+    _write(out, **{"config.json": "1"})
+    with RunFolder(out) as run:
+        run.write_text("config.json", "2")
+        (out / "mine.txt").write_text("added meanwhile")
+    assert (out / "mine.txt").read_text() == "added meanwhile"
+    assert (out / "config.json").read_text() == "1"
+    assert (tmp_path / "run-2" / "config.json").read_text() == "2"
+    assert "saved in" in capsys.readouterr().err
+
+
+def test_seeds_into_a_folder_being_written_are_refused(tmp_path, capsys):
+    from linefollow.cli.app import main
+
+    out = tmp_path / "D"
+    with RunFolder(out, keep_others=True):   # another `train --seeds --out D` at work
+        assert main(["train", "--seeds", "0..1", "--episodes", "2", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "being written by another run" in err[0], err
+    assert not (out / "seed0").exists()
+
+
+def test_ctrl_c_twice_while_saving_still_saves(tmp_path):
+    out = tmp_path / "run"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--episodes",
+                             "100000000", "--out", str(out)], env=env, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals)
+    deadline, line = time.time() + 120, ""
+    while time.time() < deadline and "train [" not in line:   # learning has started
+        line = proc.stderr.readline()
+    proc.send_signal(signal.SIGINT)
+    time.sleep(0.3)
+    proc.send_signal(signal.SIGINT)        # whenever it lands, the save goes on
+    proc.communicate(timeout=60)
+    # 130, or -SIGINT when the second one came as Python was already exiting (its shutdown
+    # gives SIGINT back its default action): what was learned is saved either way
+    assert proc.returncode in (130, -signal.SIGINT)
+    assert json.loads((out / "records.json").read_text())["interrupted"] is True
+
+
+def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
+    """The first Ctrl-C stops learning, the second (while saving) only says so, a third quits."""
+    from linefollow.cli.app import _stop_like_ctrl_c
+
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    received: list = []
+    _stop_like_ctrl_c(received)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+        os.kill(os.getpid(), signal.SIGINT)     # the save goes on
+        time.sleep(0.05)
+        assert "saving what was learned" in capsys.readouterr().err
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+    finally:
+        for sig, handler in saved.items():
+            signal.signal(sig, handler)

@@ -62,8 +62,8 @@ def test_sigterm_to_several_seeds_saves_the_begun_ones_and_leaves_no_worker(tmp_
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             preexec_fn=lambda: signal.signal(signal.SIGTERM, signal.SIG_DFL))
     deadline = time.time() + 120
-    while time.time() < deadline and len(list(tmp_path.glob(".partial-*")) +
-                                         list(base.glob(".partial-*"))) < 2:
+    # two seeds' stages (the summary's own stage beside DIR is there from the start)
+    while time.time() < deadline and len(list(base.glob(".partial-seed*"))) < 2:
         time.sleep(0.2)
     time.sleep(3.0)                     # both workers are learning
     workers = _children(proc.pid)

@@ -15,8 +15,8 @@ def test_a_saved_run_holds_the_learners_files_and_the_three_records(tmp_path):
         run.write_text("table.txt", "learned\n")
         assert not out.exists()                 # staged until save
         run.save({"steps": 5})
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "episodes.csv",
-                                                     "records.json", "table.txt"]
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "config.json",
+                                                     "episodes.csv", "records.json", "table.txt"]
     assert json.loads((out / "config.json").read_text()) == {"algo": "x", "seed": 3}
     assert json.loads((out / "records.json").read_text()) == {"steps": 5}
     assert (out / "episodes.csv").read_text().splitlines()[1].startswith("0,1.000000,5,-2.0,")
@@ -28,8 +28,8 @@ def test_a_config_given_at_save_and_a_learner_with_generations_not_episodes(tmp_
     with TrainingRun(out, {}, tensorboard=False) as run:
         run.save({"generations": 1}, "generation,best\n0,1.0\n", config={"algo": "late"},
                  csv_name="generations.csv")
-    assert sorted(p.name for p in out.iterdir()) == ["config.json", "generations.csv",
-                                                     "records.json"]
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "config.json",
+                                                     "generations.csv", "records.json"]
     assert json.loads((out / "config.json").read_text()) == {"algo": "late"}
     assert (out / "generations.csv").read_text() == "generation,best\n0,1.0\n"
     assert run.saved() == f"saved {out}/records.json, generations.csv, config.json"

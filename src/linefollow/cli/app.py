@@ -59,10 +59,17 @@ def _stop_like_ctrl_c(received: list) -> None:
         received.append(signum)
         if len(received) == 1:   # a second one must not interrupt the saving of the first
             raise KeyboardInterrupt
+        if signum == signal.SIGINT:   # a third Ctrl-C is the way out of a save that hangs
+            if received.count(signal.SIGINT) > 2:
+                raise KeyboardInterrupt
+            print("linefollow: saving what was learned (Ctrl-C once more quits without saving)",
+                  file=sys.stderr, flush=True)
 
     for sig in _STOP_SIGNALS:
         if signal.getsignal(sig) is signal.SIG_DFL:   # an ignored signal (nohup) stays ignored
             signal.signal(sig, handler)
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
+        signal.signal(signal.SIGINT, handler)
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -10,6 +10,11 @@ The policy every command that writes a run follows:
   replaces the folder as a whole at commit, so no file of an older run survives beside a newer one.
   ``keep_others=True`` (a drive or a comparison written into a training run's folder) replaces only
   the files it writes.
+- Only what linefollow wrote is ever replaced: every commit lists the names it wrote in the
+  folder's ``.linefollow.json`` (a drive into a folder of notes lists its own files, not the
+  notes), and a training run replaces a folder whole only when that list holds every entry in
+  it; any other folder is refused with one line, before the work (and, should files appear in it
+  during the run, the run is put into a new sibling folder at commit).
 - A run that fails part-way overwrites nothing; a run stopped by Ctrl-C, SIGTERM or SIGHUP still
   ends normally (the learners save what they learned). Stale stages of a run that was killed
   (SIGKILL, power loss) are removed by the next run into the same folder, which says so.
@@ -42,8 +47,8 @@ class RunFolder:
         if self.out.exists() and not self.out.is_dir():
             raise LinefollowError(f"{out} exists and is not a folder")
         if not keep_others and not _replaceable(self.out):
-            raise LinefollowError(f"{out} holds files that are not a linefollow run: a training "
-                                  "run replaces its folder whole, so choose a new or empty --out")
+            raise LinefollowError(f"{out} holds files linefollow did not write (a training run "
+                                  "replaces its folder whole): choose a new or empty --out")
         parent = self.out.parent
         try:
             parent.mkdir(parents=True, exist_ok=True)
@@ -60,11 +65,20 @@ class RunFolder:
             self._release()
             raise LinefollowError(f"cannot write into {parent}: {exc.strerror or exc}") from None
         self._names: list[str] = []
+        self._claimed: list[str] = []
+
+    def claim(self, name: str) -> None:
+        """List ``name`` as ours at commit although it was written straight into the folder
+        (``train --seeds``' seed folders, which are run folders of their own)."""
+        self._claimed.append(name)
 
     def path(self, name: str) -> Path:
         """Where to write ``name`` (a file or a folder) now; it appears in the run folder at
         ``commit``, replacing what an earlier run left under that name."""
         if name not in self._names:
+            if self.keep_others and (self.out / name).exists() and name not in ours(self.out):
+                raise LinefollowError(f"{self.out / name} was not written by linefollow: it is "
+                                      "not replaced; choose another --out")
             self._names.append(name)
         return self.stage / name
 
@@ -78,19 +92,18 @@ class RunFolder:
         # No signal may stop the moves half-way; one that arrives now is handled right after.
         blocked = signal.pthread_sigmask(signal.SIG_BLOCK, _STOP_SIGNALS)
         try:
+            written = [n for n in self._names + self._claimed
+                       if (self.stage / n).exists() or n in self._claimed]
+            if not self.keep_others and self.out.exists() and not _replaceable(self.out):
+                self.out = _free_sibling(self.out)   # files of someone else's appeared meanwhile
             if not self.out.exists():
+                _write_manifest(self.stage, written)
                 os.replace(self.stage, self.out)
             elif self.keep_others:
-                for name in self._names:
-                    staged, target = self.stage / name, self.out / name
-                    if not staged.exists():       # asked for, never written (e.g. no tensorboard)
-                        continue
-                    if staged.is_dir() and target.is_dir():   # a folder replaces the last run's
-                        shutil.rmtree(target)
-                    os.replace(staged, target)
-                shutil.rmtree(self.stage, ignore_errors=True)
+                self._move_into(written)
             else:
                 # Two renames: the old run is set aside, the new one takes its name, the old one goes.
+                _write_manifest(self.stage, written)
                 old = Path(tempfile.mkdtemp(prefix=f".old-{self.out.name}-", dir=self.stage.parent))
                 os.replace(self.out, old / "run")
                 os.replace(self.stage, self.out)
@@ -98,6 +111,19 @@ class RunFolder:
         finally:
             self._release()
             signal.pthread_sigmask(signal.SIG_SETMASK, blocked)
+
+    def _move_into(self, written: list[str]) -> None:
+        """Our files into an existing folder, beside what is there; the folder's list of ours
+        gains them (and only them)."""
+        for name in self._names:
+            staged, target = self.stage / name, self.out / name
+            if not staged.exists():       # asked for, never written (e.g. no tensorboard)
+                continue
+            if staged.is_dir() and target.is_dir():   # a folder replaces the last run's
+                shutil.rmtree(target)
+            os.replace(staged, target)
+        shutil.rmtree(self.stage, ignore_errors=True)
+        _write_manifest(self.out, sorted(set(ours(self.out)) | set(written)))
 
     def abort(self) -> None:
         """Drop what was staged; nothing (and harmless) after a commit."""
@@ -144,16 +170,47 @@ def _lock(path: Path, out: Path):
     return f
 
 
-# What every run folder holds one of: a folder with files but none of these is not replaced whole.
-RUN_MARKERS = ("config.json", "records.json", "drive_config.json", "compare.md", "summary.json")
+MANIFEST = ".linefollow.json"   # in every folder linefollow wrote: the names it wrote there
+
+
+def _write_manifest(folder: Path, names: list[str]) -> None:
+    (folder / MANIFEST).write_text(json.dumps({"written_by": "linefollow",
+                                               "files": sorted(set(names))}, indent=1) + "\n")
+
+
+def ours(folder: Path) -> list[str]:
+    """The names linefollow wrote into ``folder`` (its ``.linefollow.json``), or []."""
+    try:
+        data = json.loads((folder / MANIFEST).read_text())
+    except (OSError, ValueError, UnicodeDecodeError):
+        return []
+    if not isinstance(data, dict) or data.get("written_by") != "linefollow" \
+            or not isinstance(data.get("files"), list):
+        return []
+    files = data["files"]
+    return [f for f in files if isinstance(f, str)]
 
 
 def _replaceable(out: Path) -> bool:
-    """Whether a training run may replace ``out`` whole: it is new, empty or a run folder."""
+    """Whether a training run may replace ``out`` whole: it is new or empty, or linefollow wrote
+    every entry in it (its list, the list itself, the locks of its listed sub-runs, stages)."""
     if not out.is_dir():
         return True
-    names = {p.name for p in out.iterdir() if not p.name.startswith(".partial-")}
-    return not names or any(m in names for m in RUN_MARKERS)
+    listed = set(ours(out))
+    ignored = {MANIFEST} | {f".{n}.lock" for n in listed}
+    return all(p.name in listed or p.name in ignored or p.name.startswith(".partial-")
+               for p in out.iterdir())
+
+
+def _free_sibling(out: Path) -> Path:
+    """``out-2``, ``out-3``, ...: the first that does not exist (said on stderr)."""
+    n = 2
+    while out.with_name(f"{out.name}-{n}").exists():
+        n += 1
+    new = out.with_name(f"{out.name}-{n}")
+    print(f"linefollow: {out} now holds files linefollow did not write: this run is saved in "
+          f"{new}", file=sys.stderr)
+    return new
 
 
 def _clean_stale(parent: Path, name: str) -> None:

@@ -211,7 +211,7 @@ def _convention(rospy, args, robot_cfg, scale: float):
 
 
 def _node_options(rospy, args, track, robot_cfg):
-    from linefollow.ros.node import RESET_Z, NodeOptions
+    from linefollow.ros.node import ENCODER_WAIT_S, ENCODER_WAIT_SIM_S, RESET_Z, NodeOptions
     from linefollow.ros.params import as_number, numbers
     from linefollow.ros.rosutil import param
 
@@ -231,6 +231,7 @@ def _node_options(rospy, args, track, robot_cfg):
         watchdog=nums.watchdog, settle_frames=nums.settle_frames,
         service_timeout=nums.service_timeout, max_wheel_speed=nums.max_wheel_speed,
         log_every=getattr(args, "log_every", 0) or 0,
+        encoder_wait=ENCODER_WAIT_SIM_S if rospy.get_param("/use_sim_time", False) else ENCODER_WAIT_S,
     )
     if opts.reset not in ("service", "none"):
         raise LinefollowError(f"reset must be service or none, not {opts.reset!r}")

@@ -46,13 +46,17 @@ from linefollow.ros.convert import (
     wheel_velocities,
     yaw_to_quaternion,
 )
-from linefollow.ros.params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers
+from linefollow.ros.params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers, SimNumbers
 from linefollow.world.perception import LOST
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
 
 
 _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once in params.py
+# How long a frame waits for the encoder reading stamped like it: on the wall clock a short wait
+# (a late reading costs real time), under sim time as long as the simulator waits for a command.
+ENCODER_WAIT_S = 0.05
+ENCODER_WAIT_SIM_S = SimNumbers().lockstep_timeout
 
 
 @dataclass
@@ -73,6 +77,10 @@ class NodeOptions:
     reset_at_start: bool = True            # learning: start the first episode from the start pose
     log_every: int = 0                     # learning: a progress line every N episodes (0: none)
     max_wheel_speed: float = _NUMBERS.max_wheel_speed   # |wheel speed| published at most [rad/s]
+    # under sim time the simulator waits for our answer (lock-step), so a frame may wait for its
+    # encoder reading as long (ENCODER_WAIT_SIM_S): a fixed 50 ms made a busy machine's frames
+    # decided on the reading before
+    encoder_wait: float = ENCODER_WAIT_S
 
 
 # -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------
@@ -135,7 +143,10 @@ class Encoders:
     A simulator that stamps them like the camera frames (``ros sim``, which sends them just
     before each frame) is waited for, up to ``wait_s``, so that a frame is decided on its own
     reading, as in-process (``Frame.wheel_speeds``): once a reading has come with the stamp of
-    a frame (before or after that frame), later frames wait for theirs. Encoders on their own
+    a frame (before or after that frame), later frames wait for theirs. Frames the node does
+    not decide (while it starts) are ``note``d, so that the first one it decides already knows;
+    a first frame with no reading at all waits too: the two topics are two connections, and on
+    a busy machine the frame can come before its reading. Encoders on their own
     clock (a real robot, Gazebo's publisher at its own rate) are not waited for: the last
     reading is used.
     """
@@ -158,10 +169,16 @@ class Encoders:
         """The reading for the frame stamped ``stamp`` (None before the first one)."""
         with self.cond:
             self.frame_stamp = stamp
-            if self.synced and self.stamp < stamp:
+            if (self.synced or self.speeds is None) and self.stamp < stamp:
                 self.cond.wait_for(lambda: self.stamp >= stamp, timeout=self.wait_s)
             self.synced = self.stamp == stamp
             return None if self.speeds is None else self.speeds.copy()
+
+    def note(self, stamp: float) -> None:
+        """A frame that is answered without a decision: whether its reading matches it."""
+        with self.cond:
+            self.frame_stamp = stamp
+            self.synced = self.stamp == stamp
 
 
 # -- the node --------------------------------------------------------------------------------------
@@ -196,7 +213,7 @@ class AgentNode:
         self.t0_wall = time.perf_counter()
         self.t0_ros = None
         self.pub = rospy.Publisher(opts.cmd_topic, Twist, queue_size=None, tcp_nodelay=True)
-        self.encoders = Encoders()
+        self.encoders = Encoders(opts.encoder_wait)
         self.sub = rospy.Subscriber(opts.image_topic, Image, self._on_image, queue_size=1,
                                     tcp_nodelay=True, buff_size=2 ** 24)
         self.joint_sub = rospy.Subscriber(opts.joint_states_topic, JointState, self._on_joints,
@@ -263,6 +280,12 @@ class AgentNode:
         """The encoders' reading for this frame, for a brain that reads them."""
         return self.encoders.at(stamp) if getattr(self.brain, "reads_encoders", False) else None
 
+    def _note_frame(self, msg) -> None:
+        try:
+            self.encoders.note(float(msg.header.stamp.to_sec()))
+        except (AttributeError, TypeError, ValueError):
+            pass    # a frame without a usable stamp says nothing of the encoders' clock
+
     def _on_image(self, msg) -> None:
         t_in = time.perf_counter()
         try:
@@ -279,6 +302,7 @@ class AgentNode:
         with self.lock:
             if not self.ready:   # starting or finished: still one answer (a stop) per frame
                 self.counts["not_ready"] += 1
+                self._note_frame(msg)
                 self._try_stop()
                 return
             self._last_valid = time.monotonic()

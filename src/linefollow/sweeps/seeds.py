@@ -54,6 +54,19 @@ def run_seeds(args) -> int:
     jobs = min(jobs, len(seeds))
     track = load_track_from(args)  # fail early on a bad track, before any process starts
     base = args.out or Path("runs") / f"{args.algo}-{safe_name(track.name)}-seeds"
+    from linefollow.records.rundir import RunFolder
+
+    # DIR is locked for the whole command (a second `--seeds --out DIR` is refused at once) and
+    # its summary.json checked to be ours before any seed trains
+    folder = RunFolder(base, keep_others=True)
+    try:
+        return _run_seeds(args, seeds, jobs, track, base, folder)
+    finally:
+        folder.abort()   # nothing after the commit; else what was staged goes
+
+
+def _run_seeds(args, seeds, jobs, track, base: Path, folder) -> int:
+    summary_path = folder.path("summary.json")
     t0 = time.perf_counter()
     results: dict[int, tuple[int, str]] = {}
 
@@ -65,7 +78,11 @@ def run_seeds(args) -> int:
 
     interrupted = _train_all(_seed_runs(args, seeds, base), jobs, record, results)
     wall = time.perf_counter() - t0
-    _write_summary(args, track, seeds, jobs, wall, interrupted, results, base)
+    _write_summary(args, track, seeds, jobs, wall, interrupted, results, base, summary_path)
+    for seed in seeds:
+        if (base / f"seed{seed}").is_dir():
+            folder.claim(f"seed{seed}")
+    folder.commit()
     ok = sum(results[s][0] == 0 for s in results)
     note = f" (interrupted: {len(seeds) - len(results)} not started)" if interrupted else ""
     print(f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes){note}; "
@@ -75,7 +92,8 @@ def run_seeds(args) -> int:
     return 0 if ok == len(seeds) else max(results[s][0] for s in seeds)
 
 
-def _write_summary(args, track, seeds, jobs, wall, interrupted, results, base: Path) -> None:
+def _write_summary(args, track, seeds, jobs, wall, interrupted, results, base: Path,
+                   path: Path) -> None:
     """DIR/summary.json: each seed's exit code, folder and records."""
     summary = {"algo": args.algo, "track": track.name, "seeds": seeds, "jobs": jobs,
                "wall_time_s": round(wall, 3), "interrupted": interrupted, "runs": []}
@@ -85,8 +103,7 @@ def _write_summary(args, track, seeds, jobs, wall, interrupted, results, base: P
         rec = json.loads(rec_path.read_text()) if rc in (0, 130) and rec_path.is_file() else {}
         summary["runs"].append({"seed": seed, "exit": rc, "dir": str(base / f"seed{seed}"),
                                 "records": rec})
-    base.mkdir(parents=True, exist_ok=True)
-    (base / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    path.write_text(json.dumps(summary, indent=2) + "\n")
 
 
 _STOP_SEEDS = None   # in a --seeds worker: set by the main process when it is interrupted

@@ -256,3 +256,54 @@ def test_a_model_with_wrong_metadata_is_one_error_line(tmp_path, key, value):
     model[key] = value
     torch.save(model, tmp_path / "bad.pt")
     one_error_line(run_cli("drive", "--model", tmp_path / "bad.pt", "--max-time", 5), "model")
+
+
+@pytest.mark.parametrize("args,words", [
+    (("tracks", "--track", "nosuch"), ("unknown track",)),
+    (("train", "--track", "", "--episodes", "1"), ("--track", "empty")),
+    (("train", "--scale", "nan", "--episodes", "1"), ("--scale", "finite")),
+    (("train", "--scale", "inf", "--episodes", "1"), ("--scale", "finite")),
+    (("drive", "--policy", "hand", "--hand-speeds", "nan,1,1,1,1"), ("--hand-speeds", "finite")),
+    (("drive", "--policy", "hand", "--hand-speeds", "inf,1,1,1,1"), ("--hand-speeds", "finite")),
+    (("tracks", "--png", "out.txt"), ("--png", ".png")),
+])
+def test_values_that_must_be_refused_are_one_error_line(args, words):
+    one_error_line(run_cli(*args), *words)
+
+
+@pytest.fixture(scope="module")
+def race_model(tmp_path_factory):
+    torch = pytest.importorskip("torch")
+    out = tmp_path_factory.mktemp("race")
+    assert run_cli("train", "--preset", "race", "--seed", 0, "--out", out, "--quiet",
+                   "--cem-generations", 1, "--cem-population", 4, "--cem-tracks", "race_city",
+                   "--cem-horizon-s", 1, "--cem-circle-horizon-s", 1,
+                   "--cem-select", 0).returncode == 0
+    return torch.load(out / "model.pt", weights_only=True)
+
+
+@pytest.mark.parametrize("change", [
+    {"k": 10**9}, {"k": "4"}, {"k": None}, {"sim": "race"}, {"hidden": 2.5},
+    {"cem": {"grip_scale": float("nan")}},
+    {"sim": {"physics": {"max_wheel_speed": 1e308}}},
+    {"sim": {"physics": {"max_wheel_speed": float("nan")}}},
+    {"weights": "nan"},
+])
+def test_a_racing_model_with_wrong_metadata_is_one_error_line(tmp_path, race_model, change):
+    torch = pytest.importorskip("torch")
+    model = {**race_model, **change}
+    if change == {"weights": "nan"}:
+        model["weights"] = np.full(len(race_model["weights"]), np.nan)
+    torch.save(model, tmp_path / "bad.pt")
+    one_error_line(run_cli("drive", "--model", tmp_path / "bad.pt", "--max-time", 2), "model")
+
+
+def test_a_dqn_of_nan_weights_is_refused(tmp_path):
+    torch = pytest.importorskip("torch")
+    out = tmp_path / "d"
+    assert run_cli("train", "--algo", "dqn", "--steps", 200, "--out", out, "--quiet").returncode == 0
+    model = torch.load(out / "model.pt", weights_only=True)
+    name = next(iter(model["state_dict"]))
+    model["state_dict"][name] = torch.full_like(model["state_dict"][name], float("nan"))
+    torch.save(model, tmp_path / "nan.pt")
+    one_error_line(run_cli("drive", "--model", tmp_path / "nan.pt", "--max-time", 2), "finite")

@@ -99,8 +99,21 @@ def add_track_options(parser, default: str | None = "race_city") -> None:
     parser.add_argument("--track", default=default, metavar="T",
                         help="race_city, race_city_inner, random:SEED or a PNG drawing "
                              f"(default: {default or 'the one the table was trained on, else race_city'})")
-    parser.add_argument("--scale", type=float, default=None, metavar="M",
+    parser.add_argument("--scale", type=_metres_per_pixel, default=None, metavar="M",
                         help="metres per pixel of a PNG drawing given as --track")
+
+
+def _metres_per_pixel(text: str) -> float:
+    """--scale: a finite number above 0 (NaN would reach config.json)."""
+    import math
+
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number of metres above 0")
+    return value
 
 
 def load_track_from(args, fallback: str = "race_city"):
@@ -108,7 +121,10 @@ def load_track_from(args, fallback: str = "race_city"):
         load_track,  # numpy and the drawings: only when a command runs
     )
 
-    return load_track(args.track or fallback, args.scale)
+    if args.track is not None and not str(args.track).strip():
+        raise LinefollowError("--track is empty: give race_city, race_city_inner, random:SEED "
+                              "or a PNG drawing")
+    return load_track(fallback if args.track is None else args.track, args.scale)
 
 
 def safe_name(name: str) -> str:

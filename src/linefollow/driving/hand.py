@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import astuple, dataclass
 
 import numpy as np
@@ -26,8 +27,8 @@ class HandSpeeds:
             vals = [float(v) for v in text.split(",")]
         except ValueError:
             raise ConfigError(f"--hand-speeds {text!r}: expected five numbers like 25,22.6,21.6,20.6,20") from None
-        if len(vals) != 5 or any(v < 0 for v in vals):
-            raise ConfigError(f"--hand-speeds {text!r}: expected five non-negative numbers "
+        if len(vals) != 5 or not all(0 <= v < math.inf for v in vals):   # NaN fails too
+            raise ConfigError(f"--hand-speeds {text!r}: expected five finite non-negative numbers "
                              "biggest,big,middle,small,smallest in rad/s")
         return cls(*vals)
 

@@ -411,7 +411,39 @@ class CEMPolicy:
         return self._last
 
 
+def _whole(v, lo: int, hi: int) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def _positive(v, hi: float) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and 0 < v <= hi
+
+
+def check_model(model: dict) -> None:
+    """A racing driver's model.pt, checked before anything is built from it: whole numbers in
+    their ranges (a row count of 10^9 would allocate tens of GiB), finite weights and scales."""
+    cem_part, sim = model.get("cem"), model.get("sim", {})
+    physics = sim.get("physics", {}) if isinstance(sim, dict) else None
+    weights = model.get("weights")
+    problems = [
+        (_whole(model.get("k"), 1, 64), f"k = {model.get('k')!r} is not a whole number in [1, 64]"),
+        (_whole(model.get("hidden"), 1, 65536), f"hidden = {model.get('hidden')!r}"),
+        (_whole(model.get("n_inputs"), 1, 10**6), f"n_inputs = {model.get('n_inputs')!r}"),
+        (isinstance(cem_part, dict) and _positive(cem_part.get("grip_scale"), 1e6),
+         "its grip scale is not a finite number above 0"),
+        (isinstance(physics, dict) and _positive(physics.get("max_wheel_speed", 1.0), 1e4),
+         "its wheel scale (sim.physics.max_wheel_speed) is not a number in (0, 1e4]"),
+        (hasattr(weights, "__len__") and len(weights) <= 10**8, "it has no weights"),
+    ]
+    bad = [what for ok, what in problems if not ok]
+    if not bad and not np.all(np.isfinite(np.asarray(weights, dtype=np.float64))):
+        bad = ["its weights are not all finite"]
+    if bad:
+        raise LinefollowError(f"the model's metadata is wrong: {'; '.join(bad)}")
+
+
 def policy_from_model(model: dict, sim_cfg: SimConfig) -> CEMPolicy:
+    check_model(model)
     return CEMPolicy(model, sim_cfg)
 
 

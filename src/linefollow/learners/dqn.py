@@ -486,6 +486,8 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
     except (RuntimeError, KeyError, TypeError) as exc:
         first = " ".join(str(exc).split())[:200]   # torch's message spans lines: one line here
         raise LinefollowError(f"model weights do not fit its network: {first}") from None
+    if not all(bool(_torch().isfinite(p).all()) for p in net.parameters()):
+        raise LinefollowError("the model's weights are not all finite (NaN or inf)")
     return DQNPolicy(net, model["obs"], model["k"], sim_cfg, name=model.get("algo", "dqn"))
 
 
@@ -517,5 +519,9 @@ def _check_meta(model: dict) -> None:
 
 def model_actions(model: dict, sim_cfg: SimConfig) -> SimConfig:
     """``sim_cfg`` with the action mode the model's outputs mean (its training config's)."""
-    mode = model.get("sim", {}).get("actions", {}).get("actions", "steer")
+    sim = model.get("sim", {})
+    actions = sim.get("actions", {}) if isinstance(sim, dict) else None
+    if not isinstance(actions, dict) or not isinstance(actions.get("actions", "steer"), str):
+        raise LinefollowError("the model's metadata is wrong: sim is not its settings")
+    mode = actions.get("actions", "steer")
     return config.replace(sim_cfg, actions=config.replace(sim_cfg.actions, actions=mode))

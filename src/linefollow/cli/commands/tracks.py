@@ -9,16 +9,28 @@ from linefollow.options import add_track_options, load_track_from
 
 def add_parser(sub, name: str, help_text: str) -> None:
     p = sub.add_parser(name, help=help_text)
-    p.add_argument("--png", type=Path, default=None, metavar="FILE",
+    p.add_argument("--png", type=_png, default=None, metavar="FILE",
                    help="draw --track as a map to this PNG: axes in metres, the line, its "
                         "direction, the start pose (needs the plot extra)")
-    add_track_options(p)
+    add_track_options(p, default=None)
     p.set_defaults(run=run)
+
+
+def _png(text: str) -> Path:
+    """--png's file: a .png (matplotlib picks the format by the name's ending)."""
+    import argparse
+
+    if Path(text).suffix.lower() != ".png":
+        raise argparse.ArgumentTypeError(f"{text!r} is not a .png file name")
+    return Path(text)
 
 
 def run(args) -> int:
     from linefollow.world.track import BUILTIN, load_track, track_names
 
+    if args.track is not None and args.png is None:   # one track: its description
+        print(load_track_from(args).describe())
+        return 0
     if args.png is not None:
         from linefollow.tools.plotting import plot_track
 

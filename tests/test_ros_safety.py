@@ -253,3 +253,18 @@ def test_learn_checks_out_before_anything(tmp_path):
     assert res.returncode == 2
     assert res.stderr.strip().splitlines() == [
         f"linefollow ros: error: {bad} exists and is not a folder"]
+
+
+@pytest.mark.parametrize("option,words", [(("--twist-scale", "nan"), "not finite"),
+                                          (("--watchdog", "-1"), "outside")])
+def test_drive_checks_its_numbers_before_connecting(tmp_path, option, words):
+    """A NaN or out-of-range number is one line with no master to answer (port 9: none)."""
+    table = tmp_path / "q.npy"
+    np.save(table, np.zeros((8, 7)))
+    env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:9")
+    res = subprocess.run([sys.executable, "-m", "linefollow", "ros", "drive", "--q-table",
+                          str(table), *option], env=env, capture_output=True, text=True,
+                         timeout=60)
+    assert res.returncode == 2
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and words in lines[0], lines

@@ -198,6 +198,10 @@ def _ros_argv(args):
     bad = [a for a in (args.remap or []) if ":=" not in a]
     if bad:
         raise LinefollowError(f"unexpected argument(s) {bad} (remappings look like NAME:=VALUE)")
+    from linefollow.ros.params import AgentNumbers, SimNumbers, check_given
+
+    for cls in (AgentNumbers, SimNumbers):   # a NaN --twist-scale: one line before connecting
+        check_given(cls, args)
 
 
 def _convention(rospy, args, robot_cfg, scale: float):

@@ -93,6 +93,17 @@ def as_number(name: str, value, typ):
     return x
 
 
+def check_given(cls, args) -> None:
+    """The numbers of ``cls`` given on the command line, checked before any master is asked
+    (``numbers`` checks them again with the parameters)."""
+    vals = {}
+    for f in fields(cls):
+        given = getattr(args, f.name, None)
+        if given is not None:
+            vals[f.name] = as_number(f.name, given, int if f.type in (int, "int") else float)
+    cls(**vals)
+
+
 def numbers(cls, rospy, args):
     """An instance of ``cls`` from the options given, else the private parameters, else the
     defaults; every value checked."""

@@ -161,3 +161,15 @@ def test_the_public_api_is_what_readme_uses():
     assert callable(drive) and callable(load_policy) and callable(load_track)
     assert LineFollowEnv.__name__ == "LineFollowEnv" and LineFollowVectorEnv and SimConfig
     assert Simulator.__name__ == "Simulator"
+
+
+def test_readme_imports_only_the_public_api():
+    """README's Python examples import linefollow's names from ``linefollow`` alone."""
+    import re
+
+    readme = (SRC.parents[1] / "README.md").read_text()
+    imports = re.findall(r"^from (linefollow[\w.]*) import (.+)$", readme, flags=re.M)
+    assert imports and all(mod == "linefollow" for mod, _ in imports), imports
+    for _, names in imports:
+        for name in (n.strip() for n in names.split(",")):
+            assert name in linefollow.__all__, name

@@ -39,6 +39,7 @@ _API = {
     "DriveReport": "linefollow.driving.drive",
     "HandController": "linefollow.driving.hand",
     "LinefollowError": "linefollow.common.errors",
+    "make_vec": "linefollow.learners.sb3",        # extra sb3: an SB3 VecEnv over the vector env
 }
 __all__ = ["__version__", *_API]
 

@@ -15,7 +15,7 @@ import numpy as np
 from linefollow.common.errors import LinefollowError
 from linefollow.config import MAX_DRIVE_TIME_S, MujocoConfig, SimConfig
 from linefollow.engines import simulator
-from linefollow.engines.core.simulator import Simulator
+from linefollow.engines.base import Engine
 from linefollow.engines.frame import Frame
 from linefollow.world.perception import LOST, middle_rows
 from linefollow.world.track import Pose, Track
@@ -127,7 +127,7 @@ class _Tally:
             self.turn_changes += abs(omega - self.prev_omega)
         self.prev_omega = omega
 
-    def frame(self, sim: Simulator, t: float) -> bool:
+    def frame(self, sim: Engine, t: float) -> bool:
         """After a step at time ``t``: True when the drive has its laps."""
         rep = self.rep
         rep.steps += 1
@@ -140,7 +140,7 @@ class _Tally:
             rep.laps_completed += 1
         return rep.laps_completed >= rep.laps_requested
 
-    def lost(self, sim: Simulator, t: float) -> None:
+    def lost(self, sim: Engine, t: float) -> None:
         """The line was lost at ``t``: the distance so far counts, lap timing starts again."""
         self.rep.line_lost += 1
         self.rep.distance_m += float(sim.odometer[0])
@@ -148,7 +148,7 @@ class _Tally:
         self.lap_start_t = t
         self.prev_omega = None
 
-    def finish(self, sim: Simulator, t: float) -> DriveReport:
+    def finish(self, sim: Engine, t: float) -> DriveReport:
         rep = self.rep
         rep.distance_m += float(sim.odometer[0])
         rep.simulated_time_s = t

@@ -20,6 +20,7 @@ import time
 import numpy as np
 
 from linefollow.config import STEP_LIMIT, SimConfig
+from linefollow.engines.base import Engine
 from linefollow.engines.core import _kernels, analytic, robot
 from linefollow.engines.frame import Frame
 from linefollow.world import perception
@@ -38,7 +39,7 @@ PROBE_EVERY = 64
 PACE_WINDOW = 5   # a path's estimate: the median of its last steps' times
 
 
-class Simulator:
+class Simulator(Engine):
     """Kinematic three_pi robots with one-row cameras on a track."""
 
     def __init__(self, track: Track, num_robots: int = 1, cfg: SimConfig | None = None,
@@ -140,21 +141,9 @@ class Simulator:
             return self._locate(xs[0], ys[0], count)
         return self.track.line.project(np.stack([xs, ys], axis=1))
 
-    def random_start_poses(self, rng: np.random.Generator, count: int) -> list[Pose]:
-        poses = self.track.start_poses
-        return [poses[i] for i in rng.integers(0, len(poses), size=count)]
-
-    # -- stepping ----------------------------------------------------------------------------
-
-    def step(self, actions: np.ndarray) -> Frame:
-        """Apply actions 0-7 (see ``actions``) for one frame."""
-        return self.step_wheels(self.wheels[np.asarray(actions, dtype=np.int64)])
-
     def step_wheels(self, wheels: np.ndarray) -> Frame:
         """Apply wheel speeds (N, 2) in rad/s, columns (right = linear.x, left = linear.y)."""
-        wheels = np.asarray(wheels, dtype=np.float64)
-        if wheels.shape != (self.n, 2):
-            raise ValueError(f"expected wheel speeds of shape ({self.n}, 2), got {wheels.shape}")
+        wheels = self.wheel_command(wheels)
         if self.backend == "numba":
             return self._observe(step_taken=True, move=True, wheels=wheels)
         self._drive(wheels)

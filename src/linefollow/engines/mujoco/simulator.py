@@ -17,6 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from linefollow.config import STEP_LIMIT, MujocoConfig, SimConfig
+from linefollow.engines.base import Engine
 from linefollow.engines.frame import Frame
 from linefollow.engines.mujoco import world
 from linefollow.engines.mujoco.gl import MujocoWarning, OffscreenRenderer, mujoco_module
@@ -40,7 +41,7 @@ class Rest:
     #                                      [m], its downward pitch [rad]
 
 
-class MujocoSimulator:
+class MujocoSimulator(Engine):
     """MuJoCo three_pi robots with one-row cameras on a track (``Simulator``'s interface)."""
 
     backend = "mujoco"
@@ -193,21 +194,9 @@ class MujocoSimulator:
             return self._start_proj[key]
         return self.track.line.project(pts)
 
-    def random_start_poses(self, rng: np.random.Generator, count: int) -> list[Pose]:
-        poses = self.track.start_poses
-        return [poses[i] for i in rng.integers(0, len(poses), size=count)]
-
-    # -- stepping ----------------------------------------------------------------------------
-
-    def step(self, actions: np.ndarray) -> Frame:
-        """Apply actions 0-7 (``linefollow.actions``) for one frame."""
-        return self.step_wheels(self.wheels[np.asarray(actions, dtype=np.int64)])
-
     def step_wheels(self, wheels: np.ndarray) -> Frame:
         """Apply wheel speeds (N, 2) rad/s, columns (right = linear.x, left = linear.y)."""
-        wheels = np.asarray(wheels, dtype=np.float64)
-        if wheels.shape != (self.n, 2):
-            raise ValueError(f"expected wheel speeds of shape ({self.n}, 2), got {wheels.shape}")
+        wheels = self.wheel_command(wheels)
         cmd = self._commands(wheels)
         if self._pool is None:
             for i in range(self.n):

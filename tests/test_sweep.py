@@ -298,7 +298,9 @@ def test_a_full_disk_keeps_finished_trials_and_the_sweep_resumes(tmp_path):
     subprocess.run(["unshare", "-rm", "sh", "-c", FULL_DISK], env=env, timeout=900, check=True)
     err1 = (res / "err1").read_text()
     assert (res / "rc1").read_text().strip() == "2", (res / "out1").read_text() + err1
-    assert len(err1.strip().splitlines()) == 1, err1
+    # one error line; the other lines on stderr are the sweep's progress line (issue 28)
+    errors = [ln for ln in err1.strip().splitlines() if not ln.startswith("sweep [")]
+    assert len(errors) == 1 and errors[0].startswith("linefollow sweep: error:"), err1
     assert "no space left" in err1.lower() and "--resume" in err1 and "Traceback" not in err1
     full = res / "full"
     kept = [f.parent for f in full.glob("trials/*/trial.json")]

@@ -17,6 +17,10 @@ class Engine:
     track: Track
     n: int
     wheels: np.ndarray
+    dt: float                # simulated seconds per step (one camera frame)
+    steps: np.ndarray        # (N,) steps since each robot's reset
+    progress: np.ndarray     # (N,) metres along the line since each robot's reset
+    cross_track: np.ndarray  # (N,) signed distance to the line [m], left positive
 
     def random_start_poses(self, rng: np.random.Generator, count: int) -> list[Pose]:
         poses = self.track.start_poses
@@ -36,3 +40,21 @@ class Engine:
         if wheels.shape != (self.n, 2):
             raise ValueError(f"expected wheel speeds of shape ({self.n}, 2), got {wheels.shape}")
         return wheels
+
+    # -- measurements ------------------------------------------------------------------------
+
+    def where(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Copies of every robot's progress [m] and cross-track error [m], and its whole laps
+        (floor(progress / the line's length)); the core's compiled step computes the same."""
+        progress = self.progress.copy()
+        laps = np.floor(progress / self.track.line.length).astype(np.int64)
+        return progress, self.cross_track.copy(), laps
+
+    @property
+    def laps(self) -> np.ndarray:
+        """Whole laps driven since each robot's reset (progress along the line / its length)."""
+        return np.floor(self.progress / self.track.length).astype(np.int64)
+
+    @property
+    def sim_time(self) -> np.ndarray:
+        return self.steps * self.dt

@@ -284,13 +284,6 @@ class Simulator(Engine):
             truncated = np.zeros(self.n, dtype=bool)
         return Frame(image, state, self.rewards[state], lost, truncated, self._encoders())
 
-    def where(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copies of every robot's progress [m] and cross-track error [m], and its whole laps
-        (floor(progress / the line's length)); the compiled step computes the same numbers."""
-        progress = self.progress.copy()
-        laps = np.floor(progress / self.track.line.length).astype(np.int64)
-        return progress, self.cross_track.copy(), laps
-
     def _render(self, idx: np.ndarray):
         """The numpy path: camera images and line states of robots ``idx``."""
         x, y, yaw = self.x[idx], self.y[idx], self.yaw[idx]
@@ -469,14 +462,3 @@ class Simulator(Engine):
         times = self._paces[k]
         times.append(dt)
         self._pace[k] = sorted(times)[len(times) // 2]
-
-    # -- measurements ------------------------------------------------------------------------
-
-    @property
-    def laps(self) -> np.ndarray:
-        """Whole laps driven since each robot's reset (progress along the line / its length)."""
-        return np.floor(self.progress / self.track.length).astype(np.int64)
-
-    @property
-    def sim_time(self) -> np.ndarray:
-        return self.steps * self.dt

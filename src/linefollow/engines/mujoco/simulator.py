@@ -314,19 +314,6 @@ class MujocoSimulator(Engine):
 
     # -- measurements ------------------------------------------------------------------------
 
-    def where(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        progress = self.progress.copy()
-        laps = np.floor(progress / self.track.line.length).astype(np.int64)
-        return progress, self.cross_track.copy(), laps
-
-    @property
-    def laps(self) -> np.ndarray:
-        return np.floor(self.progress / self.track.length).astype(np.int64)
-
-    @property
-    def sim_time(self) -> np.ndarray:
-        return self.steps * self.dt
-
     def physics_time(self) -> np.ndarray:
         """Each robot's MuJoCo clock since its reset [s] (frames end on whole 1 ms steps)."""
         return self._ms * self._h

@@ -39,7 +39,7 @@ def braking(traj: list, dt: float) -> dict:
     """Peak deceleration, the largest lateral acceleration (speed x turn rate) and the slowest
     speed after the first second, from a drive's trajectory (t, x, y, yaw, state): what a
     friction circle limits. Frames where the line was lost (the robot is reset) are left out."""
-    rows = np.array([(x, y, yaw, state) for _, x, y, yaw, state in traj])
+    rows = np.array([row[1:5] for row in traj])   # (t, x, y, yaw, state, wheels...)
     v = np.hypot(*np.diff(rows[:, :2], axis=0).T) / dt
     turn = (np.diff(rows[:, 2]) + np.pi) % (2 * np.pi) - np.pi
     lateral = np.abs(v * turn / dt)

@@ -389,7 +389,19 @@ class Simulator(Engine):
     def __getstate__(self):
         state = dict(self.__dict__)
         state["_kernels"] = {}        # compiled entry points do not pickle; bound again on use
+        # A pickle or deep copy gives read-only arrays (the floor's texture) back writeable,
+        # and numba types those apart: every kernel would be compiled again (30 s). Their
+        # places in the kernels' arguments, to be made read-only again.
+        state["_readonly"] = [(t, name) for t, args in enumerate(self._kargs)
+                              for name, a in zip(args._fields, args)
+                              if isinstance(a, np.ndarray) and not a.flags.writeable]
         return state
+
+    def __setstate__(self, state):
+        readonly = state.pop("_readonly", ())
+        self.__dict__.update(state)
+        for t, name in readonly:
+            getattr(self._kargs[t], name).flags.writeable = False
 
     def _look_some(self, idx: np.ndarray, image: np.ndarray, state: np.ndarray) -> None:
         robots, _, eye, floor, _ = self._kargs

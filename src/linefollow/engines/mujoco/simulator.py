@@ -73,6 +73,7 @@ class MujocoSimulator(Engine):
         self.rest = self._settle()
         self.noise_rng = np.random.default_rng(self.physics.noise_seed)
         self._renderer = self._make_renderer(self.tune.texture_filter)
+        self._threads = threads
         self._pool = ThreadPoolExecutor(threads) if threads > 1 and num_robots > 1 else None
         self._view: tuple[np.ndarray, np.ndarray] | None = None
 
@@ -339,6 +340,20 @@ class MujocoSimulator(Engine):
     def step_autoreset(self, *args, **kwargs) -> Frame:
         raise ValueError("step_autoreset is the core's compiled path; the MuJoCo engine steps "
                          "with step and reset")
+
+    def __getstate__(self):
+        # The mujoco module, the GL renderer (its thread holds the context) and the thread
+        # pool do not pickle: made again on unpickling. Model and data pickle whole (MuJoCo's).
+        state = dict(self.__dict__)
+        state.update(_mj=None, _renderer=None, _pool=None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._mj = mujoco_module()
+        self._renderer = self._make_renderer(self.tune.texture_filter)
+        threads = self._threads
+        self._pool = ThreadPoolExecutor(threads) if threads > 1 and self.n > 1 else None
 
     def close(self) -> None:
         self._renderer.close()

@@ -33,10 +33,13 @@ from linefollow.config import (
 )
 from linefollow.engines import simulator
 from linefollow.engines.frame import Frame
+from linefollow.env import checks
 from linefollow.world import modes
 from linefollow.world.track import Pose, Track, load_track
 
 _INTS = (int, np.int64, np.int32)   # actions the single env's fast path takes (not bool)
+RESET_OPTIONS = ("pose",)                        # the single env's reset(options=...) keys
+VECTOR_RESET_OPTIONS = ("pose", "reset_mask")    # the vector env's
 RENDER_FPS = 14  # the camera rate of the original (one env step per camera frame)
 
 
@@ -53,6 +56,8 @@ KEYS_TO_ACTION = {("q",): 0, ("a",): 1, ("a", "w"): 2, ("w",): 3, ("d", "w"): 4,
 def _step_limit(max_steps: int | None, max_episode_steps: int | None) -> int | None:
     """The env's own limit follows Gymnasium's ``max_episode_steps`` unless given explicitly
     (then the smaller one ends the episode, as both would)."""
+    max_steps = checks.whole("max_steps", max_steps, 1, none_ok=True)
+    max_episode_steps = checks.whole("max_episode_steps", max_episode_steps, 1, none_ok=True)
     if max_episode_steps is None:
         return max_steps
     if max_steps is None or isinstance(max_steps, _DefaultSteps):
@@ -61,24 +66,20 @@ def _step_limit(max_steps: int | None, max_episode_steps: int | None) -> int | N
 
 
 def _as_track(track: str | Track, scale: float | None) -> Track:
-    return track if isinstance(track, Track) else load_track(str(track), scale)
+    track = checks.track(track)
+    if scale is not None:
+        scale = checks.finite("scale", scale, positive=True)
+    return track if isinstance(track, Track) else load_track(track, scale)
 
 
 def _with_modes(sim_cfg: SimConfig | None, actions: str | None, reward: str | None) -> SimConfig:
     """``sim_cfg`` with the action and reward modes given to the env (None: keep its own)."""
-    cfg = sim_cfg or SimConfig()
+    cfg = checks.instance("sim_cfg", sim_cfg, SimConfig) or SimConfig()
     if actions is not None:
         cfg = config.replace(cfg, actions=config.replace(cfg.actions, actions=actions))
     if reward is not None:
         cfg = config.replace(cfg, reward=config.replace(cfg.reward, reward=reward))
     return cfg
-
-
-def _as_pose(p: Any) -> Pose:
-    if isinstance(p, Pose):
-        return p
-    x, y, yaw = (float(v) for v in p)
-    return Pose(x, y, yaw, "given")
 
 
 class _Fleet:
@@ -89,18 +90,17 @@ class _Fleet:
                  random_start: bool, start_lateral: float, start_yaw: float,
                  sim_cfg: SimConfig | None, scale: float | None, backend: str | None,
                  trails: bool, engine: str = "core", mujoco: MujocoConfig | None = None):
-        if max_steps is not None and max_steps < 1:
-            raise ValueError("max_steps must be at least 1 (or None for no limit)")
-        if start_lateral < 0 or start_yaw < 0:
-            raise ValueError("start_lateral and start_yaw are non-negative ranges")
+        max_steps = checks.whole("max_steps", max_steps, 1, none_ok=True)
+        k = checks.whole("k", k, 1)
+        self.random_start = checks.flag("random_start", random_start)
+        self.start_lateral = checks.finite("start_lateral", start_lateral)
+        self.start_yaw = checks.finite("start_yaw", start_yaw)
+        checks.instance("mujoco", mujoco, MujocoConfig)
         self.track = _as_track(track, scale)
         self.engine = engine
         self.sim = simulator(self.track, n, sim_cfg, max_steps=max_steps, engine=engine,
                              backend=backend, mujoco=mujoco)
         self.n = n
-        self.random_start = bool(random_start)
-        self.start_lateral = float(start_lateral)
-        self.start_yaw = float(start_yaw)
         self.length = self.track.length
         h, w = self.sim.camera.shape
         self.width = w
@@ -118,9 +118,10 @@ class _Fleet:
 
     # -- poses -------------------------------------------------------------------------------
 
-    def start_pose(self, rng: np.random.Generator, options: dict | None) -> Pose:
-        if options and options.get("pose") is not None:
-            return _as_pose(options["pose"])
+    def start_pose(self, rng: np.random.Generator, pose: Pose | None) -> Pose:
+        """``pose`` (a reset's option, checked) or a start drawn from ``rng``."""
+        if pose is not None:
+            return pose
         poses = self.track.start_poses
         p = poses[int(rng.integers(len(poses)))] if self.random_start else poses[0]
         if self.start_lateral > 0 or self.start_yaw > 0:
@@ -308,6 +309,8 @@ class LineFollowEnv(gym.Env):
     * Termination: the line is lost (no line pixel in the camera row).
     * Truncation: ``max_steps`` steps (default 3500, about three laps at 15 rad/s).
 
+    A step after the end (without ``reset``) warns once, as CartPole's does, and steps on.
+
     ``info`` (every step and reset): ``progress`` (metres along the line since the reset),
     ``laps`` (whole laps driven), ``cross_track`` (signed distance to the line, m, left positive).
     """ + _ARGS_DOC
@@ -332,6 +335,7 @@ class LineFollowEnv(gym.Env):
         self.observation_space = self._fleet.space
         self.action_space = self._fleet.act.space
         self._frame: Frame | None = None
+        self._ended = self._warned = False   # the episode ended; the warning of that given
         self._window = None
         self._clock = None
         self._fast = self._fast_step()
@@ -352,9 +356,11 @@ class LineFollowEnv(gym.Env):
         return dict(KEYS_TO_ACTION)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        pose = checks.pose(checks.reset_options(options, RESET_OPTIONS).get("pose"))
         super().reset(seed=seed)
-        pose = self._fleet.start_pose(self.np_random, options)
+        pose = self._fleet.start_pose(self.np_random, pose)
         self._frame = self._fleet.reset([0], [pose])
+        self._ended = self._warned = False
         if self.render_mode == "human":
             self.render()
         return self._fleet.obs.single(0), self._fleet.info(0)
@@ -362,20 +368,44 @@ class LineFollowEnv(gym.Env):
     def step(self, action):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before step()")
+        if self._ended:
+            self._warn_ended()
         if (self._fast is not None and type(action) in _INTS and 0 <= action < self._size):
             st, r, lost, trunc, p, c = self._fast(action)
+            self._ended = lost or trunc
             return st, r, lost, trunc, step_info(p, c, self._fleet.length)
+        a = checks.action_array(action, self.action_space.shape, f"action must be in {self.action_space}")
         try:
-            a = self._fleet.act.check(action)
+            a = self._fleet.act.check(a)
         except ValueError:
             raise ValueError(f"action must be in {self.action_space}, not {action!r}") from None
         frame, reward = self._fleet.step(a)
         self._frame = frame
+        self._ended = bool(frame.lost[0] or frame.truncated[0])
         info = self._fleet.info(0)
         if self.render_mode == "human":
             self.render()
         return (self._fleet.obs.single(0), float(reward[0]), bool(frame.lost[0]),
                 bool(frame.truncated[0]), info)
+
+    def _warn_ended(self) -> None:
+        """Stepping on after an episode's end is undefined in Gymnasium: say so once (as
+        CartPole does), then step on (the robot keeps driving; a truncated one stays so)."""
+        if not self._warned:
+            gym.logger.warn("step() called after this episode ended (terminated or truncated); "
+                            "call reset() first: what follows is outside the episode")
+            self._warned = True
+
+    def __getstate__(self):
+        # the fast path is a closure over the simulator's arrays and the window is pygame's:
+        # neither pickles; both are made again (a copy steps its own simulator)
+        state = dict(self.__dict__)
+        state.update(_fast=None, _window=None, _clock=None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._fast = self._fast_step()
 
     def render(self):
         if self.render_mode is None:
@@ -407,8 +437,9 @@ class LineFollowVectorEnv(VectorEnv):
 
     Spaces, rewards, start states and episode ends are those of ``LineFollowEnv`` for every
     sub-env; results equal ``SyncVectorEnv`` of N ``LineFollowEnv`` with the same seeds
-    (``reset(seed=s)`` seeds sub-env i with s + i). Autoreset mode NEXT_STEP: the step after a
-    sub-env ended resets it (its action is ignored; reward 0, not terminated or truncated).
+    (``reset(seed=s)`` seeds sub-env i with s + i). Autoreset mode NEXT_STEP (default): the step
+    after a sub-env ended resets it (its action is ignored; reward 0, not terminated or
+    truncated); DISABLED: that step raises ``ResetNeeded`` instead.
     ``reset(options={"reset_mask": mask})`` resets only the masked sub-envs. ``info`` holds
     arrays ``progress``, ``laps``, ``cross_track`` with their ``_key`` masks. With the steering
     actions, no rendering and the numba backend, a step and its autoreset are one compiled call
@@ -416,6 +447,8 @@ class LineFollowVectorEnv(VectorEnv):
 
     Args:
         num_envs: number of robots (sub-envs).
+        autoreset_mode: ``AutoresetMode.NEXT_STEP`` (default) or ``DISABLED`` (its value in
+            ``metadata["autoreset_mode"]``).
     """ + _ARGS_DOC.split("Args:\n", 1)[1]
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": RENDER_FPS,
@@ -428,11 +461,13 @@ class LineFollowVectorEnv(VectorEnv):
                  backend: str | None = None, render_mode: str | None = None,
                  max_episode_steps: int | None = None, actions: str | None = None,
                  reward: str | None = None, engine: str = "core",
-                 mujoco: MujocoConfig | None = None):
-        if num_envs < 1:
-            raise ValueError("num_envs must be at least 1")
+                 mujoco: MujocoConfig | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP):
+        num_envs = checks.whole("num_envs", num_envs, 1)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
+        self.metadata = {**self.metadata, "autoreset_mode": _autoreset_mode(autoreset_mode)}
+        self.autoreset_mode = self.metadata["autoreset_mode"]
         max_steps = _step_limit(max_steps, max_episode_steps)   # make_vec passes the spec's
         self.num_envs = num_envs
         self.render_mode = render_mode
@@ -449,6 +484,9 @@ class LineFollowVectorEnv(VectorEnv):
         self._autoreset = np.zeros(num_envs, dtype=bool)
         self._frame: Frame | None = None
         self._fused = self._fleet.fused_autoreset   # step and autoreset in one compiled call
+        act = self._fleet.act
+        self._actions_are = ("actions must be " + (f"{num_envs} whole number(s) 0-{act.size - 1}"
+                             if act.discrete else f"{num_envs} pair(s) of wheel speeds"))
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._rngs[i] is None:
@@ -457,17 +495,10 @@ class LineFollowVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         n = self.num_envs
-        if seed is None:
-            seeds: list[int | None] = [None] * n
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(n)]
-            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
-        else:
-            seeds = list(seed)
-        if len(seeds) != n:
-            raise ValueError(f"{len(seeds)} seeds for {n} sub-envs")
-        options = dict(options) if options else {}
-        mask = options.pop("reset_mask", None)
+        seeds = _seeds(seed, n)
+        options = checks.reset_options(options, VECTOR_RESET_OPTIONS)
+        pose = checks.pose(options.get("pose"))
+        mask = options.get("reset_mask")
         if mask is None:
             mask = np.ones(n, dtype=bool)
         else:
@@ -475,11 +506,13 @@ class LineFollowVectorEnv(VectorEnv):
             if mask.shape != (n,) or mask.dtype != np.bool_ or not mask.any():
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) "
                                  "with at least one True")
+        if isinstance(seed, (int, np.integer)):
+            self._np_random, self._np_random_seed = seeding.np_random(int(seed))
         idx = [int(i) for i in np.flatnonzero(mask)]
         for i in idx:
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
-        poses = [self._fleet.start_pose(self._rng(i), options) for i in idx]
+        poses = [self._fleet.start_pose(self._rng(i), pose) for i in idx]
         self._frame = self._fleet.reset(idx, poses)
         self._autoreset[mask] = False
         return self._fleet.observations(), self._fleet.infos(self._frame, mask)
@@ -491,8 +524,13 @@ class LineFollowVectorEnv(VectorEnv):
         # poses are drawn before it, so with them the range is checked here first.
         fleet = self._fleet
         fused = self._fused
+        actions = checks.action_array(actions, self.action_space.shape, self._actions_are)
         actions = fleet.act.check(actions, ranged=not (fused and fleet.fixed_start))
         again = self._autoreset      # these robots stand still and are reset below
+        if again.any() and self.autoreset_mode is AutoresetMode.DISABLED:
+            raise gym.error.ResetNeeded(
+                f"sub-env(s) {np.flatnonzero(again).tolist()} ended: with autoreset_mode "
+                "DISABLED reset them (reset(options={'reset_mask': mask})) before step()")
         if fused:                    # the same numbers in one compiled call
             poses = None if fleet.fixed_start else self._starts(np.flatnonzero(again))
             frame, reward = fleet.step_autoreset(actions, again, poses)
@@ -538,6 +576,32 @@ class LineFollowVectorEnv(VectorEnv):
         if self._frame is None:
             raise gym.error.ResetNeeded("call reset() before render()")
         return tuple(self._fleet.draw(i, self._frame) for i in range(self.num_envs))
+
+
+def _autoreset_mode(mode: str | AutoresetMode) -> AutoresetMode:
+    """NEXT_STEP (Gymnasium's default) or DISABLED; SAME_STEP is ``sb3.make_vec``'s."""
+    try:
+        mode = AutoresetMode(mode)
+    except ValueError:
+        mode = None
+    if mode not in (AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED):
+        raise ValueError("autoreset_mode must be AutoresetMode.NEXT_STEP or DISABLED "
+                         "(SB3's same-step autoreset: linefollow.learners.sb3.make_vec)")
+    return mode
+
+
+def _seeds(seed: Any, n: int) -> list[int | None]:
+    """The vector env's ``reset(seed=...)``: None, an int (sub-env i gets seed + i) or n seeds."""
+    if seed is None:
+        return [None] * n
+    if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+        return [int(seed) + i for i in range(n)]
+    if isinstance(seed, (str, bytes)) or not hasattr(seed, "__len__"):
+        raise TypeError(f"seed must be None, an int or a list of {n} ints, not {seed!r}")
+    seeds = list(seed)
+    if len(seeds) != n:
+        raise ValueError(f"{len(seeds)} seeds for {n} sub-envs")
+    return [None if s is None else checks.whole("a sub-env's seed", s, 0) for s in seeds]
 
 
 def step_info(progress: float, cross_track: float, length: float) -> dict[str, Any]:

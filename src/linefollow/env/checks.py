@@ -116,10 +116,13 @@ def action_array(action: Any, shape: tuple[int, ...], what: str) -> np.ndarray:
     """``action`` as an array of real numbers of ``shape`` (the action modes check the rest):
     a TypeError for complex numbers or text, a ValueError for another shape. ``what`` says
     what the action must be ("action must be in Discrete(7)")."""
-    try:
-        a = np.asarray(action)
-    except ValueError:      # a ragged list
-        raise ValueError(f"{what}, not {_short(action)}") from None
+    if type(action) is np.ndarray:      # the batched envs' every step: no conversion
+        a = action
+    else:
+        try:
+            a = np.asarray(action)
+        except ValueError:      # a ragged list
+            raise ValueError(f"{what}, not {_short(action)}") from None
     if a.dtype.kind not in _ACTION_KINDS:
         raise TypeError(f"{what}: real numbers, not {a.dtype} ({_short(action)})")
     if a.shape != shape:

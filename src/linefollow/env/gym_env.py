@@ -468,6 +468,7 @@ class LineFollowVectorEnv(VectorEnv):
             raise ValueError(f"render_mode must be one of {self.metadata['render_modes']} or None")
         self.metadata = {**self.metadata, "autoreset_mode": _autoreset_mode(autoreset_mode)}
         self.autoreset_mode = self.metadata["autoreset_mode"]
+        self._no_autoreset = self.autoreset_mode is AutoresetMode.DISABLED
         max_steps = _step_limit(max_steps, max_episode_steps)   # make_vec passes the spec's
         self.num_envs = num_envs
         self.render_mode = render_mode
@@ -527,7 +528,7 @@ class LineFollowVectorEnv(VectorEnv):
         actions = checks.action_array(actions, self.action_space.shape, self._actions_are)
         actions = fleet.act.check(actions, ranged=not (fused and fleet.fixed_start))
         again = self._autoreset      # these robots stand still and are reset below
-        if again.any() and self.autoreset_mode is AutoresetMode.DISABLED:
+        if self._no_autoreset and again.any():
             raise gym.error.ResetNeeded(
                 f"sub-env(s) {np.flatnonzero(again).tolist()} ended: with autoreset_mode "
                 "DISABLED reset them (reset(options={'reset_mask': mask})) before step()")

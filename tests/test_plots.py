@@ -101,3 +101,41 @@ def test_a_run_with_a_wall_curve_gets_a_wall_time_axis(run, figures, tmp_path):
     # the top axis maps steps to seconds through the curve: half the steps took 1 s of 4
     to_s = wall._functions[0]
     assert to_s(np.array([last // 2, last])).tolist() == [1.0, 4.0]
+
+
+def _bad_episodes_without_a_column(run, folder):
+    text = (run / "episodes.csv").read_text().splitlines()
+    header = text[0].split(",")
+    keep = [i for i, name in enumerate(header) if name != "ret"]
+    (folder / "episodes.csv").write_text(
+        "\n".join(",".join(line.split(",")[i] for i in keep) for line in text) + "\n")
+    return "episodes.csv: no column 'ret'"
+
+
+def _bad_episodes_not_utf8(run, folder):
+    (folder / "episodes.csv").write_bytes((run / "episodes.csv").read_bytes()[:200] + b"\xff\xfe\n")
+    return "episodes.csv: not a CSV file of linefollow's (not UTF-8 text)"
+
+
+def _bad_trajectory_of_text(run, folder):
+    lines = (run / "trajectory.csv").read_text().splitlines()
+    lines[5] = "abc," + lines[5].split(",", 1)[1]
+    (folder / "trajectory.csv").write_text("\n".join(lines) + "\n")
+    return "trajectory.csv: column 't' holds text ('abc'), not numbers"
+
+
+@pytest.mark.parametrize("spoil", [_bad_episodes_without_a_column, _bad_episodes_not_utf8,
+                                   _bad_trajectory_of_text])
+def test_a_spoilt_csv_is_one_error_line(run, tmp_path, capsys, spoil):
+    """Issue 27: three files that raised a traceback each (KeyError, UnicodeDecodeError,
+    ValueError) give one line naming the file and what is wrong in it."""
+    folder = tmp_path / "spoilt"
+    folder.mkdir()
+    if spoil is _bad_trajectory_of_text:
+        for name in ("drive_config.json", "drive.json"):
+            (folder / name).write_bytes((run / name).read_bytes())
+    expected = spoil(run, folder)
+    assert main(["plot", str(folder)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    others = [line for line in err if not line.startswith(f"plot {folder} ")]   # no progress
+    assert len(others) == 1 and others[0].startswith(f"linefollow plot: error: {folder / expected}")

@@ -144,7 +144,7 @@ def test_calibrate_says_so_when_no_candidate_learns(monkeypatch, capsys):
     from linefollow.cli import app as cli
     from linefollow.tools import calibrate
 
-    monkeypatch.setattr(calibrate, "qlearning_ok", lambda cfg, seeds: [(0, 0, 1)])
+    monkeypatch.setattr(calibrate, "qlearning_ok", lambda cfg, seeds, on_seed=None: [(0, 0, 1)])
     rc = cli.main(["calibrate", "--grid-latency", "0", "--grid-wheel-slip", "0.075",
                    "--grid-lateral-friction", "0.08,0.09", "--qlearning-seeds", "1"])
     out = capsys.readouterr().out

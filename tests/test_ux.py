@@ -319,3 +319,90 @@ def test_the_video_overlay_says_speed_wheels_and_lap_times(race_city):
     assert lines[0].startswith("speed ") and "rad/s" in lines[1]
     assert moves[-1].lap_times == pytest.approx(rep.lap_times_s, abs=1e-6)
     assert f"last lap {rep.lap_times_s[0]:.2f} s" in lines[-1]
+
+
+# -- progress lines of calibrate, limit, replay and plot (the commands silent until now) ------
+
+
+def _progress_lines(err: str, label: str) -> list[str]:
+    """stderr's progress lines (output not a terminal: one line each) that start with ``label``."""
+    return [line for line in err.splitlines() if line.startswith(label)]
+
+
+def test_calibrate_shows_the_fit_and_each_q_learning_check(capsys):
+    assert main(["calibrate", "--grid-latency", "0", "--grid-wheel-slip", "0.07,0.075",
+                 "--grid-lateral-friction", "0.08", "--qlearning-seeds", "1", "--json"]) == 0
+    out = capsys.readouterr()
+    json.loads(out.out)                                   # stdout stays the JSON
+    fit = _progress_lines(out.err, "calibrate: lap-time fit")
+    assert "2/2" in fit[-1] and "objective" in fit[-1] and fit[-1].endswith("done")
+    check = _progress_lines(out.err, "calibrate: Q-learning check of candidate 1")
+    assert "seed 0" in check[0] and check[-1].endswith("done")
+
+
+def test_calibrate_mujoco_shows_each_stage(monkeypatch, capsys):
+    """The stages' lines, with the hand controller's drives stubbed (each takes seconds in
+    MuJoCo): the original's values, every candidate, the core's fit."""
+    from linefollow.driving.hand import RECORDED
+    from linefollow.tools import calibrate
+
+    sets = [calibrate.SetResult((1.0,), rec, rec, rec is None) for _, rec in RECORDED]
+    monkeypatch.setattr(calibrate, "hand_sets", lambda *a, **k: sets)
+    assert main(["calibrate", "--engine", "mujoco", "--mujoco-grid-friction", "0.09,0.1",
+                 "--mujoco-grid-wheel-damping", "0.08"]) == 0
+    out = capsys.readouterr()
+    lines = _progress_lines(out.err, "calibrate --engine mujoco")
+    said = " ".join(lines)
+    assert "the original's contact values" in said and "candidate 2/2" in said
+    assert "the core's calibrated fit" in said and lines[-1].endswith("done")
+    assert "candidate 2/2 {" in out.out and not _progress_lines(out.out, "calibrate --engine")
+
+
+@pytest.mark.parametrize("extra, stages", [([], ["the speed profile"]),
+                                           (["--camera", "--friction-circle"],
+                                            ["the speed profile", "the camera-only limit"])])
+def test_limit_shows_its_stages(extra, stages, capsys):
+    assert main(["limit", "--json", *extra]) == 0
+    out = capsys.readouterr()
+    json.loads(out.out)
+    lines = _progress_lines(out.err, "limit race_city")
+    assert all(any(s in line for line in lines) for s in stages) and lines[-1].endswith("done")
+
+
+def test_limit_out_shows_the_chart_stage(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    assert main(["limit", "--out", str(tmp_path / "lim")]) == 0
+    lines = _progress_lines(capsys.readouterr().err, "limit race_city")
+    assert any("limit.json, limit.png" in line for line in lines)
+
+
+def test_replay_shows_reading_and_perception(tmp_path, capsys):
+    pytest.importorskip("rosbags")
+    from linefollow.ros.latency import synthetic_images
+
+    from .test_replay import _bag_with_gaps
+
+    bag = tmp_path / "gaps.bag"
+    _bag_with_gaps(bag, synthetic_images() * 2)       # 16 frames, 11 commands
+    assert main(["replay", str(bag), "--policy", "hand", "--json"]) == 0
+    out = capsys.readouterr()
+    assert len([json.loads(line) for line in out.out.splitlines()]) == 16   # stdout: frames only
+    read = _progress_lines(out.err, "replay: reading gaps.bag")
+    assert "27/27 | messages" in read[-1] and read[-1].endswith("done")
+    frames = _progress_lines(out.err, "replay gaps.bag: perception and policy")
+    assert "0/16 | frames" in frames[0] and "16/16 | frames" in frames[-1] \
+        and frames[-1].endswith("done")
+
+
+def test_plot_shows_each_figure(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    rows = ["episode,step,steps,ret,laps,epsilon"] + [
+        f"{i},{10 * (i + 1)},10,{-5.0 * i},0,{1 - i / 20}" for i in range(20)]
+    (tmp_path / "episodes.csv").write_text("\n".join(rows) + "\n")
+    assert main(["plot", str(tmp_path)]) == 0
+    out = capsys.readouterr()
+    assert out.out.splitlines() == [f"wrote {tmp_path / 'learning_curve.png'}"]
+    lines = _progress_lines(out.err, f"plot {tmp_path}")
+    said = " ".join(lines)
+    assert all(s in said for s in ("learning curve", "Q-table", "trajectory"))
+    assert "3/3" in lines[-1] and lines[-1].endswith("done")

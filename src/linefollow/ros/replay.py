@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import json
 import sys
+import time
 from pathlib import Path
 
 from linefollow.argtypes import float_in, int_in
@@ -110,8 +111,10 @@ def pair_commands(frame_t: list[float], cmd_t: list[float], period: float) -> li
     return out
 
 
-def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = None):
-    """Yield (time [s], kind, message) for the camera topic ("image") and the commands ("cmd")."""
+def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = None,
+                on_count=None):
+    """Yield (time [s], kind, message) for the camera topic ("image") and the commands ("cmd");
+    ``on_count(n)`` first, with how many such messages the bag holds."""
     try:
         from rosbags.highlevel import AnyReader
     except ImportError as exc:
@@ -138,6 +141,8 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = Non
             cmd_topic = ns + "/cmd_vel"
         cmds = [c for c in reader.connections
                 if c.topic == cmd_topic and c.msgtype == "geometry_msgs/msg/Twist"]
+        if on_count is not None:
+            on_count(sum(c.msgcount for c in cam + cmds))
         for conn, t_ns, raw in reader.messages(connections=cam + cmds):
             kind = "image" if conn in cam else "cmd"
             yield t_ns * 1e-9, kind, reader.deserialize(raw, conn.msgtype)
@@ -145,16 +150,18 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = Non
         reader.close()
 
 
-def _emit(rec, as_json: bool) -> None:
+def _emit(rec, as_json: bool, bar) -> None:
+    """One frame's line on stdout, through the progress line ``bar`` (a terminal's is drawn
+    again below it)."""
     if as_json:
-        print(json.dumps(rec))
+        bar.say(json.dumps(rec))
         return
     line = f"{rec['frame']:6d} {rec['t']:9.3f} s  state {rec['state']} {rec['state_name']:<14}"
     if "action" in rec:
         line += f"  -> {rec['action_name']:<14} ({rec['wheels'][0]:.2f}, {rec['wheels'][1]:.2f})"
     if "recorded_cmd" in rec:
         line += f"  recorded ({rec['recorded_cmd'][0]:.2f}, {rec['recorded_cmd'][1]:.2f})"
-    print(line)
+    bar.say(line)
 
 
 def _frame_period(times: list[float]) -> float:
@@ -168,43 +175,76 @@ def _frame_period(times: list[float]) -> float:
     return float(np.median(np.diff(times)))
 
 
+def _read(args) -> tuple[list, list]:
+    """The bag's camera frames [(t, Image)] (the first ``--limit``) and commands [(t, [x, y,
+    z])], with a progress line: a long bag takes seconds to read."""
+    from linefollow.common.progress import Progress
+
+    frames, cmds = [], []
+    bar = Progress(0, f"replay: reading {args.bag.name}", text="opening the bag")
+    try:
+        def count(n: int) -> None:
+            # the size is known once the bag is open: the time left counts from here
+            bar.unknown, bar.total, bar.t0 = False, max(n, 1), time.perf_counter()
+
+        for t, kind, msg in read_frames(args.bag, args.topic, args.cmd_topic, on_count=count):
+            if kind == "cmd":
+                cmds.append((t, [msg.linear.x, msg.linear.y, msg.angular.z]))
+            elif args.limit and len(frames) >= args.limit:
+                break       # the commands up to the next frame are read: the last one's too
+            else:
+                frames.append((t, msg))
+            bar.update(len(frames) + len(cmds), "messages")
+    finally:
+        bar.close()
+    return frames, cmds
+
+
 def run(args) -> int:
+    from linefollow.common.progress import Progress
     from linefollow.ros.convert import MalformedImage, image_row, row_state
     from linefollow.world.actions import ACTION_NAMES
     from linefollow.world.perception import STATE_NAMES
 
     act = _policy(args)
-    frames, cmds = [], []
-    for t, kind, msg in read_frames(args.bag, args.topic, args.cmd_topic):
-        if kind == "cmd":
-            cmds.append((t, [msg.linear.x, msg.linear.y, msg.angular.z]))
-        elif args.limit and len(frames) >= args.limit:
-            break           # the commands up to the next frame are read: the last one's too
-        else:
-            frames.append((t, msg))
+    frames, cmds = _read(args)
     period = _frame_period([t for t, _ in frames])
     pairs = pair_commands([t for t, _ in frames], [t for t, _ in cmds], period)
     counts = [0] * len(STATE_NAMES)
     bad = 0
     t0 = frames[0][0] if frames else 0.0
-    for n, ((t, msg), j) in enumerate(zip(frames, pairs)):
-        try:
-            row = image_row(msg)
-        except MalformedImage as exc:
-            bad += 1
-            print(f"frame {n}: skipped ({exc})", file=sys.stderr)
-            continue
-        state = row_state(row)
-        counts[state] += 1
-        rec = {"frame": n, "t": round(t - t0, 4), "state": state, "state_name": STATE_NAMES[state],
-               "width": int(msg.width), "height": int(msg.height), "encoding": msg.encoding}
-        if act is not None:
-            a, w = act(state, row)
-            rec.update(action=a, action_name=ACTION_NAMES[a] if a >= 0 else args.policy or "dqn",
-                       wheels=[round(float(w[0]), 4), round(float(w[1]), 4)])
-        if j is not None:
-            rec["recorded_cmd"] = cmds[j][1]
-        _emit(rec, args.json)
+    bar = Progress(len(frames), f"replay {args.bag.name}: perception and policy")
+    try:
+        for n, ((t, msg), j) in enumerate(zip(frames, pairs)):
+            bar.update(n, "frames")
+            try:
+                row = image_row(msg)
+            except MalformedImage as exc:
+                bad += 1
+                bar.say(f"frame {n}: skipped ({exc})", sys.stderr)
+                continue
+            state = row_state(row)
+            counts[state] += 1
+            rec = {"frame": n, "t": round(t - t0, 4), "state": state,
+                   "state_name": STATE_NAMES[state], "width": int(msg.width),
+                   "height": int(msg.height), "encoding": msg.encoding}
+            if act is not None:
+                a, w = act(state, row)
+                rec.update(action=a, action_name=ACTION_NAMES[a] if a >= 0 else args.policy or "dqn",
+                           wheels=[round(float(w[0]), 4), round(float(w[1]), 4)])
+            if j is not None:
+                rec["recorded_cmd"] = cmds[j][1]
+            _emit(rec, args.json, bar)
+        bar.update(len(frames), "frames")
+    finally:
+        bar.close()
+    _summary(frames, cmds, pairs, counts, bad, period)
+    return 1 if not frames else 0
+
+
+def _summary(frames, cmds, pairs, counts, bad: int, period: float) -> None:
+    from linefollow.world.perception import STATE_NAMES
+
     summary = ", ".join(f"{STATE_NAMES[s]} {c}" for s, c in enumerate(counts) if c)
     print(f"{len(frames)} frames ({bad} malformed): {summary or 'none'}", file=sys.stderr)
     if cmds:
@@ -213,4 +253,3 @@ def run(args) -> int:
         print(f"{unpaired} of {len(frames)} frames had no command within one frame period "
               f"({period * 1000:.1f} ms); {len(cmds) - used} of {len(cmds)} commands unpaired",
               file=sys.stderr)
-    return 1 if not frames else 0

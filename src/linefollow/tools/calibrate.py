@@ -157,8 +157,9 @@ def fit(base: SimConfig, grid: dict[str, list[float]], on_candidate=None):
     return best, evaluated
 
 
-def qlearning_ok(sim_cfg: SimConfig, seeds: int) -> list[tuple[int, int, int]]:
-    """(seed, laps, line losses) of 3-lap drives after the documented Q-learning on race_city."""
+def qlearning_ok(sim_cfg: SimConfig, seeds: int, on_seed=None) -> list[tuple[int, int, int]]:
+    """(seed, laps, line losses) of 3-lap drives after the documented Q-learning on race_city;
+    ``on_seed(seed)`` before each seed's learning."""
     from linefollow.driving.drive import drive
     from linefollow.learners.qlearning import train_qlearning
     from linefollow.policies import QTablePolicy
@@ -167,6 +168,8 @@ def qlearning_ok(sim_cfg: SimConfig, seeds: int) -> list[tuple[int, int, int]]:
     tr = race_city()
     out = []
     for s in range(seeds):
+        if on_seed is not None:
+            on_seed(s)
         table = train_qlearning(tr, sim_cfg=sim_cfg, seed=s).table
         rep = drive(tr, QTablePolicy(table, sim_cfg), laps=3, sim_cfg=sim_cfg)
         out.append((s, rep.laps_completed, rep.line_lost))
@@ -232,8 +235,16 @@ def run(args) -> int:
         raise LinefollowError(f"bad grid: {exc}") from None
     if args.qlearning_seeds < 0:
         raise LinefollowError("--qlearning-seeds must be 0 or more")
+    from linefollow.common.progress import Progress
+
     t0 = time.perf_counter()
-    _, evaluated = fit(base, grid)
+    bar = Progress(math.prod(len(v) for v in grid.values()), "calibrate: lap-time fit",
+                   text="the hand controller's laps")
+    try:
+        _, evaluated = fit(base, grid, on_candidate=lambda k, obj, _: bar.update(
+            k, f"candidate {k}: objective {obj:.3f}"))
+    finally:
+        bar.close()
     obj, values, checks, passed = _first_that_learns(sorted(evaluated, key=lambda e: e[0]), base,
                                                      args.qlearning_seeds, not args.json)
     phys = dataclasses.replace(base.physics, **values)
@@ -261,19 +272,29 @@ def _learns(q: list, seeds: int) -> bool:
 def _first_that_learns(ranked, base: SimConfig, seeds: int, verbose: bool):
     """The best candidate whose Q-learning drives 3 laps for every seed: (objective, values,
     checks, True); when none does, the best by lap times alone with False."""
+    from linefollow.common.progress import Progress
+
     checks = []
-    for obj, values in ranked:
+    for k, (obj, values) in enumerate(ranked, 1):
         if seeds <= 0:
             return obj, values, checks, True
         if obj >= WRONG_OUTCOME_PENALTY:
             break
         cand = dataclasses.replace(base, physics=dataclasses.replace(base.physics, **values))
-        q = qlearning_ok(cand, seeds)
+        # one line per candidate checked: its seeds' learning and drives take seconds each
+        bar = Progress(seeds, f"calibrate: Q-learning check of candidate {k} by objective "
+                              f"({obj:.3f})")
+        try:
+            q = qlearning_ok(cand, seeds, on_seed=lambda s, bar=bar: bar.update(
+                s, f"seed {s}: the documented Q-learning, then 3 laps"))
+            bar.update(len(q), "done")
+        finally:
+            bar.close()
         checks.append((values, q))
         if verbose:
             verdict = "ok" if _learns(q, seeds) else \
                 f"seed {q[-1][0]}: {q[-1][1]} laps, lost {q[-1][2]}x"
-            print(f"candidate {values} (objective {obj:.3f}): Q-learning {verdict}")
+            print(f"candidate {values} (objective {obj:.3f}): Q-learning {verdict}", flush=True)
         if _learns(q, seeds):
             return obj, values, checks, True
     obj, values = ranked[0]

@@ -93,21 +93,8 @@ def run(args) -> int:
     t0 = time.perf_counter()
     base_phys = config_from_options(args, PhysicsConfig, "", PhysicsConfig())
     cands = _candidates(args, mujoco_config_from_options(args), base_phys)
-    verbose = not args.json
-    original = calibrate.hand_sets(SimConfig(physics=base_phys), engine="mujoco",
-                                   mujoco=MujocoConfig.original())
-    if verbose:
-        print(f"MuJoCo with the original's contact values (objective "
-              f"{calibrate.objective(original):.3f}):")
-        print(calibrate.table(original), flush=True)
-    evaluated = []
-    for k, c in enumerate(cands, 1):
-        obj, res = _evaluate(c)
-        evaluated.append((obj, k - 1, res))
-        if verbose:
-            print(f"candidate {k}/{len(cands)} {c.values(GRID)}: objective {obj:.3f}", flush=True)
+    original, evaluated, core = _drive_all(base_phys, cands, not args.json)
     obj, best, res = min(evaluated, key=lambda e: (e[0], e[1]))
-    core = calibrate.hand_sets(SimConfig())
     info = {"engine": "mujoco", "fitted": cands[best].values(GRID), "objective": round(obj, 4),
             "candidates": len(cands), "wall_time_s": round(time.perf_counter() - t0, 2),
             "command": _command(args)}
@@ -119,6 +106,36 @@ def run(args) -> int:
     else:
         _print_fit(info, original, res, core)
     return 0 if obj < calibrate.WRONG_OUTCOME_PENALTY else 1
+
+
+def _drive_all(base_phys: PhysicsConfig, cands: list[Candidate], verbose: bool):
+    """The hand controller's sets with the original's values, with each candidate and in the
+    core: (original, [(objective, index, results)], core), with a progress line of the stages
+    (each takes seconds in MuJoCo) and, when ``verbose``, each result on stdout."""
+    from linefollow.common.progress import Progress
+
+    bar = Progress(len(cands) + 2, "calibrate --engine mujoco")
+    try:
+        bar.update(0, "the original's contact values")
+        original = calibrate.hand_sets(SimConfig(physics=base_phys), engine="mujoco",
+                                       mujoco=MujocoConfig.original())
+        if verbose:
+            bar.say(f"MuJoCo with the original's contact values (objective "
+                    f"{calibrate.objective(original):.3f}):")
+            bar.say(calibrate.table(original))
+        evaluated = []
+        for k, c in enumerate(cands, 1):
+            bar.update(k, f"candidate {k}/{len(cands)}")
+            obj, res = _evaluate(c)
+            evaluated.append((obj, k - 1, res))
+            if verbose:
+                bar.say(f"candidate {k}/{len(cands)} {c.values(GRID)}: objective {obj:.3f}")
+        bar.update(len(cands) + 1, "the core's calibrated fit, for comparison")
+        core = calibrate.hand_sets(SimConfig())
+        bar.update(len(cands) + 2, "done")
+    finally:
+        bar.close()
+    return original, evaluated, core
 
 
 def _command(args) -> str:

@@ -28,9 +28,12 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     """Column name -> values; {} when the file is missing or has no complete row."""
     if not path.is_file():
         return {}
-    with open(path, newline="") as fh:
-        # a row cut short (a run still writing, or killed while writing) is left out
-        rows = [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            # a row cut short (a run still writing, or killed while writing) is left out
+            rows = [r for r in csv.DictReader(fh) if None not in r.values() and None not in r]
+    except UnicodeDecodeError:
+        raise LinefollowError(f"{path}: not a CSV file of linefollow's (not UTF-8 text)") from None
     if not rows:
         return {}
     out = {}
@@ -40,6 +43,24 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
         except ValueError:
             out[k] = np.array([r[k] for r in rows])
     return out
+
+
+def _numbers(table: dict[str, np.ndarray], path: Path, names) -> None:
+    """Raise one line unless every column of ``names`` is in ``table`` and holds numbers."""
+    for name in names:
+        if name not in table:
+            raise LinefollowError(f"{path}: no column {name!r} (it has: {', '.join(table)})")
+        if table[name].dtype.kind != "f":
+            text = str(next(v for v in table[name] if not _is_number(v)))
+            raise LinefollowError(f"{path}: column {name!r} holds text ({text!r}), not numbers")
+
+
+def _is_number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
 
 
 def _smooth(v: np.ndarray, k: int) -> np.ndarray:
@@ -83,6 +104,9 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
         return None
     records, config = _read_json(run_dir / "records.json"), _read_json(run_dir / "config.json")
     cem = (records.get("algo") or config.get("algo")) == "cem"
+    _numbers(ep, run_dir / "episodes.csv", ("ret", "step" if "step" in ep else "steps")
+             + (("progress_m", "steps") if cem else ("laps",))
+             + (("epsilon",) if "epsilon" in ep else ()))
     # x: environment steps when the episode ended (older CSVs: the running sum of steps)
     x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
     k = int(min(100, max(1, len(x) // 10)))
@@ -288,6 +312,7 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     tr = _read_csv(run_dir / "trajectory.csv")
     if not tr:
         return None
+    _numbers(tr, run_dir / "trajectory.csv", ("t", "x", "y", "yaw", "state"))
     track = _run_track(run_dir)
     drive_cfg, report = _read_json(run_dir / "drive_config.json"), _read_json(run_dir / "drive.json")
     racing = drive_cfg.get("policy") in RACING_POLICIES
@@ -395,13 +420,34 @@ def plot_track(track, out: str | Path) -> Path:
     return Path(out)
 
 
-def plot_run(run_dir: str | Path) -> list[Path]:
+# What ``plot_run`` draws, in order, with the words of its progress line.
+RUN_PLOTS = (("learning curve", plot_learning_curve), ("Q-table", plot_q_table),
+             ("trajectory", plot_trajectory))
+
+
+def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
+    """Every plot of ``run_dir`` that its files allow; ``progress``: a progress line on stderr
+    (matplotlib's import and a trajectory's figure take seconds each)."""
+    from linefollow.common.progress import Progress
+
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise LinefollowError(f"{run_dir}: no such run folder")
-    plt = _pyplot()
-    written = [p for p in (plot_learning_curve(run_dir, plt), plot_q_table(run_dir, plt),
-                           plot_trajectory(run_dir, plt)) if p is not None]
+    bar = Progress(len(RUN_PLOTS), f"plot {run_dir}", text="loading matplotlib") \
+        if progress else None
+    written = []
+    try:
+        plt = _pyplot()
+        for k, (what, plot) in enumerate(RUN_PLOTS):
+            if bar is not None:
+                bar.update(k, what)
+            written.append(plot(run_dir, plt))
+        if bar is not None:
+            bar.update(len(RUN_PLOTS), "done")
+    finally:
+        if bar is not None:
+            bar.close()
+    written = [p for p in written if p is not None]
     if not written:
         raise LinefollowError(f"{run_dir}: nothing to plot (no episodes.csv, q_table.npy or "
                               "trajectory.csv)")

@@ -28,17 +28,49 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def run(args) -> int:
+    from linefollow.common.progress import Progress
     from linefollow.options import load_track_from, sim_config_from_options
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
-    prof = limit.profile(track, sim_cfg)
-    info = limit.summary(track, sim_cfg, prof)
-    if args.camera:
-        cam = limit.camera_profile(track, sim_cfg)
-        info["camera_look_ahead_m"] = round(limit.look_ahead(sim_cfg), 4)
-        info["camera_limit_lap_s"] = round(cam.lap_s, 3)
-        info["camera_top_speed_m_per_s"] = round(float(cam.v.max()), 4)
+    # the stages, for the progress line (a long drawing's passes, matplotlib's import)
+    stages = ["the speed profile"] + ["the camera-only limit"] * args.camera \
+        + ["limit.json, limit.png"] * (args.out is not None)
+    bar = Progress(len(stages), f"limit {track.name}")
+    try:
+        bar.update(0, stages[0])
+        prof = limit.profile(track, sim_cfg)
+        info = limit.summary(track, sim_cfg, prof)
+        if args.camera:
+            bar.update(1, stages[1])
+            cam = limit.camera_profile(track, sim_cfg)
+            info["camera_look_ahead_m"] = round(limit.look_ahead(sim_cfg), 4)
+            info["camera_limit_lap_s"] = round(cam.lap_s, 3)
+            info["camera_top_speed_m_per_s"] = round(float(cam.v.max()), 4)
+        if args.out is not None:
+            bar.update(len(stages) - 1, stages[-1])
+            _write(args.out, track, prof, info)
+        bar.update(len(stages), "done")
+    finally:
+        bar.close()
+    _print(args, track, info)
+    return 0
+
+
+def _write(out: Path, track, prof, info: dict) -> None:
+    """limit.json (the result and the profile every 5 cm) and limit.png into ``out``."""
+    from linefollow.records.rundir import RunFolder
+    from linefollow.tools.plotting import limit_chart
+
+    with RunFolder(out, keep_others=True) as run_dir:
+        every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
+        run_dir.write_json("limit.json", {**info, "profile": {
+            "s_m": [round(float(x), 3) for x in prof.s[::every]],
+            "v_m_per_s": [round(float(x), 4) for x in prof.v[::every]]}})
+        limit_chart(prof, info, run_dir.path("limit.png"))
+
+
+def _print(args, track, info: dict) -> None:
     if args.json:
         print(json.dumps(info, indent=2))
     else:
@@ -51,17 +83,5 @@ def run(args) -> int:
             print(f"camera-only limit {info['camera_limit_lap_s']:.2f} s per lap (look-ahead "
                   f"{info['camera_look_ahead_m']:.3f} m, fastest "
                   f"{info['camera_top_speed_m_per_s']:.3f} m/s)")
-    if args.out is not None:
-        from linefollow.records.rundir import RunFolder
-
-        with RunFolder(args.out, keep_others=True) as run_dir:
-            every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
-            run_dir.write_json("limit.json", {**info, "profile": {
-                "s_m": [round(float(x), 3) for x in prof.s[::every]],
-                "v_m_per_s": [round(float(x), 4) for x in prof.v[::every]]}})
-            from linefollow.tools.plotting import limit_chart
-
-            limit_chart(prof, info, run_dir.path("limit.png"))
-        if not args.json:
-            print(f"wrote {args.out}/limit.json, limit.png")
-    return 0
+    if args.out is not None and not args.json:
+        print(f"wrote {args.out}/limit.json, limit.png")

@@ -14,6 +14,6 @@ def add_parser(sub, name: str, help_text: str) -> None:
 def run(args) -> int:
     from linefollow.tools.plotting import plot_run
 
-    for path in plot_run(args.run_dir):
+    for path in plot_run(args.run_dir, progress=True):
         print(f"wrote {path}")
     return 0

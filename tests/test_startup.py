@@ -58,3 +58,32 @@ def test_the_cache_lookup_finds_a_loaded_kernel(race_city):
     sim.reset()          # compiled now if it was not: the cache holds it
     sig = next(iter(_kernels.step.overloads))
     assert _kernels._cached(_kernels.step, sig)
+
+
+_CACHED_LOAD = """
+import sys
+import numpy as np
+from linefollow.engines.core.simulator import Simulator
+from linefollow.world.track import race_city
+track = race_city()
+fast, slow = Simulator(track, 1), Simulator(track, 1, backend="numpy")
+a, b = fast.reset(), slow.reset()
+for _ in range(30):
+    a, b = fast.step_wheels(np.array([[22.0, 19.0]])), slow.step_wheels(np.array([[22.0, 19.0]]))
+same = np.array_equal(a.image, b.image) and np.array_equal(fast.x, slow.x)
+print(fast.backend, same, "numba.cpython.mathimpl" in sys.modules)
+"""
+
+
+def test_a_cached_kernel_loads_without_numbas_compiler_set_up():
+    """A kernel in numba's cache is loaded without the set-up numba's compiler needs (its typing
+    and lowering registries, numba.cpython.mathimpl among them: a tenth of a drive's CPU), and
+    steps as the numpy path does."""
+    from linefollow.engines.core import _kernels
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    run = [sys.executable, "-c", _CACHED_LOAD]
+    subprocess.run(run, capture_output=True, text=True, check=True)   # compiles if not cached
+    out = subprocess.run(run, capture_output=True, text=True, check=True).stdout.split()
+    assert out == ["numba", "True", "False"]

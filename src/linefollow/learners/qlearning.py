@@ -204,9 +204,10 @@ def _compile_kernels(sim, table) -> None:
 
     nothing = np.zeros(0)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
-    run = sim.kernel("qlearning_run")
-    run(table.q, table.alpha, table.gamma, 1.0, nothing, np.zeros(0, dtype=np.int64), sim.wheels,
-        sim.rewards, 1, 3, *sim._kargs, image, sim._scratch[0])
+    # bound as ``_run_compiled`` calls it (loaded without numba's compiler set-up: _kernels.bind)
+    sim._call("qlearning_run", (table.q, table.alpha, table.gamma, 1.0, nothing,
+                                np.zeros(0, dtype=np.int64), sim.wheels, sim.rewards, 1, 3,
+                                *sim._kargs, image, sim._scratch[0]))
 
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:

@@ -103,10 +103,29 @@ def bind(kernel, *args):
     compiled code does not check them.
     """
     sig = tuple(kernel.typeof_pyval(a) for a in args)
-    if sig not in kernel.overloads and not _cached(kernel, sig):
+    if sig not in kernel.overloads and not _load_cached(kernel, sig) and not _cached(kernel, sig):
         _note_compiling()
-    kernel.compile(sig)
+    kernel.compile(sig)     # at once when loaded: the overload is there
     return kernel.overloads[sig].entry_point
+
+
+def _load_cached(kernel, sig) -> bool:
+    """Load ``kernel`` compiled for ``sig`` from numba's cache, as ``Dispatcher.compile`` does but
+    without its ``Cache.load_overload``'s first step, the set-up of numba's compiler (it imports
+    and installs every typing and lowering registry: 0.12 s of CPU, a tenth of a ``drive``,
+    needed to compile a kernel, not to load compiled code). False when not in the cache; then
+    numba's own path compiles it (and sets its compiler up). Private names of numba's: if they
+    move, numba's own path loads it too."""
+    try:
+        cres = kernel._cache._load_overload(sig, kernel.targetctx)
+        if cres is None:
+            return False
+        if not cres.objectmode:
+            kernel.targetctx.insert_user_function(cres.entry_point, cres.fndesc, [cres.library])
+        kernel.add_overload(cres)
+        return True
+    except Exception:  # noqa: BLE001 (numba's internals changed: its own path is taken)
+        return False
 
 
 # A first run compiles the kernels it needs (seconds each; the default Q-learning's, about

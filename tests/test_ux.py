@@ -392,6 +392,8 @@ def test_replay_shows_reading_and_perception(tmp_path, capsys):
     frames = _progress_lines(out.err, "replay gaps.bag: perception and policy")
     assert "0/16 | frames" in frames[0] and "16/16 | frames" in frames[-1] \
         and frames[-1].endswith("done")
+    assert main(["replay", str(bag), "--limit", "4"]) == 0     # fewer than the bag's: ends too
+    assert _progress_lines(capsys.readouterr().err, "replay: reading")[-1].endswith("done")
 
 
 def test_plot_shows_each_figure(tmp_path, capsys):

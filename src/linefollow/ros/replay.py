@@ -195,6 +195,8 @@ def _read(args) -> tuple[list, list]:
             else:
                 frames.append((t, msg))
             bar.update(len(frames) + len(cmds), "messages")
+        bar.total = max(len(frames) + len(cmds), 1)    # all read (--limit: fewer than the bag's)
+        bar.update(len(frames) + len(cmds), "messages")
     finally:
         bar.close()
     return frames, cmds

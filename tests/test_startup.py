@@ -72,13 +72,22 @@ for _ in range(30):
     a, b = fast.step_wheels(np.array([[22.0, 19.0]])), slow.step_wheels(np.array([[22.0, 19.0]]))
 same = np.array_equal(a.image, b.image) and np.array_equal(fast.x, slow.x)
 print(fast.backend, same, "numba.cpython.mathimpl" in sys.modules)
+from linefollow.engines.core import _kernels   # the threaded kernel, from the cache too
+n = 2 * _kernels.PARALLEL_FROM + 3
+big, ref = Simulator(track, n), Simulator(track, n, backend="numpy")
+big._pace = [float("inf"), 0.0]                # it looks faster: it is used
+big.reset(), ref.reset()
+for _ in range(5):
+    c, d = big.step(np.arange(n) % 7), ref.step(np.arange(n) % 7)
+print(np.array_equal(c.image, d.image), big._pace[1] > 0.0 or _kernels.THREADS < 2)
 """
 
 
 def test_a_cached_kernel_loads_without_numbas_compiler_set_up():
     """A kernel in numba's cache is loaded without the set-up numba's compiler needs (its typing
     and lowering registries, numba.cpython.mathimpl among them: a tenth of a drive's CPU), and
-    steps as the numpy path does."""
+    steps as the numpy path does; a threaded kernel (it needs numba's runtime, which that set-up
+    starts) loaded from the cache steps too."""
     from linefollow.engines.core import _kernels
 
     if not _kernels.AVAILABLE:
@@ -86,4 +95,4 @@ def test_a_cached_kernel_loads_without_numbas_compiler_set_up():
     run = [sys.executable, "-c", _CACHED_LOAD]
     subprocess.run(run, capture_output=True, text=True, check=True)   # compiles if not cached
     out = subprocess.run(run, capture_output=True, text=True, check=True).stdout.split()
-    assert out == ["numba", "True", "False"]
+    assert out == ["numba", "True", "False", "True", "True"]

@@ -114,8 +114,12 @@ def _load_cached(kernel, sig) -> bool:
     without its ``Cache.load_overload``'s first step, the set-up of numba's compiler (it imports
     and installs every typing and lowering registry: 0.12 s of CPU, a tenth of a ``drive``,
     needed to compile a kernel, not to load compiled code). False when not in the cache; then
-    numba's own path compiles it (and sets its compiler up). Private names of numba's: if they
-    move, numba's own path loads it too."""
+    numba's own path compiles it (and sets its compiler up). Only kernels without numba's
+    runtime (``_nrt=False``): the set-up also starts the runtime, which the threaded kernels
+    call (loaded without it, the first threaded step crashed). Private names of numba's: if
+    they move, numba's own path loads it too."""
+    if kernel.targetoptions.get("_nrt", True):
+        return False
     try:
         cres = kernel._cache._load_overload(sig, kernel.targetctx)
         if cres is None:

@@ -307,3 +307,49 @@ def test_a_dqn_of_nan_weights_is_refused(tmp_path):
     model["state_dict"][name] = torch.full_like(model["state_dict"][name], float("nan"))
     torch.save(model, tmp_path / "nan.pt")
     one_error_line(run_cli("drive", "--model", tmp_path / "nan.pt", "--max-time", 2), "finite")
+
+
+# -- issue 27 ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key,value", [
+    ("track", 5), ("track", ["race_city"]), ("sim.camera.width", "50"),
+    ("sim.camera.width", 50.5), ("sim.camera.width", True), ("sim.actions.speed", "15"),
+    ("q_speed.change", "0.1"), ("scale", "x"), ("sim.camera", [1]), ("sim.camera.width", 10**9),
+    ("sim.actions.speed", 10**400),
+])
+def test_a_config_json_of_wrong_types_is_read_through_the_typed_config(tmp_path, key, value):
+    import json
+
+    from linefollow.common.errors import LinefollowError
+    from linefollow.options import trained_config
+
+    cfg = {"algo": "q-speed" if key.startswith("q_speed") else "qlearning", "track": "race_city",
+           "sim": {"camera": {"width": 50}, "actions": {"speed": 15.0}}, "q_speed": {}}
+    *path, last = key.split(".")
+    inner = cfg
+    for part in path:
+        inner = inner[part]
+    inner[last] = value
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(LinefollowError, match=key.split(".")[-1]):
+        trained_config(tmp_path / "q_table.npy")
+
+
+def test_drive_beside_a_config_json_of_a_wrong_type_is_one_error_line(tmp_path):
+    import json
+
+    out = _trained(tmp_path)
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["sim"]["camera"]["width"] = "50"
+    (out / "config.json").write_text(json.dumps(cfg))
+    one_error_line(run_cli("drive", "--q-table", out / "q_table.npy"), "sim.camera.width",
+                   "whole number")
+
+
+def test_rewards_that_would_learn_an_infinite_table_and_a_complex_table_are_refused(tmp_path):
+    one_error_line(run_cli("train", "--line-rewards=-3,-2,-1,0,-1,-2,-3,-1e308", "--episodes", 1),
+                   "line-rewards", "1e+06")
+    np.save(tmp_path / "c.npy", np.zeros((8, 7), complex) + 1j)
+    with pytest.raises(QTableError, match="complex"):
+        QTable.load(tmp_path / "c.npy")

@@ -128,6 +128,12 @@ class ActionConfig(_Checked):
         _one_of("actions", self.actions, ACTION_MODES)
 
 
+# The largest line reward in size (RewardConfig.line_rewards; the original's largest is 1000). An
+# update moves a Q-value by at most a reward's size (alpha, gamma <= 1), so even 1e9 episodes of
+# 1e9 steps keep a table below 1e24, far inside float64's range (1e308 learned a table of inf).
+MAX_LINE_REWARD = 1e6
+
+
 @dataclass(frozen=True)
 class RewardConfig(_Checked):
     """What a learner is rewarded for (modes.py)."""
@@ -154,9 +160,10 @@ class RewardConfig(_Checked):
             values = np.array([float(v) for v in self.line_rewards.split(",")])
         except ValueError:
             values = np.zeros(0)
-        if values.shape != (8,) or not np.isfinite(values).all():
-            raise ConfigError(f"line-rewards = {self.line_rewards!r}: give 8 finite numbers, "
-                              "comma-separated (line states 0-7)")
+        if values.shape != (8,) or not (np.abs(values) <= MAX_LINE_REWARD).all():
+            raise ConfigError(f"line-rewards = {self.line_rewards!r}: give 8 numbers in "
+                              f"[-{MAX_LINE_REWARD:g}, {MAX_LINE_REWARD:g}], comma-separated "
+                              "(line states 0-7)")
         return values
 
 
@@ -216,6 +223,48 @@ def to_dict(cfg: Any) -> dict[str, Any]:
 
 def to_json(cfg: Any) -> str:
     return json.dumps(to_dict(cfg), indent=2, sort_keys=True)
+
+
+def _field_value(f: dataclasses.Field, value: Any, where: str) -> Any:
+    """``value`` read from JSON for the field ``f``, of the type of its default (a whole number
+    for an int, a number for a float, true/false for a bool, text for a str, an object for a
+    nested config); ConfigError naming ``where`` otherwise."""
+    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+    if dataclasses.is_dataclass(default):
+        return from_dict(type(default), value, where)
+    if isinstance(default, bool):
+        ok, kind = isinstance(value, bool), "true or false"
+    elif isinstance(default, int):
+        ok, kind = isinstance(value, int) and not isinstance(value, bool), "a whole number"
+    elif isinstance(default, float):
+        ok, kind = isinstance(value, (int, float)) and not isinstance(value, bool), "a number"
+        if ok and abs(value) > 1e300:   # float(10**400) would raise OverflowError
+            ok, kind = False, "a number of this setting's range"
+        value = float(value) if ok else value
+    else:
+        ok, kind = isinstance(value, str), "text"
+    if not ok:
+        raise ConfigError(f"{where} = {json.dumps(value)[:60]} is not {kind}")
+    return value
+
+
+def from_dict(cls: type, data: Any, where: str = "") -> Any:
+    """The config ``cls`` from its JSON form (a run's ``config.json``): each key one of its
+    fields, each value of the field's type and in its range, missing ones at their defaults.
+    Anything else is one ConfigError that names the key (``where`` prefixes it)."""
+    if not isinstance(data, dict):
+        raise ConfigError(f"{where or cls.__name__} is not an object of settings")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(str(k) for k in data if k not in fields)
+    if unknown:
+        raise ConfigError(f"{where or cls.__name__}: {', '.join(unknown)[:80]} is not a "
+                          f"setting of {cls.__name__}")
+    values = {k: _field_value(fields[k], v, f"{where}.{k}" if where else k)
+              for k, v in data.items()}
+    try:
+        return cls(**values)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}" if where else str(exc)) from None
 
 
 def replace(cfg: Any, **changes: Any) -> Any:

@@ -18,10 +18,13 @@ from linefollow.config import (
     MAX_SEED,
     ActionConfig,
     CameraConfig,
+    ConfigError,
     MujocoConfig,
     PhysicsConfig,
     RewardConfig,
     SimConfig,
+    SpeedQConfig,
+    from_dict,
 )
 
 # Bounds of options that are not config fields: robots in one simulator (memory grows with it), laps
@@ -192,8 +195,10 @@ def _seed_range(part: str) -> tuple[int | None, int | None]:
 
 
 def trained_config(path: Path | None) -> dict:
-    """The config.json that train wrote beside a Q-table or model ({} when there is none); one
-    error line when it is there but unreadable (driving with other settings would be wrong)."""
+    """The config.json that train wrote beside a Q-table or model ({} when there is none), its
+    settings read through the typed config (``config.from_dict``: types and ranges, as the
+    command line's); one error line when it is there but unreadable or wrong (driving with other
+    settings would be wrong)."""
     if path is None:
         return {}
     cfg = Path(path).parent / "config.json"
@@ -201,23 +206,53 @@ def trained_config(path: Path | None) -> dict:
         return {}
     try:
         data = json.loads(cfg.read_text())
-    except (OSError, ValueError) as exc:
+    except (OSError, ValueError, RecursionError) as exc:
         raise LinefollowError(f"{cfg}: not a readable config.json ({exc}); it says how the policy "
                               "was trained: fix it, or move it away to use the defaults") from None
     if not isinstance(data, dict):
         raise LinefollowError(f"{cfg}: not a linefollow config.json (not an object)")
+    try:
+        _check_trained(data)
+    except ConfigError as exc:
+        raise LinefollowError(f"{cfg}: {exc}; fix it, or move it away to use the "
+                              "defaults") from None
     return data
+
+
+def _check_trained(data: dict) -> None:
+    """What drive and compare read of a config.json, checked: the track, its scale, the
+    algorithm's name, the camera, the actions and the speed learner's settings."""
+    import math
+
+    track, scale = data.get("track"), data.get("scale")
+    if track is not None and not (isinstance(track, str) and track.strip()):
+        raise ConfigError(f"track = {json.dumps(track)[:60]} is not a track's name")
+    if scale is not None and not (isinstance(scale, (int, float)) and not isinstance(scale, bool)
+                                  and math.isfinite(scale) and scale > 0):
+        raise ConfigError(f"scale = {json.dumps(scale)[:60]} is not a number of metres above 0")
+    if not isinstance(data.get("algo", ""), str):
+        raise ConfigError(f"algo = {json.dumps(data['algo'])[:60]} is not a learner's name")
+    _trained_base(data)
+    if "q_speed" in data:
+        from_dict(SpeedQConfig, data["q_speed"], "q_speed")
+
+
+def _trained_base(trained: dict) -> SimConfig:
+    """The camera and actions a config.json's ``sim`` holds (the defaults without one)."""
+    sim = trained.get("sim")
+    if sim is None:
+        return SimConfig()
+    if not isinstance(sim, dict):
+        raise ConfigError("sim is not an object of settings")
+    return SimConfig(camera=from_dict(CameraConfig, sim.get("camera", {}), "sim.camera"),
+                     actions=from_dict(ActionConfig, sim.get("actions", {}), "sim.actions"))
 
 
 def trained_sim_config(args, trained: dict) -> SimConfig:
     """The options over the speed and camera the policy was trained with (its config.json)."""
-    base = SimConfig()
-    sim = trained.get("sim")
-    if sim is not None:
-        try:
-            base = SimConfig(camera=CameraConfig(**sim["camera"]),
-                             actions=ActionConfig(**sim["actions"]))
-        except (TypeError, KeyError, AttributeError) as exc:   # an unknown or missing key
-            raise LinefollowError(f"the config.json beside the policy has sim settings that are "
-                                  f"not linefollow's ({exc})") from None
+    try:
+        base = _trained_base(trained)
+    except ConfigError as exc:
+        raise LinefollowError(f"the config.json beside the policy has sim settings that are "
+                              f"not linefollow's ({exc})") from None
     return sim_config_from_options(args, base)

@@ -43,6 +43,8 @@ class QTable:
     def _checked(cls, q: np.ndarray, what: str) -> np.ndarray:
         if q.shape != cls.shape:
             raise QTableError(f"{what}: expected a Q-table of shape {cls.shape}, got {q.shape}")
+        if np.iscomplexobj(q):   # astype(float64) would drop the imaginary parts silently
+            raise QTableError(f"{what}: a Q-table holds real numbers, not complex ones")
         if not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
             raise QTableError(f"{what}: a Q-table must hold finite numbers")
         return q.astype(np.float64)

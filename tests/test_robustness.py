@@ -353,3 +353,29 @@ def test_rewards_that_would_learn_an_infinite_table_and_a_complex_table_are_refu
     np.save(tmp_path / "c.npy", np.zeros((8, 7), complex) + 1j)
     with pytest.raises(QTableError, match="complex"):
         QTable.load(tmp_path / "c.npy")
+
+
+@pytest.mark.parametrize("drawing,scale,words", [
+    ("all-dark", 0.001, "dark across"),           # the tracer followed it for 25 s
+    ("all-dark-big", 0.001, "pixels are dark"),    # 8000 x 8000: 3.6 GB of coordinates
+    ("dots", 0.005, "patches"),                    # the one-line check's flood fill: 0.9 GB
+])
+def test_a_drawing_that_is_no_line_is_refused_before_the_work(tmp_path, drawing, scale, words):
+    side = {"all-dark": 1000, "all-dark-big": 3000, "dots": 3000}[drawing]
+    image = np.zeros((side, side), np.uint8)
+    if drawing == "dots":
+        image[:] = 255
+        image[::7, ::7] = 0
+    Image.fromarray(image).save(tmp_path / "d.png")
+    with pytest.raises(TrackError, match=words):
+        load_track(str(tmp_path / "d.png"), scale)
+
+
+def test_an_image_over_pillows_bomb_limit_is_one_error_without_its_warning(tmp_path):
+    import warnings
+
+    Image.new("L", (9500, 9500)).save(tmp_path / "big.png")   # 90 M pixels: Pillow warns
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ImageFileError, match="pixels"):
+            read_image(tmp_path / "big.png")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,12 @@ def read_image(path: str | Path) -> np.ndarray:
     if not p.is_file():
         raise ImageFileError(f"{p}: no such file")
     try:
-        with Image.open(p) as im:
+        with warnings.catch_warnings():
+            # Pillow warns at 89 M pixels, above MAX_PIXELS: such an image is refused below in
+            # one line, which the warning's two lines would join
+            warnings.simplefilter("ignore", Image.DecompressionBombWarning)
+            im = Image.open(p)
+        with im:
             w, h = im.size
             if w * h > MAX_PIXELS:
                 raise ImageFileError(f"{p}: {w} x {h} pixels is more than the {MAX_PIXELS:,} "

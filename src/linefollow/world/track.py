@@ -430,8 +430,13 @@ def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Tra
                          f"{MIN_DRAWING_SCALE} and {MAX_DRAWING_SCALE}")
     grey = read_grey(path)
     mask = grey < dark
-    if mask.sum() < 10:
+    n_dark = int(np.count_nonzero(mask))
+    if n_dark < 10:
         raise TrackError(f"{path}: no dark line found (no pixel darker than {dark})")
+    if n_dark > MAX_LINE_PIXELS:
+        raise TrackError(f"{path}: {n_dark:,} of its pixels are dark, more than the "
+                         f"{MAX_LINE_PIXELS:,} of a line drawing; a track is one thin dark line on "
+                         "a light ground")
     h, w = grey.shape
     _check_floor_size(path, w, h, scale)
     _check_one_line(path, mask, scale)
@@ -455,6 +460,14 @@ MIN_DRAWING_SCALE = 1e-4
 MAX_DRAWING_SCALE = 1.0
 # The floor texture of a drawing has texels of at most 5 mm; this many at the most (64 MB).
 MAX_FLOOR_TEXELS = 8192 * 8192
+# The dark pixels of a drawing at the most: the tracer holds their coordinates (32 bytes each, and
+# as much again while it finds the start), so this bounds it near 0.5 GB; an all-dark 8000 x 8000
+# drawing took 3.6 GB. A 69 mm line drawn 140 pixels wide round a 10 m loop has 2.8 M.
+MAX_LINE_PIXELS = 2**23
+# The cells of _check_one_line's grid (about 35 mm) a drawing's dark pixels may touch: its flood
+# fill is Python, 20 s and 0.9 GB for a dot in every cell of a 40 m floor; 2**17 cells are a line
+# of 1.5-4.5 km.
+MAX_LINE_CELLS = 2**17
 
 
 def _check_floor_size(path, w: int, h: int, scale: float) -> None:
@@ -472,6 +485,11 @@ def _check_one_line(path, mask: np.ndarray, scale: float) -> None:
     pad = np.zeros((-(-h // cell) * cell, -(-w // cell) * cell), bool)
     pad[:h, :w] = mask
     coarse = pad.reshape(pad.shape[0] // cell, cell, pad.shape[1] // cell, cell).any(axis=(1, 3))
+    cells = int(np.count_nonzero(coarse))
+    if cells > MAX_LINE_CELLS:
+        raise TrackError(f"{path}: its dark pixels are spread over {cells:,} patches of "
+                         f"{cell * scale * 1000:.0f} mm, more than one line of a few km; a track "
+                         "is one thin dark line on a light ground")
     left = {(int(r), int(c)) for r, c in zip(*np.nonzero(coarse))}
     shapes = []
     while left:
@@ -521,11 +539,15 @@ def _trace_centreline(mask: np.ndarray, scale: float, what: str) -> tuple[Centre
         idx = np.nonzero(on)[0]
         mid = len(offsets) // 2
         near = idx[np.argmin(np.abs(idx - mid))]
-        lo = hi = near
-        while lo > 0 and on[lo - 1]:
-            lo -= 1
-        while hi < len(on) - 1 and on[hi + 1]:
-            hi += 1
+        # the run's ends: the light samples either side of it (a loop over a wide dark run took
+        # 25 s for an all-dark drawing)
+        gaps = np.flatnonzero(~on)
+        k = int(np.searchsorted(gaps, near))
+        lo = gaps[k - 1] + 1 if k > 0 else 0
+        hi = gaps[k] - 1 if k < len(gaps) else len(on) - 1
+        if lo == 0 and hi == len(on) - 1:   # dark across the whole probe: no line to follow
+            raise TrackError(f"{what}: dark across all {offsets[-1] - offsets[0]:.1f} m at "
+                             f"({p[0]:.2f}, {p[1]:.2f}) m: a track is a thin dark line")
         p = p + (offsets[lo] + offsets[hi]) / 2 * normal
         widths.append(offsets[hi] - offsets[lo] + scale)
         pts.append(p.copy())

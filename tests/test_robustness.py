@@ -379,3 +379,17 @@ def test_an_image_over_pillows_bomb_limit_is_one_error_without_its_warning(tmp_p
         warnings.simplefilter("error")
         with pytest.raises(ImageFileError, match="pixels"):
             read_image(tmp_path / "big.png")
+
+
+def test_cem_tracks_are_bounded_and_a_drawing_among_them_takes_scale(tmp_path):
+    one_error_line(run_cli("train", "--preset", "race", "--cem-tracks", "random:0..100000"),
+                   "cem-tracks", "100,001 tracks")
+    one_error_line(run_cli("train", "--preset", "race", "--cem-tracks", "random:9..2"),
+                   "cem-tracks", "empty range")
+    pytest.importorskip("torch")
+    Image.fromarray(np.where(_ring(), 0, 255).astype(np.uint8)).save(tmp_path / "ring.png")
+    proc = run_cli("train", "--preset", "race", "--cem-tracks", tmp_path / "ring.png", "--scale",
+                   0.01, "--out", tmp_path / "r", "--quiet", "--cem-generations", 1,
+                   "--cem-population", 2, "--cem-horizon-s", 1, "--cem-circle-horizon-s", 1,
+                   "--cem-select", 0)
+    assert proc.returncode == 0 and "greedy drive on ring.png" in proc.stdout, proc.stderr

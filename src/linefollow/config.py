@@ -498,3 +498,35 @@ class CEMConfig(_Checked):
                      "track in every physics of the training; the model is the fastest of those "
                      "that lap with no line lost in all of them (0 or none clean: the last mean)",
                      0, 10**6)
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        count_tracks(self.tracks)
+
+
+# The training tracks of one racing driver at the most: each is a floor texture of about 3 MB
+# loaded before the first generation (0.1-0.2 s each; random:0..100000 ran on for minutes), and
+# every generation drives them all. The default trains on 13.
+MAX_CEM_TRACKS = 100
+
+
+def count_tracks(text: str) -> int:
+    """How many tracks a ``--cem-tracks`` list names (``race_city,random:1001..1012``: 13),
+    counted without listing them; ConfigError for a range A..B that is not one or a list of more
+    than MAX_CEM_TRACKS."""
+    n = 0
+    for part in (p.strip() for p in text.split(",")):
+        if part.startswith("random:") and ".." in part:
+            try:
+                lo, hi = (int(v) for v in part[len("random:"):].split(".."))
+            except ValueError:
+                raise ConfigError(f"cem-tracks: {part!r} is not random:A..B") from None
+            if hi < lo:
+                raise ConfigError(f"cem-tracks: {part!r} is an empty range (B is below A)")
+            n += hi - lo + 1
+        elif part:
+            n += 1
+    if n == 0 or n > MAX_CEM_TRACKS:
+        raise ConfigError(f"cem-tracks = {text[:60]!r} names {n:,} tracks: give 1 to "
+                          f"{MAX_CEM_TRACKS}")
+    return n

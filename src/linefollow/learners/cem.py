@@ -218,14 +218,15 @@ class _Course:
         return _Outcome(ret.reshape(pop, -1).mean(axis=1) * self.weight, ~alive, driven, progress, laps)
 
 
-def check_config(cfg: CEMConfig, sim_cfg: SimConfig) -> list[Track]:
+def check_config(cfg: CEMConfig, sim_cfg: SimConfig, scale: float | None = None) -> list[Track]:
+    """The training tracks (a drawing among them at ``--scale``), once the settings are checked."""
     if sim_cfg.actions.actions != "wheels":
         raise LinefollowError("--algo cem learns wheel speeds: use --actions wheels (as --preset race)")
     if sim_cfg.reward.reward != "progress":
         raise LinefollowError("--algo cem maximises the progress reward: use --reward progress")
     if cfg.population % 2:
         raise LinefollowError("--cem-population must be even (mirrored pairs)")
-    return [load_track(t) for t in track_names(cfg.tracks)]
+    return [load_track(t, scale) for t in track_names(cfg.tracks)]
 
 
 def track_names(text: str) -> list[str]:
@@ -315,10 +316,12 @@ def _generation(g: int, search: _Search, courses, rng, result: CEMResult,
 
 
 def train_cem(cfg: CEMConfig = CEMConfig(), sim_cfg: SimConfig | None = None, seed: int = 0,
-              on_generation=None, backend: str | None = None) -> CEMResult:
-    """Learn a driver; Ctrl-C (also from ``on_generation(gen, result)``) keeps what was learned."""
+              on_generation=None, backend: str | None = None,
+              scale: float | None = None) -> CEMResult:
+    """Learn a driver; Ctrl-C (also from ``on_generation(gen, result)``) keeps what was learned.
+    ``scale``: metres per pixel of a drawing among the tracks."""
     sim_cfg = sim_cfg or SimConfig()
-    tracks = check_config(cfg, sim_cfg)
+    tracks = check_config(cfg, sim_cfg, scale)
     if not tracks:
         raise LinefollowError("--cem-tracks names no track")
     rng = np.random.default_rng([seed, 7])

@@ -341,7 +341,7 @@ def _run_cem(args) -> int:
 
     cfg = config_from_options(args, CEMConfig, "cem-")
     sim_cfg = sim_config_from_options(args)
-    tracks = cem.check_config(cfg, sim_cfg)
+    tracks = cem.check_config(cfg, sim_cfg, args.scale)
     dqn._torch()    # model.pt is a torch file: fail before learning, not after
     # CPU time per generation: a steady estimate when other jobs share the cores
     bar = None if args.quiet else Progress(cfg.generations, "train cem", clock="cpu")
@@ -359,7 +359,7 @@ def _run_cem(args) -> int:
 
         try:
             result = cem.train_cem(cfg, sim_cfg, seed=args.seed, on_generation=on_generation,
-                                   backend=args.backend)
+                                   backend=args.backend, scale=args.scale)
         finally:
             _close(bar)
         dqn.save_model(result.model, run.path("model.pt"))

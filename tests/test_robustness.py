@@ -393,3 +393,9 @@ def test_cem_tracks_are_bounded_and_a_drawing_among_them_takes_scale(tmp_path):
                    "--cem-population", 2, "--cem-horizon-s", 1, "--cem-circle-horizon-s", 1,
                    "--cem-select", 0)
     assert proc.returncode == 0 and "greedy drive on ring.png" in proc.stdout, proc.stderr
+
+
+def test_a_q_network_too_big_to_allocate_is_refused_before_it_is_built():
+    pytest.importorskip("torch")
+    one_error_line(run_cli("train", "--algo", "dqn", "--dqn-hidden", "100000,100000", "--steps",
+                           10), "10,020,900,007 parameters", "--dqn-hidden")

@@ -67,8 +67,28 @@ def discrete_actions(sim_cfg: SimConfig) -> None:
                               "(steer or steer-speed; --algo cem learns wheel speeds)")
 
 
+# The largest Q-network built (weights and biases): 128 MiB of float32; training holds about five
+# times that (the target net, Adam's two moments, the gradients). `--dqn-hidden 100000,100000`
+# asked for 10^10 and got a 40 GB allocation traceback; the largest input (k = 64 rows of a
+# 4096-pixel camera) with the default 64,64 layers has 16.8 M.
+MAX_QNET_PARAMETERS = 2**25
+
+
+def qnet_parameters(n_in: int, hidden: tuple[int, ...], n_out: int = NUM_ACTIONS) -> int:
+    """How many weights and biases ``build_qnet`` makes."""
+    sizes = (n_in, *hidden, n_out)
+    return sum((a + 1) * b for a, b in zip(sizes[:-1], sizes[1:]))
+
+
 def build_qnet(n_in: int, hidden: tuple[int, ...], n_out: int = NUM_ACTIONS):
-    """MLP n_in -> hidden... -> n_out, ReLU; the input is expected in [0, 1]."""
+    """MLP n_in -> hidden... -> n_out, ReLU; the input is expected in [0, 1]. Refused with one
+    line before anything is allocated when it would have more than MAX_QNET_PARAMETERS."""
+    count = qnet_parameters(n_in, hidden, n_out)
+    if count > MAX_QNET_PARAMETERS:
+        raise LinefollowError(f"a Q-network of {n_in} inputs, hidden layers "
+                              f"{','.join(map(str, hidden))[:60]} and {n_out} outputs has "
+                              f"{count:,} parameters, more than the {MAX_QNET_PARAMETERS:,} "
+                              "linefollow builds: give smaller --dqn-hidden layers")
     nn = _torch().nn
     layers, last = [], n_in
     for h in hidden:

@@ -399,3 +399,58 @@ def test_a_q_network_too_big_to_allocate_is_refused_before_it_is_built():
     pytest.importorskip("torch")
     one_error_line(run_cli("train", "--algo", "dqn", "--dqn-hidden", "100000,100000", "--steps",
                            10), "10,020,900,007 parameters", "--dqn-hidden")
+
+
+@pytest.mark.parametrize("given", [
+    ["--friction-circle", "--hand-speeds", "30,20,10,5,2"],
+    ["--no-friction-circle", "--hand-speeds=-1,2,3,4,5", "--ideal", "--track", "race_city_inner"],
+    ["--model", "a b.pt", "--model", "c.pt", "--sweep", "--line-rewards=-1,-1,0,0,0,-1,-1,-9"],
+])
+def test_the_compare_footer_gives_back_the_options_it_was_run_with(given):
+    import shlex
+
+    from linefollow.cli import app
+    from linefollow.tools.compare import command_line
+
+    parser = app.build_parser()
+    args = parser.parse_args(["compare", *given])
+    footer = command_line(args)
+    again = parser.parse_args(shlex.split(footer)[1:])
+    assert {k: v for k, v in vars(again).items() if k != "_parser"} == \
+        {k: v for k, v in vars(args).items() if k != "_parser"}, footer
+
+
+@pytest.mark.parametrize("command,work", [
+    (("drive", "--policy", "hand", "--laps", "3"), "linefollow.driving.drive.drive"),
+    (("compare", "--drivers", "hand", "--laps", "1"), "linefollow.tools.compare._drive_all"),
+    (("bench", "--no-ros"), "linefollow.tools.bench.measure"),
+])
+def test_an_out_that_cannot_be_written_is_refused_before_the_work(tmp_path, monkeypatch, capsys,
+                                                                  command, work):
+    """Before: the drive, the comparison and every benchmark ran first, then one error line."""
+    from linefollow.cli import app
+
+    def worked(*args, **kwargs):
+        raise AssertionError(f"{work} ran before --out was checked")
+
+    monkeypatch.setattr(work, worked)
+    target = tmp_path / "taken"
+    if command[0] == "bench":
+        target.mkdir()             # bench --out is a file: a folder cannot be it
+    else:
+        target.write_text("a file, not a folder")
+    assert app.main([*command, "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert "taken" in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("command", [("train", "--episodes", 1, "--quiet"),
+                                     ("drive", "--policy", "hand", "--laps", 1),
+                                     ("compare", "--drivers", "hand", "--laps", 1)])
+def test_an_out_whose_name_is_not_utf8_is_one_line_and_leaves_nothing(tmp_path, command):
+    name = os.fsdecode(b"bad\xffname")
+    env = dict(os.environ, PYTHONIOENCODING="utf-8")   # strict: a surrogate cannot be printed
+    proc = subprocess.run([sys.executable, "-m", "linefollow", *map(str, command), "--out", name],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    one_error_line(proc, "UTF-8")
+    assert os.listdir(tmp_path) == []

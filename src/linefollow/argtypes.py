@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+from pathlib import Path
 
 from linefollow.config import MAX_SEED
 
@@ -44,3 +46,21 @@ def float_in(lo: float, hi: float, lo_open: bool = False):
 
 
 seed = int_in(0, MAX_SEED)
+
+
+def shown(path) -> str:
+    """A path as text that can always be printed: bytes that are not UTF-8 as ``\\xff``."""
+    return os.fsencode(path).decode("utf-8", "backslashreplace")
+
+
+def out_path(text: str) -> Path:
+    """An argparse ``type`` for what a command writes (``--out``, ``--video``, ``--png``): a
+    name that is valid UTF-8, since the run's records (JSON, markdown) name it."""
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise argparse.ArgumentTypeError(f"{shown(text)} is not a valid UTF-8 name (the records "
+                                         "linefollow writes name it): choose another") from None
+    if not text.strip():
+        raise argparse.ArgumentTypeError("an empty name")
+    return Path(text)

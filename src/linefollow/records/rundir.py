@@ -22,6 +22,7 @@ The policy every command that writes a run follows:
 
 from __future__ import annotations
 
+import contextlib
 import errno
 import fcntl
 import glob
@@ -44,6 +45,7 @@ class RunFolder:
         self.keep_others = keep_others
         if not self.out.name:
             raise LinefollowError(f"{out} cannot be a run folder")
+        _check_utf8(self.out)
         if self.out.exists() and not self.out.is_dir():
             raise LinefollowError(f"{out} exists and is not a folder")
         if not keep_others and not _replaceable(self.out):
@@ -145,6 +147,40 @@ class RunFolder:
             self.commit()
         else:
             self.abort()
+
+
+def optional(out: str | Path | None, keep_others: bool = True):
+    """``RunFolder(out, keep_others)`` for a command whose ``--out`` may be left out: opened
+    before the work like any run folder; a stand-in that gives None without one."""
+    if out is None:
+        return contextlib.nullcontext()
+    return RunFolder(out, keep_others=keep_others)
+
+
+def _check_utf8(path: Path) -> None:
+    """One line, before anything is created, for a name that is not valid UTF-8: the records
+    (JSON, markdown, the printed next commands) name it and could not be written."""
+    try:
+        str(path).encode("utf-8")
+    except UnicodeEncodeError:
+        shown = os.fsencode(path).decode("utf-8", "backslashreplace")
+        raise LinefollowError(f"{shown}: not a valid UTF-8 name (the records linefollow writes "
+                              "name it): choose another --out") from None
+
+
+def check_file(path: str | Path, option: str = "--out") -> Path:
+    """A file a command writes when its work is done, checked before the work: a UTF-8 name,
+    not a folder, in a folder that exists and may be written."""
+    path = Path(path)
+    _check_utf8(path)
+    parent = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise LinefollowError(f"{option} {path} is a folder, not a file")
+    if not parent.is_dir():
+        raise LinefollowError(f"{option} {path}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK) or (path.exists() and not os.access(path, os.W_OK)):
+        raise LinefollowError(f"{option} {path}: not writable here")
+    return path
 
 
 def _lock(path: Path, out: Path):

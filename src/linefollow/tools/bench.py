@@ -24,7 +24,7 @@ import subprocess
 import sys
 import time
 
-from linefollow.argtypes import float_in, int_in
+from linefollow.argtypes import float_in, int_in, out_path
 
 ENV_ID = "linefollow/LineFollow-v0"
 CARTPOLE_ID = "CartPole-v1"
@@ -67,7 +67,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--no-commands", action="store_true",
                    help="skip the commands' wall times (train, drive, compare, --help)")
-    p.add_argument("--out", default=None, metavar="FILE",
+    p.add_argument("--out", type=out_path, default=None, metavar="FILE",
                    help="also write the JSON results to this file")
     p.set_defaults(run=run)
 
@@ -635,6 +635,10 @@ def run(args) -> int:
         raise LinefollowError(f"--sizes must be a comma list of numbers, not {args.sizes!r}") from None
     if not sizes or min(sizes) < 1 or max(sizes) > MAX_N:
         raise LinefollowError(f"--sizes needs at least one size, each in [1, {MAX_N}]")
+    if args.out:   # before the benchmarks: a folder or an unwritable place costs nothing
+        from linefollow.records.rundir import check_file
+
+        check_file(args.out)
     from linefollow.common.progress import Progress
 
     # every stage's line on stderr (--json too: its stdout stays JSON), and between two lines

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow.argtypes import float_in, int_in, seed
+from linefollow.argtypes import float_in, int_in, out_path, seed
 from linefollow.common.errors import LinefollowError
 from linefollow.config import PhysicsConfig, SimConfig
 from linefollow.driving.hand import DEFAULT_SPEEDS
@@ -387,7 +387,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
     g.add_argument("--sweep", action="store_true",
                    help="run every robustness setting at a few levels: a degradation table")
     p.add_argument("--json", action="store_true", help="print the results as JSON")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=out_path, default=None, metavar="DIR",
                    help="write compare.md, compare.csv and compare.png here")
     add_sim_options(p)
     add_engine_option(p)
@@ -395,7 +395,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def command_line(args) -> str:
-    """The command that reproduces this comparison: every option that differs from its default."""
+    """The command that reproduces this comparison: every option that differs from its default,
+    each value quoted for the shell (``--opt=-1`` for one that starts with a dash)."""
+    import argparse
+
     parser = getattr(args, "_parser", None)
     parts = ["linefollow compare"]
     if parser is None:
@@ -407,16 +410,22 @@ def command_line(args) -> str:
         v = getattr(args, dest, None)
         if v is None or v == action.default:
             continue
-        opt = action.option_strings[-1] if len(action.option_strings) > 1 else action.option_strings[0]
-        if isinstance(v, list):          # an option given more than once (--model)
-            parts += [f"{opt} {x}" for x in v]
-        elif v is True:
+        opt = action.option_strings[0]
+        if isinstance(action, argparse.BooleanOptionalAction):   # --x / --no-x
+            parts.append(opt if v else action.option_strings[1])
+        elif v is True or v is False:    # store_true / store_false: the option itself
             parts.append(opt)
-        elif v is False:
-            parts.append(opt.replace("--", "--no-", 1))
         else:
-            parts.append(f"{opt} {v}")
+            parts += [_option(opt, x) for x in (v if isinstance(v, list) else [v])]
     return " ".join(parts)
+
+
+def _option(opt: str, value) -> str:
+    """``--opt value`` as the shell and argparse read it back."""
+    import shlex
+
+    text = str(value)
+    return f"{opt}={shlex.quote(text)}" if text.startswith("-") else f"{opt} {shlex.quote(text)}"
 
 
 def _drive_all(args, settings, tracks, which, sim_cfg, laps: int):
@@ -448,6 +457,7 @@ def _drive_all(args, settings, tracks, which, sim_cfg, laps: int):
 
 def run(args) -> int:
     from linefollow.options import sim_config_from_options
+    from linefollow.records import rundir
     from linefollow.world.track import load_track
 
     sim_cfg = sim_config_from_options(args)
@@ -467,7 +477,17 @@ def run(args) -> int:
     settings = list(SWEEP) if args.sweep else [Robustness(
         args.line_width, args.contrast, phys.sensor_noise, phys.motor_gain,
         phys.latency if phys.latency != calibrated.latency and phys.dynamic else None)]
-    results, moved = _drive_all(args, settings, tracks, which, sim_cfg, laps)
+    # --out is opened (checked, locked) before the drives: a file or a foreign folder costs nothing
+    with rundir.optional(args.out) as run_dir:
+        results, moved = _drive_all(args, settings, tracks, which, sim_cfg, laps)
+        _report(args, results, moved, names, laps, sim_cfg, run_dir)
+    if args.out is not None and not args.json:
+        print(f"wrote {args.out}/compare.md, compare.csv, compare.png")
+    return 0
+
+
+def _report(args, results, moved, names, laps: int, sim_cfg: SimConfig, run_dir) -> None:
+    """The comparison printed (markdown, or JSON with --json) and staged in ``run_dir``."""
     where = names[0] if len(names) == 1 else f"{len(names)}-track suite (random:{SUITE_SEED}..)"
     sim_label = "kinematic (--ideal)" if not sim_cfg.physics.dynamic else "calibrated simulator"
     if args.engine != "core":
@@ -489,17 +509,11 @@ def run(args) -> int:
     text = "\n\n".join(md) + f"\n\ncommand: `{command_line(args)}`\n"
     if not args.json:
         print(text, end="")
-    if args.out is not None:
-        from linefollow.records.rundir import RunFolder
-
-        with RunFolder(args.out, keep_others=True) as run_dir:
-            run_dir.write_text("compare.md", text)
-            run_dir.write_text("compare.csv", "".join(
-                to_csv(rows, {"setting": rb.label()}) if i == 0 else
-                to_csv(rows, {"setting": rb.label()}).split("\n", 1)[1]
-                for i, (rb, rows) in enumerate(results)))
-            chart(results[0][1], run_dir.path("compare.png"),
-                  f"{where}, {sim_label}, {results[0][0].label()}")
-        if not args.json:
-            print(f"wrote {args.out}/compare.md, compare.csv, compare.png")
-    return 0
+    if run_dir is not None:
+        run_dir.write_text("compare.md", text)
+        run_dir.write_text("compare.csv", "".join(
+            to_csv(rows, {"setting": rb.label()}) if i == 0 else
+            to_csv(rows, {"setting": rb.label()}).split("\n", 1)[1]
+            for i, (rb, rows) in enumerate(results)))
+        chart(results[0][1], run_dir.path("compare.png"),
+              f"{where}, {sim_label}, {results[0][0].label()}")

@@ -42,9 +42,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
                    default=None, metavar="S",
                    help="simulated seconds allowed (default: each lap at half the base speed)")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
-    p.add_argument("--out", type=Path, default=None, metavar="DIR",
+    p.add_argument("--out", type=argtypes.out_path, default=None, metavar="DIR",
                    help="also write drive.json and trajectory.csv into this folder")
-    p.add_argument("--video", type=Path, default=None, metavar="FILE",
+    p.add_argument("--video", type=argtypes.out_path, default=None, metavar="FILE",
                    help="also write a video of the drive from above (.mp4: H.264 yuv420p, needs "
                         "the video extra; .gif), one frame per camera frame")
     p.add_argument("--render", "--watch", action="store_true",
@@ -75,6 +75,7 @@ def _policy(args, trained: dict, sim_cfg):
 
 def run(args) -> int:
     from linefollow.driving.drive import drive
+    from linefollow.records import rundir
 
     if args.video is not None:
         from linefollow.tools.video import check_target
@@ -87,16 +88,18 @@ def run(args) -> int:
     track = load_track_from(args)
     policy = _policy(args, trained, sim_cfg)
     traj: list = []
-    view = _live_view(args, track, sim_cfg)
-    try:
-        rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
-                    trajectory=traj, on_frame=view, engine=args.engine,
-                    mujoco=mujoco_config_from_options(args))
-    finally:
-        if view is not None:
-            view.close()
-    if args.out is not None:
-        _write_drive(args.out, rep, traj, track, policy, sim_cfg)
+    # --out is opened (checked, locked) before the drive: a file or a foreign folder costs nothing
+    with rundir.optional(args.out) as out:
+        view = _live_view(args, track, sim_cfg)
+        try:
+            rep = drive(track, policy, laps=args.laps, sim_cfg=sim_cfg, max_time_s=args.max_time,
+                        trajectory=traj, on_frame=view, engine=args.engine,
+                        mujoco=mujoco_config_from_options(args))
+        finally:
+            if view is not None:
+                view.close()
+        if out is not None:
+            _write_drive(out, rep, traj, track, policy, sim_cfg)
     if args.video is not None:
         from linefollow.tools.video import drive_video
 
@@ -124,14 +127,11 @@ def _live_view(args, track, sim_cfg):
     return watch.LiveView(track, sim_cfg, sim_cfg.camera.rate)
 
 
-def _write_drive(out: Path, rep, traj: list, track, policy, sim_cfg) -> None:
-    """drive.json, trajectory.csv and drive_config.json, added to the folder ``out``."""
-    from linefollow.records.rundir import RunFolder
-
-    with RunFolder(out, keep_others=True) as run:
-        run.write_json("drive.json", rep.to_dict())
-        lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
-                                       for t, x, y, yaw, s, *_ in traj]
-        run.write_text("trajectory.csv", "\n".join(lines) + "\n")
-        run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
-                                             "sim": dataclasses.asdict(sim_cfg)})
+def _write_drive(run, rep, traj: list, track, policy, sim_cfg) -> None:
+    """drive.json, trajectory.csv and drive_config.json, staged in the run folder ``run``."""
+    run.write_json("drive.json", rep.to_dict())
+    lines = ["t,x,y,yaw,state"] + [f"{t:.4f},{x:.5f},{y:.5f},{yaw:.5f},{s}"
+                                   for t, x, y, yaw, s, *_ in traj]
+    run.write_text("trajectory.csv", "\n".join(lines) + "\n")
+    run.write_json("drive_config.json", {"track": track.name, "policy": policy.name,
+                                         "sim": dataclasses.asdict(sim_cfg)})

@@ -17,12 +17,14 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def _png(text: str) -> Path:
-    """--png's file: a .png (matplotlib picks the format by the name's ending)."""
+    """--png's file: a .png (matplotlib picks the format by the name's ending) of a UTF-8 name."""
     import argparse
+
+    from linefollow.argtypes import out_path
 
     if Path(text).suffix.lower() != ".png":
         raise argparse.ArgumentTypeError(f"{text!r} is not a .png file name")
-    return Path(text)
+    return out_path(text)
 
 
 def run(args) -> int:
@@ -32,8 +34,10 @@ def run(args) -> int:
         print(load_track_from(args).describe())
         return 0
     if args.png is not None:
+        from linefollow.records.rundir import check_file
         from linefollow.tools.plotting import other_line_note, plot_track
 
+        check_file(args.png, "--png")   # before the track is built and drawn
         track = load_track_from(args)
         plot_track(track, args.png)
         print(f"wrote {args.png} ({track.describe()}, every one drawn and numbered)")

@@ -247,7 +247,8 @@ def test_plot_reads_a_half_written_episodes_csv(tmp_path):
 
 
 @pytest.mark.parametrize("key,value", [("obs", "pose"), ("k", 0), ("hidden", "64,64"),
-                                       ("n_inputs", -5), ("state_dict", None), ("hidden", [32])])
+                                       ("n_inputs", -5), ("state_dict", None), ("hidden", [32]),
+                                       ("sim", "race"), ("hidden", [65536] * 16)])
 def test_a_model_with_wrong_metadata_is_one_error_line(tmp_path, key, value):
     torch = pytest.importorskip("torch")
     out = tmp_path / "d"
@@ -454,3 +455,26 @@ def test_an_out_whose_name_is_not_utf8_is_one_line_and_leaves_nothing(tmp_path, 
                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
     one_error_line(proc, "UTF-8")
     assert os.listdir(tmp_path) == []
+
+
+def test_an_sb3_zip_whose_n_envs_is_nan_drives(tmp_path):
+    """SB3's own fields that driving does not need are not read (n_envs "nan" was a traceback)."""
+    import json
+    import zipfile
+
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import DQN
+
+    from linefollow.learners.sb3 import make_vec
+
+    DQN("MlpPolicy", make_vec(num_envs=2, obs="state"), learning_starts=10, seed=0).save(
+        tmp_path / "good.zip")
+    with zipfile.ZipFile(tmp_path / "good.zip") as z, \
+            zipfile.ZipFile(tmp_path / "nan.zip", "w") as out:
+        for item in z.infolist():
+            data = z.read(item)
+            if item.filename == "data":
+                data = json.dumps({**json.loads(data), "n_envs": "nan"})
+            out.writestr(item, data)
+    proc = run_cli("drive", "--model", tmp_path / "nan.zip", "--max-time", 2)
+    assert proc.returncode == 1 and "sb3-dqn on race_city" in proc.stdout, proc.stderr

@@ -85,10 +85,12 @@ def build_qnet(n_in: int, hidden: tuple[int, ...], n_out: int = NUM_ACTIONS):
     line before anything is allocated when it would have more than MAX_QNET_PARAMETERS."""
     count = qnet_parameters(n_in, hidden, n_out)
     if count > MAX_QNET_PARAMETERS:
+        layers = ",".join(map(str, hidden))
         raise LinefollowError(f"a Q-network of {n_in} inputs, hidden layers "
-                              f"{','.join(map(str, hidden))[:60]} and {n_out} outputs has "
-                              f"{count:,} parameters, more than the {MAX_QNET_PARAMETERS:,} "
-                              "linefollow builds: give smaller --dqn-hidden layers")
+                              f"{layers if len(layers) <= 40 else layers[:36] + ',...'} and "
+                              f"{n_out} outputs has {count:,} parameters, more than the "
+                              f"{MAX_QNET_PARAMETERS:,} linefollow builds (smaller --dqn-hidden "
+                              "layers; a model.pt that claims more is not one of ours)")
     nn = _torch().nn
     layers, last = [], n_in
     for h in hidden:

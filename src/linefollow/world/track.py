@@ -440,7 +440,8 @@ def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Tra
     h, w = grey.shape
     _check_floor_size(path, w, h, scale)
     _check_one_line(path, mask, scale)
-    image = np.where(mask, LINE_BLACK, ROAD_GREY).astype(np.uint8)
+    # uint8 from the start: np.where of two ints is int64, 512 MB for an 8000 x 8000 drawing
+    image = np.where(mask, np.uint8(LINE_BLACK), np.uint8(ROAD_GREY))
     texel = scale
     if scale > 0.005:  # keep texels at 5 mm or finer
         f = int(math.ceil(scale / 0.005))

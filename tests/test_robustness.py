@@ -247,7 +247,8 @@ def test_plot_reads_a_half_written_episodes_csv(tmp_path):
 
 
 @pytest.mark.parametrize("key,value", [("obs", "pose"), ("k", 0), ("hidden", "64,64"),
-                                       ("n_inputs", -5), ("state_dict", None), ("hidden", [32])])
+                                       ("n_inputs", -5), ("state_dict", None), ("hidden", [32]),
+                                       ("sim", "race"), ("hidden", [65536] * 16)])
 def test_a_model_with_wrong_metadata_is_one_error_line(tmp_path, key, value):
     torch = pytest.importorskip("torch")
     out = tmp_path / "d"
@@ -307,3 +308,173 @@ def test_a_dqn_of_nan_weights_is_refused(tmp_path):
     model["state_dict"][name] = torch.full_like(model["state_dict"][name], float("nan"))
     torch.save(model, tmp_path / "nan.pt")
     one_error_line(run_cli("drive", "--model", tmp_path / "nan.pt", "--max-time", 2), "finite")
+
+
+# -- issue 27 ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("key,value", [
+    ("track", 5), ("track", ["race_city"]), ("sim.camera.width", "50"),
+    ("sim.camera.width", 50.5), ("sim.camera.width", True), ("sim.actions.speed", "15"),
+    ("q_speed.change", "0.1"), ("scale", "x"), ("sim.camera", [1]), ("sim.camera.width", 10**9),
+    ("sim.actions.speed", 10**400),
+])
+def test_a_config_json_of_wrong_types_is_read_through_the_typed_config(tmp_path, key, value):
+    import json
+
+    from linefollow.common.errors import LinefollowError
+    from linefollow.options import trained_config
+
+    cfg = {"algo": "q-speed" if key.startswith("q_speed") else "qlearning", "track": "race_city",
+           "sim": {"camera": {"width": 50}, "actions": {"speed": 15.0}}, "q_speed": {}}
+    *path, last = key.split(".")
+    inner = cfg
+    for part in path:
+        inner = inner[part]
+    inner[last] = value
+    (tmp_path / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(LinefollowError, match=key.split(".")[-1]):
+        trained_config(tmp_path / "q_table.npy")
+
+
+def test_drive_beside_a_config_json_of_a_wrong_type_is_one_error_line(tmp_path):
+    import json
+
+    out = _trained(tmp_path)
+    cfg = json.loads((out / "config.json").read_text())
+    cfg["sim"]["camera"]["width"] = "50"
+    (out / "config.json").write_text(json.dumps(cfg))
+    one_error_line(run_cli("drive", "--q-table", out / "q_table.npy"), "sim.camera.width",
+                   "whole number")
+
+
+def test_rewards_that_would_learn_an_infinite_table_and_a_complex_table_are_refused(tmp_path):
+    one_error_line(run_cli("train", "--line-rewards=-3,-2,-1,0,-1,-2,-3,-1e308", "--episodes", 1),
+                   "line-rewards", "1e+06")
+    np.save(tmp_path / "c.npy", np.zeros((8, 7), complex) + 1j)
+    with pytest.raises(QTableError, match="complex"):
+        QTable.load(tmp_path / "c.npy")
+
+
+@pytest.mark.parametrize("drawing,scale,words", [
+    ("all-dark", 0.001, "dark across"),           # the tracer followed it for 25 s
+    ("all-dark-big", 0.001, "pixels are dark"),    # 8000 x 8000: 3.6 GB of coordinates
+    ("dots", 0.005, "patches"),                    # the one-line check's flood fill: 0.9 GB
+])
+def test_a_drawing_that_is_no_line_is_refused_before_the_work(tmp_path, drawing, scale, words):
+    side = {"all-dark": 1000, "all-dark-big": 3000, "dots": 3000}[drawing]
+    image = np.zeros((side, side), np.uint8)
+    if drawing == "dots":
+        image[:] = 255
+        image[::7, ::7] = 0
+    Image.fromarray(image).save(tmp_path / "d.png")
+    with pytest.raises(TrackError, match=words):
+        load_track(str(tmp_path / "d.png"), scale)
+
+
+def test_an_image_over_pillows_bomb_limit_is_one_error_without_its_warning(tmp_path):
+    import warnings
+
+    Image.new("L", (9500, 9500)).save(tmp_path / "big.png")   # 90 M pixels: Pillow warns
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(ImageFileError, match="pixels"):
+            read_image(tmp_path / "big.png")
+
+
+def test_cem_tracks_are_bounded_and_a_drawing_among_them_takes_scale(tmp_path):
+    one_error_line(run_cli("train", "--preset", "race", "--cem-tracks", "random:0..100000"),
+                   "cem-tracks", "100,001 tracks")
+    one_error_line(run_cli("train", "--preset", "race", "--cem-tracks", "random:9..2"),
+                   "cem-tracks", "empty range")
+    pytest.importorskip("torch")
+    Image.fromarray(np.where(_ring(), 0, 255).astype(np.uint8)).save(tmp_path / "ring.png")
+    proc = run_cli("train", "--preset", "race", "--cem-tracks", tmp_path / "ring.png", "--scale",
+                   0.01, "--out", tmp_path / "r", "--quiet", "--cem-generations", 1,
+                   "--cem-population", 2, "--cem-horizon-s", 1, "--cem-circle-horizon-s", 1,
+                   "--cem-select", 0)
+    assert proc.returncode == 0 and "greedy drive on ring.png" in proc.stdout, proc.stderr
+
+
+def test_a_q_network_too_big_to_allocate_is_refused_before_it_is_built():
+    pytest.importorskip("torch")
+    one_error_line(run_cli("train", "--algo", "dqn", "--dqn-hidden", "100000,100000", "--steps",
+                           10), "10,020,900,007 parameters", "--dqn-hidden")
+
+
+@pytest.mark.parametrize("given", [
+    ["--friction-circle", "--hand-speeds", "30,20,10,5,2"],
+    ["--no-friction-circle", "--hand-speeds=-1,2,3,4,5", "--ideal", "--track", "race_city_inner"],
+    ["--model", "a b.pt", "--model", "c.pt", "--sweep", "--line-rewards=-1,-1,0,0,0,-1,-1,-9"],
+])
+def test_the_compare_footer_gives_back_the_options_it_was_run_with(given):
+    import shlex
+
+    from linefollow.cli import app
+    from linefollow.tools.compare import command_line
+
+    parser = app.build_parser()
+    args = parser.parse_args(["compare", *given])
+    footer = command_line(args)
+    again = parser.parse_args(shlex.split(footer)[1:])
+    assert {k: v for k, v in vars(again).items() if k != "_parser"} == \
+        {k: v for k, v in vars(args).items() if k != "_parser"}, footer
+
+
+@pytest.mark.parametrize("command,work", [
+    (("drive", "--policy", "hand", "--laps", "3"), "linefollow.driving.drive.drive"),
+    (("compare", "--drivers", "hand", "--laps", "1"), "linefollow.tools.compare._drive_all"),
+    (("bench", "--no-ros"), "linefollow.tools.bench.measure"),
+])
+def test_an_out_that_cannot_be_written_is_refused_before_the_work(tmp_path, monkeypatch, capsys,
+                                                                  command, work):
+    """Before: the drive, the comparison and every benchmark ran first, then one error line."""
+    from linefollow.cli import app
+
+    def worked(*args, **kwargs):
+        raise AssertionError(f"{work} ran before --out was checked")
+
+    monkeypatch.setattr(work, worked)
+    target = tmp_path / "taken"
+    if command[0] == "bench":
+        target.mkdir()             # bench --out is a file: a folder cannot be it
+    else:
+        target.write_text("a file, not a folder")
+    assert app.main([*command, "--out", str(target)]) == 2
+    err = capsys.readouterr().err
+    assert "taken" in err and len(err.strip().splitlines()) == 1, err
+
+
+@pytest.mark.parametrize("command", [("train", "--episodes", 1, "--quiet"),
+                                     ("drive", "--policy", "hand", "--laps", 1),
+                                     ("compare", "--drivers", "hand", "--laps", 1)])
+def test_an_out_whose_name_is_not_utf8_is_one_line_and_leaves_nothing(tmp_path, command):
+    name = os.fsdecode(b"bad\xffname")
+    env = dict(os.environ, PYTHONIOENCODING="utf-8")   # strict: a surrogate cannot be printed
+    proc = subprocess.run([sys.executable, "-m", "linefollow", *map(str, command), "--out", name],
+                          cwd=tmp_path, env=env, capture_output=True, text=True, timeout=120)
+    one_error_line(proc, "UTF-8")
+    assert os.listdir(tmp_path) == []
+
+
+def test_an_sb3_zip_whose_n_envs_is_nan_drives(tmp_path):
+    """SB3's own fields that driving does not need are not read (n_envs "nan" was a traceback)."""
+    import json
+    import zipfile
+
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import DQN
+
+    from linefollow.learners.sb3 import make_vec
+
+    DQN("MlpPolicy", make_vec(num_envs=2, obs="state"), learning_starts=10, seed=0).save(
+        tmp_path / "good.zip")
+    with zipfile.ZipFile(tmp_path / "good.zip") as z, \
+            zipfile.ZipFile(tmp_path / "nan.zip", "w") as out:
+        for item in z.infolist():
+            data = z.read(item)
+            if item.filename == "data":
+                data = json.dumps({**json.loads(data), "n_envs": "nan"})
+            out.writestr(item, data)
+    proc = run_cli("drive", "--model", tmp_path / "nan.zip", "--max-time", 2)
+    assert proc.returncode == 1 and "sb3-dqn on race_city" in proc.stdout, proc.stderr

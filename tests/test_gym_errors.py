@@ -86,8 +86,9 @@ def test_complex_misshapen_or_nan_actions_are_refused(kind, actions):
     for bad in (good[None], np.stack([good, good])):
         with pytest.raises(ValueError, match=re.escape(f"shape {space.shape}")):
             env.step(bad)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError) as nan:
         env.step(np.full(space.shape, np.nan))
+    assert "\n" not in str(nan.value)      # one line, whatever the number of robots
     np.testing.assert_array_equal(_where(env), before)
     env.step(good)
 

@@ -324,10 +324,13 @@ class WheelActions(ActionMode):
         (``ranged`` is the discrete modes': wheel speeds are clamped, not refused)."""
         a = np.asarray(actions, dtype=np.float64)
         if a.size != 2 * self.n:
-            raise ValueError(f"actions must be {self.n} pair(s) of wheel speeds, got {actions!r}")
+            raise ValueError(f"actions must be {self.n} pair(s) of wheel speeds, got shape "
+                             f"{np.shape(actions)}")
         a = a.reshape(self.n, 2)
-        if not np.isfinite(a).all():
-            raise ValueError(f"wheel speeds must be finite, got {actions}")
+        bad = np.flatnonzero(~np.isfinite(a).all(axis=1))
+        if bad.size:    # name the robots, not the whole array: one line for any N
+            raise ValueError(f"wheel speeds must be finite: robot(s) {bad[:5].tolist()}"
+                             f"{' ...' if bad.size > 5 else ''} got {a[bad[0]].tolist()}")
         return a
 
     def command(self, actions):

@@ -445,7 +445,7 @@ def test_ctrl_c_saves_and_stops(ros, tmp_path):
                             start_new_session=True, preexec_fn=default_sigint)
     try:
         time.sleep(1.5)
-        ros.stop(sim)          # the learner's watchdog, then its shutdown: both stop the robot
+        ros.stop(sim)          # sim time stands still: no watchdog stop, the shutdown's stop
         time.sleep(1.0)
         rc = RosMaster.stop(learner)
         time.sleep(0.5)
@@ -458,7 +458,9 @@ def test_ctrl_c_saves_and_stops(ros, tmp_path):
     records = json.loads((out / "records.json").read_text())
     assert records["interrupted"] and records["episodes"] >= 50
     assert np.load(out / "q_table.npy").any()
-    assert "watchdog" in ros.output(learner) or records["watchdog_stops"] >= 1
+    # under sim time the watchdog counts the simulator's seconds: a stopped simulator moves
+    # nothing, and a stop on the wall clock would be an unasked-for Twist in lock-step
+    assert records["watchdog_stops"] == 0
     last = [float(v) for v in lines[-1].split(",")[1:7]]
     assert last == [0.0] * 6, (lines[-5:], len(lines), ros.output(learner)[-1500:])
 

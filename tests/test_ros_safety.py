@@ -268,3 +268,127 @@ def test_drive_checks_its_numbers_before_connecting(tmp_path, option, words):
     assert res.returncode == 2
     lines = res.stderr.strip().splitlines()
     assert len(lines) == 1 and words in lines[0], lines
+
+
+# -- a racing driver over ROS: every frame answered (issue 27) -------------------------------------
+
+
+def _race_model(**change) -> dict:
+    """A tiny racing driver (CEM model.pt contents, random weights): no training needed."""
+    from linefollow import config
+    from linefollow.config import CEMConfig, SimConfig
+    from linefollow.learners import cem
+
+    cfg = CEMConfig()
+    sim = SimConfig()
+    sim = config.replace(sim, actions=config.replace(sim.actions, actions="wheels"))
+    n_in = cem.n_inputs(cfg.k, True)
+    mean = np.random.default_rng(0).normal(0.0, 0.1, cem.n_weights(n_in, cfg.hidden))
+    return {**cem._model(mean, cfg, sim, 0, n_in), **change}
+
+
+def _frame(width: int, height: int = 1, stamp: float = 0.0):
+    """A valid rgb8 sensor_msgs/Image: white floor, a dark line in the middle."""
+    msgs = pytest.importorskip("sensor_msgs.msg", reason=ROS_WHY or "")
+    import rospy
+
+    pixels = np.full((height, width, 3), 200, np.uint8)
+    pixels[:, width * 2 // 5: width * 3 // 5] = 20
+    msg = msgs.Image(height=height, width=width, encoding="rgb8", step=3 * width,
+                     data=pixels.tobytes())
+    msg.header.stamp = rospy.Time.from_sec(stamp)
+    return msg
+
+
+def _racing_node(policy, **opts):
+    from linefollow.ros.node import PolicyBrain
+
+    node = _node(PolicyBrain(policy), reset="none", **opts)
+    warnings = []
+    node.rospy.logwarn = warnings.append
+    node.ready = True
+    return node, warnings
+
+
+def test_a_racing_driver_answers_every_frame_of_any_width_within_the_cap():
+    """A 4096-pixel rgb8 frame between 50-pixel ones (and a 64 x 64 one): each frame gets one
+    Twist, finite and within the wheel limit; the model starts over at a new width."""
+    pytest.importorskip("geometry_msgs.msg", reason=ROS_WHY or "")
+    from linefollow import policies
+
+    policy = policies.policy_from_model(_race_model())
+    node, warnings = _racing_node(policy, max_wheel_speed=30.0)
+    frames = [_frame(50), _frame(4096), _frame(50), _frame(64, 64), _frame(64, 64), _frame(50)]
+    for i, msg in enumerate(frames):
+        msg.header.stamp = msg.header.stamp.from_sec(0.033 * i)
+        node._on_image(msg)
+    sent = np.array(node.pub.sent)
+    assert len(sent) == len(frames) and np.all(np.isfinite(sent))
+    assert np.all(np.abs(sent[:, 0]) <= 30.0) and np.all(np.abs(sent[:, 1]) <= 30.0)
+    assert np.any(sent[:, :2] != 0.0, axis=1).all(), sent   # each width is driven, none stopped
+    assert node.counts["undrivable"] == 0 and not any("cannot drive" in w for w in warnings)
+
+
+class _Raising:
+    """A policy that cannot drive some frames (a DQN fed another width raises like this)."""
+
+    def __init__(self):
+        self.resets = 0
+
+    def wheels(self, frame):
+        if frame.image.shape[2] != 50:
+            raise ValueError("mat1 and mat2 shapes cannot be multiplied\n(a torch message)")
+        return np.array([[5.0, 6.0]])
+
+    def reset(self):
+        self.resets += 1
+
+
+def test_a_frame_the_model_cannot_drive_is_answered_with_a_stop_and_one_warning():
+    pytest.importorskip("geometry_msgs.msg", reason=ROS_WHY or "")
+    policy = _Raising()
+    node, warnings = _racing_node(policy)
+    for width in (50, 4096, 4096, 50, 4096, 50):
+        node._on_image(_frame(width))
+    assert node.pub.sent == [(5.0, 6.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0),
+                             (5.0, 6.0, 0.0), (0.0, 0.0, 0.0), (5.0, 6.0, 0.0)]
+    assert node.counts["undrivable"] == 3 and policy.resets >= 3
+    assert len(warnings) == 1 and "4096-pixel" in warnings[0] and "\n" not in warnings[0], warnings
+
+
+@pytest.mark.parametrize("change", [{"sim": "race"}, {"sim": {"physics": {"max_wheel_speed": 1e308}}},
+                                    {"k": "4"}])
+def test_ros_drive_refuses_a_racing_model_it_cannot_drive_in_one_line(tmp_path, change):
+    """Checked before connecting (port 9: no master), as `drive` checks it."""
+    torch = pytest.importorskip("torch")
+    pytest.importorskip("geometry_msgs.msg", reason=ROS_WHY or "")
+    torch.save(_race_model(**change), tmp_path / "model.pt")
+    env = dict(os.environ, ROS_MASTER_URI="http://127.0.0.1:9")
+    res = subprocess.run([sys.executable, "-m", "linefollow", "ros", "drive", "--model",
+                          str(tmp_path / "model.pt")], env=env, capture_output=True, text=True,
+                         timeout=120)
+    lines = res.stderr.strip().splitlines()
+    assert res.returncode == 2 and len(lines) == 1 and "model" in lines[0], res.stderr[-2000:]
+
+
+def test_under_sim_time_the_watchdog_counts_the_simulator_s_seconds(monkeypatch):
+    """A lock-step simulator that is slow to send its next frame must not get a watchdog stop:
+    it would take that Twist for the frame's answer. Sim time standing still moves nothing."""
+    pytest.importorskip("geometry_msgs.msg", reason=ROS_WHY or "")
+    from linefollow.ros import node as node_mod
+
+    sim_now = [10.0]
+    node, _ = _racing_node(_Raising(), watchdog=0.5, watchdog_clock="sim")
+    node.rospy.get_time = lambda: sim_now[0]
+    node._on_image(_frame(50))
+    later = node_mod.time.monotonic() + 5.0
+    monkeypatch.setattr(node_mod.time, "monotonic", lambda: later)   # 5 wall seconds later
+    node._watchdog()
+    assert node.counts["watchdog_stops"] == 0 and len(node.pub.sent) == 1
+    sim_now[0] += 0.6                                                # the sim clock ran on
+    node._watchdog()
+    assert node.counts["watchdog_stops"] == 1 and node.pub.sent[-1] == (0.0, 0.0, 0.0)
+    on_wall, _ = _racing_node(_Raising(), watchdog=0.5)
+    on_wall._last_valid = later - 1.0
+    on_wall._watchdog()                                              # the wall clock: a stop
+    assert on_wall.counts["watchdog_stops"] == 1

@@ -229,6 +229,7 @@ def _node_options(rospy, args, track, robot_cfg):
     from linefollow.ros.rosutil import param
 
     nums = numbers(_numbers("agent"), rospy, args)
+    sim_time = bool(rospy.get_param("/use_sim_time", False))
     start = track.start_poses[0]
     pose = args.reset_pose or rospy.get_param("~reset_pose", (start.x, start.y, start.yaw))
     if not isinstance(pose, (list, tuple)) or len(pose) != 3:
@@ -244,7 +245,8 @@ def _node_options(rospy, args, track, robot_cfg):
         watchdog=nums.watchdog, settle_frames=nums.settle_frames,
         service_timeout=nums.service_timeout, max_wheel_speed=nums.max_wheel_speed,
         log_every=getattr(args, "log_every", 0) or 0,
-        encoder_wait=ENCODER_WAIT_SIM_S if rospy.get_param("/use_sim_time", False) else ENCODER_WAIT_S,
+        encoder_wait=ENCODER_WAIT_SIM_S if sim_time else ENCODER_WAIT_S,
+        watchdog_clock="sim" if sim_time else "wall",
     )
     if opts.reset not in ("service", "none"):
         raise LinefollowError(f"reset must be service or none, not {opts.reset!r}")

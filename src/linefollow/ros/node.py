@@ -19,10 +19,13 @@ old pose can be in flight after it). Frames stamped no later than the reset are 
 answered with a stop; the next episode starts from the first fresh frame. With ``--reset none``
 (a real robot) the robot is only stopped and the next episode starts when the line is seen again.
 
-A watchdog (wall clock) stops the robot when no valid frame has arrived for ``--watchdog``
-seconds (0: off); the node stops the robot on every exit; Ctrl-C, SIGTERM or SIGHUP while learning
+A watchdog stops the robot when no valid frame has arrived for ``--watchdog`` seconds (0: off):
+wall seconds, or under sim time seconds of the simulator's clock (a simulated robot moves only
+while that clock runs; a stop sent on the wall clock while a lock-step simulator was slow to
+send its next frame was taken for that frame's answer, and the run went another way); the node stops the robot on every exit; Ctrl-C, SIGTERM or SIGHUP while learning
 saves the table learned so far. Every published wheel speed is finite and within
-``--max-wheel-speed`` (a non-finite one becomes a stop). Camera stamps that jump back (the simulator
+``--max-wheel-speed`` (a non-finite one becomes a stop); a frame the model cannot drive (one it
+raises on) is answered with a stop and one warning. Camera stamps that jump back (the simulator
 restarted) end the running episode instead of making every later frame stale; a restarted ROS
 master gets the node's registrations again (``master.MasterWatch``).
 """
@@ -81,6 +84,7 @@ class NodeOptions:
     # encoder reading as long (ENCODER_WAIT_SIM_S): a fixed 50 ms made a busy machine's frames
     # decided on the reading before
     encoder_wait: float = ENCODER_WAIT_S
+    watchdog_clock: str = "wall"          # "sim" under /use_sim_time: the frames' own clock
 
 
 # -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------
@@ -115,9 +119,16 @@ class GreedyBrain:
         return a, self.wheels[a], ("lost" if state == LOST else None), False
 
 
+class CannotDrive(Exception):
+    """The model raised on a frame (one it cannot read: another width, say): the node answers
+    it with a stop and warns once."""
+
+
 class PolicyBrain:
     """Any ``driving.Policy`` (e.g. a DQN from ``dqn.load_policy``): it sees a one-robot Frame,
-    with the wheel encoders' last reading (``encoders``, (right, left) rad/s) when there is one."""
+    with the wheel encoders' last reading (``encoders``, (right, left) rad/s) when there is one.
+    A frame of another width than the last starts the policy over (its rows are of one width);
+    a frame it raises on is ``CannotDrive``, and the policy starts over at the next."""
 
     mode = "drive"
     done = False
@@ -125,6 +136,7 @@ class PolicyBrain:
 
     def __init__(self, policy):
         self.policy = policy
+        self.width = None
 
     def decide(self, state: int, row: np.ndarray, encoders=None):
         from linefollow.engines.frame import Frame
@@ -133,8 +145,22 @@ class PolicyBrain:
         frame = Frame(grey[None, None, :], np.array([state]), np.zeros(1),
                       np.array([state == LOST]), np.array([False]),
                       None if encoders is None else np.asarray(encoders, np.float64)[None])
-        w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
+        if self.width is not None and len(grey) != self.width:
+            self._start_over()
+        try:
+            w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
+        except Exception as exc:  # a model's error must not cost the frame its answer
+            self._start_over()
+            raise CannotDrive(f"the model cannot drive a {len(grey)}-pixel frame: "
+                              f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+        self.width = len(grey)
         return -1, w, ("lost" if state == LOST else None), False
+
+    def _start_over(self) -> None:
+        self.width = None
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset()
 
 
 class Encoders:
@@ -200,10 +226,11 @@ class AgentNode:
         self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
                        "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0,
                        "clock_jumps": 0, "clamped": 0, "joint_states": 0,
-                       "malformed_joint_states": 0}
+                       "malformed_joint_states": 0, "undrivable": 0}
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
+        self._last_valid_sim: float | None = None   # when the last valid frame came, sim clock
         self._stopped_by_watchdog = False
         self._need_reset = False
         self._stale_after = None          # frames stamped <= this are stale (after a reset)
@@ -306,6 +333,8 @@ class AgentNode:
                 self._try_stop()
                 return
             self._last_valid = time.monotonic()
+            if self.opts.watchdog_clock == "sim":
+                self._last_valid_sim = self.rospy.get_time()
             if self._stopped_by_watchdog:
                 self._stopped_by_watchdog = False
                 self.rospy.loginfo("camera frames are back")
@@ -327,24 +356,34 @@ class AgentNode:
                 self._publish_stop()
                 return
             self._last_stamp = max(self._last_stamp, stamp)
-            state = row_state(row)
-            action, wheels, end, waiting = self.brain.decide(state, row, self._encoders(stamp))
-            if end is not None or waiting:
-                if end is not None:
-                    self.counts["episodes_ended"] += 1
-                    self._after_episode()
-                if self.brain.done:
-                    self._publish_stop()
-                    self.done.set()
-                elif self.opts.reset == "service" and (end is not None or waiting):
-                    if waiting:
-                        self._log_once("waiting", "the line is not visible at the reset pose")
-                    self._end_episode_reset()
-                else:
-                    self._publish_stop()
-            else:
-                self._publish(wheels)
+            self._decide(row, stamp)
             self.latency_us.append((time.perf_counter() - t_in) * 1e6)
+
+    def _decide(self, row: np.ndarray, stamp: float) -> None:
+        """The brain's answer to a fresh frame: its wheels, or a stop (and a reset) at an end."""
+        state = row_state(row)
+        try:
+            action, wheels, end, waiting = self.brain.decide(state, row, self._encoders(stamp))
+        except CannotDrive as exc:
+            self.counts["undrivable"] += 1
+            self._log_once("undrivable", f"{exc}: answered with a stop")
+            self._publish_stop()
+            return
+        if end is None and not waiting:
+            self._publish(wheels)
+            return
+        if end is not None:
+            self.counts["episodes_ended"] += 1
+            self._after_episode()
+        if self.brain.done:
+            self._publish_stop()
+            self.done.set()
+        elif self.opts.reset == "service":
+            if waiting:
+                self._log_once("waiting", "the line is not visible at the reset pose")
+            self._end_episode_reset()
+        else:
+            self._publish_stop()
 
     def _check_clock_jump(self, stamp: float) -> None:
         """Stamps that go back mean the camera's clock restarted (e.g. the simulator): the old
@@ -501,7 +540,7 @@ class AgentNode:
         with self.lock:
             if self._stopped_by_watchdog or not self.ready:
                 return
-            idle = time.monotonic() - self._last_valid
+            idle = self._idle()
             if idle < self.opts.watchdog:
                 return
             self._stopped_by_watchdog = True
@@ -511,7 +550,17 @@ class AgentNode:
             if learner is not None and learner.running:
                 learner.abort("stalled")
                 self._need_reset = self.opts.reset == "service"
-            self.rospy.logwarn(f"no camera frame for {idle:.2f} s: stopped the robot")
+            clock = " of sim time" if self.opts.watchdog_clock == "sim" else ""
+            self.rospy.logwarn(f"no camera frame for {idle:.2f} s{clock}: stopped the robot")
+
+    def _idle(self) -> float:
+        """Seconds since the last valid frame (or the start), on the watchdog's clock."""
+        if self.opts.watchdog_clock != "sim":
+            return time.monotonic() - self._last_valid
+        now = self.rospy.get_time()
+        if self._last_valid_sim is None or now < self._last_valid_sim:   # no frame yet, or
+            self._last_valid_sim = now                                   # the clock restarted
+        return now - self._last_valid_sim
 
     def stats(self) -> dict:
         lat = np.array(self.latency_us) / 1000.0

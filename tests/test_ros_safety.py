@@ -392,3 +392,42 @@ def test_under_sim_time_the_watchdog_counts_the_simulator_s_seconds(monkeypatch)
     on_wall._last_valid = later - 1.0
     on_wall._watchdog()                                              # the wall clock: a stop
     assert on_wall.counts["watchdog_stops"] == 1
+
+
+def test_lock_step_waits_for_a_slow_agent_that_is_still_connected():
+    """Under load an answer can come after --lockstep-timeout: taken for the next frame's, the
+    run went another way. While the agent is connected the simulator waits on for it."""
+    import threading
+
+    from linefollow.ros.simnode import SimNode
+
+    def sim(connected: bool):
+        fake = SimpleNamespace(opts=SimpleNamespace(lockstep_timeout=0.05), cmd_count=0,
+                               cond=threading.Condition(), rospy=SimpleNamespace(is_shutdown=lambda: False),
+                               counts={"lockstep_timeouts": 0, "lockstep_late": 0},
+                               _agent_connected=lambda: connected)
+
+        def answer():
+            with fake.cond:
+                fake.cmd_count += 1
+                fake.cond.notify_all()
+        return fake, threading.Timer(0.4, answer)
+
+    slow, timer = sim(connected=True)
+    timer.start()
+    SimNode._await_answer(slow, 0)
+    assert slow.cmd_count == 1 and slow.counts == {"lockstep_timeouts": 0, "lockstep_late": 1}
+    gone, timer = sim(connected=False)
+    timer.start()
+    SimNode._await_answer(gone, 0)
+    assert gone.cmd_count == 0 and gone.counts["lockstep_timeouts"] == 1
+    timer.join()
+
+
+def test_a_first_frame_waits_for_encoders_only_while_someone_publishes_them():
+    from linefollow.ros.node import Encoders
+
+    enc = Encoders(wait_s=30.0)
+    t0 = time.perf_counter()
+    assert enc.at(0.0, publishing=False) is None
+    assert time.perf_counter() - t0 < 5.0

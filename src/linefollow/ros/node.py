@@ -49,7 +49,7 @@ from linefollow.ros.convert import (
     wheel_velocities,
     yaw_to_quaternion,
 )
-from linefollow.ros.params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers, SimNumbers
+from linefollow.ros.params import AGENT_PARAMS, LOCKSTEP_PATIENCE_S, WHEEL_JOINTS, AgentNumbers
 from linefollow.world.perception import LOST
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
@@ -57,9 +57,10 @@ RESET_Z = -0.0298790967155   # the original's reset height (body resting on its 
 
 _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once in params.py
 # How long a frame waits for the encoder reading stamped like it: on the wall clock a short wait
-# (a late reading costs real time), under sim time as long as the simulator waits for a command.
+# (a late reading costs real time), under sim time as long as a lock-step simulator waits for a
+# connected agent's command (a busy machine delays the reading's connection as much).
 ENCODER_WAIT_S = 0.05
-ENCODER_WAIT_SIM_S = SimNumbers().lockstep_timeout
+ENCODER_WAIT_SIM_S = LOCKSTEP_PATIENCE_S
 
 
 @dataclass
@@ -191,12 +192,15 @@ class Encoders:
             self.synced = self.synced or stamp == self.frame_stamp
             self.cond.notify_all()
 
-    def at(self, stamp: float) -> np.ndarray | None:
-        """The reading for the frame stamped ``stamp`` (None before the first one)."""
+    def at(self, stamp: float, publishing: bool = True) -> np.ndarray | None:
+        """The reading for the frame stamped ``stamp`` (None before the first one). Before the
+        first reading a frame waits the full ``wait_s`` only while someone ``publishing``
+        encoder readings is connected (a simulator without encoders costs no wait)."""
         with self.cond:
             self.frame_stamp = stamp
             if (self.synced or self.speeds is None) and self.stamp < stamp:
-                self.cond.wait_for(lambda: self.stamp >= stamp, timeout=self.wait_s)
+                wait = self.wait_s if self.synced or publishing else min(self.wait_s, ENCODER_WAIT_S)
+                self.cond.wait_for(lambda: self.stamp >= stamp, timeout=wait)
             self.synced = self.stamp == stamp
             return None if self.speeds is None else self.speeds.copy()
 
@@ -305,7 +309,10 @@ class AgentNode:
 
     def _encoders(self, stamp: float) -> np.ndarray | None:
         """The encoders' reading for this frame, for a brain that reads them."""
-        return self.encoders.at(stamp) if getattr(self.brain, "reads_encoders", False) else None
+        if not getattr(self.brain, "reads_encoders", False):
+            return None
+        connections = getattr(self.joint_sub, "get_num_connections", None)
+        return self.encoders.at(stamp, publishing=bool(connections and connections() > 0))
 
     def _note_frame(self, msg) -> None:
         try:

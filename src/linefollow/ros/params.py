@@ -62,11 +62,17 @@ class AgentNumbers(_Checked):
                                 "become a stop", 1e-3, 1e4)
 
 
+# Lock-step under load: an agent still connected but slow to answer (a busy machine) is waited
+# for this long past --lockstep-timeout, so that the answer to a frame is never taken as the
+# next frame's; likewise a frame waits this long for its encoder reading.
+LOCKSTEP_PATIENCE_S = 120.0
+
+
 @dataclass(frozen=True)
 class SimNumbers(_Checked):
     twist_scale: float = _twist_scale()
     lockstep_timeout: float = _f(1.0, "lock-step: wall seconds to wait for the command answering "
-                                 "a frame", 0.0, 3600.0)
+                                 "a frame (longer while the agent is still connected)", 0.0, 3600.0)
     real_time_factor: float = _f(0.0, "with sim time: simulated seconds per wall second (0: as "
                                  "fast as the agent answers)", 0.0, 1e6)
 

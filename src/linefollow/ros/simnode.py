@@ -24,8 +24,10 @@ Gazebo world.
   multiple of real time. Without it, it runs in real time on the wall clock.
 
 Lock-step (the default with sim time): after publishing frame k the simulator waits for the
-``/cmd_vel`` that answers it (``--lockstep-timeout`` wall seconds at most, then it goes on with
-the held command), so learning over ROS is deterministic and as fast as the round trip.
+``/cmd_vel`` that answers it (``--lockstep-timeout`` wall seconds, and while the agent is still
+connected up to ``params.LOCKSTEP_PATIENCE_S`` more: a busy machine's agent is slow, not gone;
+then it goes on with the held command), so learning over ROS is deterministic and as fast as
+the round trip.
 The first frame waits until an agent subscribes to the camera and publishes on ``/cmd_vel``.
 A reset takes effect at once; the next frame published is the view at the reset pose (the robot
 stands still for that frame), as ``Simulator.reset`` gives it to the in-process trainer.
@@ -44,7 +46,7 @@ from linefollow.config import MujocoConfig
 from linefollow.engines import simulator
 from linefollow.engines.core import robot
 from linefollow.ros.convert import TwistConvention, quaternion_to_yaw, yaw_to_quaternion
-from linefollow.ros.params import SIM_PARAMS, WHEEL_JOINTS, SimNumbers
+from linefollow.ros.params import LOCKSTEP_PATIENCE_S, SIM_PARAMS, WHEEL_JOINTS, SimNumbers
 from linefollow.world.camera import to_rgb
 from linefollow.world.track import Pose, Track
 
@@ -99,8 +101,8 @@ class SimNode:
         self.cmd = np.zeros((1, 2))
         self.cmd_count = 0
         self.reset_frame = None
-        self.counts = {"frames": 0, "commands": 0, "lockstep_timeouts": 0, "resets": 0,
-                       "refused_resets": 0}
+        self.counts = {"frames": 0, "commands": 0, "lockstep_timeouts": 0, "lockstep_late": 0,
+                       "resets": 0, "refused_resets": 0}
         self._Image, self._Odometry, self._EmptyResponse = Image, Odometry, EmptyResponse
         self._JointState = JointState
         self.frame = self.sim.reset(poses=[self.spawn])
@@ -250,10 +252,7 @@ class SimNode:
                 if o.max_frames and k >= o.max_frames:
                     break
                 if o.lockstep:
-                    with self.cond:
-                        if not self.cond.wait_for(lambda seen=seen: self.cmd_count > seen,
-                                                  timeout=o.lockstep_timeout):
-                            self.counts["lockstep_timeouts"] += 1
+                    self._await_answer(seen)
                 if pace > 0:
                     delay = wall0 + k * dt * pace - time.monotonic()
                     if delay > 0:
@@ -269,6 +268,26 @@ class SimNode:
         except KeyboardInterrupt:
             return True
         return False
+
+    def _await_answer(self, seen: int) -> None:
+        """Lock-step: until the command that answers the frame just sent. Past the timeout an
+        agent that is still connected is slow, not gone (a timed-out frame's late answer
+        would be taken for the next frame's, and the run would go another way)."""
+        o, answered = self.opts, (lambda: self.cmd_count > seen)
+        with self.cond:
+            if self.cond.wait_for(answered, timeout=o.lockstep_timeout):
+                return
+        deadline = time.monotonic() + LOCKSTEP_PATIENCE_S
+        while self._agent_connected() and time.monotonic() < deadline \
+                and not self.rospy.is_shutdown():
+            with self.cond:
+                if self.cond.wait_for(answered, timeout=0.05):
+                    self.counts["lockstep_late"] += 1
+                    return
+        self.counts["lockstep_timeouts"] += 1
+
+    def _agent_connected(self) -> bool:
+        return self.image_pub.get_num_connections() >= 1 and self.cmd_sub.get_num_connections() >= 1
 
     def _wait_for_agent(self) -> None:
         """Hold the first frame until someone subscribes to the camera and publishes commands:

@@ -241,7 +241,9 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     records = json.loads((out / "records.json").read_text())
     sim_stats = json.loads((tmp_path / "sim.json").read_text())
     print(f"\nlearned {records['episodes']} episodes ({records['steps']} steps) over ROS in "
-          f"{records['learning_time_s']:.1f} s ({wall:.1f} s with start-up); sim {sim_stats}")
+          f"{records['learning_time_s']:.1f} s ({wall:.1f} s with start-up); sim {sim_stats}; "
+          "node " + str({k: records.get(k) for k in ("frames", "not_ready", "stale_skipped",
+                                                       "watchdog_stops", "clock_jumps")}))
     assert records["episodes"] == LEARN_EPISODES and not records["interrupted"]
     assert records["malformed"] == 0 and records["reset_failures"] == 0
     for f in ("q_table.npy", "q_table.txt", "episodes.csv", "config.json"):

@@ -380,12 +380,21 @@ def test_under_sim_time_the_watchdog_counts_the_simulator_s_seconds(monkeypatch)
     sim_now = [10.0]
     node, _ = _racing_node(_Raising(), watchdog=0.5, watchdog_clock="sim")
     node.rospy.get_time = lambda: sim_now[0]
-    node._on_image(_frame(50))
+    node._on_image(_frame(50, stamp=10.0))
     later = node_mod.time.monotonic() + 5.0
     monkeypatch.setattr(node_mod.time, "monotonic", lambda: later)   # 5 wall seconds later
     node._watchdog()
     assert node.counts["watchdog_stops"] == 0 and len(node.pub.sent) == 1
-    sim_now[0] += 0.6                                                # the sim clock ran on
+    sim_now[0] = 10.4                    # the node's /clock ran on, but not past the frame's
+    node._watchdog()                     # stamp by 0.5 s
+    assert node.counts["watchdog_stops"] == 0
+    node._on_image(_frame(50, stamp=10.45))
+    sim_now[0] = 10.0                    # its copy of /clock lags behind the frames
+    node._watchdog()
+    sim_now[0] = 10.9                    # then catches up at once: 0.45 s past the last frame
+    node._watchdog()
+    assert node.counts["watchdog_stops"] == 0 and len(node.pub.sent) == 2
+    sim_now[0] = 11.0                    # the sim clock ran on 0.55 s without a frame
     node._watchdog()
     assert node.counts["watchdog_stops"] == 1 and node.pub.sent[-1] == (0.0, 0.0, 0.0)
     on_wall, _ = _racing_node(_Raising(), watchdog=0.5)

@@ -59,7 +59,9 @@ class MasterWatch:
             self.down = True
             return
         self.down = False
-        if pid != self.pid:
+        if self.pid is None:   # the first answer (on a busy machine the first call timed out)
+            self.pid = pid
+        elif pid != self.pid:
             self.register_again()
             self.pid = pid
 

@@ -60,6 +60,8 @@ _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once 
 # (a late reading costs real time), under sim time as long as a lock-step simulator waits for a
 # connected agent's command (a busy machine delays the reading's connection as much).
 ENCODER_WAIT_S = 0.05
+# Sim time that goes back by more than this is a restarted simulator, not a late copy of /clock.
+CLOCK_RESTART_S = 5.0
 ENCODER_WAIT_SIM_S = LOCKSTEP_PATIENCE_S
 
 
@@ -234,7 +236,7 @@ class AgentNode:
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
-        self._last_valid_sim: float | None = None   # when the last valid frame came, sim clock
+        self._last_valid_sim: float | None = None   # the last valid frame's time, sim clock
         self._stopped_by_watchdog = False
         self._need_reset = False
         self._stale_after = None          # frames stamped <= this are stale (after a reset)
@@ -340,13 +342,15 @@ class AgentNode:
                 self._try_stop()
                 return
             self._last_valid = time.monotonic()
-            if self.opts.watchdog_clock == "sim":
-                self._last_valid_sim = self.rospy.get_time()
             if self._stopped_by_watchdog:
                 self._stopped_by_watchdog = False
                 self.rospy.loginfo("camera frames are back")
             self.counts["frames"] += 1
             stamp = msg.header.stamp.to_sec()
+            if self.opts.watchdog_clock == "sim":
+                # the frame's own stamp: the node's copy of /clock comes on another connection,
+                # and on a busy machine it lagged frames behind, then jumped ahead of them
+                self._last_valid_sim = stamp if stamp > 0 else self.rospy.get_time()
             self._check_clock_jump(stamp)
             if self.t0_ros is None:
                 self.t0_ros = stamp
@@ -565,8 +569,9 @@ class AgentNode:
         if self.opts.watchdog_clock != "sim":
             return time.monotonic() - self._last_valid
         now = self.rospy.get_time()
-        if self._last_valid_sim is None or now < self._last_valid_sim:   # no frame yet, or
-            self._last_valid_sim = now                                   # the clock restarted
+        # no frame yet, or the clock went back further than a lagging copy of it does: restarted
+        if self._last_valid_sim is None or now < self._last_valid_sim - CLOCK_RESTART_S:
+            self._last_valid_sim = now
         return now - self._last_valid_sim
 
     def stats(self) -> dict:

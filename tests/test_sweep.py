@@ -118,6 +118,102 @@ def test_resume_needs_a_sweep_folder(tmp_path, capsys):
     assert "not a sweep folder" in capsys.readouterr().err
 
 
+def _set(plan: dict, path: str, value) -> dict:
+    """``plan`` with the entry at ``path`` ("trials.0.trial") set to ``value``, or removed
+    (``value`` = ``_GONE``)."""
+    *keys, last = [int(k) if k.isdigit() else k for k in path.split(".")]
+    node = plan
+    for k in keys:
+        node = node[k]
+    if value is _GONE:
+        del node[last]
+    else:
+        node[last] = value
+    return plan
+
+
+_GONE = object()
+
+
+@pytest.mark.parametrize("path, value, words", [
+    ("trials", _GONE, "no 'trials'"),
+    ("base", _GONE, "no 'base'"),
+    ("trials", "c000", "'trials' is not a list"),
+    ("eval_laps", 0, "eval_laps"),
+    ("eval_laps", "3", "'eval_laps' is not a int"),
+    ("scheduler", "hyperband", "scheduler"),
+    ("cpus_per_trial", float("inf"), "cpus_per_trial"),
+    ("seeds", ["0"], "seed"),
+    ("base.episodes", "many", "episodes"),
+    ("base.episodes", 2.5, "episodes"),
+    ("base.gamma", 2.0, "gamma"),
+    ("base.friction_circle", "yes", "friction_circle"),
+    ("base.nosuch", 1, "not a train option"),
+    ("configs.0.index", 7, "configuration 0"),
+    ("configs.0.overrides", {"alpha": "high"}, "alpha"),
+    ("trials.0.trial", "../../escape", "trial"),
+    ("trials.0.config", 99, "trial"),
+    ("trials.0.track", "elsewhere", "trial"),
+    ("trials.1.trial", "c000-race_city-seed0", "twice"),
+])
+def test_resuming_a_plan_with_missing_keys_or_wrong_types_is_one_error_line(
+        tmp_path, capsys, path, value, words):
+    plan = json.loads(json.dumps(_plan(["--grid", "alpha=0.5,0.8", "--seeds", "0..1"])))
+    folder = tmp_path / "s"
+    folder.mkdir()
+    (folder / "sweep.json").write_text(json.dumps(_set(plan, path, value)))
+    # (a dead address: should a plan pass by mistake, the sweep stops there, not in Ray)
+    assert cli.main(["sweep", "--resume", str(folder), "--address", _dead_address()]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and words in err and "sweep.json" in err, err
+    assert sorted(p.name for p in folder.iterdir()) == ["sweep.json"]
+
+
+def test_a_plan_written_by_the_sweep_reads_back(tmp_path):
+    for argv in (["--grid", "alpha=0.5,0.8"], ["--algo", "dqn", "--sample", "lr=loguniform:1e-4,1e-2"],
+                 ["--grid", "preset=race,speed4"], ["--grid", "dqn-hidden=32,32;64", "--algo", "dqn"]):
+        plan = _plan(argv)
+        assert sweepplan.check_plan(json.loads(json.dumps(plan)))["trials"] == plan["trials"]
+
+
+def _dead_address() -> str:
+    from linefollow.sweeps.localray import free_port
+
+    return f"127.0.0.1:{free_port()}"   # bound a moment ago, now closed: nothing listens
+
+
+def test_an_address_where_nothing_listens_is_one_line_and_writes_nothing(tmp_path, capsys):
+    address = _dead_address()
+    out = tmp_path / "s"
+    t0 = time.monotonic()
+    assert cli.main(["sweep", "--address", address, "--out", str(out), *SMALL]) == 2
+    err = capsys.readouterr().err
+    assert err.strip().splitlines() == [
+        f"linefollow sweep: error: --address {address}: no Ray cluster at {address} "
+        "(Connection refused)"]
+    assert time.monotonic() - t0 < sweep.CONNECT_TIMEOUT_S + 30   # (Ray's own wait: minutes)
+    assert not out.exists()
+    assert cli.main(["sweep", "--address", "nocolon", "--out", str(out), *SMALL]) == 2
+    assert "write auto or HOST:PORT" in capsys.readouterr().err
+
+
+def test_a_sweep_that_never_started_blocks_neither_a_new_one_nor_its_resume(tmp_path, capsys):
+    """A folder whose sweep wrote its plan and never ran (Ray failed to start) is taken over
+    by a new sweep, and --resume runs it from its plan (here both stop at the dead address,
+    not at 'already holds a sweep' or 'no Ray Tune state')."""
+    out = tmp_path / "s"
+    out.mkdir()
+    (out / "sweep.json").write_text(json.dumps(_plan(["--seeds", "0..1"])))
+    address = _dead_address()
+    for argv in (["--out", str(out), *SMALL], ["--resume", str(out)]):
+        assert cli.main(["sweep", "--address", address, *argv]) == 2
+        err = capsys.readouterr().err
+        assert "no Ray cluster at" in err and len(err.strip().splitlines()) == 1, err
+    (out / "trials" / "c000-race_city-seed0").mkdir(parents=True)   # this one did start
+    assert cli.main(["sweep", "--address", address, "--out", str(out), *SMALL]) == 2
+    assert "already holds a sweep" in capsys.readouterr().err
+
+
 # -- a real two-node Ray cluster -------------------------------------------------------------------
 
 
@@ -319,6 +415,117 @@ def test_a_full_disk_keeps_finished_trials_and_the_sweep_resumes(tmp_path):
     assert not any(resumed.glob("trials/.partial-*"))
 
 
+def _descendants(pid: int) -> list[tuple[int, str]]:
+    from linefollow.sweeps.reaper import descendants, start_time
+
+    return [(p, start_time(p)) for p in descendants(pid)]
+
+
+def _running(procs) -> list[int]:
+    from linefollow.sweeps.reaper import start_time
+
+    return [p for p, started in procs if started is not None and start_time(p) == started]
+
+
+def _embedded_sweep_started(out: Path, argv: list[str]) -> subprocess.Popen:
+    """A sweep on an embedded cluster, once its first trial has started."""
+    p = _sweep([*argv, "--out", str(out)], {**os.environ}, start_new_session=True)
+    _wait_for(lambda: _events(out, "start") or p.poll() is not None, 300, "a first trial")
+    assert p.poll() is None, p.communicate()[0]
+    return p
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+@pytest.mark.parametrize("watcher_too", [False, True])
+def test_a_sweep_killed_outright_leaves_no_ray_process_nor_temp_folder(tmp_path, watcher_too):
+    """SIGKILL of the driver: its watcher kills the cluster's processes (Ray's agents outlived
+    it) and removes its temp folder; when the watcher is killed too, --resume reaps them, by
+    their process ids, and finishes the sweep."""
+    pytest.importorskip("ray.tune")
+    from linefollow.sweeps import reaper
+
+    out = tmp_path / "s"
+    p = _embedded_sweep_started(out, ["--seeds", "0..3", "--batch", "2", *SMALL])
+    _wait_for(lambda: len(json.loads((out / reaper.STATE).read_text())["procs"]) >= 4, 60,
+              "the watcher noting the cluster")
+    state = json.loads((out / reaper.STATE).read_text())
+    procs = _descendants(p.pid)
+    watcher = [q for q, _ in procs if b"linefollow.sweeps.reaper" in
+               Path(f"/proc/{q}/cmdline").read_bytes()]
+    assert len(watcher) == 1 and Path(state["tmp"]).is_dir()
+    if watcher_too:
+        os.kill(watcher[0], signal.SIGKILL)
+        time.sleep(1.0)
+    os.kill(p.pid, signal.SIGKILL)
+    p.wait(timeout=60)
+    p.stdout.close()   # (what outlives the driver may hold the pipe)
+    if not watcher_too:
+        _wait_for(lambda: not _running(procs) and not Path(state["tmp"]).exists(), 60,
+                  "the cluster to end with its driver")
+        assert not (out / reaper.STATE).exists()
+        return
+    time.sleep(5.0)
+    assert _running(procs), "nothing outlived the driver: this test no longer tests the reaping"
+    q = _sweep(["--resume", str(out)], {**os.environ})
+    text, _ = q.communicate(timeout=600)
+    assert q.returncode == 0, text
+    assert "processes of the Ray cluster a killed sweep left" in text, text
+    assert not _running(procs) and not Path(state["tmp"]).exists()
+    assert json.loads((out / "summary.json").read_text())["finished"] == 4
+    assert not (out / reaper.STATE).exists()
+
+
+@pytest.mark.ray
+@pytest.mark.slow
+def test_a_sigterm_stops_the_sweep_like_ctrl_c_with_exit_143_and_one_line(tmp_path):
+    pytest.importorskip("ray.tune")
+    out = tmp_path / "s"
+    p = _embedded_sweep_started(out, ["--seeds", "0..5", "--batch", "2", *SMALL])
+    _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
+    p.send_signal(signal.SIGTERM)
+    text, _ = p.communicate(timeout=300)
+    assert p.returncode == 143, text
+    lines = [ln for ln in text.strip().splitlines() if "linefollow" in ln or "rror" in ln
+             or "SIGTERM" in ln or "Traceback" in ln]
+    assert lines == [f"sweep stopped with {len(_done_lines(out))} of 6 trials finished: resume "
+                     f"with linefollow sweep --resume {out}"], text
+    q = _sweep(["--resume", str(out)], {**os.environ})
+    text, _ = q.communicate(timeout=600)
+    assert q.returncode == 0, text
+    assert json.loads((out / "summary.json").read_text())["finished"] == 6
+
+
+FULL_TRAIN = r"""
+set -u
+mount -t tmpfs -o size=$SIZE tmpfs "$MNT" || exit 97
+"$PY" -m linefollow train $ARGS --out "$MNT/run" >"$RES/out" 2>"$RES/err"; echo $? >"$RES/rc"
+"""
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("size, args", [
+    ("24k", "--episodes 2000 --max-steps 300"),   # Q-learning: its TensorBoard events, its table
+    ("24k", "--algo dqn --steps 6000 --obs state --dqn-learning-starts 200 --max-steps 200"),
+])
+def test_train_on_a_full_disk_is_one_error_line(tmp_path, size, args):
+    """No traceback from any thread (TensorBoard's writer once printed one), none from
+    torch's zip writer (a DQN's model.pt): one line, exit 2."""
+    if not _can_mount_tmpfs():
+        pytest.skip("no unprivileged user and mount namespaces here (unshare -rm)")
+    if "dqn" in args:
+        pytest.importorskip("torch")
+    res, mnt = tmp_path / "res", tmp_path / "mnt"
+    res.mkdir()
+    mnt.mkdir()
+    env = {**os.environ, "PY": sys.executable, "MNT": str(mnt), "RES": str(res), "SIZE": size,
+           "ARGS": args + " --quiet"}
+    subprocess.run(["unshare", "-rm", "sh", "-c", FULL_TRAIN], env=env, timeout=600, check=True)
+    err = (res / "err").read_text()
+    assert (res / "rc").read_text().strip() == "2", err
+    assert err.strip().splitlines() == ["linefollow train: error: [Errno 28] No space left on device"], err
+
+
 @pytest.mark.ray
 @pytest.mark.slow
 def test_dqn_trials_report_as_they_learn_under_asha(cluster, tmp_path):
@@ -364,7 +571,7 @@ def test_a_restore_that_left_trials_behind_runs_them_afresh(monkeypatch, tmp_pat
              "errors": []}
 
     @contextlib.contextmanager
-    def fake_session(address):
+    def fake_session(address, root=None):
         calls.append("session")
         yield
 

@@ -470,7 +470,18 @@ class DQNPolicy:
 
 
 def save_model(model: dict, path: str | Path) -> None:
-    _torch().save(model, str(path))
+    try:
+        _torch().save(model, str(path))
+    except RuntimeError:
+        # torch's zip writer reports a failed write (a full disk) as a RuntimeError of its own,
+        # a traceback; written again through Python, such a write raises OSError (ENOSPC, one
+        # error line). (torch names the zip's folder after the file only when it writes to a
+        # path, so that stays the first try: same bytes as before.)
+        import io
+
+        buf = io.BytesIO()
+        _torch().save(model, buf)
+        Path(path).write_bytes(buf.getvalue())
 
 
 def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):

@@ -66,7 +66,7 @@ def convert(action: argparse.Action, text: str, flag: str):
         raise LinefollowError(f"{flag}: {text!r} is not true or false")
     try:
         value = (action.type or str)(text)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, argparse.ArgumentTypeError):
         raise LinefollowError(f"{flag}: {text!r} is not a valid value") from None
     if action.choices is not None and value not in action.choices:
         raise LinefollowError(f"{flag}: {text!r} is not one of {', '.join(map(str, action.choices))}")
@@ -263,3 +263,102 @@ def _guided_sizes(n: int, slots: int) -> list[int]:
         sizes.append(size)
         left -= size
     return sizes
+
+
+# -- a saved plan (sweep.json), read back for --resume ------------------------------------------
+
+_TRIAL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.+-]*")   # a folder of DIR/trials, never a path
+_SCHEDULERS = ("fifo", "asha")
+
+
+def _is_int(v, lo: int = 0, hi: int = 2**63) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and lo <= v <= hi
+
+
+def _is_number(v, lo: float, hi: float) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) \
+        and lo <= v <= hi
+
+
+def check_plan(data) -> dict:
+    """A plan read back from ``sweep.json``: every key there with its type, every value a
+    train option accepts; else one ``LinefollowError`` naming the first fault. Options the
+    plan lacks (a plan of an older linefollow) get train's defaults."""
+    if not isinstance(data, dict):
+        raise LinefollowError("not a sweep plan (not a JSON object)")
+    kinds = {"algo": str, "base": dict, "seeds": list, "tracks": list, "eval_laps": int,
+             "scheduler": str, "configs": list, "trials": list}
+    for key, kind in kinds.items():
+        if key not in data:
+            raise LinefollowError(f"the plan has no {key!r}")
+        if not isinstance(data[key], kind) or isinstance(data[key], bool):
+            raise LinefollowError(f"the plan's {key!r} is not a {kind.__name__}")
+    checks = [
+        (_is_int(data["eval_laps"], 1, 10_000), "eval_laps is not a whole number in [1, 10000]"),
+        (data.get("batch") is None or _is_int(data["batch"], 1, 10**6),
+         "batch is not a whole number in [1, 1000000]"),
+        (data["scheduler"] in _SCHEDULERS, f"scheduler is not one of {', '.join(_SCHEDULERS)}"),
+        (_is_number(data.get("cpus_per_trial"), 0.01, 1024.0),
+         "cpus_per_trial is not a number in [0.01, 1024]"),
+        (all(_is_int(v, 0, 2**32 - 1) for v in data["seeds"]), "a seed is not a whole number"),
+        (all(isinstance(v, str) and v for v in data["tracks"]), "a track is not a name"),
+    ]
+    bad = [what for ok, what in checks if not ok]
+    if bad:
+        raise LinefollowError(f"the plan's {bad[0]}")
+    parser = train_parser()
+    base = _checked_options(parser, data["base"], "base")
+    for i, c in enumerate(data["configs"]):
+        if not (isinstance(c, dict) and c.get("index") == i and isinstance(c.get("params"), dict)):
+            raise LinefollowError(f"the plan's configuration {i} is not {{index: {i}, params, overrides}}")
+        c["overrides"] = _checked_options(parser, c.get("overrides"), f"configuration {i}")
+        check_trial_config(trial_args(base, c["overrides"], 0, "race_city", Path(".")),
+                           f"the plan's configuration {i}")
+    _check_trials(data["trials"], len(data["configs"]), data["tracks"])
+    return {**data, "base": base, "batch": data.get("batch")}
+
+
+def _checked_options(parser, options, what: str) -> dict:
+    """Train options by destination, each a value the option accepts (its type and range)."""
+    if not isinstance(options, dict):
+        raise LinefollowError(f"the plan's {what} is not a set of train options")
+    actions = {a.dest: a for a in parser._actions if a.option_strings}
+    known = set(train_dests(parser))
+    defaults = vars(parser.parse_args([]))
+    out = {d: defaults.get(d) for d in known} if what == "base" else {}
+    for dest, value in options.items():
+        if dest not in known:
+            raise LinefollowError(f"the plan's {what} holds {dest!r}, not a train option")
+        _check_value(actions[dest], value, f"the plan's {what}: {dest} = {value!r}")
+        out[dest] = value
+    return out
+
+
+def _check_value(action: argparse.Action, value, flag: str) -> None:
+    if value is None or isinstance(value, (list, dict)):   # (a list's items: the config checks)
+        return
+    if action.nargs == 0 and not isinstance(action, argparse.BooleanOptionalAction):
+        if not isinstance(value, bool):
+            raise LinefollowError(f"{flag}: not true or false")
+        return
+    if not isinstance(value, (str, int, float)):
+        raise LinefollowError(f"{flag}: not a value")
+    back = convert(action, str(value), flag)
+    back = str(back) if isinstance(back, Path) else back
+    if type(back) is not type(value) and not (type(back) is float and type(value) is int):
+        raise LinefollowError(f"{flag}: not a {type(back).__name__}")
+
+
+def _check_trials(trials: list, n_configs: int, tracks: list) -> None:
+    names = set()
+    for t in trials:
+        ok = isinstance(t, dict) and isinstance(t.get("trial"), str) \
+            and _TRIAL_NAME.fullmatch(t["trial"]) is not None \
+            and _is_int(t.get("config"), 0, n_configs - 1) and _is_int(t.get("seed"), 0, 2**32 - 1) \
+            and t.get("track") in tracks
+        if not ok:
+            raise LinefollowError(f"the plan's trial {str(t)[:80]} is not {{trial: a folder name, "
+                                  f"config: 0..{n_configs - 1}, seed, track: one of its tracks}}")
+        if t["trial"] in names:
+            raise LinefollowError(f"the plan lists trial {t['trial']} twice")
+        names.add(t["trial"])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import socket
 import sys
 import time
 from pathlib import Path
@@ -23,6 +24,7 @@ from linefollow.sweeps import plan as plan_mod
 PLAN = "sweep.json"
 EVENTS = "events.log"
 INSTALL = "linefollow sweep needs Ray Tune: pip install -e '.[sweep]' (from the clone) or make test"
+CONNECT_TIMEOUT_S = 3.0   # --address HOST:PORT: how long a TCP connect may take before Ray is asked
 
 
 def add_parser(sub, name: str, help_text: str) -> None:
@@ -115,14 +117,55 @@ def _jsonable(v):
 
 
 def load_plan(folder: Path) -> dict:
+    """DIR/sweep.json, checked key by key and value by value (``plan.check_plan``)."""
     path = folder / PLAN
     try:
         data = json.loads(path.read_text())
     except (OSError, ValueError):
         raise LinefollowError(f"{folder} is not a sweep folder ({PLAN} missing or unreadable)") from None
-    if not isinstance(data, dict) or not {"trials", "configs", "base"} <= set(data):
-        raise LinefollowError(f"{path}: not a linefollow sweep plan")
-    return data
+    try:
+        return plan_mod.check_plan(data)
+    except LinefollowError as exc:
+        raise LinefollowError(f"{path}: {exc}") from None
+    except (TypeError, ValueError, AttributeError, KeyError) as exc:   # a value no check foresaw
+        raise LinefollowError(f"{path}: not a sweep plan linefollow can run "
+                              f"({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})") from None
+
+
+def check_address(address: str | None) -> None:
+    """``--address HOST:PORT`` where nothing listens is one line, before anything is written
+    (``ray.init`` would wait, then speak of auth tokens)."""
+    if address is None or address == "auto" or "://" in address:
+        return
+    host, sep, port = address.rpartition(":")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise LinefollowError(f"--address {address}: write auto or HOST:PORT")
+    try:
+        socket.create_connection((host.strip("[]"), int(port)), timeout=CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise LinefollowError(f"--address {address}: no Ray cluster at {address} "
+                              f"({exc.strerror or exc})") from None
+
+
+def _never_started(folder: Path) -> bool:
+    """A sweep folder whose sweep never ran a trial nor started Tune (Ray failed to start):
+    a new sweep may take it over."""
+    trials = folder / "trials"
+    return not (folder / "tune").exists() and not (folder / EVENTS).exists() \
+        and not (trials.is_dir() and any(trials.iterdir()))
+
+
+def _reap(folder: Path) -> None:
+    """What a sweep killed outright left (``reaper.reap``); one line when one still runs."""
+    from linefollow.sweeps import reaper
+
+    try:
+        killed = reaper.reap(folder)
+    except reaper.SweepRunning as exc:
+        raise LinefollowError(str(exc)) from None
+    if killed:
+        print(f"stopped {killed} processes of the Ray cluster a killed sweep left in {folder}",
+              flush=True)
 
 
 # -- entry ---------------------------------------------------------------------------------------
@@ -152,14 +195,15 @@ def run(args) -> int:
     if args.resume is not None:
         folder = args.resume
         plan = load_plan(folder)
-        if not (folder / "tune").is_dir():
-            raise LinefollowError(f"{folder}: no Ray Tune state to resume (folder 'tune' missing)")
     else:
         plan = build_plan(args)
         folder = args.out or Path("runs") / f"sweep-{args.algo}"
-        if (folder / PLAN).exists():
+        if (folder / PLAN).exists() and not _never_started(folder):
             raise LinefollowError(f"{folder} already holds a sweep: --resume {folder}, or another --out")
+    check_address(args.address)
     need_ray()
+    if folder.is_dir():
+        _reap(folder)
     from linefollow.sweeps import tune as sweepray
 
     if args.resume is None:
@@ -169,7 +213,9 @@ def run(args) -> int:
     print(f"sweep: {len(plan['configs'])} configurations x {len(plan['tracks'])} tracks x "
           f"{len(plan['seeds'])} seeds = {n} trials -> {folder}/trials/", flush=True)
     started = time.time()
-    stats = sweepray.run_on_ray(plan, folder.resolve(), args.address, args.resume is not None)
+    # a resumed sweep that never got as far as Tune's state runs its trials afresh
+    restore = args.resume is not None and (folder / "tune").is_dir()
+    stats = sweepray.run_on_ray(plan, folder.resolve(), args.address, restore)
     try:
         summary = sweepsummary.write(folder, plan, stats, started)
     except OSError as exc:

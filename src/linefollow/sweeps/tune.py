@@ -15,6 +15,7 @@ import logging
 import os
 import secrets
 import shutil
+import signal
 import socket
 import tempfile
 import time
@@ -25,6 +26,7 @@ from ray import tune
 
 from linefollow.records.rundir import RunFolder
 from linefollow.sweeps import plan as plan_mod
+from linefollow.sweeps import reaper
 from linefollow.sweeps.plan import TABULAR
 from linefollow.sweeps.trials import evaluate_trial, read_json, train_trial
 
@@ -184,12 +186,11 @@ class Progress(tune.Callback):
 # -- in the driver --------------------------------------------------------------------------------
 
 
-def _init(address: str | None) -> str:
+def _init(address: str | None, tmp: str) -> None:
     """Connect to a cluster, or start an embedded one; this process's Ray files (lock files,
-    and an embedded cluster's session) go to a temp folder that ``_session`` removes (and this,
-    when the start fails)."""
+    and an embedded cluster's session) go to the temp folder ``tmp``, which ``_session``
+    removes (and this, when the start fails)."""
     os.environ.update(RAY_ENV)
-    tmp = tempfile.mkdtemp(prefix="lfray-")   # short: Ray's socket paths must stay < 108 chars
     os.environ["RAY_TMPDIR"] = tmp            # else Ray leaves /tmp/_ray_lockfiles behind
     common = dict(include_dashboard=False, log_to_driver=False, logging_level=logging.ERROR,
                   runtime_env={"env_vars": dict(RAY_ENV)})
@@ -203,12 +204,21 @@ def _init(address: str | None) -> str:
             token.write_text(_token())
             token.chmod(0o600)
             os.environ["RAY_AUTH_TOKEN_PATH"] = str(token)
-            ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+            _embed(tmp, common)
     except BaseException:
         ray.shutdown()   # what of the session did start
         _remove(Path(tmp))
         raise
-    return tmp
+
+
+def _embed(tmp: str, common: dict) -> None:
+    """ray.init of an embedded cluster; one error line when it does not come up (on a
+    machine too busy for it, Ray's own start-up times out)."""
+    try:
+        ray.init(num_cpus=os.cpu_count() or 1, _temp_dir=tmp, **common)
+    except Exception as exc:   # Ray raises bare Exceptions here
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise plan_mod.LinefollowError(f"Ray could not start its embedded cluster: {first}") from None
 
 
 def _connect(address: str, common: dict) -> None:
@@ -278,7 +288,7 @@ def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> di
     if not _unfinished(plan, root):   # nothing left (Tune's restore of a finished run fails)
         return {"wall_time_s": 0.0, "cluster_cpus": 0.0, "nodes": 0, "slots": 1,
                 "tune_trials": 0, "errors": []}
-    with _session(address):
+    with _session(address, root):
         stats = _experiment(plan, root, restore)
         if restore and not stats["errors"] and _unfinished(plan, root):
             # Tune's restore came back without some trials: run the rest in a new experiment
@@ -290,23 +300,63 @@ def run_on_ray(plan: dict, root: Path, address: str | None, restore: bool) -> di
 
 
 @contextlib.contextmanager
-def _session(address: str | None):
-    """A Ray session (see ``_init``), shut down at the end, this process's environment as it was."""
+def _session(address: str | None, root: Path | None = None):
+    """A Ray session (see ``_init``), shut down at the end, this process's environment and
+    signal handlers as they were. With the sweep folder ``root``, a watcher (``reaper.watch``)
+    kills what the embedded cluster leaves should this process be killed outright."""
     saved = {k: os.environ.get(k) for k in (*RAY_ENV, "RAY_AUTH_TOKEN_PATH", "RAY_TMPDIR")}
+    handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+    tmp = tempfile.mkdtemp(prefix=reaper.TEMP_PREFIX)   # short: Ray's socket paths < 108 chars
     try:
-        tmp = _init(address)
-        _quiet_tune()
-        try:
-            yield
-        finally:
-            ray.shutdown()
-            _remove(Path(tmp))
+        with reaper.watch(root, tmp):
+            _init(address, tmp)
+            _stop_tune_like_ctrl_c(handlers)
+            _quiet_tune()
+            try:
+                yield
+            finally:
+                ray.shutdown()
+                _remove(Path(tmp))
     finally:
+        _remove(Path(tmp))   # (done already, unless the watcher or Ray failed to start)
+        for sig, handler in handlers.items():
+            if handler is not None:
+                signal.signal(sig, handler)
         for k, v in saved.items():
             if v is None:
                 os.environ.pop(k, None)
             else:
                 os.environ[k] = v
+
+
+STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
+
+
+def _stop_tune_like_ctrl_c(before: dict) -> None:
+    """``ray.init`` sets a SIGTERM handler of its own (the sweep exited 1, and Ray's C++
+    handler printed a stack), and Tune ends a run cleanly, its state saved, on SIGINT only.
+    So SIGTERM and SIGHUP go to the handler they had before (the CLI's notes the signal for
+    the exit code, 143 or 129), then end Tune's run as a Ctrl-C would; outside Tune's run they
+    interrupt as Ctrl-C does. An ignored one (nohup) stays ignored."""
+    outside = signal.getsignal(signal.SIGINT)
+
+    def forward(signum, frame):
+        prev, first = before[signum], True
+        if callable(prev):
+            try:
+                prev(signum, frame)
+                first = False      # a later signal: the handler has dealt with it
+            except KeyboardInterrupt:
+                pass
+        if not first:
+            return
+        if signal.getsignal(signal.SIGINT) is outside:   # not in Tune's run
+            raise KeyboardInterrupt
+        signal.raise_signal(signal.SIGINT)                # Tune's handler: it stops its run
+
+    for sig, prev in before.items():
+        if prev is not signal.SIG_IGN:
+            signal.signal(sig, forward)
 
 
 def _quiet_tune() -> None:

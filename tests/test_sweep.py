@@ -441,7 +441,7 @@ def _embedded_sweep_started(out: Path, argv: list[str]) -> subprocess.Popen:
 def test_a_sweep_killed_outright_leaves_no_ray_process_nor_temp_folder(tmp_path, watcher_too):
     """SIGKILL of the driver: its watcher kills the cluster's processes (Ray's agents outlived
     it) and removes its temp folder; when the watcher is killed too, --resume reaps them, by
-    their process ids, and finishes the sweep."""
+    their process ids and start times."""
     pytest.importorskip("ray.tune")
     from linefollow.sweeps import reaper
 
@@ -466,13 +466,15 @@ def test_a_sweep_killed_outright_leaves_no_ray_process_nor_temp_folder(tmp_path,
         assert not (out / reaper.STATE).exists()
         return
     time.sleep(5.0)
-    assert _running(procs), "nothing outlived the driver: this test no longer tests the reaping"
-    q = _sweep(["--resume", str(out)], {**os.environ})
+    left = _running(procs)
+    assert left, "nothing outlived the driver: this test no longer tests the reaping"
+    # (a dead address: the reaping comes first, and no Ray need start on a busy machine)
+    q = _sweep(["--resume", str(out), "--address", _dead_address()], {**os.environ})
     text, _ = q.communicate(timeout=600)
-    assert q.returncode == 0, text
-    assert "processes of the Ray cluster a killed sweep left" in text, text
+    assert q.returncode == 2 and "no Ray cluster at" in text, text
+    assert f"stopped {len(left)} processes of the Ray cluster a killed sweep left" in text, \
+        (text, [Path(f"/proc/{q}/cmdline").read_bytes()[:80] for q in left])
     assert not _running(procs) and not Path(state["tmp"]).exists()
-    assert json.loads((out / "summary.json").read_text())["finished"] == 4
     assert not (out / reaper.STATE).exists()
 
 

@@ -200,10 +200,10 @@ def run(args) -> int:
         folder = args.out or Path("runs") / f"sweep-{args.algo}"
         if (folder / PLAN).exists() and not _never_started(folder):
             raise LinefollowError(f"{folder} already holds a sweep: --resume {folder}, or another --out")
+    if folder.is_dir():
+        _reap(folder)   # first: whatever comes next, a killed sweep's processes are gone
     check_address(args.address)
     need_ray()
-    if folder.is_dir():
-        _reap(folder)
     from linefollow.sweeps import tune as sweepray
 
     if args.resume is None:

@@ -634,3 +634,29 @@ def test_a_failed_ray_start_leaves_no_temp_folder(monkeypatch, tmp_path, address
             pass
     assert made and not made[0].exists()
     assert dict(os.environ) == saved
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])
+def test_sigterm_and_sighup_reach_tune_as_a_ctrl_c_and_the_cli_as_themselves(sig):
+    """ray.init replaces SIGTERM's handler; the session puts back one that tells the CLI's
+    handler (the exit code: 128 + the signal) and then stops Tune's run as SIGINT does."""
+    sweepray = pytest.importorskip("linefollow.sweeps.tune")
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, *sweepray.STOP_SIGNALS)}
+    cli_saw, tune_saw = [], []
+
+    def cli_handler(signum, frame):
+        cli_saw.append(signum)
+        if len(cli_saw) == 1:
+            raise KeyboardInterrupt
+
+    try:
+        signal.signal(signal.SIGINT, lambda s, f: None)       # outside Tune's run
+        sweepray._stop_tune_like_ctrl_c({s: cli_handler for s in sweepray.STOP_SIGNALS})
+        signal.signal(signal.SIGINT, lambda s, f: tune_saw.append(s))   # Tune's, in its run
+        signal.raise_signal(sig)
+        assert cli_saw == [sig] and tune_saw == [signal.SIGINT]
+        signal.raise_signal(sig)                              # a second one: the CLI's alone
+        assert cli_saw == [sig, sig] and tune_saw == [signal.SIGINT]
+    finally:
+        for s, h in saved.items():
+            signal.signal(s, h)

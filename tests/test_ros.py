@@ -241,7 +241,9 @@ def test_learn_over_ros_then_drive_three_laps(ros, race_city, tmp_path):
     records = json.loads((out / "records.json").read_text())
     sim_stats = json.loads((tmp_path / "sim.json").read_text())
     print(f"\nlearned {records['episodes']} episodes ({records['steps']} steps) over ROS in "
-          f"{records['learning_time_s']:.1f} s ({wall:.1f} s with start-up); sim {sim_stats}")
+          f"{records['learning_time_s']:.1f} s ({wall:.1f} s with start-up); sim {sim_stats}; "
+          "node " + str({k: records.get(k) for k in ("frames", "not_ready", "stale_skipped",
+                                                       "watchdog_stops", "clock_jumps")}))
     assert records["episodes"] == LEARN_EPISODES and not records["interrupted"]
     assert records["malformed"] == 0 and records["reset_failures"] == 0
     for f in ("q_table.npy", "q_table.txt", "episodes.csv", "config.json"):
@@ -445,7 +447,7 @@ def test_ctrl_c_saves_and_stops(ros, tmp_path):
                             start_new_session=True, preexec_fn=default_sigint)
     try:
         time.sleep(1.5)
-        ros.stop(sim)          # the learner's watchdog, then its shutdown: both stop the robot
+        ros.stop(sim)          # sim time stands still: no watchdog stop, the shutdown's stop
         time.sleep(1.0)
         rc = RosMaster.stop(learner)
         time.sleep(0.5)
@@ -458,7 +460,9 @@ def test_ctrl_c_saves_and_stops(ros, tmp_path):
     records = json.loads((out / "records.json").read_text())
     assert records["interrupted"] and records["episodes"] >= 50
     assert np.load(out / "q_table.npy").any()
-    assert "watchdog" in ros.output(learner) or records["watchdog_stops"] >= 1
+    # under sim time the watchdog counts the simulator's seconds: a stopped simulator moves
+    # nothing, and a stop on the wall clock would be an unasked-for Twist in lock-step
+    assert records["watchdog_stops"] == 0
     last = [float(v) for v in lines[-1].split(",")[1:7]]
     assert last == [0.0] * 6, (lines[-5:], len(lines), ros.output(learner)[-1500:])
 

@@ -19,10 +19,13 @@ old pose can be in flight after it). Frames stamped no later than the reset are 
 answered with a stop; the next episode starts from the first fresh frame. With ``--reset none``
 (a real robot) the robot is only stopped and the next episode starts when the line is seen again.
 
-A watchdog (wall clock) stops the robot when no valid frame has arrived for ``--watchdog``
-seconds (0: off); the node stops the robot on every exit; Ctrl-C, SIGTERM or SIGHUP while learning
+A watchdog stops the robot when no valid frame has arrived for ``--watchdog`` seconds (0: off):
+wall seconds, or under sim time seconds of the simulator's clock (a simulated robot moves only
+while that clock runs; a stop sent on the wall clock while a lock-step simulator was slow to
+send its next frame was taken for that frame's answer, and the run went another way); the node stops the robot on every exit; Ctrl-C, SIGTERM or SIGHUP while learning
 saves the table learned so far. Every published wheel speed is finite and within
-``--max-wheel-speed`` (a non-finite one becomes a stop). Camera stamps that jump back (the simulator
+``--max-wheel-speed`` (a non-finite one becomes a stop); a frame the model cannot drive (one it
+raises on) is answered with a stop and one warning. Camera stamps that jump back (the simulator
 restarted) end the running episode instead of making every later frame stale; a restarted ROS
 master gets the node's registrations again (``master.MasterWatch``).
 """
@@ -46,7 +49,7 @@ from linefollow.ros.convert import (
     wheel_velocities,
     yaw_to_quaternion,
 )
-from linefollow.ros.params import AGENT_PARAMS, WHEEL_JOINTS, AgentNumbers, SimNumbers
+from linefollow.ros.params import AGENT_PARAMS, LOCKSTEP_PATIENCE_S, WHEEL_JOINTS, AgentNumbers
 from linefollow.world.perception import LOST
 
 RESET_Z = -0.0298790967155   # the original's reset height (body resting on its caster)
@@ -54,9 +57,12 @@ RESET_Z = -0.0298790967155   # the original's reset height (body resting on its 
 
 _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once in params.py
 # How long a frame waits for the encoder reading stamped like it: on the wall clock a short wait
-# (a late reading costs real time), under sim time as long as the simulator waits for a command.
+# (a late reading costs real time), under sim time as long as a lock-step simulator waits for a
+# connected agent's command (a busy machine delays the reading's connection as much).
 ENCODER_WAIT_S = 0.05
-ENCODER_WAIT_SIM_S = SimNumbers().lockstep_timeout
+# Sim time that goes back by more than this is a restarted simulator, not a late copy of /clock.
+CLOCK_RESTART_S = 5.0
+ENCODER_WAIT_SIM_S = LOCKSTEP_PATIENCE_S
 
 
 @dataclass
@@ -81,6 +87,7 @@ class NodeOptions:
     # encoder reading as long (ENCODER_WAIT_SIM_S): a fixed 50 ms made a busy machine's frames
     # decided on the reading before
     encoder_wait: float = ENCODER_WAIT_S
+    watchdog_clock: str = "wall"          # "sim" under /use_sim_time: the frames' own clock
 
 
 # -- brains: line state (and row) -> action, wheel speeds, end of episode ------------------------
@@ -115,9 +122,16 @@ class GreedyBrain:
         return a, self.wheels[a], ("lost" if state == LOST else None), False
 
 
+class CannotDrive(Exception):
+    """The model raised on a frame (one it cannot read: another width, say): the node answers
+    it with a stop and warns once."""
+
+
 class PolicyBrain:
     """Any ``driving.Policy`` (e.g. a DQN from ``dqn.load_policy``): it sees a one-robot Frame,
-    with the wheel encoders' last reading (``encoders``, (right, left) rad/s) when there is one."""
+    with the wheel encoders' last reading (``encoders``, (right, left) rad/s) when there is one.
+    A frame of another width than the last starts the policy over (its rows are of one width);
+    a frame it raises on is ``CannotDrive``, and the policy starts over at the next."""
 
     mode = "drive"
     done = False
@@ -125,6 +139,7 @@ class PolicyBrain:
 
     def __init__(self, policy):
         self.policy = policy
+        self.width = None
 
     def decide(self, state: int, row: np.ndarray, encoders=None):
         from linefollow.engines.frame import Frame
@@ -133,8 +148,22 @@ class PolicyBrain:
         frame = Frame(grey[None, None, :], np.array([state]), np.zeros(1),
                       np.array([state == LOST]), np.array([False]),
                       None if encoders is None else np.asarray(encoders, np.float64)[None])
-        w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
+        if self.width is not None and len(grey) != self.width:
+            self._start_over()
+        try:
+            w = np.asarray(self.policy.wheels(frame), dtype=np.float64).reshape(2)
+        except Exception as exc:  # a model's error must not cost the frame its answer
+            self._start_over()
+            raise CannotDrive(f"the model cannot drive a {len(grey)}-pixel frame: "
+                              f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+        self.width = len(grey)
         return -1, w, ("lost" if state == LOST else None), False
+
+    def _start_over(self) -> None:
+        self.width = None
+        reset = getattr(self.policy, "reset", None)
+        if callable(reset):
+            reset()
 
 
 class Encoders:
@@ -165,12 +194,15 @@ class Encoders:
             self.synced = self.synced or stamp == self.frame_stamp
             self.cond.notify_all()
 
-    def at(self, stamp: float) -> np.ndarray | None:
-        """The reading for the frame stamped ``stamp`` (None before the first one)."""
+    def at(self, stamp: float, publishing: bool = True) -> np.ndarray | None:
+        """The reading for the frame stamped ``stamp`` (None before the first one). Before the
+        first reading a frame waits the full ``wait_s`` only while someone ``publishing``
+        encoder readings is connected (a simulator without encoders costs no wait)."""
         with self.cond:
             self.frame_stamp = stamp
             if (self.synced or self.speeds is None) and self.stamp < stamp:
-                self.cond.wait_for(lambda: self.stamp >= stamp, timeout=self.wait_s)
+                wait = self.wait_s if self.synced or publishing else min(self.wait_s, ENCODER_WAIT_S)
+                self.cond.wait_for(lambda: self.stamp >= stamp, timeout=wait)
             self.synced = self.stamp == stamp
             return None if self.speeds is None else self.speeds.copy()
 
@@ -200,10 +232,11 @@ class AgentNode:
         self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
                        "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0,
                        "clock_jumps": 0, "clamped": 0, "joint_states": 0,
-                       "malformed_joint_states": 0}
+                       "malformed_joint_states": 0, "undrivable": 0}
         self.latency_us: list[float] = []
         self._logged: set[str] = set()
         self._last_valid = time.monotonic()
+        self._last_valid_sim: float | None = None   # the last valid frame's time, sim clock
         self._stopped_by_watchdog = False
         self._need_reset = False
         self._stale_after = None          # frames stamped <= this are stale (after a reset)
@@ -278,7 +311,10 @@ class AgentNode:
 
     def _encoders(self, stamp: float) -> np.ndarray | None:
         """The encoders' reading for this frame, for a brain that reads them."""
-        return self.encoders.at(stamp) if getattr(self.brain, "reads_encoders", False) else None
+        if not getattr(self.brain, "reads_encoders", False):
+            return None
+        connections = getattr(self.joint_sub, "get_num_connections", None)
+        return self.encoders.at(stamp, publishing=bool(connections and connections() > 0))
 
     def _note_frame(self, msg) -> None:
         try:
@@ -311,6 +347,10 @@ class AgentNode:
                 self.rospy.loginfo("camera frames are back")
             self.counts["frames"] += 1
             stamp = msg.header.stamp.to_sec()
+            if self.opts.watchdog_clock == "sim":
+                # the frame's own stamp: the node's copy of /clock comes on another connection,
+                # and on a busy machine it lagged frames behind, then jumped ahead of them
+                self._last_valid_sim = stamp if stamp > 0 else self.rospy.get_time()
             self._check_clock_jump(stamp)
             if self.t0_ros is None:
                 self.t0_ros = stamp
@@ -327,24 +367,34 @@ class AgentNode:
                 self._publish_stop()
                 return
             self._last_stamp = max(self._last_stamp, stamp)
-            state = row_state(row)
-            action, wheels, end, waiting = self.brain.decide(state, row, self._encoders(stamp))
-            if end is not None or waiting:
-                if end is not None:
-                    self.counts["episodes_ended"] += 1
-                    self._after_episode()
-                if self.brain.done:
-                    self._publish_stop()
-                    self.done.set()
-                elif self.opts.reset == "service" and (end is not None or waiting):
-                    if waiting:
-                        self._log_once("waiting", "the line is not visible at the reset pose")
-                    self._end_episode_reset()
-                else:
-                    self._publish_stop()
-            else:
-                self._publish(wheels)
+            self._decide(row, stamp)
             self.latency_us.append((time.perf_counter() - t_in) * 1e6)
+
+    def _decide(self, row: np.ndarray, stamp: float) -> None:
+        """The brain's answer to a fresh frame: its wheels, or a stop (and a reset) at an end."""
+        state = row_state(row)
+        try:
+            action, wheels, end, waiting = self.brain.decide(state, row, self._encoders(stamp))
+        except CannotDrive as exc:
+            self.counts["undrivable"] += 1
+            self._log_once("undrivable", f"{exc}: answered with a stop")
+            self._publish_stop()
+            return
+        if end is None and not waiting:
+            self._publish(wheels)
+            return
+        if end is not None:
+            self.counts["episodes_ended"] += 1
+            self._after_episode()
+        if self.brain.done:
+            self._publish_stop()
+            self.done.set()
+        elif self.opts.reset == "service":
+            if waiting:
+                self._log_once("waiting", "the line is not visible at the reset pose")
+            self._end_episode_reset()
+        else:
+            self._publish_stop()
 
     def _check_clock_jump(self, stamp: float) -> None:
         """Stamps that go back mean the camera's clock restarted (e.g. the simulator): the old
@@ -501,7 +551,7 @@ class AgentNode:
         with self.lock:
             if self._stopped_by_watchdog or not self.ready:
                 return
-            idle = time.monotonic() - self._last_valid
+            idle = self._idle()
             if idle < self.opts.watchdog:
                 return
             self._stopped_by_watchdog = True
@@ -511,7 +561,18 @@ class AgentNode:
             if learner is not None and learner.running:
                 learner.abort("stalled")
                 self._need_reset = self.opts.reset == "service"
-            self.rospy.logwarn(f"no camera frame for {idle:.2f} s: stopped the robot")
+            clock = " of sim time" if self.opts.watchdog_clock == "sim" else ""
+            self.rospy.logwarn(f"no camera frame for {idle:.2f} s{clock}: stopped the robot")
+
+    def _idle(self) -> float:
+        """Seconds since the last valid frame (or the start), on the watchdog's clock."""
+        if self.opts.watchdog_clock != "sim":
+            return time.monotonic() - self._last_valid
+        now = self.rospy.get_time()
+        # no frame yet, or the clock went back further than a lagging copy of it does: restarted
+        if self._last_valid_sim is None or now < self._last_valid_sim - CLOCK_RESTART_S:
+            self._last_valid_sim = now
+        return now - self._last_valid_sim
 
     def stats(self) -> dict:
         lat = np.array(self.latency_us) / 1000.0

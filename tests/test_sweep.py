@@ -77,6 +77,13 @@ def test_plan_is_grid_times_tracks_times_seeds():
     assert plan["configs"][3]["overrides"] == {"alpha": 0.8, "speed": 20.0}
 
 
+def test_a_huge_track_range_is_refused_before_it_is_listed():
+    from linefollow.common.errors import LinefollowError
+    with pytest.raises(LinefollowError, match="more than 10,000 tracks"):
+        _plan(["--tracks", "race_city,random:0..1000000000000"])   # listed: no memory left
+    assert len(_plan(["--tracks", "random:1..9999,race_city"])["tracks"]) == 10_000
+
+
 def test_samples_are_drawn_from_their_seed_within_their_bounds():
     argv = ["--sample", "alpha=uniform:0.2,0.9", "--sample", "epsilon-decay=loguniform:1e-4,1e-2",
             "--sample", "max-steps=randint:100,200", "--sample", "backend=choice:numpy,numba",

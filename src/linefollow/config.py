@@ -508,6 +508,9 @@ class CEMConfig(_Checked):
 # loaded before the first generation (0.1-0.2 s each; random:0..100000 ran on for minutes), and
 # every generation drives them all. The default trains on 13.
 MAX_CEM_TRACKS = 100
+# A sweep's --tracks list, counted before it is expanded (random:0..10**12 would fill the memory
+# listing them); 20 x 20 is the documented sweep, so this leaves room for any real one.
+MAX_SWEEP_TRACKS = 10_000
 
 
 def count_tracks(text: str) -> int:

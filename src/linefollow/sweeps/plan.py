@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from linefollow.common.errors import LinefollowError
+from linefollow.config import MAX_SWEEP_TRACKS
 from linefollow.sweeps.trials import (
     TABULAR,  # learners whose trials take a second: batched, reporting once
 )
@@ -168,6 +169,9 @@ def parse_tracks(text: str, scale: float | None) -> list[str]:
     for part in (p.strip() for p in str(text).split(",")):
         m = re.fullmatch(r"random:(\d+)\.\.(\d+)", part)
         if m and int(m.group(1)) <= int(m.group(2)):
+            if len(specs) + int(m.group(2)) - int(m.group(1)) + 1 > MAX_SWEEP_TRACKS:
+                raise LinefollowError(f"--tracks {part} makes more than {MAX_SWEEP_TRACKS:,} "
+                                      "tracks: split the sweep")
             specs.extend(f"random:{i}" for i in range(int(m.group(1)), int(m.group(2)) + 1))
         elif part in BUILTIN or re.fullmatch(r"random:\d+", part):
             specs.append(part)

@@ -449,3 +449,34 @@ class CEMConfig(_Checked):
                      "track in every physics of the training; the model is the fastest of those "
                      "that lap with no line lost in all of them (0 or none clean: the last mean)",
                      0, 10**6)
+
+
+@dataclass(frozen=True)
+class PPOConfig(_Checked):
+    """The gradient racing driver: Stable-Baselines3 PPO on the racing driver's inputs (ppo.py)."""
+
+    steps: int = _f(3_000_000, "learning budget in environment steps (summed over all robots)", 1,
+                    10**10)
+    num_envs: int = _f(64, "robots collecting experience in one batched simulator", 1, 4096)
+    n_steps: int = _f(128, "steps of each robot per rollout (a rollout is num-envs x this)", 1,
+                      10**6)
+    batch_size: int = _f(2048, "transitions per gradient step", 2, 10**7)
+    epochs: int = _f(10, "passes over each rollout", 1, 1000)
+    learning_rate: float = _f(3e-4, "Adam learning rate", 0.0, 1.0)
+    gamma: float = _f(0.99, "discount factor per frame (0.99: about 7 s at 14 frames/s)", 0.0, 1.0)
+    gae_lambda: float = _f(0.95, "GAE lambda", 0.0, 1.0)
+    clip_range: float = _f(0.2, "PPO's clip range of the probability ratio", 1e-6, 10.0)
+    ent_coef: float = _f(0.0, "entropy bonus", 0.0, 10.0)
+    # std 0.37 of the normalised wheel speeds (11 rad/s): std 1 (SB3's default) loses the line
+    # within a few frames from every start, so early rollouts would hold nothing but penalties
+    log_std_init: float = _f(-1.0, "initial log standard deviation of the Gaussian actions", -20.0,
+                             2.0)
+    hidden: int = _f(64, "units of each of the two tanh layers (policy and value apart)", 1, 4096)
+    k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
+    horizon_s: float = _f(30.0, "simulated seconds after which an episode is truncated "
+                          "(bootstrapped, not terminal)", 0.1, 1e5)
+    rolling: float = _f(0.8, "with the friction circle, half the starts begin rolling straight "
+                        "ahead at a random wheel speed up to this fraction of the cap", 0.0, 1.0)
+    grip_scale: float = _f(0.1, "the grip input is min(1, peak / this) (as --cem-grip-scale)",
+                           1e-6, 1.0)
+    track: str = _f("race_city", "training track (every episode starts at a random point of it)")

@@ -50,6 +50,10 @@ def model_policy(path, sim_cfg: SimConfig | None = None):
     if Path(path).suffix == ".zip":
         from linefollow.learners import sb3
 
+        if sb3.read_meta(path) is not None:    # a racing driver of train --algo ppo
+            from linefollow.learners import ppo
+
+            return ppo.load_policy(path, sim_cfg)
         return sb3.load_policy(path, sim_cfg)
     return policy_from_model(load_model(path), sim_cfg)
 

@@ -24,6 +24,12 @@ PRESETS: dict[str, tuple[str, dict]] = {
                     {"algo": "cem", "actions": "wheels", "reward": "progress",
                      "lost_penalty": 200.0, "friction_circle": True, "cem_both_physics": False,
                      "cem_circle_horizon_s": 40.0, "cem_starts": 4, "cem_generations": 40}),
+    "race-ppo": ("a racing driver learned by gradient: Stable-Baselines3 PPO on the racing "
+                 "driver's inputs (camera rows, encoders, grip), normalised wheel speeds out, the "
+                 "--ppo-* defaults, on race_city from random points of its line (add "
+                 "--friction-circle to learn where braking and cornering share one grip)",
+                 {"algo": "ppo", "actions": "wheels-normalised", "reward": "progress",
+                  "lost_penalty": 20.0}),
     "speed4": ("the original's speed learner Speed_4", {"algo": "q-speed"}),
 }
 

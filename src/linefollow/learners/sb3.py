@@ -105,6 +105,15 @@ class _ReadOnlyInfo(dict):
 
 
 _GOING_ON = _ReadOnlyInfo({"TimeLimit.truncated": False})
+GOING_ON = _GOING_ON     # for the adapters built on LineFollowVecEnv (learners.ppo)
+
+
+def keep_threads(threads: int | None) -> None:
+    """torch back to ``threads`` CPU threads after a simulator step, when it is not."""
+    if threads is not None and torch.get_num_threads() != threads:
+        # numba's parallel step (OpenMP, the same runtime as torch's) resets the thread
+        # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
+        torch.set_num_threads(threads)
 
 
 class LineFollowVecEnv(VecEnv):
@@ -139,10 +148,7 @@ class LineFollowVecEnv(VecEnv):
 
     def step_wait(self):
         obs, reward, terminated, truncated, info = self.envs.step(self._actions)
-        if self.threads is not None and torch.get_num_threads() != self.threads:
-            # numba's parallel step (OpenMP, the same runtime as torch's) resets the thread
-            # count: two torch threads on a busy 2-core machine made PPO 5 x slower here
-            torch.set_num_threads(self.threads)
+        keep_threads(self.threads)
         done = terminated | truncated
         self.step_info = info
         # SB3 reads TimeLimit.truncated every step (DummyVecEnv sets it for every env) and the
@@ -274,6 +280,8 @@ MAX_DATA_BYTES = 8 * 2**20
 MAX_WEIGHTS_BYTES = 256 * 2**20
 MAX_UNPACK_RATIO = 200
 MAX_LAYER = 65536
+# linefollow's own entry in the zips its training writes (learners/ppo.py): what the network reads
+META_ENTRY = "linefollow.json"
 # The pieces of a policy we build ourselves, by the names SB3 writes into ``data``.
 _ACTIVATIONS = ("Tanh", "ReLU", "LeakyReLU", "ELU", "SiLU", "GELU", "Sigmoid")
 _EXTRACTORS = ("linefollow.learners.sb3.RowsExtractor",
@@ -343,6 +351,17 @@ def _count(value: Any, lo: int, hi: int, what: str, path: Path) -> int:
     return n
 
 
+def _bounds(text: Any, n: int, path: Path) -> np.ndarray:
+    """A Box's low or high as SB3 writes it (numpy's str of the array, "[-1. -1.]")."""
+    try:
+        values = np.array([float(v) for v in str(text).strip("[]").split()], dtype=np.float32)
+    except ValueError:
+        values = np.zeros(0, np.float32)
+    if values.shape != (n,) or np.isnan(values).any():
+        raise LinefollowError(f"{path}: a Box bound ({str(text)[:40]}) is not {n} numbers")
+    return values
+
+
 def _space(desc: Any, path: Path):
     kind = str(desc.get(":type:", "")) if isinstance(desc, dict) else ""
     if kind == "<class 'gymnasium.spaces.discrete.Discrete'>":
@@ -352,6 +371,14 @@ def _space(desc: Any, path: Path):
             and isinstance(shape, list) and len(shape) == 1:
         return spaces.Box(0, 255, (_count(shape[0], 1, 3 * 4096 * 64, "row bytes", path),),
                           np.uint8)
+    if kind == "<class 'gymnasium.spaces.box.Box'>" and desc.get("dtype") == "float32" \
+            and isinstance(shape, list) and len(shape) == 1:
+        # continuous: a racing driver's inputs, or its wheel speeds
+        n = _count(shape[0], 1, MAX_LAYER, "Box size", path)
+        low, high = _bounds(desc.get("low"), n, path), _bounds(desc.get("high"), n, path)
+        if not (low <= high).all():
+            raise LinefollowError(f"{path}: a Box's low bound is above its high bound")
+        return spaces.Box(low, high, (n,), np.float32)
     raise LinefollowError(f"{path}: its observations are not linefollow's ({kind[:80] or 'unknown'})")
 
 
@@ -393,6 +420,9 @@ def _policy_kwargs(data: dict, path: Path) -> dict:
             kwargs[key] = {k: _count(v, 1, MAX_LAYER, k, path) for k, v in value.items()}
         elif key in _PLAIN_KWARGS and isinstance(value, bool):
             kwargs[key] = value
+        elif key == "log_std_init" and isinstance(value, (int, float)) \
+                and not isinstance(value, bool) and -20.0 <= value <= 2.0:
+            kwargs[key] = float(value)
         else:
             raise LinefollowError(f"{path}: its policy setting {key} = {str(value)[:60]} is not "
                                   "one linefollow can read without running code from the file")
@@ -400,11 +430,14 @@ def _policy_kwargs(data: dict, path: Path) -> dict:
 
 
 class SB3Model:
-    """What driving needs of a saved SB3 model: its policy network and observation space,
-    built by us from the zip's JSON and weights (``load_model``)."""
+    """What driving needs of a saved SB3 model: its policy network and spaces, built by us from
+    the zip's JSON and weights (``load_model``), and its ``linefollow.json`` (``meta``, None
+    when it has none: the models linefollow's own training writes have one)."""
 
-    def __init__(self, algo: str, policy, observation_space):
+    def __init__(self, algo: str, policy, observation_space, action_space=None,
+                 meta: dict | None = None):
         self.algo, self.policy, self.observation_space = algo, policy, observation_space
+        self.action_space, self.meta = action_space, meta
 
     def predict(self, obs, deterministic: bool = True):
         return self.policy.predict(obs, deterministic=deterministic)
@@ -430,8 +463,8 @@ def load_model(path: str | Path) -> SB3Model:
     algo, policy_class = _algorithm(data, path)
     observation_space = _space(data.get("observation_space"), path)
     action_space = _space(data.get("action_space"), path)
-    if not isinstance(action_space, spaces.Discrete):
-        raise LinefollowError(f"{path}: its actions are not linefollow's discrete ones")
+    if isinstance(action_space, spaces.Box) and action_space.dtype != np.float32:
+        raise LinefollowError(f"{path}: its actions are not linefollow's")
     kwargs = _policy_kwargs(data, path)
     weights = _read_zip(path, "policy.pth", MAX_WEIGHTS_BYTES)
     torch.set_num_threads(1)
@@ -444,7 +477,26 @@ def load_model(path: str | Path) -> SB3Model:
         raise LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: "
                               f"{first})") from None
     policy.set_training_mode(False)
-    return SB3Model(algo, policy, observation_space)
+    return SB3Model(algo, policy, observation_space, action_space, read_meta(path))
+
+
+def read_meta(path: str | Path) -> dict | None:
+    """The zip's ``linefollow.json`` (what linefollow's training wrote beside SB3's entries:
+    which inputs the network reads), or None when it has none."""
+    path = Path(path)
+    try:
+        with zipfile.ZipFile(path) as z:
+            if META_ENTRY not in z.namelist():
+                return None
+    except (zipfile.BadZipFile, OSError) as exc:
+        raise LinefollowError(f"{path}: not a readable zip ({type(exc).__name__})") from None
+    try:
+        meta = json.loads(_read_zip(path, META_ENTRY, MAX_DATA_BYTES))
+    except (ValueError, RecursionError):
+        meta = None
+    if not isinstance(meta, dict):
+        raise LinefollowError(f"{path}: its {META_ENTRY} is not a JSON object")
+    return meta
 
 
 class SB3Policy(DQNPolicy):
@@ -453,6 +505,10 @@ class SB3Policy(DQNPolicy):
     def __init__(self, model, sim_cfg, name: str):
         space = model.observation_space
         width = sim_cfg.camera.width
+        if not isinstance(model.action_space, spaces.Discrete):
+            raise LinefollowError("this SB3 model commands continuous actions but has no "
+                                  f"{META_ENTRY} saying what it reads: linefollow drives the "
+                                  "continuous models of its own training (train --algo ppo)")
         if isinstance(space, spaces.Discrete):
             obs, k = "state", 1
         else:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from linefollow import __version__, argtypes
 from linefollow.common.errors import LinefollowError
-from linefollow.config import CEMConfig, DQNConfig, QLearningConfig, SpeedQConfig
+from linefollow.config import CEMConfig, DQNConfig, PPOConfig, QLearningConfig, SpeedQConfig
 from linefollow.options import (
     MAX_ROBOTS,
     add_config_options,
@@ -31,7 +31,7 @@ from linefollow.options import (
     sim_config_from_options,
 )
 
-ALGOS = ("qlearning", "q-speed", "dqn", "double-dqn", "cem")
+ALGOS = ("qlearning", "q-speed", "dqn", "double-dqn", "cem", "ppo")
 
 
 def add_options(p) -> None:
@@ -45,7 +45,8 @@ def add_options(p) -> None:
     p.add_argument("--algo", default=None, choices=list(ALGOS),
                    help="learning algorithm (default: qlearning, the original's; q-speed: the "
                         "original's speed learner Speed_4, 30 line x speed states, 10 actions, "
-                        "100-step episodes by default; cem: the racing driver of --preset race)")
+                        "100-step episodes by default; cem: the racing driver of --preset race; ppo: "
+                        "a racing driver learned by Stable-Baselines3 PPO, --preset race-ppo)")
     p.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default: 0)")
     p.add_argument("--seeds", default=None, metavar="1..K",
                    help="train several seeds at once (1..K, or a comma list such as 1,2,5): "
@@ -57,15 +58,15 @@ def add_options(p) -> None:
                    help="run folder (default: runs/<algo>-<track>-seed<S>)")
     p.add_argument("--num-envs", type=argtypes.int_in(1, MAX_ROBOTS), default=None, metavar="N",
                    help="robots learning in parallel on one table (default: 1, the original; "
-                        f"dqn: {DQNConfig().num_envs})")
+                        f"dqn: {DQNConfig().num_envs}; ppo: {PPOConfig().num_envs})")
     p.add_argument("--backend", choices=["numba", "numpy"], default=None,
                    help="simulator implementation (default: numba when installed)")
     p.add_argument("--quiet", action="store_true", help="no progress display")
     add_config_options(p, QLearningConfig)
     add_config_options(p, SpeedQConfig, prefix="q-speed-", skip=("max_steps",))
     p.add_argument("--steps", type=int, default=None, metavar="N",
-                   help="dqn: learning budget in environment steps (default: "
-                        f"{DQNConfig().steps})")
+                   help="dqn, ppo: learning budget in environment steps (default: "
+                        f"{DQNConfig().steps}; ppo: {PPOConfig().steps})")
     from linefollow.config import OBS_MODES
 
     p.add_argument("--obs", choices=list(OBS_MODES), default=None,
@@ -74,6 +75,7 @@ def add_options(p) -> None:
     add_config_options(p, DQNConfig, prefix="dqn-",
                        skip=("steps", "obs", "num_envs", "max_steps", "random_start", "double"))
     add_config_options(p, CEMConfig, prefix="cem-")
+    add_config_options(p, PPOConfig, prefix="ppo-", skip=("steps", "num_envs"))
     add_sim_options(p)
 
 
@@ -84,7 +86,7 @@ def prepare(args) -> None:
 
     presets.apply(args)
     args.algo = args.algo or "qlearning"
-    if args.num_envs is None and args.algo not in ("dqn", "double-dqn"):
+    if args.num_envs is None and args.algo not in ("dqn", "double-dqn", "ppo"):
         args.num_envs = 1                            # the DQN's default is its config's
     refuse_other_learners_options(args)
 
@@ -96,6 +98,8 @@ def train(args) -> int:
         return _run_dqn(args)
     if args.algo == "cem":
         return _run_cem(args)
+    if args.algo == "ppo":
+        return _run_ppo(args)
     return _run_tabular(args)
 
 
@@ -109,7 +113,8 @@ def _options_of_learners() -> dict[str, set[str]]:
     table = names(QLearningConfig) - episode
     dqn = names(DQNConfig, "dqn_") | {"steps", "obs"} | episode
     return {"qlearning": table | episode, "q-speed": table | episode | names(SpeedQConfig, "q_speed_"),
-            "dqn": dqn, "double-dqn": dqn, "cem": names(CEMConfig, "cem_")}
+            "dqn": dqn, "double-dqn": dqn, "cem": names(CEMConfig, "cem_"),
+            "ppo": (names(PPOConfig, "ppo_") - {"ppo_steps", "ppo_num_envs"}) | {"steps"}}
 
 
 def refuse_other_learners_options(args) -> None:
@@ -396,3 +401,70 @@ def selection_line(sel: dict | None, select: int) -> str:
     return (f"kept generation {g}: of the last {len(checked)} (generations {first}-{last}, "
             f"--cem-select {select}), the fastest that drove 3 clean laps of {sel['track']} in "
             f"every training physics (its slowest lap: {laps})")
+
+
+# -- ppo -----------------------------------------------------------------------------------------
+
+
+def ppo_config(args) -> PPOConfig:
+    """PPO's config from ``train``'s options (--ppo-*, and --steps, --num-envs)."""
+    cfg = config_from_options(args, PPOConfig, "ppo-")
+    changes = {name: getattr(args, name) for name in ("steps", "num_envs")
+               if getattr(args, name, None) is not None}
+    return dataclasses.replace(cfg, **changes)
+
+
+def _ppo_progress(bar, metrics):
+    """on_rollout: the rollout on the bar and in TensorBoard."""
+    def on_rollout(point, res):
+        for tag, value in (("rollout/ep_rew_mean", point.mean_return),
+                           ("rollout/ep_len_mean", point.length),
+                           ("charts/lost_fraction", point.lost), ("charts/std", point.std),
+                           ("charts/SPS", point.steps / max(point.wall_s, 1e-9))):
+            if value == value:        # a rollout in which no episode ended has no mean: nan
+                metrics.scalar(tag, value, point.steps)
+        if bar is not None:
+            bar.update(point.steps, f"return {point.mean_return:.1f} m, lost "
+                                    f"{100 * point.lost:.0f} % | {point.steps / max(point.cpu_s, 1e-9):.0f}"
+                                    " steps/CPU-s")
+
+    return on_rollout
+
+
+def _run_ppo(args) -> int:
+    """``linefollow train --algo ppo`` (``--preset race-ppo``): learn, then write the run folder."""
+    from linefollow.common.progress import Progress
+    from linefollow.learners import ppo
+    from linefollow.policies import model_policy
+    from linefollow.records.trainrun import TrainingRun
+
+    cfg = ppo_config(args)
+    sim_cfg = sim_config_from_options(args)
+    ppo.check_sim(sim_cfg)
+    from linefollow.world.track import load_track
+
+    track = load_track(cfg.track)
+    bar = None if args.quiet else Progress(cfg.steps, "train ppo", clock="cpu")
+    config = {"algo": "ppo", "track": cfg.track, "scale": None, "seed": args.seed,
+              "preset": getattr(args, "preset", None), "num_envs": cfg.num_envs,
+              "ppo": dataclasses.asdict(cfg), "sim": dataclasses.asdict(sim_cfg),
+              "version": __version__}
+    with TrainingRun(args.out or f"runs/ppo-seed{args.seed}", config) as run:
+        try:
+            result = ppo.train_ppo(cfg, sim_cfg, seed=args.seed,
+                                   on_rollout=_ppo_progress(bar, run.metrics), backend=args.backend)
+        finally:
+            _close(bar)
+        model_path = run.path("model.zip")
+        ppo.save_model(result.model, model_path, ppo.meta(cfg, sim_cfg, args.seed))
+        run.write_text("curve.csv", result.curve_csv())
+        greedy = _greedy(args, track, model_policy(model_path, sim_cfg), sim_cfg)
+        run.save({"algo": "ppo", "seed": args.seed, "track": track.name, **result.records(),
+                  "greedy": greedy}, result.episodes_csv())
+    r = result.records()
+    print(f"learned {r['steps']:,} steps, {r['rollouts']} rollouts in {r['learning_time_s']:.1f} s "
+          f"({r['cpu_time_s']:.1f} CPU s){_interrupted_note(result)}; last rollout: mean return "
+          f"{r['last_mean_return']} m, {100 * (r['last_lost_fraction'] or 0):.0f} % of its "
+          "episodes lost the line")
+    _report_end(run, greedy, f"--model {run.out}/model.zip")
+    return 130 if result.interrupted else 0

@@ -60,6 +60,9 @@ class RaceVecEnv(sb3.LineFollowVecEnv):
 
         check_sim(sim_cfg)
         self.cfg = cfg
+        # one torch thread from the first forward pass on (as make_vec): a sum over two threads
+        # adds in another order, and the same seed would not give the same weights
+        sb3.keep_threads(1)
         horizon = max(1, int(round(cfg.horizon_s * sim_cfg.camera.rate)))
         envs = LineFollowVectorEnv(cfg.num_envs, track=load_track(cfg.track), obs="rows",
                                    k=cfg.k, max_steps=horizon, sim_cfg=sim_cfg, backend=backend)

@@ -1,0 +1,111 @@
+"""train --algo ppo (--preset race-ppo): a tiny run writes a model.zip that drive reads through
+the safe loader and ends with the greedy drive; the same seed writes the same bytes; its options
+and the zip's linefollow.json are checked."""
+
+from __future__ import annotations
+
+import json
+import zipfile
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from linefollow.cli.app import main  # noqa: E402
+
+# Two rollouts of 8 robots x 64 steps: seconds, not a driver.
+TINY = ["--preset", "race-ppo", "--steps", "1024", "--num-envs", "8", "--ppo-n-steps", "64",
+        "--ppo-batch-size", "128", "--ppo-epochs", "2", "--quiet"]
+
+
+@pytest.fixture(scope="module")
+def tiny_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo") / "run"
+    assert main(["train", *TINY, "--seed", "3", "--out", str(out)]) == 0
+    return out
+
+
+def test_a_tiny_ppo_run_writes_a_drivable_model_and_a_greedy_eval(tiny_run, capsys):
+    records = json.loads((tiny_run / "records.json").read_text())
+    assert records["algo"] == "ppo" and records["steps"] == 1024 and records["rollouts"] == 2
+    greedy = records["greedy"]
+    assert greedy["track"] == "race_city" and greedy["laps_requested"] == 3
+    assert {"laps_completed", "lap_times_s", "lap_ratios_to_limit"} <= set(greedy)
+    curve = (tiny_run / "curve.csv").read_text().splitlines()
+    assert curve[0].startswith("wall_s,cpu_s,steps") and len(curve) == 3
+    assert [int(r.split(",")[2]) for r in curve[1:]] == [512, 1024]
+    with zipfile.ZipFile(tiny_run / "model.zip") as z:
+        meta = json.loads(z.read("linefollow.json"))
+    assert meta["actions"] == "wheels-normalised" and meta["k"] == 4
+    capsys.readouterr()
+    code = main(["drive", "--model", str(tiny_run / "model.zip"), "--laps", "1", "--max-time",
+                 "20"])
+    assert code in (0, 1)               # 1: the lap was not completed in 20 s
+    assert "ppo on race_city" in capsys.readouterr().out
+
+
+def test_the_ppo_driver_commands_wheel_speeds_from_its_inputs(tiny_run):
+    from linefollow import load_policy
+    from linefollow.config import SimConfig
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.world.track import load_track
+
+    policy = load_policy(tiny_run / "model.zip")
+    assert type(policy).__name__ == "PPORacePolicy"
+    sim = Simulator(load_track("race_city"), 2, SimConfig())
+    frame = sim.reset()
+    policy.reset()
+    for _ in range(5):
+        wheels = policy.wheels(frame)
+        assert wheels.shape == (2, 2) and np.all((wheels >= 0) & (wheels <= 60.0))
+        frame = sim.step_wheels(wheels)
+
+
+def test_the_same_seed_writes_the_same_model_bytes(tiny_run, tmp_path):
+    again = tmp_path / "again"
+    assert main(["train", *TINY, "--seed", "3", "--out", str(again)]) == 0
+    assert (again / "model.zip").read_bytes() == (tiny_run / "model.zip").read_bytes()
+    assert (again / "episodes.csv").read_text() == (tiny_run / "episodes.csv").read_text()
+    other = tmp_path / "other"
+    assert main(["train", *TINY, "--seed", "4", "--out", str(other)]) == 0
+    assert (other / "model.zip").read_bytes() != (tiny_run / "model.zip").read_bytes()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["train", "--ppo-gamma", "0.9", "--episodes", "1"], "--ppo-gamma: not an option of --algo"),
+    (["train", "--algo", "ppo", "--actions", "wheels", "--reward", "progress"],
+     "use --actions wheels-normalised"),
+    (["train", "--preset", "race-ppo", "--reward", "table"], "use --reward progress"),
+])
+def test_wrong_ppo_options_are_one_line(argv, words, tmp_path, capsys):
+    assert main([*argv, "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+    assert not (tmp_path / "x").exists()
+
+
+def _rewrite(src, dst, change) -> None:
+    with zipfile.ZipFile(src) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    change(parts)
+    with zipfile.ZipFile(dst, "w") as z:
+        for n, b in parts.items():
+            z.writestr(n, b)
+
+
+def test_a_ppo_zip_whose_linefollow_json_does_not_fit_is_one_line(tiny_run, tmp_path, capsys):
+    def wrong_k(parts):
+        parts["linefollow.json"] = json.dumps({**json.loads(parts["linefollow.json"]), "k": 3})
+
+    def no_meta(parts):
+        del parts["linefollow.json"]
+
+    for change, words in ((wrong_k, "does not read the 9 inputs"),
+                          (no_meta, "continuous actions but has no linefollow.json")):
+        path = tmp_path / f"{change.__name__}.zip"
+        _rewrite(tiny_run / "model.zip", path, change)
+        assert main(["drive", "--model", str(path), "--laps", "1"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and words in err[0], err

@@ -63,9 +63,21 @@ def test_the_ppo_driver_commands_wheel_speeds_from_its_inputs(tiny_run):
         frame = sim.step_wheels(wheels)
 
 
+@pytest.mark.slow
 def test_the_same_seed_writes_the_same_model_bytes(tiny_run, tmp_path):
+    """In another process too: SB3 writes its functions' memory addresses into the zip."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import linefollow
+
     again = tmp_path / "again"
-    assert main(["train", *TINY, "--seed", "3", "--out", str(again)]) == 0
+    src = str(Path(linefollow.__file__).parents[1])      # this code, not an installed copy
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([src, os.environ.get("PYTHONPATH", "")])}
+    subprocess.run([sys.executable, "-m", "linefollow.cli.app", "train", *TINY, "--seed", "3",
+                    "--out", str(again)], check=True, capture_output=True, env=env)
     assert (again / "model.zip").read_bytes() == (tiny_run / "model.zip").read_bytes()
     assert (again / "episodes.csv").read_text() == (tiny_run / "episodes.csv").read_text()
     other = tmp_path / "other"

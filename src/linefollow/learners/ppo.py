@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import time
 import zipfile
 from dataclasses import asdict, dataclass, field
@@ -43,6 +44,7 @@ ACTIONS = "wheels-normalised"
 # (SB3's own load does without them), so that the same seed writes the same bytes
 _CLOCK_FIELDS = ("start_time", "ep_info_buffer", "ep_success_buffer")
 _ZIP_TIME = (1980, 1, 1, 0, 0, 0)  # the earliest a zip can say
+_ADDRESS = re.compile(rb" at 0x[0-9a-f]+>")
 
 
 def n_inputs(k: int) -> int:
@@ -284,7 +286,10 @@ def save_model(model, path: str | Path, info: dict) -> None:
         for name in sorted(src.namelist()):
             if name == "system_info.txt":     # the machine's and library versions: not the model's
                 continue
-            dst.writestr(zipfile.ZipInfo(name, _ZIP_TIME), src.read(name), zipfile.ZIP_DEFLATED)
+            raw_entry = src.read(name)
+            if name == "data":     # SB3 writes str() of its classes' functions: memory addresses
+                raw_entry = _ADDRESS.sub(b">", raw_entry)
+            dst.writestr(zipfile.ZipInfo(name, _ZIP_TIME), raw_entry, zipfile.ZIP_DEFLATED)
         dst.writestr(zipfile.ZipInfo(META_ENTRY, _ZIP_TIME), json.dumps(info, sort_keys=True),
                      zipfile.ZIP_DEFLATED)
     Path(path).write_bytes(out.getvalue())

@@ -10,7 +10,9 @@ lapped 3 times with no line lost, and the laps of the others.
 
     PYTHONPATH=src .venv/bin/python scripts/wall_curves.py [--circle] [--seed S] [--out DIR]
 
-writes DIR/wall_curves-{circle,plain}.csv and .png (default DIR: runs/wall-curves).
+writes DIR/wall_curves-{circle,plain}-seedS.csv and .png (default DIR: runs/wall-curves);
+with ``--only ppo|cem`` one learner's CSV (``...-ppo.csv``, ``...-cem.csv``: two processes can
+learn at once), and ``--plot A.csv B.csv`` draws the CSVs given into one plot.
 """
 
 from __future__ import annotations
@@ -129,15 +131,27 @@ def main() -> None:
     p.add_argument("--ppo-steps", type=int, default=PPOConfig().steps)
     p.add_argument("--cem-generations", type=int, default=None,
                    help="default: the preset's (race-circle 40, race 100)")
+    p.add_argument("--plot", type=Path, nargs="+", default=None, metavar="CSV",
+                   help="only plot these CSVs of earlier runs into one")
     a = p.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     name = "circle" if a.circle else "plain"
+    if a.plot:
+        rows = [r for f in a.plot for r in csv.DictReader(f.open())]
+        for r in rows:
+            r["wall_s"] = float(r["wall_s"])
+            r["mean_lap_s"] = float(r["mean_lap_s"]) if r["mean_lap_s"] else ""
+        png = a.out / f"wall_curves-{name}-seed{a.seed}.png"
+        plot(rows, png, f"race_city, seed {a.seed}, {'with' if a.circle else 'without'} the "
+             "friction circle")
+        print(f"wrote {png}")
+        return
     rows = []
     budgets = {"ppo": a.ppo_steps, "cem": a.cem_generations}
     for learner, learn in (("ppo", learn_ppo), ("cem", learn_cem)):
         if a.only in (None, learner):
             rows += evaluate(learn(a.seed, a.circle, budgets[learner]), a.circle, learner)
-    path = a.out / f"wall_curves-{name}-seed{a.seed}.csv"
+    path = a.out / f"wall_curves-{name}-seed{a.seed}{'-' + a.only if a.only else ''}.csv"
     with path.open("w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()

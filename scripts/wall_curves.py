@@ -13,6 +13,10 @@ lapped 3 times with no line lost, and the laps of the others.
 writes DIR/wall_curves-{circle,plain}-seedS.csv and .png (default DIR: runs/wall-curves);
 with ``--only ppo|cem`` one learner's CSV (``...-ppo.csv``, ``...-cem.csv``: two processes can
 learn at once), and ``--plot A.csv B.csv`` draws the CSVs given into one plot.
+
+``--training RUN/curve.csv [CEM.csv]`` plots instead what the learners saw while learning: the
+fraction of training episodes that lost the line against wall time, from a ``train --algo ppo``
+run's ``curve.csv`` and a CSV of a CEM run's generations (columns ``wall_s``, ``lost``).
 """
 
 from __future__ import annotations
@@ -122,6 +126,23 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     fig.savefig(path, dpi=110)
 
 
+def plot_training(paths: list[Path], png: Path, title: str) -> None:
+    from linefollow.tools.plotting import _pyplot
+
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for path, (label, colour) in zip(paths, (("ppo", "tab:blue"), ("cem", "tab:orange"))):
+        rows = [r for r in csv.DictReader(path.open()) if r["lost"] not in ("", "nan")]
+        ax.plot([float(r["wall_s"]) for r in rows], [100 * float(r["lost"]) for r in rows],
+                "-" if label == "ppo" else "o-", ms=3, color=colour, label=f"{label} ({path.name})")
+    ax.set_xlabel("learning wall time [s]")
+    ax.set_ylabel("training episodes that lost the line [%]")
+    ax.set_title(title)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=110)
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--circle", action="store_true", help="learn and drive with the friction circle")
@@ -133,9 +154,18 @@ def main() -> None:
                    help="default: the preset's (race-circle 40, race 100)")
     p.add_argument("--plot", type=Path, nargs="+", default=None, metavar="CSV",
                    help="only plot these CSVs of earlier runs into one")
+    p.add_argument("--training", type=Path, nargs="+", default=None, metavar="CSV",
+                   help="only plot the lost fraction of training episodes: a PPO run's "
+                        "curve.csv, then a CEM's (wall_s, lost)")
     a = p.parse_args()
     a.out.mkdir(parents=True, exist_ok=True)
     name = "circle" if a.circle else "plain"
+    if a.training:
+        png = a.out / f"training_lost-{name}-seed{a.seed}.png"
+        plot_training(a.training, png, f"race_city, {'with' if a.circle else 'without'} the "
+                      "friction circle: training episodes")
+        print(f"wrote {png}")
+        return
     if a.plot:
         rows = [r for f in a.plot for r in csv.DictReader(f.open())]
         for r in rows:

@@ -112,6 +112,8 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
     fig, ax = plt.subplots(figsize=(7, 4))
     for learner, colour in (("ppo", "tab:blue"), ("cem", "tab:orange")):
         mine = [r for r in rows if r["learner"] == learner]
+        if not mine:
+            continue
         clean = [r for r in mine if r["mean_lap_s"] != ""]
         ax.plot([r["wall_s"] for r in clean], [r["mean_lap_s"] for r in clean], "o-", ms=3,
                 color=colour, label=f"{learner}: mean of 3 clean laps")

@@ -484,6 +484,8 @@ def read_meta(path: str | Path) -> dict | None:
     """The zip's ``linefollow.json`` (what linefollow's training wrote beside SB3's entries:
     which inputs the network reads), or None when it has none."""
     path = Path(path)
+    if not path.is_file() or not zipfile.is_zipfile(path):
+        return None              # load_model says what it is instead, in its words
     try:
         with zipfile.ZipFile(path) as z:
             if META_ENTRY not in z.namelist():

@@ -169,6 +169,21 @@ def test_a_racing_runs_curve_names_generations_units_and_the_searchs_spread(tmp_
     assert fig.axes[-1].xaxis.get_major_formatter()(17_472_000, 0) == "17,472,000"
 
 
+def test_a_ppo_runs_curve_names_rollouts_and_the_policys_spread(tmp_path):
+    from linefollow.tools.plotting import plot_learning_curve
+
+    run = _cem_run(tmp_path / "ppo")        # the same columns: one row per rollout
+    for name in ("records.json", "config.json"):
+        data = json.loads((run / name).read_text())
+        (run / name).write_text(json.dumps({**data, "algo": "ppo"}))
+    rec = _Recorder()
+    assert plot_learning_curve(run, rec) is not None
+    text = _texts(rec.figs[0])
+    assert "10 rollouts" in text and "generation" not in text and "candidate" not in text
+    assert "action std. dev." in text and "epsilon" not in text and "laps per episode" not in text
+    assert "speed [m/s]" in text
+
+
 def test_a_racing_drivers_trajectory_is_coloured_by_speed_with_lap_times(tmp_path):
     from linefollow.tools.plotting import plot_trajectory
 

@@ -103,7 +103,9 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
     if not ep:
         return None
     records, config = _read_json(run_dir / "records.json"), _read_json(run_dir / "config.json")
-    cem = (records.get("algo") or config.get("algo")) == "cem"
+    algo = records.get("algo") or config.get("algo")
+    cem = algo in RACING_POLICIES     # one row per generation (CEM) or rollout (PPO), not episode
+    group = "rollout" if algo == "ppo" else "generation"
     _numbers(ep, run_dir / "episodes.csv", ("ret", "step" if "step" in ep else "steps")
              + (("progress_m", "steps") if cem else ("laps",))
              + (("epsilon",) if "epsilon" in ep else ()))
@@ -114,7 +116,8 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
     fig, axes = plt.subplots(rows, 1, figsize=(8, 2.6 * rows + 1), sharex=True,
                              gridspec_kw={"height_ratios": [3, 2, 2][:rows]})
     top = axes[0]
-    what = "a generation's mean over its candidates" if cem else "an episode"
+    what = ("an episode" if not cem else "a rollout's episodes, their mean" if algo == "ppo"
+            else "a generation's mean over its candidates")
     top.plot(x, ep["ret"], ".", ms=2 if not cem else 4, alpha=0.25 if not cem else 0.6,
              color="tab:blue", label=f"return of {what}")
     top.plot(x[k - 1:], _smooth(ep["ret"], k), color="tab:blue", lw=2,
@@ -123,13 +126,14 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
     top.legend(loc="best", fontsize=8, framealpha=0.7)
     top.grid(alpha=0.3)
     if cem:
-        _cem_panels(axes[1], axes[2], x, ep, config)
+        _cem_panels(axes[1], axes[2], x, ep, config, algo)
     else:
         _laps_panel(axes[1], x, ep, k)
     _greedy_note(axes[-1], records, float(x[-1]), cem)
     _steps_axis(axes[-1], "robot steps simulated, every candidate's (one per camera frame)"
+                if algo == "cem" else "environment steps, all robots' (one per camera frame)"
                 if cem else "environment steps (one per camera frame)")
-    unit = "generations" if cem else "episodes"
+    unit = f"{group}s" if cem else "episodes"
     steps = int(records.get("steps") or x[-1])
     title = f"Learning curve: {run_dir.name} ({len(x):,} {unit}, {steps:,} steps)"
     if _wall_axis(top, run_dir) is not None:
@@ -156,18 +160,21 @@ def _laps_panel(ax, x, ep, k: int) -> None:
         eps.set_ylim(0, 1.05)
 
 
-def _cem_panels(dist, speed, x, ep, config: dict) -> None:
-    """The racing driver's generations: mean distance along the line per episode with the
-    search's standard deviation on the right; the mean speed along the line."""
+def _cem_panels(dist, speed, x, ep, config: dict, algo: str = "cem") -> None:
+    """The racing drivers' generations (CEM) or rollouts (PPO): mean distance along the line per
+    episode with the search's (CEM) or the policy's (PPO) standard deviation on the right; the
+    mean speed along the line."""
     dist.plot(x, ep["progress_m"], color="tab:green", lw=1.5,
-              label="distance along the line per episode (candidates' mean)")
+              label="distance along the line per episode ("
+              + ("episodes' mean" if algo == "ppo" else "candidates' mean") + ")")
     dist.set_ylabel("distance [m]", color="tab:green")
     dist.set_ylim(bottom=0)
     dist.grid(alpha=0.3)
-    if "epsilon" in ep:          # CEM's episodes.csv keeps its search's sigma there
+    if "epsilon" in ep:          # CEM's episodes.csv keeps its search's sigma there, PPO its std
         sd = dist.twinx()
         sd.plot(x, ep["epsilon"], color="tab:orange", lw=1)
-        sd.set_ylabel("search std. dev. (mean over weights)", color="tab:orange", fontsize=8)
+        sd.set_ylabel("action std. dev. (normalised wheels)" if algo == "ppo"
+                      else "search std. dev. (mean over weights)", color="tab:orange", fontsize=8)
         sd.set_ylim(bottom=0)
     rate = float(((config.get("sim") or {}).get("camera") or {}).get("rate", 14.0))
     v = ep["progress_m"] / np.maximum(ep["steps"] / rate, 1e-9)
@@ -291,7 +298,7 @@ def _run_track(run_dir: Path):
 
 # Drivers whose path is coloured by speed (a racer is judged by its speed along the lap); the
 # others by their cross-track error.
-RACING_POLICIES = ("cem",)
+RACING_POLICIES = ("cem", "ppo")
 RESET_JUMP_M = 0.5           # a step longer than this is a reset to the start, not driven
 
 

@@ -42,7 +42,7 @@ test: $(VENV)/.full
 	@$(ROS_LINK)
 	bash scripts/gl-deps.sh
 	$(BIN)/ruff check src tests scripts
-	$(BIN)/python -m pytest -q -ra
+	$(BIN)/python -m pytest -q -ra -n 2 --dist loadgroup
 
 bench: $(VENV)/.full
 	$(BIN)/linefollow bench

@@ -48,3 +48,13 @@ def _headless(monkeypatch, tmp_path):
 
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Under pytest-xdist (`make test` runs two workers, one per core), the tests that start a
+    roscore or a Ray cluster run one after another on one worker: each starts several
+    processes of its own, and two at once on two cores would only slow both. The rest spread
+    over both workers. Without xdist the mark does nothing."""
+    for item in items:
+        if item.get_closest_marker("ros") or item.get_closest_marker("ray"):
+            item.add_marker(pytest.mark.xdist_group("clusters"))

@@ -28,8 +28,14 @@ def _topics(m) -> tuple[set, set, set]:
     return {t for t, _ in pubs}, {t for t, _ in subs}, {s for s, _ in srvs}
 
 
+# The waits below bound how long a node may take to show progress; they return as soon as it
+# does. On a loaded machine (make test's two workers beside two busy processes) 100 episodes
+# over ROS took more than 120 s, so each bound is stretched: only a hang reaches it.
+WAIT_PATIENCE = 5.0
+
+
 def _wait_for(cond, timeout, what):
-    deadline = time.monotonic() + timeout
+    deadline = time.monotonic() + timeout * WAIT_PATIENCE
     while time.monotonic() < deadline:
         if cond():
             return

@@ -60,6 +60,8 @@ _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once 
 # (a late reading costs real time), under sim time as long as a lock-step simulator waits for a
 # connected agent's command (a busy machine delays the reading's connection as much).
 ENCODER_WAIT_S = 0.05
+# While waiting for the simulator at start-up, a line this often.
+WAIT_REPORT_S = 10.0
 # Sim time that goes back by more than this is a restarted simulator, not a late copy of /clock.
 CLOCK_RESTART_S = 5.0
 ENCODER_WAIT_SIM_S = LOCKSTEP_PATIENCE_S
@@ -259,8 +261,12 @@ class AgentNode:
         if o.reset == "service":
             self._connect_service(required=self.brain.mode == "learn")
         deadline = time.monotonic() + o.service_timeout
+        said = time.monotonic()
         while self.pub.get_num_connections() < 1 and time.monotonic() < deadline \
                 and not rospy.is_shutdown():
+            if time.monotonic() - said >= WAIT_REPORT_S:
+                said = time.monotonic()
+                rospy.loginfo(f"waiting for a subscriber to {self.pub.resolved_name}")
             time.sleep(0.005)
         if self.pub.get_num_connections() < 1:
             rospy.logwarn(f"nobody subscribes to {self.pub.resolved_name} yet; publishing anyway")
@@ -279,7 +285,7 @@ class AgentNode:
         from linefollow.ros.gazebo_msgs.srv import SetModelState
 
         try:
-            rospy.wait_for_service(o.set_model_state, timeout=o.service_timeout)
+            self._wait_for_service()
         except rospy.ROSException:
             msg = (f"service {o.set_model_state} is not available after {o.service_timeout:g} s "
                    "(start the simulator, or use --reset none on a real robot)")
@@ -289,6 +295,26 @@ class AgentNode:
                 raise LinefollowError(msg) from None
             rospy.logwarn(msg)
         self._proxy = rospy.ServiceProxy(o.set_model_state, SetModelState, persistent=True)
+
+    def _wait_for_service(self) -> None:
+        """rospy's wait, in slices that each log a line: a simulator's first start on a fresh
+        install compiles its kernels before it offers its services, and a silent half minute
+        looks like a hang. ROSException after ``--service-timeout`` seconds in all."""
+        from linefollow.engines.core._kernels import FIRST_COMPILE_S
+
+        rospy, o = self.rospy, self.opts
+        deadline = time.monotonic() + o.service_timeout
+        while True:
+            left = deadline - time.monotonic()
+            try:
+                rospy.wait_for_service(o.set_model_state, timeout=max(min(left, WAIT_REPORT_S),
+                                                                        1e-3))
+                return
+            except rospy.ROSException:
+                if deadline - time.monotonic() <= 0 or rospy.is_shutdown():
+                    raise
+                rospy.loginfo(f"waiting for service {o.set_model_state} (a simulator's first "
+                              f"start compiles its kernels, about {FIRST_COMPILE_S} s)")
 
     # -- per frame -----------------------------------------------------------------------------
 

@@ -54,7 +54,9 @@ class AgentNumbers(_Checked):
     watchdog: float = _f(0.5, "stop the robot when no valid frame came for this many wall seconds "
                          "(0: off)", 0.0, 3600.0)
     settle_frames: int = _f(0, "extra frames skipped after each reset", 0, 10**6)
-    service_timeout: float = _f(10.0, "seconds to wait for the reset service and the command "
+    # Long enough for a simulator's first start on a fresh install, which compiles its kernels
+    # first (about 30 s on a 2-core EPYC, more on a busy one); the wait says so every few seconds.
+    service_timeout: float = _f(180.0, "seconds to wait for the reset service and the command "
                                 "subscriber", 0.0, 3600.0)
     # The simulator's motor saturation (declared once, in PhysicsConfig) is the default limit.
     max_wheel_speed: float = _f(PhysicsConfig().max_wheel_speed, "largest wheel speed ever "

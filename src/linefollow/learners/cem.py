@@ -394,8 +394,34 @@ def _model(mean: np.ndarray, cfg: CEMConfig, sim_cfg: SimConfig, seed: int, n_in
 # -- driving -------------------------------------------------------------------------------------
 
 
-class CEMPolicy:
-    """Drives with a learned network (``driving.Policy``); keeps its own rows and wheel speeds."""
+class RowsPolicy:
+    """What a racing driver keeps between frames (``driving.Policy``): its last ``k`` camera
+    rows, the wheel speeds it sent and the grip, as the network's inputs (``features``).
+    Subclasses set ``k``, ``scale``, ``grip_scale`` and ``sim_cfg``, and turn the inputs into
+    wheel speeds."""
+
+    speed_input = True
+
+    def reset(self) -> None:
+        self._seen: modes.Observation | None = None
+        self._last = np.zeros((1, 2))
+
+    def _start(self, n: int) -> None:
+        """Called before the first frame of ``n`` robots."""
+
+    def _inputs(self, frame) -> np.ndarray:
+        n = len(frame.state)
+        if self._seen is None or self._seen.n != n:
+            self._start(n)
+            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.scale)
+            self._seen.reset(np.arange(n), frame)
+        else:
+            self._seen.step(frame, self._last)
+        return features(self._seen, self.scale, self.grip_scale, self.speed_input)
+
+
+class CEMPolicy(RowsPolicy):
+    """Drives with a learned network; its own rows and wheel speeds (``RowsPolicy``)."""
 
     def __init__(self, model: dict, sim_cfg: SimConfig, name: str = "cem"):
         self.name = name
@@ -413,19 +439,11 @@ class CEMPolicy:
         self.scale = float(trained.get("max_wheel_speed", sim_cfg.physics.max_wheel_speed))
         self.reset()
 
-    def reset(self) -> None:
-        self._seen: modes.Observation | None = None
-        self._last = np.zeros((1, 2))
+    def _start(self, n: int) -> None:
+        self.act = modes.action_mode(self.sim_cfg, n)
 
     def wheels(self, frame) -> np.ndarray:
-        n = len(frame.state)
-        if self._seen is None or self._seen.n != n:
-            self.act = modes.action_mode(self.sim_cfg, n)
-            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.scale)
-            self._seen.reset(np.arange(n), frame)
-        else:
-            self._seen.step(frame, self._last)
-        x = features(self._seen, self.scale, self.grip_scale, self.speed_input)[None]
+        x = self._inputs(frame)[None]
         self._last = self.act.wheels(wheel_command(self.net, x, self.scale)[0])
         return self._last
 

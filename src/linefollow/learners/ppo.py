@@ -34,7 +34,6 @@ from linefollow import __version__
 from linefollow.common.errors import LinefollowError
 from linefollow.config import PPOConfig, SimConfig
 from linefollow.learners import cem, sb3
-from linefollow.world import modes
 from linefollow.world.track import Pose, load_track
 
 META_ENTRY = sb3.META_ENTRY         # the zip entry that says what the network reads
@@ -298,9 +297,9 @@ def save_model(model, path: str | Path, info: dict) -> None:
 # -- driving -------------------------------------------------------------------------------------
 
 
-class PPORacePolicy:
-    """Drives with a PPO racing driver (``driving.Policy``): its own rows, wheel speeds and grip,
-    as ``cem.CEMPolicy``; the network's mean action, clipped to [-1, 1], as wheel speeds."""
+class PPORacePolicy(cem.RowsPolicy):
+    """Drives with a PPO racing driver: its own rows, wheel speeds and grip
+    (``cem.RowsPolicy``); the network's mean action, clipped to [-1, 1], as wheel speeds."""
 
     name = "ppo"
 
@@ -311,18 +310,9 @@ class PPORacePolicy:
         self.scale = float(info["max_wheel_speed"])
         self.reset()
 
-    def reset(self) -> None:
-        self._seen: modes.Observation | None = None
-        self._last = np.zeros((1, 2))
-
     def wheels(self, frame) -> np.ndarray:
         n = len(frame.state)
-        if self._seen is None or self._seen.n != n:
-            self._seen = modes.observation("rows", n, frame.image.shape[2], self.k, self.scale)
-            self._seen.reset(np.arange(n), frame)
-        else:
-            self._seen.step(frame, self._last)
-        x = cem.features(self._seen, self.scale, self.grip_scale).astype(np.float32)
+        x = self._inputs(frame).astype(np.float32)
         action, _ = self.model.predict(x, deterministic=True)
         normalised = np.clip(np.asarray(action, dtype=np.float64).reshape(n, 2), -1.0, 1.0)
         wheels = (normalised + 1.0) * (0.5 * self.scale)

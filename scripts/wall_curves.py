@@ -120,12 +120,7 @@ def plot(rows: list[dict], path: Path, title: str) -> None:
         lost = [r for r in mine if r["mean_lap_s"] == ""]
         ax.plot([r["wall_s"] for r in lost], [ax.get_ylim()[1] if clean else 100] * len(lost),
                 "x", color=colour, label=f"{learner}: lost the line")
-    ax.set_xlabel("learning wall time [s]")
-    ax.set_ylabel("greedy lap of race_city [s]")
-    ax.set_title(title)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    _finish(fig, ax, "greedy lap of race_city [s]", title, path)
 
 
 def plot_training(paths: list[Path], png: Path, title: str) -> None:
@@ -137,8 +132,13 @@ def plot_training(paths: list[Path], png: Path, title: str) -> None:
         rows = [r for r in csv.DictReader(path.open()) if r["lost"] not in ("", "nan")]
         ax.plot([float(r["wall_s"]) for r in rows], [100 * float(r["lost"]) for r in rows],
                 "-" if label == "ppo" else "o-", ms=3, color=colour, label=f"{label} ({path.name})")
+    _finish(fig, ax, "training episodes that lost the line [%]", title, png)
+
+
+def _finish(fig, ax, ylabel: str, title: str, png: Path) -> None:
+    """Both figures' axes against learning wall time, titled and saved."""
     ax.set_xlabel("learning wall time [s]")
-    ax.set_ylabel("training episodes that lost the line [%]")
+    ax.set_ylabel(ylabel)
     ax.set_title(title)
     ax.legend(fontsize=8)
     fig.tight_layout()

@@ -513,26 +513,35 @@ MAX_CEM_TRACKS = 100
 MAX_SWEEP_TRACKS = 10_000
 
 
-def count_tracks(text: str) -> int:
-    """How many tracks a ``--cem-tracks`` list names (``race_city,random:1001..1012``: 13),
-    counted without listing them; ConfigError for a range A..B that is not one or a list of more
-    than MAX_CEM_TRACKS."""
-    n = 0
-    for part in (p.strip() for p in text.split(",")):
+def split_tracks(text: str, what: str = "cem-tracks") -> list[str | range]:
+    """A comma-separated list of tracks (``race_city,random:1001..1012``), each ``random:A..B``
+    kept as the range of its seeds: not listed, for a range may be huge. ConfigError, naming
+    ``what``, for a range that is not A..B with A <= B."""
+    parts: list[str | range] = []
+    for part in (p.strip() for p in str(text).split(",")):
         if part.startswith("random:") and ".." in part:
             try:
                 lo, hi = (int(v) for v in part[len("random:"):].split(".."))
             except ValueError:
-                raise ConfigError(f"cem-tracks: {part!r} is not random:A..B") from None
+                raise ConfigError(f"{what}: {part!r} is not random:A..B") from None
             if hi < lo:
-                raise ConfigError(f"cem-tracks: {part!r} is an empty range (B is below A)")
-            n += hi - lo + 1
+                raise ConfigError(f"{what}: {part!r} is an empty range (B is below A)")
+            parts.append(range(lo, hi + 1))
         elif part:
-            n += 1
+            parts.append(part)
+    return parts
+
+
+def count_tracks(text: str) -> int:
+    """How many tracks a ``--cem-tracks`` list names (``race_city,random:1001..1012``: 13),
+    counted without listing them; ConfigError for a bad range or a list of more than
+    MAX_CEM_TRACKS."""
+    n = sum(len(p) if isinstance(p, range) else 1 for p in split_tracks(text))
     if n == 0 or n > MAX_CEM_TRACKS:
         raise ConfigError(f"cem-tracks = {text[:60]!r} names {n:,} tracks: give 1 to "
                           f"{MAX_CEM_TRACKS}")
     return n
+
 
 @dataclass(frozen=True)
 class PPOConfig(_Checked):

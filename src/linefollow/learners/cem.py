@@ -37,7 +37,7 @@ import numpy as np
 
 from linefollow import __version__
 from linefollow.common.errors import LinefollowError
-from linefollow.config import CEMConfig, SimConfig
+from linefollow.config import CEMConfig, SimConfig, split_tracks
 from linefollow.engines.core.simulator import Simulator
 from linefollow.world import modes, perception
 from linefollow.world.track import Pose, Track, load_track
@@ -231,16 +231,9 @@ def check_config(cfg: CEMConfig, sim_cfg: SimConfig, scale: float | None = None)
 
 def track_names(text: str) -> list[str]:
     """``"race_city,random:1001..1003"`` -> race_city, random:1001, random:1002, random:1003."""
-    names = []
-    for part in (p.strip() for p in text.split(",")):
-        if part.startswith("random:") and ".." in part:
-            try:
-                lo, hi = (int(v) for v in part[len("random:"):].split(".."))
-            except ValueError:
-                raise LinefollowError(f"--cem-tracks: {part!r} is not random:A..B") from None
-            names += [f"random:{s}" for s in range(lo, hi + 1)]
-        elif part:
-            names.append(part)
+    names: list[str] = []
+    for part in split_tracks(text):
+        names += [f"random:{s}" for s in part] if isinstance(part, range) else [part]
     return names
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from linefollow.common.errors import LinefollowError
-from linefollow.config import MAX_SWEEP_TRACKS
+from linefollow.config import MAX_SWEEP_TRACKS, split_tracks
 from linefollow.sweeps.trials import (
     TABULAR,  # learners whose trials take a second: batched, reporting once
 )
@@ -166,16 +166,15 @@ def parse_tracks(text: str, scale: float | None) -> list[str]:
     from linefollow.world.track import BUILTIN, load_track
 
     specs: list[str] = []
-    for part in (p.strip() for p in str(text).split(",")):
-        m = re.fullmatch(r"random:(\d+)\.\.(\d+)", part)
-        if m and int(m.group(1)) <= int(m.group(2)):
-            if len(specs) + int(m.group(2)) - int(m.group(1)) + 1 > MAX_SWEEP_TRACKS:
-                raise LinefollowError(f"--tracks {part} makes more than {MAX_SWEEP_TRACKS:,} "
-                                      "tracks: split the sweep")
-            specs.extend(f"random:{i}" for i in range(int(m.group(1)), int(m.group(2)) + 1))
+    for part in split_tracks(text, "--tracks"):
+        if isinstance(part, range):
+            if len(specs) + len(part) > MAX_SWEEP_TRACKS:
+                raise LinefollowError(f"--tracks random:{part.start}..{part.stop - 1} makes "
+                                      f"more than {MAX_SWEEP_TRACKS:,} tracks: split the sweep")
+            specs.extend(f"random:{i}" for i in part)
         elif part in BUILTIN or re.fullmatch(r"random:\d+", part):
             specs.append(part)
-        elif part:
+        else:
             load_track(part, scale)  # a drawing: raises one clear error when it cannot be read
             specs.append(str(Path(part).resolve()))   # workers may run in another folder
     if not specs:

@@ -97,17 +97,23 @@ def _default_signals():
         signal.signal(sig, signal.SIG_DFL)
 
 
-@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
-def test_sigterm_and_sighup_save_what_was_learned(tmp_path, sig, code):
-    out = tmp_path / "run"
+def _endless_train(out, started: str) -> subprocess.Popen:
+    """A `train` of 10^8 episodes into ``out``, once its stderr has shown ``started``."""
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--episodes",
                              "100000000", "--out", str(out)], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals)
     deadline, line = time.time() + 120, ""
-    # learning has started: a line of an episode (the heartbeat's lines before it: the set-up)
-    while time.time() < deadline and "eps " not in line:
+    while time.time() < deadline and started not in line:
         line = proc.stderr.readline()
+    return proc
+
+
+@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGHUP, 129)])
+def test_sigterm_and_sighup_save_what_was_learned(tmp_path, sig, code):
+    out = tmp_path / "run"
+    # learning has started: a line of an episode (the heartbeat's lines before it: the set-up)
+    proc = _endless_train(out, "eps ")
     time.sleep(0.5)
     proc.send_signal(sig)
     stdout, _ = proc.communicate(timeout=60)
@@ -180,13 +186,7 @@ def test_seeds_into_a_folder_being_written_are_refused(tmp_path, capsys):
 
 def test_ctrl_c_twice_while_saving_still_saves(tmp_path):
     out = tmp_path / "run"
-    env = dict(os.environ, PYTHONUNBUFFERED="1")
-    proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--episodes",
-                             "100000000", "--out", str(out)], env=env, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals)
-    deadline, line = time.time() + 120, ""
-    while time.time() < deadline and "train [" not in line:   # learning has started
-        line = proc.stderr.readline()
+    proc = _endless_train(out, "train [")   # learning has started
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)        # whenever it lands, the save goes on

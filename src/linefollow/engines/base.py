@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from linefollow.engines.frame import Frame
+from linefollow.world import perception
 from linefollow.world.track import Pose, Track
 
 
@@ -21,6 +22,8 @@ class Engine:
     steps: np.ndarray        # (N,) steps since each robot's reset
     progress: np.ndarray     # (N,) metres along the line since each robot's reset
     cross_track: np.ndarray  # (N,) signed distance to the line [m], left positive
+    rewards: np.ndarray      # reward of each line state (world.modes)
+    max_steps: int | None    # steps after which an episode is truncated (None: never)
 
     def random_start_poses(self, rng: np.random.Generator, count: int) -> list[Pose]:
         poses = self.track.start_poses
@@ -40,6 +43,18 @@ class Engine:
         if wheels.shape != (self.n, 2):
             raise ValueError(f"expected wheel speeds of shape ({self.n}, 2), got {wheels.shape}")
         return wheels
+
+    def _frame(self, image: np.ndarray, state: np.ndarray, step_taken: bool,
+               encoders) -> Frame:
+        """The frame of a camera image and its line states: the rewards, the robots that lost
+        the line, and those that reached ``max_steps`` (on a step taken, never with the line
+        lost: an episode ends one way)."""
+        lost = state == perception.LOST
+        if step_taken and self.max_steps is not None:
+            truncated = (self.steps >= self.max_steps) & ~lost
+        else:
+            truncated = np.zeros(self.n, dtype=bool)
+        return Frame(image, state, self.rewards[state], lost, truncated, encoders)
 
     # -- measurements ------------------------------------------------------------------------
 

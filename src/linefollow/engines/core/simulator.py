@@ -277,12 +277,7 @@ class Simulator(Engine):
             image, state = self._add_noise(image)
         else:
             self._view = (image, state)
-        lost = state == perception.LOST
-        if step_taken and self.max_steps is not None:
-            truncated = (self.steps >= self.max_steps) & ~lost
-        else:
-            truncated = np.zeros(self.n, dtype=bool)
-        return Frame(image, state, self.rewards[state], lost, truncated, self._encoders())
+        return self._frame(image, state, step_taken, self._encoders())
 
     def _render(self, idx: np.ndarray):
         """The numpy path: camera images and line states of robots ``idx``."""

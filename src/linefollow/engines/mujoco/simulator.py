@@ -296,12 +296,7 @@ class MujocoSimulator(Engine):
         state = perception.states_from_mask(perception.segment(perception.middle_rows(image)))
         if not noisy:
             self._view = (image, state)
-        lost = state == perception.LOST
-        if step_taken and self.max_steps is not None:
-            truncated = (self.steps >= self.max_steps) & ~lost
-        else:
-            truncated = np.zeros(self.n, dtype=bool)
-        return Frame(image, state, self.rewards[state], lost, truncated, self.encoders())
+        return self._frame(image, state, step_taken, self.encoders())
 
     def render_one(self, i: int) -> np.ndarray:
         """Robot i's camera image (H, W) grey: the largest of R, G, B, so that a grey pixel is

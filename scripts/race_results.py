@@ -3,16 +3,17 @@
     .venv/bin/python scripts/race_results.py RUN_DIR [RUN_DIR ...] [--laps N] [--no-held-out]
         [--means] [--friction-circle] [--json FILE]
 
-For each run folder (from ``linefollow train --preset race --out RUN_DIR``) it drives its
-model.pt, as ``linefollow drive --model RUN_DIR/model.pt --track T --laps N`` does, on race_city
+For each run folder (from ``linefollow train --preset race|race-ppo --out RUN_DIR``) it drives
+its model.pt (or model.zip), as ``linefollow drive --model RUN_DIR/model.pt --track T --laps N`` does, on race_city
 (``--laps``, 3 by default) and on random:9000-9019 (3 laps; ``--no-held-out`` skips them) from
 the default start, a line loss counts as a failure, and prints laps, every lap time, the ratio
 of the mean lap time to each track's minimum lap time (``linefollow.driving.limit.lap_limit``,
 in the same physics) and to its camera-only limit, the peak deceleration and the largest
 lateral acceleration after the first second. ``--friction-circle`` drives (and takes the
 limits) with the friction circle on, whatever the model was trained with. ``--means`` also
-drives each of the last generations' means (``last_means.json``) the same laps of race_city and
-counts those with no line lost.
+drives each of the last generations' means (``last_means.json``; a PPO run: each of its last
+rollouts' policies, ``last_policies.npz``) the same laps of race_city and counts those with no
+line lost.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from linefollow import options, policies
 from linefollow.cli import app as cli
 from linefollow.driving.drive import drive
 from linefollow.driving.limit import camera_lap_limit, lap_limit
-from linefollow.learners import cem
+from linefollow.learners import cem, ppo
 from linefollow.world.perception import LOST
 from linefollow.world.track import load_track
 
@@ -53,15 +54,35 @@ def braking(traj: list, dt: float) -> dict:
             "min_speed_m_s": round(float(v[start:][keep_v].min()), 3)}
 
 
-def clean_means(run: Path, sim_cfg, laps: int) -> dict:
-    """How many of the run's last generations' means drive ``laps`` laps of race_city with no
-    line lost, in the physics of ``sim_cfg``: (generation, mean lap or None) of each."""
+def model_file(run: Path) -> Path:
+    """The run's driver: model.pt (CEM) or model.zip (PPO)."""
+    return run / "model.pt" if (run / "model.pt").exists() else run / "model.zip"
+
+
+def last_policies(run: Path, sim_cfg):
+    """(generation or steps, policy) of each of the run's last generations' means (CEM,
+    last_means.json) or last rollouts' policies (PPO, last_policies.npz)."""
+    if model_file(run).suffix == ".zip":
+        for steps, params in ppo.load_checkpoints(run / "last_policies.npz",
+                                                  ppo.load_policy(run / "model.zip", sim_cfg)):
+            policy = ppo.load_policy(run / "model.zip", sim_cfg)
+            ppo.use_parameters(policy, params)
+            yield steps, policy
+        return
     model = policies.load_model(run / "model.pt")
     means = json.loads((run / "last_means.json").read_text())
+    for g, m in cem.means_models(model, means):
+        yield g, cem.policy_from_model(m, sim_cfg)
+
+
+def clean_means(run: Path, sim_cfg, laps: int) -> dict:
+    """How many of the run's last means (or checkpoints) drive ``laps`` laps of race_city with
+    no line lost, in the physics of ``sim_cfg``: (generation or steps, mean lap or None) of
+    each."""
     track = load_track("race_city")
     checked = []
-    for g, m in cem.means_models(model, means):
-        rep = drive(track, cem.policy_from_model(m, sim_cfg), laps=laps, sim_cfg=sim_cfg)
+    for g, policy in last_policies(run, sim_cfg):
+        rep = drive(track, policy, laps=laps, sim_cfg=sim_cfg)
         ok = rep.laps_completed == laps and rep.line_lost == 0
         checked.append((g, round(float(np.mean(rep.lap_times_s)), 2) if ok else None))
     return {"clean": sum(t is not None for _, t in checked), "of": len(checked),
@@ -85,7 +106,7 @@ def one_track(name: str, policy, sim_cfg, laps: int) -> dict:
 
 def one_run(run: Path, friction_circle: bool = False, laps: int = 3, held_out: bool = True,
             means: bool = False) -> dict:
-    argv = ["drive", "--model", str(run / "model.pt")] + (["--friction-circle"] if friction_circle
+    argv = ["drive", "--model", str(model_file(run))] + (["--friction-circle"] if friction_circle
                                                           else ["--no-friction-circle"])
     args = cli.build_parser().parse_args(argv)
     sim_cfg = options.trained_sim_config(args, options.trained_config(args.model))

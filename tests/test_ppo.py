@@ -63,6 +63,54 @@ def test_the_ppo_driver_commands_wheel_speeds_from_its_inputs(tiny_run):
         frame = sim.step_wheels(wheels)
 
 
+def test_the_last_rollouts_policies_are_kept_and_drive(tiny_run):
+    """last_policies.npz: one policy per rollout (2 here), each the network that collected it;
+    the first is not the final model's (an update came after it), and each drives."""
+    from linefollow.config import SimConfig
+    from linefollow.driving.drive import drive
+    from linefollow.learners import ppo
+    from linefollow.world.track import load_track
+
+    final = ppo.load_policy(tiny_run / "model.zip")
+    kept = ppo.load_checkpoints(tiny_run / "last_policies.npz", final)
+    assert [s for s, _ in kept] == [512, 1024]
+    own = final.model.policy.state_dict()
+    first = kept[0][1]
+    assert set(first) == set(own)
+    assert any(not np.array_equal(first[k], own[k].numpy()) for k in own)
+    policy = ppo.load_policy(tiny_run / "model.zip", SimConfig())
+    ppo.use_parameters(policy, first)
+    assert all(np.array_equal(v.numpy(), first[k])
+               for k, v in policy.model.policy.state_dict().items())
+    rep = drive(load_track("race_city"), policy, laps=1, max_time_s=5.0)
+    assert rep.steps > 0
+
+
+@pytest.mark.parametrize("spoil", ["not a zip", "pickle", "shape", "nan"])
+def test_a_spoilt_last_policies_file_is_one_error(tiny_run, tmp_path, spoil):
+    from linefollow.common.errors import LinefollowError
+    from linefollow.learners import ppo
+
+    final = ppo.load_policy(tiny_run / "model.zip")
+    path = tmp_path / "last_policies.npz"
+    with np.load(tiny_run / "last_policies.npz") as z:
+        arrays = {k: z[k] for k in z.files}
+    name = next(k for k in arrays if k.startswith("0/"))
+    if spoil == "not a zip":
+        path.write_bytes(b"hello")
+    elif spoil == "pickle":          # an object array needs unpickling: never read
+        arrays[name] = np.array([{"a": 1}], dtype=object)
+        np.savez(path, **arrays)
+    elif spoil == "shape":
+        arrays[name] = np.zeros(3)
+        np.savez(path, **arrays)
+    else:
+        arrays[name] = np.full_like(arrays[name], np.nan)
+        np.savez(path, **arrays)
+    with pytest.raises(LinefollowError, match="last_policies.npz"):
+        ppo.load_checkpoints(path, final)
+
+
 @pytest.mark.slow
 def test_the_same_seed_writes_the_same_model_bytes(tiny_run, tmp_path):
     """In another process too: SB3 writes its functions' memory addresses into the zip."""
@@ -80,6 +128,8 @@ def test_the_same_seed_writes_the_same_model_bytes(tiny_run, tmp_path):
                     "--out", str(again)], check=True, capture_output=True, env=env)
     assert (again / "model.zip").read_bytes() == (tiny_run / "model.zip").read_bytes()
     assert (again / "episodes.csv").read_text() == (tiny_run / "episodes.csv").read_text()
+    assert (again / "last_policies.npz").read_bytes() == \
+        (tiny_run / "last_policies.npz").read_bytes()
     other = tmp_path / "other"
     assert main(["train", *TINY, "--seed", "4", "--out", str(other)]) == 0
     assert (other / "model.zip").read_bytes() != (tiny_run / "model.zip").read_bytes()

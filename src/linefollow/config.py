@@ -572,3 +572,5 @@ class PPOConfig(_Checked):
     grip_scale: float = _f(0.1, "the grip input is min(1, peak / this) (as --cem-grip-scale)",
                            1e-6, 1.0)
     track: str = _f("race_city", "training track (every episode starts at a random point of it)")
+    checkpoints: int = _f(10, "policies of the last rollouts kept (last_policies.npz), each "
+                          "driven 10 laps by scripts/race_results.py --means", 0, 1000)

@@ -25,6 +25,7 @@ import json
 import re
 import time
 import zipfile
+from collections import deque
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -165,6 +166,8 @@ class PPOResult:
     wall_time_s: float = 0.0
     cpu_time_s: float = 0.0
     interrupted: bool = False
+    # (steps, the policy's parameters) at the end of each of the last rollouts: what drove it
+    checkpoints: deque = field(default_factory=deque)
 
     def records(self) -> dict:
         last = self.curve[-1] if self.curve else None
@@ -222,10 +225,58 @@ def _curve_callback(env: RaceVecEnv, result: PPOResult, on_rollout):
             result.curve.append(_point(done, time.perf_counter() - t0, time.process_time() - c0,
                                        int(self.num_timesteps), self.model))
             result.steps = int(self.num_timesteps)
+            if result.checkpoints.maxlen:
+                result.checkpoints.append((result.steps, _parameters(self.model)))
             if on_rollout is not None:
                 on_rollout(result.curve[-1], result)
 
     return Curve()
+
+
+def _parameters(model) -> dict[str, np.ndarray]:
+    """A copy of the policy's parameters (its state dict), by name."""
+    return {k: v.detach().cpu().numpy().copy() for k, v in model.policy.state_dict().items()}
+
+
+def checkpoints_npz(result: PPOResult) -> bytes:
+    """``last_policies.npz``: ``steps`` and each kept policy's parameters as ``I/NAME`` (numpy's
+    zip of plain arrays: read back without unpickling, ``load_checkpoints``)."""
+    arrays = {"steps": np.array([s for s, _ in result.checkpoints], dtype=np.int64)}
+    for i, (_, params) in enumerate(result.checkpoints):
+        arrays.update({f"{i}/{name}": value for name, value in params.items()})
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
+
+
+def load_checkpoints(path: str | Path, policy: PPORacePolicy) -> list[tuple[int, dict]]:
+    """(steps, parameters) of each policy in ``last_policies.npz``, checked against the
+    network of ``policy`` (names and shapes); LinefollowError for anything else."""
+    own = {k: tuple(v.shape) for k, v in policy.model.policy.state_dict().items()}
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile) as e:
+        raise LinefollowError(f"{path}: not a PPO run's last_policies.npz ({e})") from None
+    steps = arrays.pop("steps", None)
+    if steps is None or steps.ndim != 1 or steps.dtype.kind != "i":
+        raise LinefollowError(f"{path}: no steps array: not a PPO run's last_policies.npz")
+    out = []
+    for i, s in enumerate(steps.tolist()):
+        params = {k: arrays.get(f"{i}/{k}") for k in own}
+        if any(v is None or v.shape != own[k] or not np.isfinite(v).all()
+               for k, v in params.items()):
+            raise LinefollowError(f"{path}: policy {i} does not fit the network of its model.zip")
+        out.append((int(s), params))
+    return out
+
+
+def use_parameters(policy: PPORacePolicy, params: dict[str, np.ndarray]) -> None:
+    """Drive ``policy`` with ``params`` (from ``load_checkpoints``) from now on."""
+    import torch
+
+    policy.model.policy.load_state_dict({k: torch.from_numpy(v) for k, v in params.items()})
+    policy.reset()
 
 
 def ppo_kwargs(cfg: PPOConfig) -> dict:
@@ -250,7 +301,7 @@ def train_ppo(cfg: PPOConfig | None = None, sim_cfg: SimConfig | None = None, se
     env = RaceVecEnv(cfg, sim_cfg, seed, backend)
     model = PPO("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **ppo_kwargs(cfg))
     model.set_logger(Logger(None, []))   # SB3's default makes a /tmp/SB3-<time> folder
-    result = PPOResult(model)
+    result = PPOResult(model, checkpoints=deque(maxlen=cfg.checkpoints))
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         model.learn(cfg.steps, callback=_curve_callback(env, result, on_rollout))

@@ -458,6 +458,8 @@ def _run_ppo(args) -> int:
         model_path = run.path("model.zip")
         ppo.save_model(result.model, model_path, ppo.meta(cfg, sim_cfg, args.seed))
         run.write_text("curve.csv", result.curve_csv())
+        if result.checkpoints:
+            run.path("last_policies.npz").write_bytes(ppo.checkpoints_npz(result))
         greedy = _greedy(args, track, model_policy(model_path, sim_cfg), sim_cfg)
         run.save({"algo": "ppo", "seed": args.seed, "track": track.name, **result.records(),
                   "greedy": greedy}, result.episodes_csv())

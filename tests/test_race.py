@@ -319,3 +319,15 @@ def test_ctrl_c_keeps_the_means_learned_so_far():
     res = cem.train_cem(cfg, sim_cfg, seed=0, on_generation=stop_after_two)
     assert res.interrupted and [g for g, _ in res.last_means] == [0, 1]
     assert res.model["weights"] == res.last_means[-1][1]
+
+
+def test_the_run_folder_names_the_first_training_track(tmp_path):
+    """config.json's track is the one the run's greedy drive lapped: the first of --cem-tracks
+    (it said race_city whatever the run learned on)."""
+    out = tmp_path / "run"
+    assert main(["train", "--preset", "race", "--out", str(out), "--quiet", "--cem-generations",
+                 "1", "--cem-population", "4", "--cem-tracks", "random:5,race_city",
+                 "--cem-horizon-s", "2", "--cem-circle-horizon-s", "2", "--cem-starts", "1"]) == 0
+    cfg = json.loads((out / "config.json").read_text())
+    assert cfg["track"] == "random:5"
+    assert json.loads((out / "records.json").read_text())["greedy"]["track"] == "random:5"

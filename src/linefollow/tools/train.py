@@ -350,7 +350,9 @@ def _run_cem(args) -> int:
     dqn._torch()    # model.pt is a torch file: fail before learning, not after
     # CPU time per generation: a steady estimate when other jobs share the cores
     bar = None if args.quiet else Progress(cfg.generations, "train cem", clock="cpu")
-    config = {"algo": "cem", "track": "race_city", "scale": None, "seed": args.seed,
+    # the first training track: the one the run's greedy drive (and a later drive) laps
+    config = {"algo": "cem", "track": cem.track_names(cfg.tracks)[0], "scale": args.scale,
+              "seed": args.seed,
               "preset": getattr(args, "preset", None), "cem": dataclasses.asdict(cfg),
               "sim": dataclasses.asdict(sim_cfg), "version": __version__}
     with TrainingRun(args.out or f"runs/cem-seed{args.seed}", config) as run:

@@ -137,3 +137,19 @@ def test_limit_cli_camera(capsys):
     assert info["camera_limit_lap_s"] == 38.899 and info["limit_lap_s"] == 33.662
     assert cli.main(["limit", "--camera"]) == 0
     assert "camera-only limit 30.92 s per lap (look-ahead 0.329 m" in capsys.readouterr().out
+
+
+def test_a_bad_out_is_refused_before_the_work(tmp_path, monkeypatch, capsys):
+    from linefollow.cli import app as cli
+    from linefollow.driving import limit
+
+    def no_work(*a, **k):
+        raise AssertionError("the profile was computed before --out was checked")
+
+    monkeypatch.setattr(limit, "profile", no_work)
+    notes = tmp_path / "notes.txt"
+    notes.write_text("mine")
+    assert cli.main(["limit", "--out", str(notes)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a folder" in err[0], err
+    assert notes.read_text() == "mine"

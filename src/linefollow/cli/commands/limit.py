@@ -28,7 +28,6 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def run(args) -> int:
-    from linefollow.common.progress import Progress
     from linefollow.options import load_track_from, sim_config_from_options
 
     sim_cfg = sim_config_from_options(args)
@@ -36,6 +35,18 @@ def run(args) -> int:
     # the stages, for the progress line (a long drawing's passes, matplotlib's import)
     stages = ["the speed profile"] + ["the camera-only limit"] * args.camera \
         + ["limit.json, limit.png"] * (args.out is not None)
+    from linefollow.records.rundir import optional
+
+    # the folder is checked (and claimed) before the work: a bad --out is refused at once
+    with optional(args.out) as run_dir:
+        info = _work(args, track, sim_cfg, stages, run_dir)
+    _print(args, track, info)
+    return 0
+
+
+def _work(args, track, sim_cfg, stages: list[str], run_dir) -> dict:
+    from linefollow.common.progress import Progress
+
     bar = Progress(len(stages), f"limit {track.name}")
     try:
         bar.update(0, stages[0])
@@ -47,27 +58,24 @@ def run(args) -> int:
             info["camera_look_ahead_m"] = round(limit.look_ahead(sim_cfg), 4)
             info["camera_limit_lap_s"] = round(cam.lap_s, 3)
             info["camera_top_speed_m_per_s"] = round(float(cam.v.max()), 4)
-        if args.out is not None:
+        if run_dir is not None:
             bar.update(len(stages) - 1, stages[-1])
-            _write(args.out, track, prof, info)
+            _write(run_dir, track, prof, info)
         bar.update(len(stages), "done")
     finally:
         bar.close()
-    _print(args, track, info)
-    return 0
+    return info
 
 
-def _write(out: Path, track, prof, info: dict) -> None:
-    """limit.json (the result and the profile every 5 cm) and limit.png into ``out``."""
-    from linefollow.records.rundir import RunFolder
+def _write(run_dir, track, prof, info: dict) -> None:
+    """limit.json (the result and the profile every 5 cm) and limit.png into ``run_dir``."""
     from linefollow.tools.plotting import limit_chart
 
-    with RunFolder(out, keep_others=True) as run_dir:
-        every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
-        run_dir.write_json("limit.json", {**info, "profile": {
-            "s_m": [round(float(x), 3) for x in prof.s[::every]],
-            "v_m_per_s": [round(float(x), 4) for x in prof.v[::every]]}})
-        limit_chart(prof, info, run_dir.path("limit.png"))
+    every = max(1, int(round(0.05 * len(prof.s) / track.length)))   # every 5 cm
+    run_dir.write_json("limit.json", {**info, "profile": {
+        "s_m": [round(float(x), 3) for x in prof.s[::every]],
+        "v_m_per_s": [round(float(x), 4) for x in prof.v[::every]]}})
+    limit_chart(prof, info, run_dir.path("limit.png"))
 
 
 def _print(args, track, info: dict) -> None:

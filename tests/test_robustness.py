@@ -447,7 +447,8 @@ def test_an_out_that_cannot_be_written_is_refused_before_the_work(tmp_path, monk
 
 @pytest.mark.parametrize("command", [("train", "--episodes", 1, "--quiet"),
                                      ("drive", "--policy", "hand", "--laps", 1),
-                                     ("compare", "--drivers", "hand", "--laps", 1)])
+                                     ("compare", "--drivers", "hand", "--laps", 1),
+                                     ("limit",), ("ros", "record", "--duration", 1)])
 def test_an_out_whose_name_is_not_utf8_is_one_line_and_leaves_nothing(tmp_path, command):
     name = os.fsdecode(b"bad\xffname")
     env = dict(os.environ, PYTHONIOENCODING="utf-8")   # strict: a surrogate cannot be printed

@@ -470,6 +470,9 @@ def _run_record(args) -> int:
     import shutil
     import subprocess
 
+    from linefollow.records.rundir import check_file
+
+    check_file(args.out)    # before rosbag starts: it would fail only once recording began
     rosbag = shutil.which("rosbag")
     if rosbag is None:
         from linefollow.ros.rosutil import INSTALL_HINT

@@ -17,6 +17,9 @@ import numpy as np
 
 CACHE_ENV = "LINEFOLLOW_CACHE_DIR"
 MAX_ENTRY_BYTES = 256 * 2**20   # a floor texture is a few MB; refuse to keep anything huge
+# All entries of a kind together: past this the least recently used go (a sweep over thousands
+# of random tracks kept 1.8 GB of floors here).
+MAX_KIND_BYTES = 1024 * 2**20
 
 
 def cache_dir() -> Path:
@@ -42,13 +45,42 @@ def cached_array(kind: str, key: str, shape: tuple, dtype, make: Callable[[], np
     try:
         arr = np.load(path, allow_pickle=False)
         if arr.shape == tuple(shape) and arr.dtype == np.dtype(dtype):
+            _touch(path)
             return arr
     except (OSError, ValueError, EOFError):
         pass
     arr = make()
     if arr.nbytes <= MAX_ENTRY_BYTES:
         _keep(path, arr)
+        _trim(path.parent, MAX_KIND_BYTES)
     return arr
+
+
+def _touch(path: Path) -> None:
+    """Mark an entry used now (its modification time): ``_trim`` removes the least recent."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
+def _trim(folder: Path, limit: int) -> None:
+    """Remove the least recently used entries of ``folder`` until they take at most ``limit``
+    bytes together. Only our own ``.npy`` entries; a race with another process is harmless."""
+    try:
+        entries = [(e.stat().st_mtime, e.stat().st_size, e.path) for e in os.scandir(folder)
+                   if e.name.endswith(".npy") and e.is_file()]
+    except OSError:
+        return
+    total = sum(size for _, size, _ in entries)
+    for _, size, path in sorted(entries):
+        if total <= limit:
+            break
+        try:
+            os.unlink(path)
+            total -= size
+        except OSError:
+            pass
 
 
 def _keep(path: Path, arr: np.ndarray) -> None:

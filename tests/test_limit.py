@@ -153,3 +153,20 @@ def test_a_bad_out_is_refused_before_the_work(tmp_path, monkeypatch, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not a folder" in err[0], err
     assert notes.read_text() == "mine"
+
+
+def test_a_drawn_rings_limit_is_the_rings_not_its_pixel_zigzag(tmp_path):
+    """A traced line zigzags by pixels; the limit averages its curvature over
+    ``TRACED_CURVATURE_SPAN``: a drawn ring of radius 0.6 m gets about the exact ring's limit
+    (each vertex alone read 0.1 m corners: 6.83 s, 1.25 x)."""
+    from PIL import Image
+
+    from linefollow.world.track import load_track
+
+    n, radius_px, scale = 200, 60, 0.01
+    y, x = np.mgrid[0:n, 0:n]
+    ring = np.where(np.abs(np.hypot(x - n / 2, y - n / 2) - radius_px) < 1.5, 0, 255)
+    Image.fromarray(ring.astype(np.uint8)).save(tmp_path / "ring.png")
+    track = load_track(str(tmp_path / "ring.png"), scale)
+    exact = track.length / math.sqrt(0.08 * GRAVITY * radius_px * scale)
+    assert profile(track).lap_s == pytest.approx(exact, rel=0.02)

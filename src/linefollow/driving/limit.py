@@ -127,13 +127,23 @@ def _fastest(lap: _Lap, v_cap: np.ndarray) -> tuple[np.ndarray, float]:
     return v, float(np.sum(2.0 * ds / (v_lap[:-1] + v_lap[1:])))
 
 
-def profile(track, sim_cfg: SimConfig | None = None, window: int = 0) -> Profile:
+def _window(track, window: int | None) -> int:
+    """Vertices either side for the curvature: ``window``, or by default the track's own
+    ``curvature_span`` (0 for exact lines; a drawing's traced line averages over 0.1 m)."""
+    if window is not None:
+        return window
+    span = getattr(track, "curvature_span", 0.0)
+    return int(round(span / track.line.spacing)) if span > 0 else 0
+
+
+def profile(track, sim_cfg: SimConfig | None = None, window: int | None = None) -> Profile:
     """The limit's speed profile on ``track`` with the physics of ``sim_cfg``.
 
     ``window``: vertices on either side over which the curvature is averaged (0: each vertex's
-    own turn, exact on the built-in tracks' arcs; more for a jittery traced drawing).
+    own turn, exact on the built-in tracks' arcs; more for a jittery traced drawing). By
+    default the track's own (``_window``).
     """
-    lap = _lap(track, sim_cfg or SimConfig(), window)
+    lap = _lap(track, sim_cfg or SimConfig(), _window(track, window))
     v, lap_s = _fastest(lap, lap.v_max)
     return Profile(lap.s, lap.kappa, lap.v_max, v, lap_s, lap.top)
 
@@ -164,13 +174,13 @@ def _seen_braking(lap: _Lap, ahead: float) -> np.ndarray:
 
 
 def camera_profile(track, sim_cfg: SimConfig | None = None, ahead: float | None = None,
-                   window: int = 0) -> Profile:
+                   window: int | None = None) -> Profile:
     """The camera-only limit: ``profile`` with, at every point, the speed also at most one
     that can brake to the track's slowest corner speed within ``ahead`` metres (the camera's
     look-ahead, ``look_ahead``, by default): a point mass that knows only what the camera
     has seen must be ready for the tightest corner just beyond it (docs/fidelity.md)."""
     sim_cfg = sim_cfg or SimConfig()
-    lap = _lap(track, sim_cfg, window)
+    lap = _lap(track, sim_cfg, _window(track, window))
     seen = _seen_braking(lap, look_ahead(sim_cfg) if ahead is None else ahead)
     v, lap_s = _fastest(lap, np.minimum(lap.v_max, seen))
     return Profile(lap.s, lap.kappa, lap.v_max, v, lap_s, lap.top)

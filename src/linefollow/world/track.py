@@ -319,6 +319,10 @@ class Track:
     floor: Floor
     start_poses: list[Pose] = field(default_factory=list)  # the first is the default start
     bands: Bands | None = None   # the floor's geometry where it is known (not for a drawing)
+    # metres either side over which the limit (driving.limit) averages the line's curvature:
+    # 0 where the line is exact (built-in arcs, random splines), TRACED_CURVATURE_SPAN for a
+    # drawing, whose traced line zigzags by pixels (a 0.6 m ring read corners of 0.1 m)
+    curvature_span: float = 0.0
 
     @property
     def length(self) -> float:
@@ -452,7 +456,13 @@ def track_from_drawing(path: str | FsPath, scale: float, dark: int = 100) -> Tra
     line, width = _trace_centreline(mask, scale, str(path))
     xy0, yaw0 = line.point_at(0.0)
     return Track(FsPath(path).name, line, width, floor,
-                 [Pose(float(xy0[0]), float(xy0[1]), float(yaw0), "start")])
+                 [Pose(float(xy0[0]), float(xy0[1]), float(yaw0), "start")],
+                 curvature_span=TRACED_CURVATURE_SPAN)
+
+
+# Over +-0.1 m a traced ring of radius 0.6 m has the limit of its true radius (5.47 s a lap;
+# +-0.02 m: 5.36 s, each vertex alone: 6.83 s), and wider spans change it by under 1 %.
+TRACED_CURVATURE_SPAN = 0.1
 
 
 # Bounds on a drawing's scale: finer than 0.1 mm a pixel or coarser than 1 m a pixel is a slip of the

@@ -646,3 +646,25 @@ def test_learn_over_ros_against_the_mujoco_engine(ros, race_city, tmp_path):
         frame = mj.reset() if d.end else mj.step(np.array([d.action]))
     assert np.array_equal(QTable.load(out / "q_table.npy").q, ref.table.q)
     assert records["steps"] == sum(e.steps for e in ref.episodes)
+
+
+def test_stopping_a_roscore_at_once_leaves_no_master_behind():
+    """roslaunch starts rosmaster and rosout in sessions of their own: a roscore killed before
+    it had stopped them (a loaded machine, a stop's timeout spent) left both running."""
+    if ROS_WHY:
+        pytest.skip(ROS_WHY)
+    from linefollow.ros.harness import _descendants, _started
+
+    m = RosMaster()
+    with m:
+        deadline = time.monotonic() + 60
+        while len(_descendants(m.master.pid)) < 2 and time.monotonic() < deadline:
+            time.sleep(0.1)            # rosout comes up after the master answers
+        below = _descendants(m.master.pid)
+        assert len(below) >= 2, below
+        RosMaster.stop(m.master, timeout=0.0)     # no time to shut down: the SIGKILL path
+        gone = time.monotonic() + 10
+        while any(_started(p) == s for p, s in below) and time.monotonic() < gone:
+            time.sleep(0.05)
+        assert not [p for p, s in below if _started(p) == s]
+    m.cleanup()

@@ -48,6 +48,30 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
+def _started(pid: int) -> str | None:
+    """When process ``pid`` started (field 22 of ``/proc/PID/stat``), None when it is gone:
+    with its pid, what tells that process apart from a later one given the same pid."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _descendants(pid: int) -> list[tuple[int, str]]:
+    """(pid, start) of every process below ``pid`` now (Linux: ``/proc/PID/task/*/children``)."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        for task in Path(f"/proc/{parent}/task").glob("*/children"):
+            try:
+                kids = [int(k) for k in task.read_text().split()]
+            except (OSError, ValueError):
+                continue
+            found += [(k, t) for k in kids if (t := _started(k)) is not None]
+            todo += kids
+    return found
+
+
 class RosMaster:
     def __init__(self, core: str = "roscore", timeout: float = 20.0):
         self.core = core
@@ -116,6 +140,10 @@ class RosMaster:
 
     @staticmethod
     def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
+        """SIGINT to ``proc``'s process group, then after ``timeout`` s SIGKILL to the group and
+        to every process it had started: roslaunch (``roscore``) starts rosmaster and rosout in
+        sessions of their own, and a roscore killed before it stopped them left both running."""
+        children = _descendants(proc.pid)
         if proc.poll() is None:
             try:
                 os.killpg(proc.pid, signal.SIGINT)
@@ -129,6 +157,12 @@ class RosMaster:
             os.killpg(proc.pid, signal.SIGKILL)
         except (ProcessLookupError, PermissionError):
             pass
+        for pid, start in children:   # and of the processes it started, if still the same
+            if _started(pid) == start:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except (ProcessLookupError, PermissionError):
+                    pass
         try:
             return proc.wait(5)
         except subprocess.TimeoutExpired:

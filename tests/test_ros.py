@@ -668,3 +668,21 @@ def test_stopping_a_roscore_at_once_leaves_no_master_behind():
             time.sleep(0.05)
         assert not [p for p, s in below if _started(p) == s]
     m.cleanup()
+
+
+@needs_ros
+def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path):
+    """SIGTERM (or Ctrl-C) to `ros record` hands rosbag a SIGINT, and rosbag closes the bag;
+    killed (subprocess.call's way) it left only an unindexed .bag.active."""
+    import signal
+
+    bag = tmp_path / "stopped.bag"
+    rec = ros.spawn(["ros", "record", "--out", str(bag)], "record")
+    active = Path(str(bag) + ".active")
+    deadline = time.monotonic() + 120
+    while not active.exists() and rec.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert active.exists(), ros.output(rec)[-2000:]
+    rec.send_signal(signal.SIGTERM)            # to linefollow alone, not to its group
+    assert _wait(rec, 60, ros, "ros record") == 0
+    assert bag.exists() and not active.exists()

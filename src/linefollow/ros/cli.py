@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import signal
 import sys
 import time
 from pathlib import Path
@@ -87,6 +88,8 @@ def _common(p) -> None:
 
 
 # ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
+# How long `ros record` waits for rosbag to close its bag after an interruption.
+RECORD_CLOSE_S = 10.0
 DESCRIPTION = ("linefollow ros learn|drive|sim|record|launch: the agent and the simulator as ROS 1 "
                "nodes (learn a Q-table, drive a learned policy, the simulator in place of "
                "Gazebo, record a bag, roslaunch learn.launch or drive.launch). Names and "
@@ -484,7 +487,22 @@ def _run_record(args) -> int:
     if args.duration:
         cmd += [f"--duration={args.duration}"]
     print("running: " + " ".join(cmd + topics), file=sys.stderr)
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    for sig in (signal.SIGTERM, signal.SIGHUP):   # `ros` commands set their own (app.main)
+        if signal.getsignal(sig) is signal.SIG_DFL:
+            signal.signal(sig, interrupt)
+    proc = subprocess.Popen(cmd + topics)
     try:
-        return subprocess.call(cmd + topics)
+        return proc.wait()
     except KeyboardInterrupt:
+        # Ctrl-C, SIGTERM or SIGHUP: rosbag closes the bag on SIGINT; killed instead
+        # (subprocess.call's way) it leaves only an unindexed .bag.active
+        proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(RECORD_CLOSE_S)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
         return 0

@@ -30,6 +30,23 @@ def trained_q(race_city):
     return train_qlearning(race_city, seed=0)
 
 
+@pytest.fixture(scope="session")
+def node_kernels(race_city):
+    """The kernels a ``ros sim`` node steps with, in numba's cache before the first test that
+    starts nodes: on a fresh clone each node process would otherwise compile them first (30 s
+    and more on a busy machine), inside its test's time budget (a launch test of 30 episodes
+    took longer than its 120 s on a fresh clone's .ci/run)."""
+    import numpy as np
+
+    from linefollow.engines import simulator
+
+    sim = simulator(race_city, 1, None, max_steps=None)
+    sim.reset(poses=[race_city.start_poses[0]])
+    sim.step_wheels(np.zeros((1, 2)))
+    sim.reset(np.array([0]))       # the reset of some robots: another kernel
+    sim.step_wheels(np.zeros((1, 2)))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def _own_cache(tmp_path_factory):
     # linefollow's cache (common/cache.py: the floors) in the session's tmp folder, not ~/.cache

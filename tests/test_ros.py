@@ -200,7 +200,7 @@ def test_replay_a_bag(tmp_path, capsys):
 
 
 @pytest.fixture
-def ros():
+def ros(node_kernels):
     if ROS_WHY:
         pytest.skip(ROS_WHY)
     m = RosMaster()

@@ -62,6 +62,8 @@ _NAMES, _NUMBERS = AGENT_PARAMS, AgentNumbers()   # the defaults, declared once 
 ENCODER_WAIT_S = 0.05
 # While waiting for the simulator at start-up, a line this often.
 WAIT_REPORT_S = 10.0
+# How long start-up waits for a subscriber to the commands before publishing anyway.
+SUBSCRIBER_WAIT_S = 10.0
 # Sim time that goes back by more than this is a restarted simulator, not a late copy of /clock.
 CLOCK_RESTART_S = 5.0
 ENCODER_WAIT_SIM_S = LOCKSTEP_PATIENCE_S
@@ -260,13 +262,10 @@ class AgentNode:
         rospy, o = self.rospy, self.opts
         if o.reset == "service":
             self._connect_service(required=self.brain.mode == "learn")
-        deadline = time.monotonic() + o.service_timeout
-        said = time.monotonic()
+        # the simulator offers its services once its subscribers exist: this wait is short
+        deadline = time.monotonic() + min(o.service_timeout, SUBSCRIBER_WAIT_S)
         while self.pub.get_num_connections() < 1 and time.monotonic() < deadline \
                 and not rospy.is_shutdown():
-            if time.monotonic() - said >= WAIT_REPORT_S:
-                said = time.monotonic()
-                rospy.loginfo(f"waiting for a subscriber to {self.pub.resolved_name}")
             time.sleep(0.005)
         if self.pub.get_num_connections() < 1:
             rospy.logwarn(f"nobody subscribes to {self.pub.resolved_name} yet; publishing anyway")

@@ -63,9 +63,10 @@ def last_policies(run: Path, sim_cfg):
     """(generation or steps, policy) of each of the run's last generations' means (CEM,
     last_means.json) or last rollouts' policies (PPO, last_policies.npz)."""
     if model_file(run).suffix == ".zip":
-        for steps, params in ppo.load_checkpoints(run / "last_policies.npz",
-                                                  ppo.load_policy(run / "model.zip", sim_cfg)):
-            policy = ppo.load_policy(run / "model.zip", sim_cfg)
+        # one network, given each kept policy's parameters in turn (each is driven before the
+        # next is set)
+        policy = ppo.load_policy(run / "model.zip", sim_cfg)
+        for steps, params in ppo.load_checkpoints(run / "last_policies.npz", policy):
             ppo.use_parameters(policy, params)
             yield steps, policy
         return

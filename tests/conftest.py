@@ -75,3 +75,14 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("ros") or item.get_closest_marker("ray"):
             item.add_marker(pytest.mark.xdist_group("clusters"))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_makereport(item, call):
+    """A failed ROS test shows every node's log (the master's, the simulator's, roslaunch's):
+    the node that hung is often not the one the test was waiting for."""
+    outcome = yield
+    rep = outcome.get_result()
+    master = getattr(item, "funcargs", {}).get("ros")
+    if rep.failed and call.when == "call" and hasattr(master, "report"):
+        rep.sections.append(("ROS logs", master.report()))

@@ -89,7 +89,7 @@ def _common(p) -> None:
 
 # ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
 # How long `ros record` waits for rosbag to close its bag after an interruption.
-RECORD_CLOSE_S = 10.0
+RECORD_CLOSE_S = 60.0
 DESCRIPTION = ("linefollow ros learn|drive|sim|record|launch: the agent and the simulator as ROS 1 "
                "nodes (learn a Q-table, drive a learned policy, the simulator in place of "
                "Gazebo, record a bag, roslaunch learn.launch or drive.launch). Names and "
@@ -469,24 +469,35 @@ def _run_sim(args) -> int:
     return exit_code(interrupted)
 
 
+def _recorder() -> str:
+    """The path of rosbag's ``record`` binary. Not the ``rosbag`` script: on Ctrl-C that script
+    forwards the SIGINT and exits at once, while ``record`` is still closing the bag."""
+    try:
+        import roslib.packages
+
+        found = roslib.packages.find_node("rosbag", "record")
+    except Exception:        # roslib missing or no ROS package path: say how to install
+        found = None
+    if not found:
+        from linefollow.ros.rosutil import INSTALL_HINT
+
+        raise LinefollowError(INSTALL_HINT + " (rosbag's record not found)")
+    return found[0]
+
+
 def _run_record(args) -> int:
-    import shutil
     import subprocess
 
     from linefollow.records.rundir import check_file
 
     check_file(args.out)    # before rosbag starts: it would fail only once recording began
-    rosbag = shutil.which("rosbag")
-    if rosbag is None:
-        from linefollow.ros.rosutil import INSTALL_HINT
-
-        raise LinefollowError(INSTALL_HINT + " (rosbag not found)")
     # relative names: rosbag resolves them in ROS_NAMESPACE, like the nodes do
     topics = args.topics or ["camera/image_raw", "cmd_vel", "odom", "/tf", "/tf_static"]
-    cmd = [rosbag, "record", "-O", str(args.out), "--tcpnodelay"]
+    cmd = [_recorder(), "-O", str(args.out), "--tcpnodelay"]
     if args.duration:
         cmd += [f"--duration={args.duration}"]
     print("running: " + " ".join(cmd + topics), file=sys.stderr)
+
     def interrupt(signum, frame):
         raise KeyboardInterrupt
 
@@ -497,12 +508,23 @@ def _run_record(args) -> int:
     try:
         return proc.wait()
     except KeyboardInterrupt:
-        # Ctrl-C, SIGTERM or SIGHUP: rosbag closes the bag on SIGINT; killed instead
-        # (subprocess.call's way) it leaves only an unindexed .bag.active
-        proc.send_signal(signal.SIGINT)
-        try:
-            proc.wait(RECORD_CLOSE_S)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            proc.wait()
-        return 0
+        return _close_recording(proc, args.out)
+
+
+def _close_recording(proc, out: Path) -> int:
+    """After Ctrl-C, SIGTERM or SIGHUP: rosbag closes the bag on SIGINT; killed instead
+    (subprocess.call's way) it leaves only an unindexed .bag.active."""
+    import subprocess
+
+    proc.send_signal(signal.SIGINT)
+    try:
+        code = proc.wait(RECORD_CLOSE_S)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        code = proc.wait()
+    active = Path(str(out) + ".active")
+    if active.exists():    # killed, or the signal came before rosbag could handle it
+        print(f"rosbag did not close the bag (exit {code}): {active} is unindexed; "
+              "`rosbag reindex` repairs it", file=sys.stderr)
+        return 1
+    return 0

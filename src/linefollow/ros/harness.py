@@ -72,6 +72,19 @@ def _descendants(pid: int) -> list[tuple[int, str]]:
     return found
 
 
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    """``sig`` to the process group ``proc`` leads (it was started in a session of its own).
+    Until reaped, a child keeps its pid; the group outlives its leader while members remain,
+    and Linux gives no new process the pid of a live group. So once ``proc`` is reaped, a
+    process of that pid is someone else's, and nothing is sent."""
+    if proc.returncode is not None and _started(proc.pid) is not None:
+        return
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
 class RosMaster:
     def __init__(self, core: str = "roscore", timeout: float = 20.0):
         self.core = core
@@ -138,25 +151,29 @@ class RosMaster:
         except OSError:
             return ""
 
+    def report(self, chars: int = 1200) -> str:
+        """The end of every log here (the master's, each node's, roslaunch's): what a failed
+        test prints, since the node that hung is often not the one that was waited for."""
+        parts = []
+        for log in sorted(self.tmp.rglob("*.log")):
+            text = log.read_text(errors="replace")[-chars:]
+            parts.append(f"--- {log.relative_to(self.tmp)} ---\n{text}")
+        return "\n".join(parts)
+
     @staticmethod
     def stop(proc: subprocess.Popen, timeout: float = 10.0) -> int | None:
         """SIGINT to ``proc``'s process group, then after ``timeout`` s SIGKILL to the group and
         to every process it had started: roslaunch (``roscore``) starts rosmaster and rosout in
-        sessions of their own, and a roscore killed before it stopped them left both running."""
-        children = _descendants(proc.pid)
+        sessions of their own, and a roscore killed before it stopped them left both running.
+        The pid of a process reaped before may be another process's now: that one is spared."""
+        children = _descendants(proc.pid) if proc.poll() is None else []
         if proc.poll() is None:
-            try:
-                os.killpg(proc.pid, signal.SIGINT)
-            except ProcessLookupError:
-                pass
+            _signal_group(proc, signal.SIGINT)
             try:
                 proc.wait(timeout)
             except subprocess.TimeoutExpired:
                 pass
-        try:   # whatever is left of its process group
-            os.killpg(proc.pid, signal.SIGKILL)
-        except (ProcessLookupError, PermissionError):
-            pass
+        _signal_group(proc, signal.SIGKILL)   # whatever is left of its process group
         for pid, start in children:   # and of the processes it started, if still the same
             if _started(pid) == start:
                 try:

@@ -481,8 +481,10 @@ def test_roslaunch_learn(ros, tmp_path):
     try:
         text, _ = p.communicate(timeout=120)
     except subprocess.TimeoutExpired:
+        ros.dump_stacks()     # the nodes' stderr is roslaunch's: their stacks come in `text`
         RosMaster.stop(p)
-        pytest.fail("roslaunch did not end")
+        text, _ = p.communicate()
+        pytest.fail("roslaunch did not end:\n" + text[-8000:])
     assert (out / "q_table.npy").is_file(), text[-3000:]
     assert json.loads((out / "records.json").read_text())["episodes"] == 30
 
@@ -603,6 +605,49 @@ def test_encoders_wait_for_a_frame_s_own_reading_once_stamps_match():
     later = threading.Timer(0.05, starting.update, (np.array([5.0, 5.0]), 0.1))
     later.start()
     assert starting.at(0.1).tolist() == [5.0, 5.0]  # the first decided frame waits for its own
+
+
+class _Link:
+    """rospy's Publisher or Subscriber as the node sees it: a connection count, and messages
+    that reach nobody while there is no connection."""
+
+    def __init__(self, name, *args, **kwargs):
+        self.resolved_name, self.connections, self.sent = name, 0, []
+
+    def get_num_connections(self):
+        return self.connections
+
+    def publish(self, msg):
+        if self.connections:
+            self.sent.append(msg)
+
+
+@needs_ros
+def test_a_frame_that_came_before_the_command_link_is_answered_once_it_is_up():
+    """The simulator's end of /cmd_vel counts the connection a moment before the agent's end:
+    the stop that answered a frame in between went to nobody, and the lock-step simulator
+    waited 120 s for it (roslaunch tests that timed out). start() answers it when linked."""
+    import types
+
+    from sensor_msgs.msg import Image
+
+    from linefollow.ros.node import AgentNode, GreedyBrain, NodeOptions
+
+    links = []
+    fake = types.SimpleNamespace(Publisher=lambda *a, **k: links.append(_Link(*a)) or links[-1],
+                                 Subscriber=_Link, logwarn=print, loginfo=print,
+                                 is_shutdown=lambda: False)
+    node = AgentNode(fake, NodeOptions(reset="none"), GreedyBrain(None, np.zeros((5, 2))))
+    frame = Image(height=1, width=50, encoding="mono8", step=50, data=bytes(50))
+    node._on_image(frame)             # while starting, before the agent's end is linked
+    cmd = links[0]
+    assert cmd.sent == []
+    cmd.connections = 1
+    node.start()
+    assert len(cmd.sent) == 1         # the owed answer, once
+    node.ready = False
+    node._on_image(frame)
+    assert len(cmd.sent) == 2         # linked: answered at once
 
 
 @needs_ros

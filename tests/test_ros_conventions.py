@@ -165,6 +165,7 @@ def test_launch_wrapper_learns_and_resets_use_sim_time(ros, tmp_path):
     try:
         rc = p.wait(120)
     except subprocess.TimeoutExpired:
+        ros.dump_stacks()     # into the nodes' logs, which the failure shows
         RosMaster.stop(p)
         pytest.fail("ros launch did not end:\n" + (tmp_path / "l.log").read_text()[-3000:])
     assert rc == 0, (tmp_path / "l.log").read_text()[-3000:]

@@ -10,6 +10,7 @@ none: it lists their one-line helps), and a command module imports nothing heavy
 
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -145,6 +146,11 @@ def main(argv: list[str] | None = None) -> int:
         args = parser.parse_args(argv)
     except SystemExit as exc:   # a bad option (one line printed) or --help: its exit code
         return int(exc.code or 0)
+    if signal.getsignal(signal.SIGUSR1) is signal.SIG_DFL and sys.stderr is sys.__stderr__ \
+            and sys.stderr is not None:
+        # `kill -USR1 PID` prints every thread's stack: what a hung node (or run) is waiting for
+        # (a process's own stderr only: a caller's captured one has no file descriptor)
+        faulthandler.register(signal.SIGUSR1, all_threads=True)
     received: list = []
     if args.command != "ros":   # the ROS nodes handle their signals themselves (ros/rosutil.py)
         _stop_like_ctrl_c(received)

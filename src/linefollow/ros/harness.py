@@ -62,9 +62,13 @@ def _descendants(pid: int) -> list[tuple[int, str]]:
     found, todo = [], [pid]
     while todo:
         parent = todo.pop()
-        for task in Path(f"/proc/{parent}/task").glob("*/children"):
+        try:   # the process may end at any moment of this walk
+            tasks = os.listdir(f"/proc/{parent}/task")
+        except OSError:
+            continue
+        for task in tasks:
             try:
-                kids = [int(k) for k in task.read_text().split()]
+                kids = [int(k) for k in Path(f"/proc/{parent}/task/{task}/children").read_text().split()]
             except (OSError, ValueError):
                 continue
             found += [(k, t) for k in kids if (t := _started(k)) is not None]
@@ -151,9 +155,29 @@ class RosMaster:
         except OSError:
             return ""
 
+    def dump_stacks(self, wait: float = 1.0) -> list[int]:
+        """SIGUSR1 to every linefollow process on this master (roslaunch's nodes too): each
+        prints its threads' stacks to its log (``cli.app.main``). Their pids."""
+        mine = f"ROS_HOME={self.tmp}".encode()
+        found = []
+        for entry in Path("/proc").iterdir():
+            try:
+                if not entry.name.isdigit() or mine not in (entry / "environ").read_bytes().split(b"\0"):
+                    continue
+                if b"\0-m\0linefollow\0" in (entry / "cmdline").read_bytes():   # python -m
+                    os.kill(int(entry.name), signal.SIGUSR1)
+                    found.append(int(entry.name))
+            except OSError:
+                continue
+        if found:
+            time.sleep(wait)
+        return found
+
     def report(self, chars: int = 1200) -> str:
-        """The end of every log here (the master's, each node's, roslaunch's): what a failed
-        test prints, since the node that hung is often not the one that was waited for."""
+        """The end of every log here (the master's, each node's, roslaunch's) after the stacks
+        of the nodes still running: what a failed test prints, since the node that hung is
+        often not the one that was waited for."""
+        self.dump_stacks()
         parts = []
         for log in sorted(self.tmp.rglob("*.log")):
             text = log.read_text(errors="replace")[-chars:]

@@ -233,6 +233,7 @@ class AgentNode:
         self.lock = threading.Lock()
         self.done = threading.Event()
         self.ready = False
+        self._answer_owed = False   # a frame came before our command publisher was connected
         self.counts = {"frames": 0, "not_ready": 0, "stale_skipped": 0, "malformed": 0,
                        "resets": 0, "reset_failures": 0, "watchdog_stops": 0, "episodes_ended": 0,
                        "clock_jumps": 0, "clamped": 0, "joint_states": 0,
@@ -270,6 +271,9 @@ class AgentNode:
         if self.pub.get_num_connections() < 1:
             rospy.logwarn(f"nobody subscribes to {self.pub.resolved_name} yet; publishing anyway")
         with self.lock:
+            if self._answer_owed:   # its stop went to nobody: a lock-step simulator still waits
+                self._answer_owed = False
+                self._try_stop()
             self._last_valid = time.monotonic()
             # The reset is the answer to the next frame, not an extra Twist sent now: a lock-step
             # simulator steps once per Twist, so an unasked-for one would put it a frame ahead.
@@ -364,7 +368,13 @@ class AgentNode:
             if not self.ready:   # starting or finished: still one answer (a stop) per frame
                 self.counts["not_ready"] += 1
                 self._note_frame(msg)
-                self._try_stop()
+                # The simulator's end of /cmd_vel can count our connection a moment before our
+                # end does, and a Twist published before ours counts it reaches nobody: such a
+                # frame is answered once start() sees the connection.
+                if self.pub.get_num_connections() < 1:
+                    self._answer_owed = True
+                else:
+                    self._try_stop()
                 return
             self._last_valid = time.monotonic()
             if self._stopped_by_watchdog:

@@ -652,6 +652,25 @@ def test_a_frame_that_came_before_the_command_link_is_answered_once_it_is_up():
 
 @needs_ros
 @pytest.mark.ros
+def test_a_learner_whose_command_link_comes_late_still_learns(ros, tmp_path):
+    """The race above, made wide with real nodes: the learner's publisher counts the simulator's
+    connection 1 s late (tests/ros_faults). Before the fix the lock-step simulator waited its
+    120 s patience for the lost answer to frame 0."""
+    faults = str(Path(__file__).parent / "ros_faults")
+    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
+               LINEFOLLOW_TEST_PUB_LINK_DELAY="1.0")
+    sim = ros.spawn(["ros", "sim", "--use-sim-time"], "sim-late")
+    out = tmp_path / "run"
+    learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "20", "--out", str(out)],
+                        "learn-late", env=env)
+    rc = _wait(learner, 60, ros, "ros learn")
+    ros.stop(sim)
+    assert rc == 0, ros.output(learner)[-3000:]
+    assert json.loads((out / "records.json").read_text())["episodes"] == 20
+
+
+@needs_ros
+@pytest.mark.ros
 @pytest.mark.slow
 def test_learn_over_ros_against_the_mujoco_engine(ros, race_city, tmp_path):
     """`ros sim --engine mujoco` serves the same topics and services in lock-step: a short

@@ -171,3 +171,18 @@ def test_a_ppo_zip_whose_linefollow_json_does_not_fit_is_one_line(tiny_run, tmp_
         assert main(["drive", "--model", str(path), "--laps", "1"]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and words in err[0], err
+
+
+def test_anneal_lr_decays_the_learning_rate_to_zero_over_the_budget(tmp_path):
+    """--ppo-anneal-lr: SB3's rate at the last update is near 0, at the first the configured."""
+    import io
+
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "annealed"
+    assert main(["train", *TINY, "--ppo-anneal-lr", "--ppo-learning-rate", "0.001", "--seed", "3",
+                 "--out", str(out)]) == 0
+    model = PPO.load(io.BytesIO((out / "model.zip").read_bytes()), device="cpu")  # our own file
+    assert model.lr_schedule(1.0) == pytest.approx(0.001)
+    assert model.lr_schedule(0.0) == pytest.approx(0.0)
+    assert model.policy.optimizer.param_groups[0]["lr"] < 0.001 / 2   # at the last rollout

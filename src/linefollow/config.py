@@ -555,6 +555,8 @@ class PPOConfig(_Checked):
     batch_size: int = _f(2048, "transitions per gradient step", 2, 10**7)
     epochs: int = _f(10, "passes over each rollout", 1, 1000)
     learning_rate: float = _f(3e-4, "Adam learning rate", 0.0, 1.0)
+    anneal_lr: bool = _f(False, "decay the learning rate linearly to 0 over the budget (as "
+                         "CleanRL's PPO does)")
     gamma: float = _f(0.99, "discount factor per frame (0.99: about 7 s at 14 frames/s)", 0.0, 1.0)
     gae_lambda: float = _f(0.95, "GAE lambda", 0.0, 1.0)
     clip_range: float = _f(0.2, "PPO's clip range of the probability ratio", 1e-6, 10.0)

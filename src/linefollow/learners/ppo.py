@@ -282,9 +282,11 @@ def use_parameters(policy: PPORacePolicy, params: dict[str, np.ndarray]) -> None
 def ppo_kwargs(cfg: PPOConfig) -> dict:
     """SB3 PPO's arguments of the config."""
     import torch
+    from stable_baselines3.common.utils import LinearSchedule
 
+    rate = LinearSchedule(cfg.learning_rate, 0.0, 1.0) if cfg.anneal_lr else cfg.learning_rate
     return {"n_steps": cfg.n_steps, "batch_size": min(cfg.batch_size, cfg.n_steps * cfg.num_envs),
-            "n_epochs": cfg.epochs, "learning_rate": cfg.learning_rate, "gamma": cfg.gamma,
+            "n_epochs": cfg.epochs, "learning_rate": rate, "gamma": cfg.gamma,
             "gae_lambda": cfg.gae_lambda, "clip_range": cfg.clip_range, "ent_coef": cfg.ent_coef,
             "policy_kwargs": {"net_arch": {"pi": [cfg.hidden] * 2, "vf": [cfg.hidden] * 2},
                               "activation_fn": torch.nn.Tanh, "log_std_init": cfg.log_std_init}}

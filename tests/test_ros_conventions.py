@@ -246,4 +246,6 @@ def test_launch_wrapper_drives_with_markers(ros, tmp_path):
     finally:
         RosMaster.stop(p)
     assert rc == 0, log.read_text()[-3000:]
-    assert not {"/markers", "/cmd_vel", "/tf"} & _topics(ros)[0]
+    _, _, (pubs, _, _) = xmlrpc.client.ServerProxy(ros.uri).getSystemState("/test")
+    left = {t: nodes for t, nodes in pubs if t in {"/markers", "/cmd_vel", "/tf"}}
+    assert not left, (left, log.read_text()[-3000:])     # every node unregistered at its exit

@@ -27,6 +27,23 @@ LEARN_EPISODES = int(os.environ.get("LINEFOLLOW_ROS_EPISODES", "1000"))
 # -- without ROS ------------------------------------------------------------------------------------
 
 
+def test_stopping_a_reaped_process_spares_the_process_that_has_its_pid_now():
+    """RosMaster.stop of a process reaped before (fixture teardown, a test's own stop) sent
+    SIGKILL to its pid's group: with pids reused, another test's node. Here the reaped one's
+    pid is made that of a live session leader, as a reuse would."""
+    gone = subprocess.Popen(["true"], start_new_session=True)
+    gone.wait()
+    other = subprocess.Popen(["sleep", "30"], start_new_session=True)
+    try:
+        gone.pid = other.pid
+        RosMaster.stop(gone, timeout=0.0)
+        time.sleep(0.2)
+        assert other.poll() is None
+    finally:
+        other.kill()
+        other.wait()
+
+
 def test_importing_the_ros_cli_does_not_import_rospy():
     code = ("import sys, linefollow.ros.cli, linefollow.ros.replay, linefollow.cli.app as c; "
             "c.build_parser(); print('rospy' in sys.modules, 'torch' in sys.modules)")

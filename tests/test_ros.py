@@ -752,6 +752,28 @@ def test_stopping_a_roscore_at_once_leaves_no_master_behind():
 
 
 @needs_ros
+def test_closing_a_master_leaves_no_process_of_its_ros_home():
+    """roslaunch starts its nodes (and roscore its rosout) in sessions of their own: a rosout
+    started just after the master answered, by a test skipped at once, kept running. The
+    master waits for rosout, and closing it kills whatever still has its ROS_HOME."""
+    import signal
+    import xmlrpc.client
+
+    m = RosMaster()
+    with m:
+        _, _, (_, subs, _) = xmlrpc.client.ServerProxy(m.uri).getSystemState("/test")
+        assert "/rosout" in {t for t, _ in subs}      # up once the fixture has it
+        stray = subprocess.Popen(["sleep", "60"], env=m.env, start_new_session=True)
+    try:
+        assert stray.wait(10) == -signal.SIGKILL
+        assert m._processes() == []
+    finally:
+        if stray.poll() is None:
+            stray.kill()
+        m.cleanup()
+
+
+@needs_ros
 def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path):
     """SIGTERM (or Ctrl-C) to `ros record` hands rosbag a SIGINT, and rosbag closes the bag;
     killed (subprocess.call's way) it left only an unindexed .bag.active."""

@@ -122,8 +122,10 @@ class RosMaster:
             if self.master.poll() is not None:
                 raise RuntimeError(f"{cmd[0]} exited: {(self.tmp / 'master.log').read_text()[-2000:]}")
             try:
-                code, _, _ = xmlrpc.client.ServerProxy(self.uri).getSystemState("/probe")
-                if code == 1:
+                code, _, (_, subs, _) = xmlrpc.client.ServerProxy(self.uri).getSystemState("/probe")
+                # roscore starts rosout after the master answers, in a session of its own: a
+                # stop before then missed it, and a test skipped at once left rosout running
+                if code == 1 and (cmd[0] != "roscore" or any(t == "/rosout" for t, _ in subs)):
                     return
             except OSError:
                 pass
@@ -155,20 +157,30 @@ class RosMaster:
         except OSError:
             return ""
 
-    def dump_stacks(self, wait: float = 1.0) -> list[int]:
-        """SIGUSR1 to every linefollow process on this master (roslaunch's nodes too): each
-        prints its threads' stacks to its log (``cli.app.main``). Their pids."""
+    def _processes(self) -> list[tuple[int, bytes]]:
+        """(pid, command line) of every process with this master's private ROS_HOME: ours
+        alone, whichever session roslaunch put it in."""
         mine = f"ROS_HOME={self.tmp}".encode()
         found = []
         for entry in Path("/proc").iterdir():
             try:
-                if not entry.name.isdigit() or mine not in (entry / "environ").read_bytes().split(b"\0"):
-                    continue
-                if b"\0-m\0linefollow\0" in (entry / "cmdline").read_bytes():   # python -m
-                    os.kill(int(entry.name), signal.SIGUSR1)
-                    found.append(int(entry.name))
+                if entry.name.isdigit() and mine in (entry / "environ").read_bytes().split(b"\0"):
+                    found.append((int(entry.name), (entry / "cmdline").read_bytes()))
             except OSError:
                 continue
+        return found
+
+    def dump_stacks(self, wait: float = 1.0) -> list[int]:
+        """SIGUSR1 to every linefollow process on this master (roslaunch's nodes too): each
+        prints its threads' stacks to its log (``cli.app.main``). Their pids."""
+        found = []
+        for pid, cmdline in self._processes():
+            if b"\0-m\0linefollow\0" in cmdline:   # python -m linefollow, not ROS's own
+                try:
+                    os.kill(pid, signal.SIGUSR1)
+                    found.append(pid)
+                except OSError:
+                    pass
         if found:
             time.sleep(wait)
         return found
@@ -213,6 +225,11 @@ class RosMaster:
         for p in reversed(self.procs):
             self.stop(p)
         self.procs.clear()
+        for pid, _ in self._processes():   # what roslaunch left in sessions of their own
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except OSError:
+                pass
 
     def __exit__(self, *exc) -> None:
         self.close()

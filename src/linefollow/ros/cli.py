@@ -87,9 +87,9 @@ def _common(p) -> None:
                    help="ROS remappings and private parameters (as rosrun/roslaunch pass them)")
 
 
-# ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
 # How long `ros record` waits for rosbag to close its bag after an interruption.
 RECORD_CLOSE_S = 60.0
+# ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
 DESCRIPTION = ("linefollow ros learn|drive|sim|record|launch: the agent and the simulator as ROS 1 "
                "nodes (learn a Q-table, drive a learned policy, the simulator in place of "
                "Gazebo, record a bag, roslaunch learn.launch or drive.launch). Names and "

@@ -774,9 +774,11 @@ def test_closing_a_master_leaves_no_process_of_its_ros_home():
 
 
 @needs_ros
-def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path):
+@pytest.mark.parametrize("signals", [("SIGTERM",), ("SIGTERM", "SIGHUP")])
+def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path, signals):
     """SIGTERM (or Ctrl-C) to `ros record` hands rosbag a SIGINT, and rosbag closes the bag;
-    killed (subprocess.call's way) it left only an unindexed .bag.active."""
+    killed (subprocess.call's way) it left only an unindexed .bag.active. A second signal
+    right after the first (a supervisor's, a closing terminal's) does not cut the closing short."""
     import signal
 
     bag = tmp_path / "stopped.bag"
@@ -786,6 +788,7 @@ def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path):
     while not active.exists() and rec.poll() is None and time.monotonic() < deadline:
         time.sleep(0.1)
     assert active.exists(), ros.output(rec)[-2000:]
-    rec.send_signal(signal.SIGTERM)            # to linefollow alone, not to its group
+    for name in signals:                       # to linefollow alone, not to its group
+        rec.send_signal(getattr(signal, name))
     assert _wait(rec, 60, ros, "ros record") == 0
     assert bag.exists() and not active.exists()

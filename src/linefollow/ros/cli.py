@@ -489,6 +489,7 @@ def _run_record(args) -> int:
     import subprocess
 
     from linefollow.records.rundir import check_file
+    from linefollow.ros.rosutil import interrupt_on_stop_signals
 
     check_file(args.out)    # before rosbag starts: it would fail only once recording began
     # relative names: rosbag resolves them in ROS_NAMESPACE, like the nodes do
@@ -498,12 +499,9 @@ def _run_record(args) -> int:
         cmd += [f"--duration={args.duration}"]
     print("running: " + " ".join(cmd + topics), file=sys.stderr)
 
-    def interrupt(signum, frame):
-        raise KeyboardInterrupt
-
-    for sig in (signal.SIGTERM, signal.SIGHUP):   # `ros` commands set their own (app.main)
-        if signal.getsignal(sig) is signal.SIG_DFL:
-            signal.signal(sig, interrupt)
+    # `ros` commands set their own handlers (app.main): as a node's, so that a second signal
+    # does not cut the closing of the bag short
+    interrupt_on_stop_signals(keep_handled=True)
     proc = subprocess.Popen(cmd + topics)
     try:
         return proc.wait()

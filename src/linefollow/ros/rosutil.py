@@ -45,12 +45,19 @@ def init_node(name: str, use_sim_time: bool = False, anonymous: bool = False):
     import sys
 
     sys.setswitchinterval(0.0002)
-    # SIGTERM (roslaunch's second request, kill, timeout, docker stop) and SIGHUP (a dropped
-    # terminal) end the node like Ctrl-C: stop the robot and save. Only the first signal
-    # interrupts; later ones must not cut the stop or the save short.
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        signal.signal(sig, _raise_interrupt)
+    interrupt_on_stop_signals()
     return rospy
+
+
+def interrupt_on_stop_signals(keep_handled: bool = False) -> None:
+    """SIGTERM (roslaunch's second request, kill, timeout, docker stop) and SIGHUP (a dropped
+    terminal) end a node like Ctrl-C: stop the robot and save. Only the first signal
+    interrupts; later ones must not cut the stop or the save short. ``keep_handled``: leave a
+    signal alone that is not at its default (nohup's ignored SIGHUP)."""
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
+        default = signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL
+        if not keep_handled or signal.getsignal(sig) is default:
+            signal.signal(sig, _raise_interrupt)
 
 
 RECEIVED: list[int] = []   # the signals that interrupted the node

@@ -499,8 +499,8 @@ def _run_record(args) -> int:
         cmd += [f"--duration={args.duration}"]
     print("running: " + " ".join(cmd + topics), file=sys.stderr)
 
-    # `ros` commands set their own handlers (app.main): as a node's, so that a second signal
-    # does not cut the closing of the bag short
+    # app.main leaves a `ros` command's signals to the command: record takes the nodes' handler,
+    # so that a second signal does not cut the closing of the bag short
     interrupt_on_stop_signals(keep_handled=True)
     proc = subprocess.Popen(cmd + topics)
     try:

@@ -199,19 +199,18 @@ def test_ctrl_c_twice_while_saving_still_saves(tmp_path):
 
 def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
     """The first Ctrl-C stops learning, the second (while saving) only says so, a third quits."""
-    from linefollow.cli.app import _stop_like_ctrl_c
+    from linefollow.common import signals
 
     saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     signal.signal(signal.SIGINT, signal.default_int_handler)
-    received: list = []
-    _stop_like_ctrl_c(received)
+    signals.stop_like_ctrl_c()
     try:
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
         os.kill(os.getpid(), signal.SIGINT)     # the save goes on
         time.sleep(0.05)
-        assert "saving what was learned" in capsys.readouterr().err
+        assert "still saving" in capsys.readouterr().err
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)

@@ -16,6 +16,7 @@ import signal
 import sys
 
 from linefollow import __version__
+from linefollow.common import signals
 from linefollow.common.errors import LinefollowError
 from linefollow.options import Parser
 
@@ -116,29 +117,6 @@ def build_parser(argv: list[str] | None = None) -> Parser:
     return parser
 
 
-# Signals that end a run like Ctrl-C (what `timeout`, `kill`, `docker stop`, Slurm and a dropped
-# SSH session send): the learners catch the KeyboardInterrupt and save what they learned.
-_STOP_SIGNALS = (signal.SIGTERM, signal.SIGHUP)
-
-
-def _stop_like_ctrl_c(received: list) -> None:
-    def handler(signum, frame):
-        received.append(signum)
-        if len(received) == 1:   # a second one must not interrupt the saving of the first
-            raise KeyboardInterrupt
-        if signum == signal.SIGINT:   # a third Ctrl-C is the way out of a save that hangs
-            if received.count(signal.SIGINT) > 2:
-                raise KeyboardInterrupt
-            print("linefollow: saving what was learned (Ctrl-C once more quits without saving)",
-                  file=sys.stderr, flush=True)
-
-    for sig in _STOP_SIGNALS:
-        if signal.getsignal(sig) is signal.SIG_DFL:   # an ignored signal (nohup) stays ignored
-            signal.signal(sig, handler)
-    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:
-        signal.signal(signal.SIGINT, handler)
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     parser = build_parser(argv)
@@ -151,9 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         # `kill -USR1 PID` prints every thread's stack: what a hung node (or run) is waiting for
         # (a process's own stderr only: a caller's captured one has no file descriptor)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
-    received: list = []
     if args.command != "ros":   # the ROS nodes handle their signals themselves (ros/rosutil.py)
-        _stop_like_ctrl_c(received)
+        signals.stop_like_ctrl_c()   # the learners catch the KeyboardInterrupt and save
     try:
         rc = int(args.run(args) or 0)
     except LinefollowError as exc:
@@ -168,8 +145,7 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:
         print(f"linefollow {args.command}: error: {exc}", file=sys.stderr)
         return 2
-    # 128 + the signal's number, as a shell reports a process that a signal ended.
-    return 128 + received[0] if received and rc == 130 else rc
+    return signals.exit_code(True) if rc == 130 else rc
 
 
 if __name__ == "__main__":

@@ -273,7 +273,8 @@ def _run_learn(args) -> int:
 
     # checked, staged and locked before any learning (rundir.py's policy); its config at the end
     run = TrainingRun(out, {}, tensorboard=False)
-    from linefollow.ros.rosutil import exit_code, forget_private_params, init_node
+    from linefollow.common.signals import exit_code
+    from linefollow.ros.rosutil import forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
     after: list = []   # what is done once the node is down
@@ -292,11 +293,11 @@ def _run_learn(args) -> int:
 
 def _learn(rospy, args, run, after: list) -> int:
     out = run.out
+    from linefollow.common.signals import exit_code
     from linefollow.config import QLearningConfig
     from linefollow.learners.online import OnlineLearner
     from linefollow.options import config_from_options, load_track_from, sim_config_from_options
     from linefollow.ros.node import AgentNode, LearnBrain
-    from linefollow.ros.rosutil import exit_code
     from linefollow.world.actions import wheel_table
 
     cfg = config_from_options(args, QLearningConfig)
@@ -392,8 +393,9 @@ def _drive_brain(args):
 
 def _run_drive(args) -> int:
     _ros_argv(args)
+    from linefollow.common.signals import exit_code
     from linefollow.options import load_track_from
-    from linefollow.ros.rosutil import exit_code, forget_private_params, import_rospy, init_node
+    from linefollow.ros.rosutil import forget_private_params, import_rospy, init_node
 
     import_rospy()
     brain, sim_cfg = _drive_brain(args)
@@ -446,8 +448,9 @@ def _sim_options(rospy, args, sim_cfg):
 
 def _run_sim(args) -> int:
     _ros_argv(args)
+    from linefollow.common.signals import exit_code
     from linefollow.options import load_track_from, sim_config_from_options
-    from linefollow.ros.rosutil import exit_code, forget_private_params, init_node
+    from linefollow.ros.rosutil import forget_private_params, init_node
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
@@ -488,8 +491,8 @@ def _recorder() -> str:
 def _run_record(args) -> int:
     import subprocess
 
+    from linefollow.common import signals
     from linefollow.records.rundir import check_file
-    from linefollow.ros.rosutil import interrupt_on_stop_signals
 
     check_file(args.out)    # before rosbag starts: it would fail only once recording began
     # relative names: rosbag resolves them in ROS_NAMESPACE, like the nodes do
@@ -501,7 +504,7 @@ def _run_record(args) -> int:
 
     # app.main leaves a `ros` command's signals to the command: record takes the nodes' handler,
     # so that a second signal does not cut the closing of the bag short
-    interrupt_on_stop_signals(keep_handled=True)
+    signals.stop_like_ctrl_c()
     proc = subprocess.Popen(cmd + topics)
     try:
         return proc.wait()

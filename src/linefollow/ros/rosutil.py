@@ -3,9 +3,9 @@
 from __future__ import annotations
 
 import os
-import signal
 import warnings
 
+from linefollow.common import signals
 from linefollow.common.errors import LinefollowError
 from linefollow.common.extras import ROS_HINT
 
@@ -45,35 +45,10 @@ def init_node(name: str, use_sim_time: bool = False, anonymous: bool = False):
     import sys
 
     sys.setswitchinterval(0.0002)
-    interrupt_on_stop_signals()
+    # SIGTERM (roslaunch's second request) and SIGHUP end a node like Ctrl-C: it stops the
+    # robot and closes its files; rospy's own handlers are off (disable_signals)
+    signals.stop_like_ctrl_c(keep_handled=False)
     return rospy
-
-
-def interrupt_on_stop_signals(keep_handled: bool = False) -> None:
-    """SIGTERM (roslaunch's second request, kill, timeout, docker stop) and SIGHUP (a dropped
-    terminal) end a node like Ctrl-C: stop the robot and save. Only the first signal
-    interrupts; later ones must not cut the stop or the save short. ``keep_handled``: leave a
-    signal alone that is not at its default (nohup's ignored SIGHUP)."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):
-        default = signal.default_int_handler if sig == signal.SIGINT else signal.SIG_DFL
-        if not keep_handled or signal.getsignal(sig) is default:
-            signal.signal(sig, _raise_interrupt)
-
-
-RECEIVED: list[int] = []   # the signals that interrupted the node
-
-
-def _raise_interrupt(signum, frame):
-    RECEIVED.append(signum)
-    if len(RECEIVED) == 1:
-        raise KeyboardInterrupt
-
-
-def exit_code(interrupted: bool) -> int:
-    """128 + the signal that interrupted the node (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), else 0."""
-    if not interrupted:
-        return 0
-    return 128 + (RECEIVED[0] if RECEIVED else signal.SIGINT)
 
 
 def frame_prefix(rospy) -> str:

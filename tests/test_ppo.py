@@ -186,3 +186,25 @@ def test_anneal_lr_decays_the_learning_rate_to_zero_over_the_budget(tmp_path):
     assert model.lr_schedule(1.0) == pytest.approx(0.001)
     assert model.lr_schedule(0.0) == pytest.approx(0.0)
     assert model.policy.optimizer.param_groups[0]["lr"] < 0.001 / 2   # at the last rollout
+
+
+def test_a_gsde_driver_is_read_back_with_its_exploration_weights(tmp_path):
+    """--ppo-sde: the safe loader builds the policy with gSDE's weights and drives as SB3 does."""
+    import io
+
+    from stable_baselines3 import PPO
+
+    from linefollow import load_policy
+
+    out = tmp_path / "gsde"
+    assert main(["train", *TINY, "--ppo-sde", "--ppo-sde-sample-freq", "4", "--seed", "3",
+                 "--out", str(out)]) == 0
+    own = PPO.load(io.BytesIO((out / "model.zip").read_bytes()), device="cpu")  # our own file
+    assert own.use_sde and own.sde_sample_freq == 4
+    policy = load_policy(out / "model.zip")
+    net = policy.model.policy
+    assert net.use_sde and tuple(net.log_std.shape) == (64, 2)
+    x = np.random.default_rng(0).uniform(-1, 1, (16, 11)).astype(np.float32)
+    mine, _ = policy.model.predict(x, deterministic=True)
+    theirs, _ = own.predict(x, deterministic=True)
+    np.testing.assert_array_equal(mine, theirs)

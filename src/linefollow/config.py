@@ -565,6 +565,14 @@ class PPOConfig(_Checked):
     # within a few frames from every start, so early rollouts would hold nothing but penalties
     log_std_init: float = _f(-1.0, "initial log standard deviation of the Gaussian actions", -20.0,
                              2.0)
+    # under the friction circle the wheels gain at most about 1.5 rad/s a frame, so noise drawn
+    # anew every frame averages out before the robot's speed follows it: exploring a faster
+    # straight needs noise that holds for a while (gSDE: a function of the state, redrawn every
+    # sde-sample-freq frames)
+    sde: bool = _f(False, "state-dependent exploration (gSDE, SB3's use_sde) instead of noise "
+                   "drawn anew every frame")
+    sde_sample_freq: int = _f(16, "with --ppo-sde, frames between two draws of the exploration "
+                              "(-1: once a rollout)", -1, 10**6)
     hidden: int = _f(64, "units of each of the two tanh layers (policy and value apart)", 1, 4096)
     k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
     horizon_s: float = _f(30.0, "simulated seconds after which an episode is truncated "

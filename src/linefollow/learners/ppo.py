@@ -288,6 +288,7 @@ def ppo_kwargs(cfg: PPOConfig) -> dict:
     return {"n_steps": cfg.n_steps, "batch_size": min(cfg.batch_size, cfg.n_steps * cfg.num_envs),
             "n_epochs": cfg.epochs, "learning_rate": rate, "gamma": cfg.gamma,
             "gae_lambda": cfg.gae_lambda, "clip_range": cfg.clip_range, "ent_coef": cfg.ent_coef,
+            "use_sde": cfg.sde, "sde_sample_freq": cfg.sde_sample_freq,
             "policy_kwargs": {"net_arch": {"pi": [cfg.hidden] * 2, "vf": [cfg.hidden] * 2},
                               "activation_fn": torch.nn.Tanh, "log_std_init": cfg.log_std_init}}
 

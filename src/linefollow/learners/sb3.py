@@ -466,6 +466,8 @@ def load_model(path: str | Path) -> SB3Model:
     if isinstance(action_space, spaces.Box) and action_space.dtype != np.float32:
         raise LinefollowError(f"{path}: its actions are not linefollow's")
     kwargs = _policy_kwargs(data, path)
+    if data.get("use_sde") is True:     # an algorithm setting that shapes the policy's weights
+        kwargs["use_sde"] = True
     weights = _read_zip(path, "policy.pth", MAX_WEIGHTS_BYTES)
     torch.set_num_threads(1)
     try:

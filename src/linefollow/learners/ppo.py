@@ -304,6 +304,11 @@ def train_ppo(cfg: PPOConfig | None = None, sim_cfg: SimConfig | None = None, se
     env = RaceVecEnv(cfg, sim_cfg, seed, backend)
     model = PPO("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **ppo_kwargs(cfg))
     model.set_logger(Logger(None, []))   # SB3's default makes a /tmp/SB3-<time> folder
+    if cfg.initial_action:
+        import torch
+
+        with torch.no_grad():
+            model.policy.action_net.bias.fill_(cfg.initial_action)
     result = PPOResult(model, checkpoints=deque(maxlen=cfg.checkpoints))
     t0, c0 = time.perf_counter(), time.process_time()
     try:

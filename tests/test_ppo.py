@@ -208,3 +208,18 @@ def test_a_gsde_driver_is_read_back_with_its_exploration_weights(tmp_path):
     mine, _ = policy.model.predict(x, deterministic=True)
     theirs, _ = own.predict(x, deterministic=True)
     np.testing.assert_array_equal(mine, theirs)
+
+
+def test_initial_action_sets_the_untrained_policy_s_mean_wheel_command(tmp_path):
+    """--ppo-initial-action 0.5: the network starts at 3/4 of the cap on both wheels (two tiny
+    rollouts later its output bias has moved only a little from there)."""
+    from linefollow import load_policy
+
+    biases = {}
+    for value in ("0.5", "0"):
+        out = tmp_path / value
+        assert main(["train", *TINY, "--ppo-initial-action", value, "--seed", "3", "--out",
+                     str(out)]) == 0
+        biases[value] = load_policy(out / "model.zip").model.policy.action_net.bias.detach()
+    np.testing.assert_allclose(biases["0.5"].numpy(), 0.5, atol=0.05)
+    np.testing.assert_allclose(biases["0"].numpy(), 0.0, atol=0.05)

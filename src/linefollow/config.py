@@ -573,9 +573,9 @@ class PPOConfig(_Checked):
                    "drawn anew every frame")
     sde_sample_freq: int = _f(16, "with --ppo-sde, frames between two draws of the exploration "
                               "(-1: once a rollout)", -1, 10**6)
-    # the untrained network's mean action is 0, half the cap on both wheels (1.11 m/s): just below
-    # race_city's corner speed under the circle (1.145 m/s), a speed that never loses the line
-    # in a corner, and noise drawn every frame hardly moves the robot's speed away from it
+    # the untrained network's mean action is 0: half the cap on both wheels, 1.11 m/s, just below
+    # race_city's corner speed under the circle (1.145 m/s); docs/racing.md has what starting
+    # above it (0.2: 1.33 m/s) gave
     initial_action: float = _f(0.0, "the untrained policy's mean action on both wheels (-1 "
                                "stopped, 0 half the cap, 1 the cap)", -1.0, 1.0)
     hidden: int = _f(64, "units of each of the two tanh layers (policy and value apart)", 1, 4096)

@@ -201,7 +201,7 @@ def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
     """The first Ctrl-C stops learning, the second (while saving) only says so, a third quits."""
     from linefollow.common import signals
 
-    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
+    saved = {s: signal.getsignal(s) for s in signals.STOP_SIGNALS}
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signals.stop_like_ctrl_c()
     try:
@@ -210,7 +210,8 @@ def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
             time.sleep(1)
         os.kill(os.getpid(), signal.SIGINT)     # the save goes on
         time.sleep(0.05)
-        assert "still saving" in capsys.readouterr().err
+        assert "linefollow: still saving what was interrupted (Ctrl-C once more quits" in \
+            capsys.readouterr().err
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)

@@ -566,9 +566,8 @@ class PPOConfig(_Checked):
     log_std_init: float = _f(-1.0, "initial log standard deviation of the Gaussian actions", -20.0,
                              2.0)
     # under the friction circle the wheels gain at most about 1.5 rad/s a frame, so noise drawn
-    # anew every frame averages out before the robot's speed follows it: exploring a faster
-    # straight needs noise that holds for a while (gSDE: a function of the state, redrawn every
-    # sde-sample-freq frames)
+    # anew every frame may average out before the robot's speed follows it; gSDE's noise is a
+    # function of the state, redrawn every sde-sample-freq frames (docs/racing.md: what it gave)
     sde: bool = _f(False, "state-dependent exploration (gSDE, SB3's use_sde) instead of noise "
                    "drawn anew every frame")
     sde_sample_freq: int = _f(16, "with --ppo-sde, frames between two draws of the exploration "

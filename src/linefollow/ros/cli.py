@@ -19,6 +19,7 @@ import time
 from pathlib import Path
 
 from linefollow import argtypes
+from linefollow.common import signals
 from linefollow.common.errors import LinefollowError
 from linefollow.ros.params import (  # the names' defaults; numbers typed there too
     AGENT_PARAMS,
@@ -273,7 +274,6 @@ def _run_learn(args) -> int:
 
     # checked, staged and locked before any learning (rundir.py's policy); its config at the end
     run = TrainingRun(out, {}, tensorboard=False)
-    from linefollow.common.signals import exit_code
     from linefollow.ros.rosutil import forget_private_params, init_node
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
@@ -282,7 +282,7 @@ def _run_learn(args) -> int:
         return _learn(rospy, args, run, after)
     except KeyboardInterrupt:   # a signal before learning started (node.run handles later ones)
         print(f"interrupted before learning: {out} left as it was", file=sys.stderr)
-        return exit_code(True)
+        return signals.exit_code(True)
     finally:
         run.abort()   # when nothing was saved; after a commit there is nothing left to abort
         forget_private_params(rospy)
@@ -293,7 +293,6 @@ def _run_learn(args) -> int:
 
 def _learn(rospy, args, run, after: list) -> int:
     out = run.out
-    from linefollow.common.signals import exit_code
     from linefollow.config import QLearningConfig
     from linefollow.learners.online import OnlineLearner
     from linefollow.options import config_from_options, load_track_from, sim_config_from_options
@@ -318,7 +317,7 @@ def _learn(rospy, args, run, after: list) -> int:
                                 interrupted)
     if records is None:
         print(f"nothing learned (no step taken): {out} left as it was", file=sys.stderr)
-        return exit_code(True) if interrupted else 1
+        return signals.exit_code(True) if interrupted else 1
     if getattr(args, "tensorboard", False):   # written after the node is down (_run_learn)
         after.append(lambda: _write_tensorboard(out, learner.episodes, {
             "algo": "qlearning", "transport": "ros", "seed": args.seed,
@@ -328,7 +327,7 @@ def _learn(rospy, args, run, after: list) -> int:
           f"{records['learning_time_s']:.1f} s{note}")
     print(learner.table.to_text(), end="")
     print(run.saved())
-    return exit_code(records["interrupted"])
+    return signals.exit_code(records["interrupted"])
 
 
 def _save_learned(rospy, args, run, learner, node, track, cfgs, wall, interrupted):
@@ -393,7 +392,6 @@ def _drive_brain(args):
 
 def _run_drive(args) -> int:
     _ros_argv(args)
-    from linefollow.common.signals import exit_code
     from linefollow.options import load_track_from
     from linefollow.ros.rosutil import forget_private_params, import_rospy, init_node
 
@@ -412,13 +410,13 @@ def _run_drive(args) -> int:
         finally:
             node.write_stats()
     except KeyboardInterrupt:   # before the node ran: it has published nothing
-        return exit_code(True)
+        return signals.exit_code(True)
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
     print(f"drove {node.counts['frames']} frames, line lost {node.counts['episodes_ended']}x, "
           f"{node.counts['malformed']} malformed images skipped")
-    return exit_code(interrupted)
+    return signals.exit_code(interrupted)
 
 
 def _sim_options(rospy, args, sim_cfg):
@@ -448,7 +446,6 @@ def _sim_options(rospy, args, sim_cfg):
 
 def _run_sim(args) -> int:
     _ros_argv(args)
-    from linefollow.common.signals import exit_code
     from linefollow.options import load_track_from, sim_config_from_options
     from linefollow.ros.rosutil import forget_private_params, init_node
 
@@ -469,7 +466,7 @@ def _run_sim(args) -> int:
     finally:
         forget_private_params(rospy)
         rospy.signal_shutdown("done")
-    return exit_code(interrupted)
+    return signals.exit_code(interrupted)
 
 
 def _recorder() -> str:
@@ -491,7 +488,6 @@ def _recorder() -> str:
 def _run_record(args) -> int:
     import subprocess
 
-    from linefollow.common import signals
     from linefollow.records.rundir import check_file
 
     check_file(args.out)    # before rosbag starts: it would fail only once recording began

@@ -223,3 +223,28 @@ def test_initial_action_sets_the_untrained_policy_s_mean_wheel_command(tmp_path)
         biases[value] = load_policy(out / "model.zip").model.policy.action_net.bias.detach()
     np.testing.assert_allclose(biases["0.5"].numpy(), 0.5, atol=0.05)
     np.testing.assert_allclose(biases["0"].numpy(), 0.0, atol=0.05)
+
+
+def test_the_speed_turn_basis_learns_a_speed_and_a_turn_and_drives_them_as_wheel_speeds(tmp_path):
+    """--ppo-action-basis speed-turn: the zip says so, the initial action sets the speed alone,
+    and the driver turns the network's (speed, turn) into (speed + turn, speed - turn), as the
+    training env does."""
+    from linefollow import load_policy
+    from linefollow.engines.core.simulator import Simulator
+    from linefollow.learners import ppo
+    from linefollow.world.track import race_city
+
+    np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25], [-1, 1]]), "speed-turn"),
+                                  [[0.75, 0.25], [0.0, -2.0]])
+    np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25]]), "wheels"), [[0.5, 0.25]])
+    out = tmp_path / "run"
+    assert main(["train", *TINY, "--ppo-action-basis", "speed-turn", "--ppo-initial-action", "0.5",
+                 "--seed", "3", "--out", str(out)]) == 0
+    policy = load_policy(out / "model.zip")
+    assert policy.basis == "speed-turn" and policy.model.meta["ppo"]["action_basis"] == "speed-turn"
+    np.testing.assert_allclose(policy.model.policy.action_net.bias.detach().numpy(), [0.5, 0.0],
+                               atol=0.05)
+    policy.model.predict = lambda x, deterministic: (np.array([[0.5, 0.25]], np.float32), None)
+    frame = Simulator(race_city(), 1, policy.sim_cfg).reset()
+    cap = policy.scale
+    np.testing.assert_allclose(policy.wheels(frame), [[1.75 * cap / 2, 1.25 * cap / 2]])

@@ -48,6 +48,9 @@ REWARD_MODES = ("table", "progress")
 # The simulation engines a robot can be driven in (engines/): the batched core (our 2-D model,
 # calibrated to Gazebo's laps) and MuJoCo (a rigid-body engine, extra `mujoco`).
 ENGINES = ("core", "mujoco")
+# The two numbers a PPO racing driver's Gaussian samples (learners/ppo.py, to_wheels): the two
+# normalised wheel speeds, or a speed and a turn (right = speed + turn, left = speed - turn).
+PPO_ACTION_BASES = ("wheels", "speed-turn")
 
 
 def _one_of(name: str, value: str, choices: tuple[str, ...]) -> None:
@@ -577,6 +580,12 @@ class PPOConfig(_Checked):
     # above it (0.2: 1.33 m/s) gave
     initial_action: float = _f(0.0, "the untrained policy's mean action on both wheels (-1 "
                                "stopped, 0 half the cap, 1 the cap)", -1.0, 1.0)
+    # with one noise per wheel, the noise on the speed shrinks with the steering's, which must be
+    # precise to keep the line; a speed and a turn each get their own learned std
+    # (docs/racing.md: what it gave)
+    action_basis: str = _f("wheels", "what the Gaussian policy samples: the two wheel speeds, or "
+                           "a speed and a turn (right = speed + turn, left = speed - turn, each "
+                           "normalised)", choices=PPO_ACTION_BASES)
     hidden: int = _f(64, "units of each of the two tanh layers (policy and value apart)", 1, 4096)
     k: int = _f(4, "camera rows the network sees (the last k frames)", 1, 64)
     horizon_s: float = _f(30.0, "simulated seconds after which an episode is truncated "

@@ -33,7 +33,7 @@ import numpy as np
 
 from linefollow import __version__
 from linefollow.common.errors import LinefollowError
-from linefollow.config import PPOConfig, SimConfig
+from linefollow.config import PPO_ACTION_BASES, PPOConfig, SimConfig
 from linefollow.learners import cem, sb3
 from linefollow.world.track import Pose, load_track
 
@@ -49,6 +49,15 @@ _ADDRESS = re.compile(rb" at 0x[0-9a-f]+>")
 
 def n_inputs(k: int) -> int:
     return cem.n_inputs(k, speed_input=True)
+
+
+def to_wheels(action: np.ndarray, basis: str) -> np.ndarray:
+    """The normalised wheel speeds (N, 2: right, left) of N actions in ``basis``
+    (``PPOConfig.action_basis``): ``wheels`` as they are, ``speed-turn`` (s, t) as (s + t, s - t)."""
+    a = np.asarray(action, dtype=np.float64).reshape(-1, 2)
+    if basis == "speed-turn":
+        return np.stack([a[:, 0] + a[:, 1], a[:, 0] - a[:, 1]], axis=1)
+    return a
 
 
 class RaceVecEnv(sb3.LineFollowVecEnv):
@@ -108,6 +117,9 @@ class RaceVecEnv(sb3.LineFollowVecEnv):
         super().reset()
         self._start(np.arange(self.num_envs))
         return self.features()
+
+    def step_async(self, actions: np.ndarray) -> None:
+        super().step_async(to_wheels(actions, self.cfg.action_basis))
 
     def step_wait(self):
         _, reward, terminated, truncated, info = self.envs.step(self._actions)
@@ -307,8 +319,10 @@ def train_ppo(cfg: PPOConfig | None = None, sim_cfg: SimConfig | None = None, se
     if cfg.initial_action:
         import torch
 
+        # both wheels at the initial action: in the speed-turn basis, the speed alone
+        bias = [cfg.initial_action, cfg.initial_action if cfg.action_basis == "wheels" else 0.0]
         with torch.no_grad():
-            model.policy.action_net.bias.fill_(cfg.initial_action)
+            model.policy.action_net.bias.copy_(torch.tensor(bias))
     result = PPOResult(model, checkpoints=deque(maxlen=cfg.checkpoints))
     t0, c0 = time.perf_counter(), time.process_time()
     try:
@@ -328,7 +342,7 @@ def train_ppo(cfg: PPOConfig | None = None, sim_cfg: SimConfig | None = None, se
 def meta(cfg: PPOConfig, sim_cfg: SimConfig, seed: int) -> dict:
     """``linefollow.json`` of the zip: what the network reads and commands."""
     return {"format": MODEL_FORMAT, "version": __version__, "algo": "ppo", "inputs": "line",
-            "k": cfg.k, "grip_scale": cfg.grip_scale, "actions": ACTIONS,
+            "k": cfg.k, "grip_scale": cfg.grip_scale, "actions": ACTIONS, "basis": cfg.action_basis,
             "max_wheel_speed": sim_cfg.physics.max_wheel_speed, "seed": seed, "ppo": asdict(cfg),
             "sim": asdict(sim_cfg)}
 
@@ -365,6 +379,7 @@ class PPORacePolicy(cem.RowsPolicy):
     def __init__(self, model: sb3.SB3Model, info: dict, sim_cfg: SimConfig):
         self.model, self.sim_cfg = model, sim_cfg
         self.k, self.grip_scale = int(info["k"]), float(info["grip_scale"])
+        self.basis = info.get("basis", "wheels")      # zips before the speed-turn basis: wheels
         # the network's scale is the cap it learned with; the simulator's own cap clamps on top
         self.scale = float(info["max_wheel_speed"])
         self.reset()
@@ -373,7 +388,9 @@ class PPORacePolicy(cem.RowsPolicy):
         n = len(frame.state)
         x = self._inputs(frame).astype(np.float32)
         action, _ = self.model.predict(x, deterministic=True)
-        normalised = np.clip(np.asarray(action, dtype=np.float64).reshape(n, 2), -1.0, 1.0)
+        # clipped as SB3 clips what it samples before the env sees it, then to wheel speeds
+        normalised = np.clip(to_wheels(np.clip(action, -1.0, 1.0), self.basis).reshape(n, 2),
+                             -1.0, 1.0)
         wheels = (normalised + 1.0) * (0.5 * self.scale)
         self._last = np.clip(wheels, 0.0, self.sim_cfg.physics.max_wheel_speed)
         return self._last
@@ -383,6 +400,7 @@ def check_meta(info: dict, model: sb3.SB3Model, path) -> None:
     """A racing zip's ``linefollow.json``, checked against its network before driving."""
     k = info.get("k")
     ok = (info.get("format") == MODEL_FORMAT and info.get("actions") == ACTIONS
+          and info.get("basis", "wheels") in PPO_ACTION_BASES
           and cem._whole(k, 1, 64) and cem._positive(info.get("grip_scale"), 1.0)
           and cem._positive(info.get("max_wheel_speed"), 1e4))
     if not ok:

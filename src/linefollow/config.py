@@ -579,7 +579,8 @@ class PPOConfig(_Checked):
     # race_city's corner speed under the circle (1.145 m/s); docs/racing.md has what starting
     # above it (0.2: 1.33 m/s) gave
     initial_action: float = _f(0.0, "the untrained policy's mean action on both wheels (-1 "
-                               "stopped, 0 half the cap, 1 the cap)", -1.0, 1.0)
+                               "stopped, 0 half the cap, 1 the cap; with --ppo-action-basis "
+                               "speed-turn its speed, the turn 0)", -1.0, 1.0)
     # with one noise per wheel, the noise on the speed shrinks with the steering's, which must be
     # precise to keep the line; a speed and a turn each get their own learned std
     # (docs/racing.md: what it gave)

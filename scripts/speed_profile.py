@@ -22,7 +22,10 @@ from linefollow.world.track import load_track
 
 def last_lap(path: Path, line, length: float) -> tuple[np.ndarray, np.ndarray]:
     """(position along the line, speed) of each frame of the last whole lap of a drive."""
-    rows = np.loadtxt(path / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
+    try:
+        rows = np.loadtxt(path / "trajectory.csv", delimiter=",", skiprows=1, ndmin=2)
+    except (OSError, ValueError) as e:      # missing, or not drive's columns of numbers
+        raise SystemExit(f"{path}: no trajectory.csv of drive --out to read ({e})") from None
     t, xy = rows[:, 0], rows[:, 1:3]
     speed = np.hypot(*np.diff(xy, axis=0).T) / np.diff(t)
     s = np.asarray(line.project(xy[1:])[0]) % length

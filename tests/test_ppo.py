@@ -237,6 +237,14 @@ def test_the_speed_turn_basis_learns_a_speed_and_a_turn_and_drives_them_as_wheel
     np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25], [-1, 1]]), "speed-turn"),
                                   [[0.75, 0.25], [0.0, -2.0]])
     np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25]]), "wheels"), [[0.5, 0.25]])
+    from linefollow.config import ActionConfig, PPOConfig, RewardConfig, SimConfig
+
+    sim_cfg = SimConfig(actions=ActionConfig(actions="wheels-normalised"),
+                        reward=RewardConfig(reward="progress"))
+    env = ppo.RaceVecEnv(PPOConfig(num_envs=2, action_basis="speed-turn"), sim_cfg, seed=0)
+    env.step_async(np.array([[0.5, 0.25], [0.0, -0.5]], np.float32))   # what the env is sent
+    np.testing.assert_array_equal(env._actions, [[0.75, 0.25], [-0.5, 0.5]])
+    env.close()
     out = tmp_path / "run"
     assert main(["train", *TINY, "--ppo-action-basis", "speed-turn", "--ppo-initial-action", "0.5",
                  "--seed", "3", "--out", str(out)]) == 0

@@ -581,9 +581,9 @@ class PPOConfig(_Checked):
     initial_action: float = _f(0.0, "the untrained policy's mean action on both wheels (-1 "
                                "stopped, 0 half the cap, 1 the cap; with --ppo-action-basis "
                                "speed-turn its speed, the turn 0)", -1.0, 1.0)
-    # with one noise per wheel, the noise on the speed shrinks with the steering's, which must be
-    # precise to keep the line; a speed and a turn each get their own learned std
-    # (docs/racing.md: what it gave)
+    # a speed and a turn each get their own learned std, meant to let the speed's noise outlast
+    # the steering's, which must be precise to keep the line; on seeds 1 and 2 it did not
+    # (docs/racing.md, "Four more changes")
     action_basis: str = _f("wheels", "what the Gaussian policy samples: the two wheel speeds, or "
                            "a speed and a turn (right = speed + turn, left = speed - turn, each "
                            "normalised)", choices=PPO_ACTION_BASES)

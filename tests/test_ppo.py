@@ -230,6 +230,7 @@ def test_the_speed_turn_basis_learns_a_speed_and_a_turn_and_drives_them_as_wheel
     and the driver turns the network's (speed, turn) into (speed + turn, speed - turn), as the
     training env does."""
     from linefollow import load_policy
+    from linefollow.config import ActionConfig, PPOConfig, RewardConfig, SimConfig
     from linefollow.engines.core.simulator import Simulator
     from linefollow.learners import ppo
     from linefollow.world.track import race_city
@@ -237,8 +238,6 @@ def test_the_speed_turn_basis_learns_a_speed_and_a_turn_and_drives_them_as_wheel
     np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25], [-1, 1]]), "speed-turn"),
                                   [[0.75, 0.25], [0.0, -2.0]])
     np.testing.assert_array_equal(ppo.to_wheels(np.array([[0.5, 0.25]]), "wheels"), [[0.5, 0.25]])
-    from linefollow.config import ActionConfig, PPOConfig, RewardConfig, SimConfig
-
     sim_cfg = SimConfig(actions=ActionConfig(actions="wheels-normalised"),
                         reward=RewardConfig(reward="progress"))
     env = ppo.RaceVecEnv(PPOConfig(num_envs=2, action_basis="speed-turn"), sim_cfg, seed=0)

@@ -65,6 +65,10 @@ def _headless(monkeypatch, tmp_path):
 
 
 os.environ.setdefault("MPLBACKEND", "Agg")
+# The kernels through numba's JIT and its cache, in this process and every command a test
+# starts: built ahead of time (engines/core/aot.py) they would be built again in every
+# session's own cache (30 s each family). tests/test_startup.py builds them where it checks them.
+os.environ["LINEFOLLOW_AOT"] = "0"
 
 
 def pytest_collection_modifyitems(config, items):

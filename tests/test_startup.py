@@ -38,13 +38,15 @@ def test_a_first_compilation_is_noted_once_on_stderr(monkeypatch, capsys):
 
     if not _kernels.AVAILABLE:
         pytest.skip("numba is not installed")
+    import numba
+
     monkeypatch.setattr(_kernels, "_noted", [])
     monkeypatch.setattr(_kernels, "_cached", lambda kernel, sig: True)
-    _kernels.bind(_kernels.numba.njit(lambda x: x + 1), 1.0)
+    _kernels.bind(numba.njit(lambda x: x + 1), 1.0)
     assert "compiling" not in capsys.readouterr().err       # in the cache: nothing said
     monkeypatch.setattr(_kernels, "_cached", lambda kernel, sig: False)
-    _kernels.bind(_kernels.numba.njit(lambda x: x + 2), 1.0)
-    _kernels.bind(_kernels.numba.njit(lambda x: x + 3), 1.0)   # a second one: no second note
+    _kernels.bind(numba.njit(lambda x: x + 2), 1.0)
+    _kernels.bind(numba.njit(lambda x: x + 3), 1.0)   # a second one: no second note
     assert capsys.readouterr().err.count("compiling the simulator once") == 1
 
 
@@ -56,8 +58,8 @@ def test_the_cache_lookup_finds_a_loaded_kernel(race_city):
         pytest.skip("numba is not installed")
     sim = Simulator(race_city, 1)
     sim.reset()          # compiled now if it was not: the cache holds it
-    sig = next(iter(_kernels.step.overloads))
-    assert _kernels._cached(_kernels.step, sig)
+    step = _kernels.kernel("step")
+    assert _kernels._cached(step, next(iter(step.overloads)))
 
 
 _CACHED_LOAD = """
@@ -96,3 +98,96 @@ def test_a_cached_kernel_loads_without_numbas_compiler_set_up():
     subprocess.run(run, capture_output=True, text=True, check=True)   # compiles if not cached
     out = subprocess.run(run, capture_output=True, text=True, check=True).stdout.split()
     assert out == ["numba", "True", "False", "True", "True"]
+
+
+_TRAIN = """
+import contextlib, io, sys
+from linefollow.cli.app import main
+with contextlib.redirect_stdout(io.StringIO()):
+    main(["train", "--seed", "3", "--episodes", "200", "--out", sys.argv[1]])
+print("numba" in sys.modules)
+"""
+
+
+def _train(out, **env):
+    import os
+
+    run = subprocess.run([sys.executable, "-c", _TRAIN, str(out)], capture_output=True, text=True,
+                         check=True, env=dict(os.environ, **env))
+    return run.stdout.strip(), run.stderr
+
+
+def _results(out) -> tuple:
+    import json
+
+    greedy = json.loads((out / "records.json").read_text())["greedy"]
+    return (out / "q_table.npy").read_bytes(), (out / "episodes.csv").read_bytes(), greedy
+
+
+def test_kernels_built_ahead_of_time_run_without_numba_and_give_the_jits_bytes(tmp_path):
+    """The first train builds its three kernels into linefollow's cache (with the one note);
+    the next runs them without importing numba, and the Q-table, the episodes and the greedy
+    drive are byte for byte those of numba's JIT."""
+    from linefollow.engines.core import _kernels, aot
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    cache = tmp_path / "cache"
+    own = {"LINEFOLLOW_AOT": "1", "LINEFOLLOW_CACHE_DIR": str(cache)}
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("LINEFOLLOW_AOT", "1")
+        if aot.buildable() is not None:
+            pytest.skip(f"no module can be built here: {aot.buildable()}")
+    assert _train(tmp_path / "jit", LINEFOLLOW_AOT="0")[0] == "True"
+    imported, err = _train(tmp_path / "built", **own)
+    assert "compiling the simulator once" in err
+    built = sorted(p.name.split("_")[1] for p in (cache / aot.FOLDER).glob("lf_*"))
+    assert built == ["look", "qlearning", "step"], built
+    imported, err = _train(tmp_path / "loaded", **own)
+    assert imported == "False" and "compiling" not in err
+    assert _results(tmp_path / "loaded") == _results(tmp_path / "built") == _results(tmp_path / "jit")
+
+
+def test_a_module_that_does_not_load_or_cannot_be_built_leaves_the_kernel_to_numba(
+        tmp_path, monkeypatch):
+    import numpy as np
+
+    from linefollow.engines.core import aot
+
+    monkeypatch.setenv("LINEFOLLOW_CACHE_DIR", str(tmp_path))
+    monkeypatch.setenv("LINEFOLLOW_AOT", "1")
+    args = (np.zeros(3), 2)
+    path = aot._path(aot._module_name("step", "", args))
+    path.parent.mkdir(parents=True)
+    path.write_bytes(b"not a module")               # corrupt, or from elsewhere
+    assert aot.load("step", "", args) is None
+    path.unlink()
+    assert aot.load("step", "", args) is None       # none there
+    module = aot._module_name("step", "", args)
+    (path.parent / f"{module}.failed").write_text("a build that failed once")
+    began = []
+    assert aot.build("step", "", args, lambda: lambda a, n: n, lambda: began.append(1)) is None
+    assert not began                                # not tried again, nor noted
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
+    assert "no C compiler" in aot.buildable()
+    assert aot.build("step", "", args, lambda: lambda a, n: n) is None
+    monkeypatch.setenv("LINEFOLLOW_AOT", "0")
+    assert aot.buildable() == "LINEFOLLOW_AOT=0"
+
+
+def test_the_types_that_name_a_built_module_are_those_numba_tells_apart():
+    import numpy as np
+
+    from linefollow.engines.core import _kernels, aot
+
+    a = np.zeros((2, 3))
+    keys = {aot.type_key(x) for x in (a, a.T, a[:, ::2], a.astype(np.float32), np.zeros(3), 1,
+                                      1.0, True, np.int32(1))}
+    assert len(keys) == 9
+    ro = np.zeros(3)
+    ro.flags.writeable = False
+    assert aot.type_key(ro) != aot.type_key(np.zeros(3))
+    robots = _kernels.Start(*[np.zeros(2)] * 6)
+    assert aot.type_key(robots).startswith("linefollow.engines.core._kernels.Start(")
+    with pytest.raises(TypeError):
+        aot.type_key("a string")

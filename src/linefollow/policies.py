@@ -19,19 +19,22 @@ from linefollow.world.actions import wheel_table
 
 
 class QTablePolicy:
-    """Greedy driving from a Q-table: the best action of the current line state."""
+    """Greedy driving from a Q-table (as it is when the policy is made): the best action of the
+    current line state."""
 
     name = "q-table"
 
     def __init__(self, table: QTable, sim_cfg: SimConfig | None = None):
         self.table = table
         self.table_wheels = wheel_table((sim_cfg or SimConfig()).actions)
+        # each line state's wheel speeds, looked up once: a drive's step then costs one index
+        self._state_wheels = self.table_wheels[table.greedy(np.arange(table.shape[0]))]
 
     def actions(self, states: np.ndarray) -> np.ndarray:
         return self.table.greedy(states)
 
     def wheels(self, frame: Frame) -> np.ndarray:
-        return self.table_wheels[self.actions(frame.state)]
+        return self._state_wheels[frame.state]
 
 
 def table_policy(path, trained: dict, sim_cfg: SimConfig):

@@ -1,4 +1,5 @@
-"""linefollow's cache: arrays it can compute again but need not (a track's floor texture).
+"""linefollow's cache: what it can compute again but need not (a track's floor texture; the
+kernels built ahead of time, ``engines/core/aot.py``).
 
 Each entry is a ``.npy`` named by a hash of everything that makes it (the caller's key), in
 ``$LINEFOLLOW_CACHE_DIR`` or ``$XDG_CACHE_HOME/linefollow`` (default ``~/.cache/linefollow``).
@@ -45,18 +46,18 @@ def cached_array(kind: str, key: str, shape: tuple, dtype, make: Callable[[], np
     try:
         arr = np.load(path, allow_pickle=False)
         if arr.shape == tuple(shape) and arr.dtype == np.dtype(dtype):
-            _touch(path)
+            touch(path)
             return arr
     except (OSError, ValueError, EOFError):
         pass
     arr = make()
     if arr.nbytes <= MAX_ENTRY_BYTES:
         _keep(path, arr)
-        _trim(path.parent, MAX_KIND_BYTES)
+        trim(path.parent, MAX_KIND_BYTES)
     return arr
 
 
-def _touch(path: Path) -> None:
+def touch(path: Path) -> None:
     """Mark an entry used now (its modification time): ``_trim`` removes the least recent."""
     try:
         os.utime(path)
@@ -64,12 +65,13 @@ def _touch(path: Path) -> None:
         pass
 
 
-def _trim(folder: Path, limit: int) -> None:
+def trim(folder: Path, limit: int, suffix: str = ".npy") -> None:
     """Remove the least recently used entries of ``folder`` until they take at most ``limit``
-    bytes together. Only our own ``.npy`` entries; a race with another process is harmless."""
+    bytes together. Only our own entries (named ``*suffix``); a race with another process is
+    harmless."""
     try:
         entries = [(e.stat().st_mtime, e.stat().st_size, e.path) for e in os.scandir(folder)
-                   if e.name.endswith(".npy") and e.is_file()]
+                   if e.name.endswith(suffix) and e.is_file()]
     except OSError:
         return
     total = sum(size for _, size, _ in entries)

@@ -132,7 +132,7 @@ class _Tally:
         rep = self.rep
         rep.steps += 1
         self.sq_sum += float(sim.cross_track[0]) ** 2
-        now_laps = int(sim.laps[0])
+        now_laps = sim.laps_of(0)
         if now_laps > self.laps_since_reset:
             self.laps_since_reset = now_laps
             rep.lap_times_s.append(t - self.lap_start_t)

@@ -72,12 +72,14 @@ def _limits(sim_cfg: SimConfig) -> tuple[float, float, float]:
 
 def _pass(v_max: np.ndarray, kappa: np.ndarray, ds: np.ndarray, accel, v0: float) -> np.ndarray:
     """Forward: v[i+1] = min(v_max[i+1], sqrt(v[i]^2 + 2 a(v[i], kappa[i]) ds[i])), v[0] = v0."""
-    v = np.empty_like(v_max)
-    v[0] = v0
+    # Python floats, not numpy's scalars: the same doubles, a tenth of the time (this loop was
+    # a tenth of a Q-learning train's CPU: a drive reports two limits, each two passes)
+    v_max, kappa, ds = v_max.tolist(), kappa.tolist(), ds.tolist()
+    v = [float(v0)] * len(v_max)
     for i in range(len(v) - 1):
         a = accel(v[i], kappa[i])
         v[i + 1] = min(v_max[i + 1], math.sqrt(v[i] * v[i] + 2.0 * a * ds[i]))
-    return v
+    return np.array(v)
 
 
 @dataclass
@@ -103,9 +105,13 @@ def _lap(track, sim_cfg: SimConfig, window: int) -> _Lap:
     circle = sim_cfg.physics.friction_circle and math.isfinite(mu_g)
 
     def accel(v, k):
-        """Scalars or arrays alike (numpy's square root is libm's, correctly rounded)."""
+        """Floats (``_pass``) or arrays alike: the same doubles (numpy's square root and
+        math's are both correctly rounded)."""
         if not circle:
             return torque + 0.0 * v
+        if isinstance(v, float):
+            lat = v * v * abs(k)
+            return min(torque, math.sqrt(max(mu_g * mu_g - lat * lat, 0.0)))
         lat = v * v * np.abs(k)
         return np.minimum(torque, np.sqrt(np.maximum(mu_g * mu_g - lat * lat, 0.0)))
 

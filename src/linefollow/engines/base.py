@@ -3,6 +3,8 @@ the track, the steering actions as wheel speeds, and the check of a wheel comman
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from linefollow.engines.frame import Frame
@@ -69,6 +71,10 @@ class Engine:
     def laps(self) -> np.ndarray:
         """Whole laps driven since each robot's reset (progress along the line / its length)."""
         return np.floor(self.progress / self.track.length).astype(np.int64)
+
+    def laps_of(self, i: int) -> int:
+        """``laps[i]``, the same number, without making the array (a drive asks every frame)."""
+        return math.floor(float(self.progress[i]) / self.track.length)
 
     @property
     def sim_time(self) -> np.ndarray:

@@ -139,7 +139,7 @@ def _start_poses(sim: Simulator, cfg: QLearningConfig, start_rng, count: int):
 def _finish(sim: Simulator, i: int, episode: int, epsilon: float, ret: float, lost: bool,
             result: TrainResult, on_episode) -> None:
     steps = int(sim.steps[i])
-    ep = Episode(episode, epsilon, steps, ret, float(sim.progress[i]), int(sim.laps[i]),
+    ep = Episode(episode, epsilon, steps, ret, float(sim.progress[i]), sim.laps_of(i),
                  "lost" if lost else "truncated", env=i, step=result.steps + steps)
     result.episodes.append(ep)
     result.steps += ep.steps

@@ -321,7 +321,9 @@ def _versions() -> dict:
     v = {"linefollow": __version__, "python": platform.python_version(),
          "numpy": numpy.__version__, "gymnasium": gymnasium.__version__}
     if _kernels.AVAILABLE:
-        v["numba"] = _kernels.numba.__version__
+        import numba
+
+        v["numba"] = numba.__version__
     return v
 
 

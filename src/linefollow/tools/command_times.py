@@ -2,8 +2,10 @@
 gymnasium, and the CPU they ran on (``make bench``'s "commands" row and machine line).
 
 Each command runs as a user runs it (a new process, warm caches: one run first that is not
-counted), in turn with the bare Python it is compared with, best of ``repeats`` wall times each. What a command costs beyond its work is mostly start-up:
-Python and numpy, numba's import and the first kernel it loads from its cache (docs/benchmarks.md).
+counted), in turn with the bare Python it is compared with, best of ``repeats`` wall times
+each. What a command costs beyond its work is mostly start-up: Python and numpy, and where the
+kernels are not built ahead of time (engines/core/aot.py), numba's import and the first kernel
+it loads from its cache (docs/benchmarks.md, "Commands").
 """
 
 from __future__ import annotations

@@ -170,20 +170,22 @@ def _tabular_setup(args):
 
 def _tabular_progress(bar):
     """The on_episode callback that shows the last 100 episodes on the progress bar."""
-    recent: collections.deque = collections.deque(maxlen=100)
+    recent: collections.deque = collections.deque(maxlen=100)   # their steps
+    laps: collections.deque = collections.deque(maxlen=100)     # and laps
     total = [0]            # steps of the episodes in ``recent``: a sum kept, not redone
     rate_from: list = []   # (time, steps) at the first finished episode: set-up is not counted
 
     def on_episode(ep, res):
         if len(recent) == recent.maxlen:
-            total[0] -= recent[0].steps
-        recent.append(ep)
+            total[0] -= recent[0]
+        recent.append(ep.steps)
+        laps.append(ep.laps)
         total[0] += ep.steps
         if bar is not None:
             steps = total[0] / len(recent)
-            laps = max(e.laps for e in recent)
             bar.update(len(res.episodes),
-                       f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps {laps}"
+                       f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps "
+                       f"{max(laps)}"
                        f" | {_rate(rate_from, res.steps)}", elapsed=res.wall_time_s,
                        mean_return=res.metrics.mean_return())
 

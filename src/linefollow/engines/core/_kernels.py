@@ -25,9 +25,11 @@ A scratch row of one int32 per pixel (one row per thread) is passed beside them.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 import sys
+import threading
 import types
 from collections import namedtuple
 
@@ -43,16 +45,15 @@ from linefollow.world import trig
 # loads, at the first parallel step; a value the user set stays.
 os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
-try:
-    if os.environ.get("LINEFOLLOW_BACKEND", "").lower() == "numpy":
-        raise ImportError("numba disabled by LINEFOLLOW_BACKEND=numpy")
-    import numba
-except ImportError:  # numba is optional: the numpy path is complete without it
-    numba = None
-
-AVAILABLE = numba is not None
+# numba is optional (the numpy path is complete without it) and imported only when a kernel is
+# compiled or loaded from numba's cache (``_jit``): a kernel built ahead of time (aot.py) runs
+# without it, and its import costs more than a short command's work.
+AVAILABLE = (os.environ.get("LINEFOLLOW_BACKEND", "").lower() != "numpy"
+             and importlib.util.find_spec("numba") is not None)
 PARALLEL_FROM = 64  # robots per thread at least: ``Simulator`` splits a step over up to THREADS
-THREADS = max(1, numba.config.NUMBA_NUM_THREADS if numba is not None else 1)
+# numba's own default (its config.NUMBA_NUM_THREADS), worked out without importing it
+THREADS = (max(1, int(os.environ.get("NUMBA_NUM_THREADS") or len(os.sched_getaffinity(0))))
+           if AVAILABLE else 1)
 
 # The kernels' arguments by name. Drive is a separate argument, not a field of Robots: numba's
 # parallel loop cannot take a tuple nested in a tuple.
@@ -149,11 +150,22 @@ def _cached(kernel, sig) -> bool:
         return True
 
 
-def _note_compiling() -> None:
-    if not _noted:
-        _noted.append(True)
-        print(f"linefollow: compiling the simulator once, about {FIRST_COMPILE_S} s "
-              "(numba; later runs load it from its cache)", file=sys.stderr, flush=True)
+def _note_compiling(ahead: bool = False) -> None:
+    """The first compilation's one line; numba's JIT says why nothing is built ahead of time
+    (engines/core/aot.py) when it is something a user can install."""
+    if _noted:
+        return
+    _noted.append(True)
+    if ahead:
+        how = "later runs load it from linefollow's cache without numba"
+    else:
+        from linefollow.engines.core import aot
+        why = aot.buildable()
+        how = "numba; later runs load it from its cache"
+        if why is not None and not why.startswith(aot.AOT_ENV):
+            how += f"; {why}, which would let commands start without numba"
+    print(f"linefollow: compiling the simulator once, about {FIRST_COMPILE_S} s ({how})",
+          file=sys.stderr, flush=True)
 
 
 def _robot_step(i, right, left, robots, drive, line, move):
@@ -913,33 +925,41 @@ _HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading", "_kn
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
 _THREADED = ("step_threads", "step_auto_threads")
 
-if AVAILABLE:
+_FAMILIES: dict = {}
+# numba, its options and the module's own kernels (``kernel``): set by ``_jit`` when first needed
+numba = _opts = _threads = None
+_JIT_LOCK = threading.Lock()
+step = step_auto = qlearning_run = look_some = step_one = step_threads = step_auto_threads = None
+
+
+def _jit() -> None:
+    """Import numba and wrap the kernels and their helpers in its ``njit`` (they compile when
+    first called, or load from numba's cache): at the first kernel that needs numba."""
+    with _JIT_LOCK:   # two threads' first kernels (a ROS node's) must not wrap them twice
+        if numba is None and AVAILABLE:
+            _wrap_in_njit(globals())
+
+
+def _wrap_in_njit(g: dict) -> None:
+    import numba
     # _nrt=False: no reference counting of arrays. The kernels allocate nothing, and numba's
     # atomic incref/decref of the arrays used in branches made a segment test 35 ns, not 3 ns.
-    _opts = dict(cache=True, nogil=True, _nrt=False)
-    _threads = dict(parallel=True, cache=True, nogil=True)
+    opts = dict(cache=True, nogil=True, _nrt=False)
+    g.update(_opts=opts, _threads=dict(parallel=True, cache=True, nogil=True))
     # Inlined, every helper: the dynamic drivetrain called (not inlined) read its parameters
     # again for every robot (drivetrain 122 -> 85 ns per robot; each kernel that drives now
     # compiles it, about 8 s).
-    for _name in _HELPERS:
-        globals()[_name] = numba.njit(inline="always", **_opts)(globals()[_name])
-    del _name
+    for name in _HELPERS:
+        g[name] = numba.njit(inline="always", **opts)(g[name])
     # Called, not inlined: inlined at each of a kernel's sines it doubled the first
     # compilation of the default kernels (31 -> 62 s) for no speed beyond noise (0.98 x, 1.03 x).
-    _sincos_portable = numba.njit(**_opts)(_sincos_portable)
-    _look, _sincos = _look_texture, _sincos_portable
-    step = numba.njit(**_opts)(_step)
-    step_auto = numba.njit(**_opts)(_step_auto)
-    qlearning_run = numba.njit(**_opts)(_qlearning_run)
-    look_some = numba.njit(**_opts)(_look_some)
-    step_one = numba.njit(**_opts)(_step_one)
-    step_threads = numba.njit(**_threads)(_step_threads)
-    step_auto_threads = numba.njit(**_threads)(_step_auto_threads)
-    _FAMILIES: dict = {}
-else:
-    step = step_threads = qlearning_run = look_some = step_one = None
-    step_auto = step_auto_threads = None
-    _FAMILIES = {}
+    g["_sincos_portable"] = numba.njit(**opts)(_sincos_portable)
+    g["_look"], g["_sincos"] = g["_look_texture"], g["_sincos_portable"]
+    for name in _KERNELS:
+        g[name] = numba.njit(**opts)(g["_" + name])
+    for name in _THREADED:
+        g[name] = numba.njit(**g["_threads"])(g["_" + name])
+    g["numba"] = numba   # last: what says it is done
 
 
 def _family(analytic: bool, portable: bool) -> dict:
@@ -957,8 +977,7 @@ def _family(analytic: bool, portable: bool) -> dict:
     if key in _FAMILIES:
         return _FAMILIES[key]
     g = dict(globals())
-    # Its own names, hence its own cache files: "" is the module's own (texture, portable).
-    tag = ("_analytic" if analytic else "") + ("_portable" if portable else "_libm")
+    tag = _tag(analytic, portable)   # its own names, hence its own cache files
 
     def copy(name: str, **jit):
         fn = globals()[name]
@@ -984,6 +1003,28 @@ def kernel(name: str, analytic: bool = False, portable: bool = True):
     renderer or of the analytic one (which takes a ``Geom`` for its ``floor``), with libm's
     sines and cosines or trig's own (``portable``). The default family (texture, portable) is
     the module's own kernels."""
+    _jit()
     if not analytic and portable:
         return globals()[name]
     return _family(analytic, portable)[name]
+
+
+def _tag(analytic: bool, portable: bool) -> str:
+    """A family's name: "" for the module's own (texture, portable)."""
+    if not analytic and portable:
+        return ""
+    return ("_analytic" if analytic else "") + ("_portable" if portable else "_libm")
+
+
+def bind_named(name: str, analytic: bool, portable: bool, *args):
+    """``bind(kernel(name, analytic, portable), *args)``, but a serial kernel from its module
+    built ahead of time when there is one, or can be built now (aot.py): without numba."""
+    from linefollow.engines.core import aot
+    if AVAILABLE and name in _KERNELS:
+        tag = _tag(analytic, portable)
+        fn = aot.load(name, tag, args) or aot.build(
+            name, tag, args, lambda: kernel(name, analytic, portable).py_func,
+            before=lambda: _note_compiling(ahead=True))
+        if fn is not None:
+            return fn
+    return bind(kernel(name, analytic, portable), *args)

@@ -137,7 +137,7 @@ class Simulator(Engine):
                 s, d, seg = self.track.line.project(np.array([key]))
                 self._start_proj[key] = (float(s[0]), float(d[0]), int(seg[0]))
             return self._start_proj[key]
-        if count and (xs == xs[0]).all() and (ys == ys[0]).all():
+        if count == 1 or (count and (xs == xs[0]).all() and (ys == ys[0]).all()):
             return self._locate(xs[0], ys[0], count)
         return self.track.line.project(np.stack([xs, ys], axis=1))
 
@@ -225,7 +225,7 @@ class Simulator(Engine):
         robots, drive, eye, floor, line = self._kargs
         rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], self.rewards,
                 limit)
-        run = _kernels.bind(self.kernel("step_one"), 0, table, *rest)
+        run = _kernels.bind_named("step_one", self.analytic, self.portable, 0, table, *rest)
 
         def step_one(a: int):
             return run(a, table, *rest)
@@ -378,7 +378,8 @@ class Simulator(Engine):
         the arrays are the simulator's own, of fixed dtypes, so the types never change."""
         fn = self._kernels.get(name)
         if fn is None:
-            fn = self._kernels[name] = _kernels.bind(self.kernel(name), *args)
+            fn = self._kernels[name] = _kernels.bind_named(name, self.analytic, self.portable,
+                                                             *args)
         return fn(*args)
 
     def __getstate__(self):

@@ -170,3 +170,22 @@ def test_a_drawn_rings_limit_is_the_rings_not_its_pixel_zigzag(tmp_path):
     track = load_track(str(tmp_path / "ring.png"), scale)
     exact = track.length / math.sqrt(0.08 * GRAVITY * radius_px * scale)
     assert profile(track).lap_s == pytest.approx(exact, rel=0.02)
+
+
+@pytest.mark.parametrize("circle", [False, True])
+def test_the_passes_over_floats_give_numpys_doubles(race_city, circle):
+    """``_pass`` runs over Python floats for speed; the reference here is the same recurrence
+    in numpy's scalars (what it was), compared bit for bit on race_city's tight windows."""
+    from linefollow.driving import limit
+
+    cfg = SimConfig(physics=PhysicsConfig(friction_circle=circle))
+    lap = limit._lap(race_city, cfg, limit._window(race_city, None))
+    ds = lap.seg
+    got = limit._pass(lap.v_max, lap.kappa, ds, lap.accel, float(lap.v_max[0]))
+    want = np.empty_like(lap.v_max)
+    want[0] = lap.v_max[0]
+    for i in range(len(want) - 1):
+        a = lap.accel(want[i:i + 1], lap.kappa[i:i + 1])[0]     # its arrays' branch
+        want[i + 1] = min(lap.v_max[i + 1], np.sqrt(want[i] * want[i] + 2.0 * a * ds[i]))
+    assert np.array_equal(got, want)
+    assert (got < lap.v_max).any()      # it accelerates somewhere, not only capped

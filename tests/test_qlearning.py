@@ -97,3 +97,25 @@ def test_line_rewards_change_what_q_learning_learns(tmp_path):
     a = np.load(tmp_path / "a" / "q_table.npy")
     b = np.load(tmp_path / "b" / "q_table.npy")
     assert not np.array_equal(a, b)
+
+
+def test_a_q_table_policy_drives_each_state_at_its_greedy_actions_wheels():
+    from linefollow.engines.frame import Frame
+    from linefollow.policies import QTablePolicy
+
+    q = np.random.default_rng(4).normal(size=QTable.shape)
+    policy = QTablePolicy(QTable(q))
+    states = np.arange(QTable.shape[0])
+    frame = Frame(None, states, None, None, None)
+    want = wheel_table(SimConfig().actions)[QTable(q).greedy(states)]
+    assert np.array_equal(policy.wheels(frame), want)
+    assert len({tuple(w) for w in want}) > 2          # the table tells the states apart
+
+
+def test_laps_of_one_robot_is_its_entry_of_laps(race_city):
+    from linefollow.engines.core.simulator import Simulator
+
+    sim = Simulator(race_city, 5, backend="numpy")
+    length = race_city.length
+    sim.progress[:] = [0.0, length - 1e-9, length, 2 * length + 0.5, np.nextafter(3 * length, 0)]
+    assert [sim.laps_of(i) for i in range(5)] == sim.laps.tolist() == [0, 0, 1, 2, 2]

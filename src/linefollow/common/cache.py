@@ -1,7 +1,7 @@
 """linefollow's cache: what it can compute again but need not (a track's floor texture; the
 kernels built ahead of time, ``engines/core/aot.py``).
 
-Each entry is a ``.npy`` named by a hash of everything that makes it (the caller's key), in
+Each array is a ``.npy`` named by a hash of everything that makes it (the caller's key), in
 ``$LINEFOLLOW_CACHE_DIR`` or ``$XDG_CACHE_HOME/linefollow`` (default ``~/.cache/linefollow``).
 A missing, unreadable or unwritable cache only means computing again: it never fails a command.
 """
@@ -58,7 +58,7 @@ def cached_array(kind: str, key: str, shape: tuple, dtype, make: Callable[[], np
 
 
 def touch(path: Path) -> None:
-    """Mark an entry used now (its modification time): ``_trim`` removes the least recent."""
+    """Mark an entry used now (its modification time): ``trim`` removes the least recent."""
     try:
         os.utime(path)
     except OSError:

@@ -72,8 +72,8 @@ def _limits(sim_cfg: SimConfig) -> tuple[float, float, float]:
 
 def _pass(v_max: np.ndarray, kappa: np.ndarray, ds: np.ndarray, accel, v0: float) -> np.ndarray:
     """Forward: v[i+1] = min(v_max[i+1], sqrt(v[i]^2 + 2 a(v[i], kappa[i]) ds[i])), v[0] = v0."""
-    # Python floats, not numpy's scalars: the same doubles, a tenth of the time (this loop was
-    # a tenth of a Q-learning train's CPU: a drive reports two limits, each two passes)
+    # Python floats, not numpy's scalars: the same doubles in about a quarter of the time (a
+    # drive reports two limits, each two passes: 170 -> 47 ms on race_city with the circle)
     v_max, kappa, ds = v_max.tolist(), kappa.tolist(), ds.tolist()
     v = [float(v0)] * len(v_max)
     for i in range(len(v) - 1):

@@ -9,7 +9,7 @@ numba's bound entry point (``_kernels.bind``). The module is named by everything
 it: the kernel, its family (renderer and sines), the types of its arguments (worked out here
 without numba: the module does not check them), the kernels' source, numba's version, Python's
 and the CPU's. pycc compiles the same Python with the same LLVM for the host CPU and numba's
-default flags, so the numbers are the JIT's, bit for bit (tests/test_aot.py).
+default flags, so the numbers are the JIT's, bit for bit (tests/test_startup.py).
 
 pycc needs a C compiler, Python's headers and setuptools. Where one is missing, where a build
 fails (kept as ``NAME.failed`` with the reason, so it is not tried at every command), or with
@@ -141,13 +141,15 @@ def build(kernel: str, family: str, args: tuple, py_func, before=None):
     """Build ``py_func()`` (the kernel's Python source, as ``_kernels`` jits it) for the types
     of ``args`` into a module in the cache and return it loaded; None when it cannot be built
     (or failed to before). ``before()`` is called just before a build begins."""
+    if buildable() is not None:   # first: with LINEFOLLOW_AOT=0 (the tests) nothing is hashed
+        return None
     try:
         module = _module_name(kernel, family, args)
     except TypeError:
         return None
     path = _path(module)
     failed = path.with_name(module + ".failed")
-    if buildable() is not None or failed.exists():
+    if failed.exists():
         return None
     if before is not None:
         before()

@@ -112,6 +112,33 @@ def test_a_q_table_policy_drives_each_state_at_its_greedy_actions_wheels():
     assert len({tuple(w) for w in want}) > 2          # the table tells the states apart
 
 
+@pytest.mark.parametrize("which", ["learned", "loses the line"])
+def test_a_q_table_drive_in_one_call_a_frame_reports_what_the_frame_loop_does(
+        race_city, trained_q, which):
+    """``drive`` steps a state-driven policy with the compiled one-robot step (no trajectory
+    asked for); the frame loop (a trajectory asked for) gives the same report, line losses,
+    restarts and lap times included, with and without the circle."""
+    from linefollow.config import PhysicsConfig
+    from linefollow.driving.drive import drive
+    from linefollow.engines.core import _kernels
+    from linefollow.policies import QTablePolicy
+
+    if not _kernels.AVAILABLE:
+        pytest.skip("numba is not installed")
+    q = trained_q.table.q.copy()
+    if which == "loses the line":
+        q[:, 0] += 1e3                       # always the sharpest turn of one side
+    for cfg in (SimConfig(), SimConfig(physics=PhysicsConfig(friction_circle=True))):
+        policy = QTablePolicy(QTable(q), cfg)
+        fast = drive(race_city, policy, laps=2, sim_cfg=cfg, max_time_s=190.0).to_dict()
+        rows: list = []
+        slow = drive(race_city, policy, laps=2, sim_cfg=cfg, max_time_s=190.0,
+                     trajectory=rows).to_dict()
+        assert fast == slow and len(rows) == fast["steps"] + 1
+        assert (fast["line_lost"] > 3) == (which == "loses the line")
+        assert (fast["laps_completed"] == 2) == (which == "learned")
+
+
 def test_laps_of_one_robot_is_its_entry_of_laps(race_city):
     from linefollow.engines.core.simulator import Simulator
 

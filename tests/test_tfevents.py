@@ -28,6 +28,30 @@ def test_the_masked_crc32c_is_tensorboards():
     assert tfevents.masked_crc32c(records).tolist() == [masked_crc32c(r) for r in records]
 
 
+def test_events_written_by_hand_are_the_bytes_of_tensorboards_protobufs():
+    from tensorboard.compat.proto.event_pb2 import Event, SourceMetadata
+    from tensorboard.compat.proto.summary_pb2 import Summary
+
+    wall = time.time()
+    values = [0.0, -0.0, 1.5, -2.25e-3, 1e40, -1e40, float("inf"), float("nan"), 3.4e38, 1e-46]
+    tags = ["a", "charts/episodic_return", "é/ünï", "x" * 200]
+    scalars = [(tags[i % 4], v, step, t) for i, v in enumerate(values)
+               for step, t in ((0, wall), (7, 0.0), (-3, -1.5), (2 ** 40, wall + i))]
+    ours = tfevents.scalar_events(scalars)
+    theirs = []
+    for tag, value, step, t in scalars:   # each step and time once: one event a scalar
+        summary = Summary(value=[Summary.Value(tag=tag, simple_value=value)])
+        theirs.append(Event(wall_time=t, step=step, summary=summary).SerializeToString())
+    assert ours == theirs
+    two = [("a", 1.0, 5, wall), ("b", 2.0, 5, wall)]
+    both = Summary(value=[Summary.Value(tag=t, simple_value=v) for t, v, _, _ in two])
+    assert tfevents.scalar_events(two) == [Event(wall_time=wall, step=5,
+                                                 summary=both).SerializeToString()]
+    first = Event(wall_time=wall, file_version=tfevents.FILE_VERSION,
+                  source_metadata=SourceMetadata(writer=tfevents.WRITER_NAME))
+    assert tfevents.first_event(wall) == first.SerializeToString()
+
+
 def test_scalars_read_back_as_from_tensorboards_writer(tmp_path):
     from tensorboard.compat.proto.event_pb2 import Event
     from tensorboard.compat.proto.summary_pb2 import Summary

@@ -5,6 +5,7 @@ from linefollow.config import QLearningConfig
 from linefollow.driving.drive import HandPolicy, drive
 from linefollow.driving.hand import RECORDED, HandController
 from linefollow.engines.core import _kernels
+from linefollow.learners import qlearning
 from linefollow.learners.qlearning import train_qlearning
 from linefollow.policies import QTablePolicy
 from linefollow.world.track import race_city_inner
@@ -46,6 +47,46 @@ def test_compiled_training_is_identical_to_the_reference_loop(race_city):
     assert a.table.q.tobytes() == b.table.q.tobytes()
     assert [e.steps for e in a.episodes] == [e.steps for e in b.episodes]
     assert {e.end for e in a.episodes} == {"lost", "truncated"}
+
+
+def _same_as_the_reference(race_city, cfg, seed=4):
+    a = train_qlearning(race_city, cfg, seed=seed, backend="numpy")
+    b = train_qlearning(race_city, cfg, seed=seed, backend="numba")
+    assert a.table.q.tobytes() == b.table.q.tobytes()
+    assert qlearning.csv_text(a.episodes) == qlearning.csv_text(b.episodes)
+    return b
+
+
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
+@pytest.mark.parametrize("max_steps, chunk", [(60, 4096), (61, 4096), (64, 16), (61, 16)])
+def test_the_kernels_own_restarts_and_raw_draws_are_the_reference_loops(race_city, max_steps,
+                                                                        chunk, monkeypatch):
+    """From the default start the kernel restarts the robot and makes the exploration draws
+    from raw words: every chunk at 60 steps; none at 61 (an odd count: numpy's draws); with
+    chunks of 16, several an episode, and at 61 an odd last chunk, after which the generator
+    holds a half and numpy draws until an odd count again."""
+    monkeypatch.setattr(qlearning, "DRAW_CHUNK", chunk)
+    res = _same_as_the_reference(race_city, QLearningConfig(episodes=50, max_steps=max_steps))
+    assert {e.end for e in res.episodes} == {"lost", "truncated"}
+
+
+@pytest.mark.skipif(not _kernels.AVAILABLE, reason="numba is not installed")
+def test_a_chunk_the_kernel_gives_back_is_drawn_by_numpy_from_the_same_place(race_city,
+                                                                               monkeypatch):
+    """numpy redraws an action half in about 4 of 2**32; the kernel then hands the chunk back.
+    Here every chunk is handed back: the generator is wound back and numpy draws it."""
+    given_back = []
+    init, give_back = qlearning.RawDraws.__init__, qlearning.RawDraws.give_back
+
+    def rejecting(self, *args):
+        init(self, *args)
+        self.reject_below = np.uint64(2 ** 32)
+
+    monkeypatch.setattr(qlearning.RawDraws, "__init__", rejecting)
+    monkeypatch.setattr(qlearning.RawDraws, "give_back",
+                        lambda self, raw: (given_back.append(len(raw)), give_back(self, raw)))
+    _same_as_the_reference(race_city, QLearningConfig(episodes=40, max_steps=60))
+    assert given_back == [90] * 40
 
 
 def test_step_limit_truncates_episodes(race_city):

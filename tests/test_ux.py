@@ -49,6 +49,24 @@ def test_time_left_counts_down_between_updates_and_cpu_clock_says_so():
     assert "of CPU left, ~" in first and first.endswith("at this load") and last.endswith("done")
 
 
+def test_due_says_when_an_update_would_write_a_line():
+    """A fast learner builds its progress text only when ``due``: then every line it would
+    have written is written (a log's line at each tenth), and nothing else."""
+    out = io.StringIO()
+    bar = Progress(1000, "train", stream=out, heartbeat=False)
+    due = []
+    for done in range(1, 1001):
+        if bar.due(done):
+            due.append(done)
+            before = out.getvalue().count("\n")
+            bar.update(done, f"at {done}")
+            due[-1] = (done, out.getvalue().count("\n") > before)
+    written = [d for d, wrote in due if wrote]
+    assert written == [1, *range(100, 1001, 100)]      # the first, then each tenth
+    assert len(due) < 30                                # not every episode's text was built
+    bar.close()
+
+
 def test_work_of_unknown_size_says_what_it_does():
     out = io.StringIO()
     bar = Progress(0, "bench", stream=out, log_every_s=0.2)

@@ -28,7 +28,10 @@ class QTablePolicy:
         self.table = table
         self.table_wheels = wheel_table((sim_cfg or SimConfig()).actions)
         # each line state's wheel speeds, looked up once: a drive's step then costs one index
-        self._state_wheels = self.table_wheels[table.greedy(np.arange(table.shape[0]))]
+        greedy = table.greedy(np.arange(table.shape[0]))
+        self._state_wheels = self.table_wheels[greedy]
+        # what ``drive`` steps a state-driven policy by: each state's action, their wheel speeds
+        self.by_state = ([int(a) for a in greedy], self.table_wheels)
 
     def actions(self, states: np.ndarray) -> np.ndarray:
         return self.table.greedy(states)

@@ -17,6 +17,7 @@ NOT_A_TTY_EVERY_S = 30.0   # longest gap between two lines in a log (output not 
 TTY_TICK_S = 1.0           # a terminal's line is redrawn at least this often
 BAR_WIDTH = 24
 LINE_WIDTH = 160           # a terminal line is cut here (a redraw in place must fit one row)
+STATE_FRESH_S = 1.0        # ``due`` keeps the heartbeat's state at most this old
 
 
 class Progress:
@@ -62,6 +63,17 @@ class Progress:
             self._thread = threading.Thread(target=self._beat, daemon=True,
                                             name=f"progress {self.label}")
             self._thread.start()
+
+    def due(self, done: int) -> bool:
+        """Whether ``update(done)`` now would write a line, or the heartbeat's state is older
+        than ``STATE_FRESH_S``: a caller that updates thousands of times a second (Q-learning's
+        episodes) builds its text only then."""
+        now = time.perf_counter()
+        if self.unknown or done >= self.total or now - self._state_t >= STATE_FRESH_S:
+            return True
+        if self.tty:
+            return now - self._last >= self.min_interval
+        return 10 * done // self.total != self._last_decile or now - self._last >= self.log_every_s
 
     def update(self, done: int, text: str = "", force: bool = False,
                elapsed: float | None = None, mean_return: float | None = None) -> None:

@@ -197,35 +197,92 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task) ->
             state[idx] = task.reset(idx, frame)[idx]
 
 
+class RawDraws:
+    """The exploration draws of the compiled loop as the generator's raw words, which the
+    kernel turns into the numbers ``draw`` gives (``_kernels._qlearning_run``): one
+    ``random_raw`` call instead of ``random`` and ``integers``, 9 us an episode against 35.
+
+    numpy's ``integers`` takes 32-bit halves, and a generator keeps an odd half for its next
+    call: the raw words serve an even count from a generator holding no half (its state after
+    ``default_rng`` and after every even count), else ``draw`` is used. So is a chunk the kernel
+    hands back (a half numpy would have rejected), after the generator is wound back over it.
+    """
+
+    WRAP = 2 ** 128   # PCG64 advances modulo its period: advance(WRAP - n) goes back n words
+
+    def __init__(self, rng: np.random.Generator, num_actions: int = NUM_ACTIONS):
+        self.rng, self.num_actions = rng, num_actions
+        bits = rng.bit_generator
+        self._raw = getattr(bits, "random_raw", None) if type(bits).__name__ == "PCG64" else None
+        self._whole = self._raw is not None and not bits.state["has_uint32"]
+        # Lemire's method redraws x when x * A mod 2**32 < (2**32 - A) % A
+        self.reject_below = np.uint64((2 ** 32 - num_actions) % num_actions)
+
+    def raw(self, count: int) -> np.ndarray | None:
+        """The raw words of ``count`` draws, or None where they must come from ``draw``."""
+        if not self._whole or count % 2:
+            return None
+        return self._raw(count + count // 2)
+
+    def give_back(self, raw: np.ndarray) -> None:
+        """Wind the generator back over ``raw`` (the kernel found a rejected half in it)."""
+        self.rng.bit_generator.advance(self.WRAP - len(raw))
+
+    def drawn(self, count: int) -> tuple[np.ndarray, np.ndarray]:
+        """``draw``'s numbers, noting whether the generator now holds an odd half."""
+        out = draw(self.rng, count, self.num_actions)
+        self._whole = self._raw is not None and not self.rng.bit_generator.state["has_uint32"]
+        return out
+
+
+_NONE = np.zeros(0)
+_NO_ACTIONS = np.zeros(0, dtype=np.int64)
+_NO_RAW = np.zeros(0, dtype=np.uint64)
+
+
 def _compile_kernels(sim, table) -> None:
     """Compile (or load from numba's cache) the kernels of the fused path: reset and episode."""
     sim.reset()
     sim.reset()   # a later reset renders only the reset robots: another kernel
 
-    nothing = np.zeros(0)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
     # bound as ``_run_compiled`` calls it (loaded without numba's compiler set-up: _kernels.bind)
-    sim._call("qlearning_run", (table.q, table.alpha, table.gamma, 1.0, nothing,
-                                np.zeros(0, dtype=np.int64), sim.wheels, sim.rewards, 1, 3,
-                                *sim._kargs, image, sim._scratch[0]))
+    sim._call("qlearning_run", (table.q, table.alpha, table.gamma, 1.0, _NONE, _NO_ACTIONS,
+                                _NO_RAW, np.uint64(0), False, sim.default_start(), sim.wheels,
+                                sim.rewards, 1, 3, *sim._kargs, image, sim._scratch[0]))
 
 
 def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
-    """One robot, each episode run inside the compiled kernel: same draws, same numbers."""
-    robots, drive, eye, floor, line = sim._kargs
+    """One robot, each episode run inside the compiled kernel: same draws, same numbers. From
+    the default start the kernel restarts the robot itself (a Python reset took 40 us)."""
+    draws = RawDraws(rng)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
+    fixed = (table.q, table.alpha, table.gamma)
+    start = sim.default_start()
+    tail = (sim.wheels, sim.rewards, int(cfg.max_steps))
+    scene = (*sim._kargs, image, sim._scratch[0])
     for episode in range(cfg.episodes):
-        epsilon = cfg.epsilon(episode)
-        frame = sim.reset(poses=_start_poses(sim, cfg, start_rng, 1))
-        state = int(frame.state[0])
+        epsilon = float(cfg.epsilon(episode))
+        restart = not cfg.random_start
+        state = 0 if restart else int(sim.reset(poses=_start_poses(sim, cfg, start_rng, 1)).state[0])
         ret = 0.0
         end = 0
         while end == 0:
-            count = min(cfg.max_steps - int(sim.steps[0]), DRAW_CHUNK)
-            u, k = draw(rng, count)
-            args = (table.q, table.alpha, table.gamma, float(epsilon), u, k, sim.wheels, sim.rewards,
-                    int(cfg.max_steps), state, robots, drive, eye, floor, line, image,
-                    sim._scratch[0])
-            _, end, r, state = sim._call("qlearning_run", args)   # bound once per simulator
+            count = min(cfg.max_steps - (0 if restart else int(sim.steps[0])), DRAW_CHUNK)
+            head = (*fixed, epsilon)
+            raw = draws.raw(count)
+            if raw is not None:
+                _, end, r, state = sim._call("qlearning_run", (
+                    *head, _NONE, _NO_ACTIONS, raw, draws.reject_below, restart, start, *tail,
+                    state, *scene))
+                if end == 3:       # a half numpy would have redrawn: numpy draws this chunk
+                    draws.give_back(raw)
+                    raw = None
+            if raw is None:
+                u, k = draws.drawn(count)
+                _, end, r, state = sim._call("qlearning_run", (
+                    *head, u, k, _NO_RAW, draws.reject_below, restart, start, *tail, state,
+                    *scene))
+            restart = False
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

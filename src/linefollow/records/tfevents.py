@@ -3,8 +3,9 @@
 tensorboard's own ``EventFileWriter`` hands every event to a thread through a queue and frames
 it with a pure-Python CRC32C: 2000 Q-learning episodes (14,000 scalars) took 1.6-3.4 s of a 3 s
 ``train``. Here the scalars of one step share one ``Event`` (one ``Summary`` with a value per
-tag, which TensorBoard reads as the same scalars) and a batch of records is framed at once, the
-CRC32C computed over all records together with numpy.
+tag, which TensorBoard reads as the same scalars), encoded here in protobuf's wire format (the
+bytes of its ``SerializeToString``, without building its objects), and a batch of records is
+framed at once, the CRC32C computed over all records together with numpy.
 
 A TFRecord is: uint64 length, uint32 masked CRC32C of the length's 8 bytes, the data, uint32
 masked CRC32C of the data (all little-endian). The hyperparameters are the two summaries
@@ -19,6 +20,7 @@ import itertools
 import json
 import os
 import socket
+import struct
 import time
 from pathlib import Path
 
@@ -73,17 +75,67 @@ def frame(records: list[bytes]) -> bytes:
                     for h, hc, r, dc in zip(heads, head_crc, records, data_crc))
 
 
+# Protobuf's wire format of the messages written by hand (tensorboard's event.proto and
+# summary.proto): a field's key is (number << 3) | wire type (0 varint, 1 fixed 64-bit,
+# 2 length-delimited, 5 fixed 32-bit).
+_WALL_TIME = b"\x09"        # Event.wall_time, double
+_STEP = b"\x10"             # Event.step, int64
+_FILE_VERSION = b"\x1a"     # Event.file_version, string
+_SUMMARY = b"\x2a"          # Event.summary, Summary
+_SOURCE = b"\x52"           # Event.source_metadata, SourceMetadata (its writer: field 1)
+_VALUE = b"\x0a"            # Summary.value, repeated Value
+_TAG = b"\x0a"              # Value.tag, string
+_SIMPLE_VALUE = b"\x15"     # Value.simple_value, float
+_DOUBLE = struct.Struct("<d")
+
+
+def _varint(n: int) -> bytes:
+    """A base-128 varint; a negative int64 as its 64-bit two's complement (10 bytes)."""
+    n &= (1 << 64) - 1
+    out = bytearray()
+    while n >= 0x80:
+        out.append((n & 0x7F) | 0x80)
+        n >>= 7
+    out.append(n)
+    return bytes(out)
+
+
+def _field(key: bytes, data: bytes) -> bytes:
+    """A length-delimited field."""
+    return key + _varint(len(data)) + data
+
+
+def _event_head(wall: float, step: int) -> bytes:
+    """An Event's wall_time and step, each left out at its default (zero), as proto3 does."""
+    w = _DOUBLE.pack(wall)
+    return (b"" if w == bytes(8) else _WALL_TIME + w) + (_STEP + _varint(step) if step else b"")
+
+
+def first_event(wall: float) -> bytes:
+    """The event every file starts with: the file version and who wrote it."""
+    return (_event_head(wall, 0) + _field(_FILE_VERSION, FILE_VERSION.encode())
+            + _field(_SOURCE, _field(b"\x0a", WRITER_NAME.encode())))
+
+
 def scalar_events(scalars: list[tuple[str, float, int, float]]) -> list[bytes]:
     """Serialised ``Event``s of ``(tag, value, step, wall_time)``: consecutive scalars of the
-    same step and wall time share one event."""
-    from tensorboard.compat.proto.event_pb2 import Event
-    from tensorboard.compat.proto.summary_pb2 import Summary
-
+    same step and wall time share one event. The bytes protobuf's ``SerializeToString`` gives
+    (``tests/test_tfevents.py``), made without its objects: 14,000 scalars in 8 ms, not 30."""
+    with np.errstate(over="ignore"):    # beyond float32: inf, as protobuf's float field
+        values = np.array([s[1] for s in scalars], dtype=np.float64).astype("<f4").tobytes()
+    heads: dict[str, bytes] = {}        # a tag's Value up to its float
     out = []
+    i = 0
     for (step, wall), group in itertools.groupby(scalars, key=lambda s: (s[2], s[3])):
-        values = [Summary.Value(tag=tag, simple_value=float(v)) for tag, v, _, _ in group]
-        out.append(Event(wall_time=wall, step=int(step),
-                         summary=Summary(value=values)).SerializeToString())
+        parts = []
+        for tag, _, _, _ in group:
+            head = heads.get(tag)
+            if head is None:
+                inner = _field(_TAG, tag.encode()) + _SIMPLE_VALUE
+                head = heads[tag] = _VALUE + _varint(len(inner) + 4) + inner
+            parts.append(head + values[4 * i:4 * i + 4])
+            i += 1
+        out.append(_event_head(float(wall), int(step)) + _field(_SUMMARY, b"".join(parts)))
     return out
 
 
@@ -126,16 +178,12 @@ class EventFile:
     """One event file in ``folder``, named as tensorboard names its own."""
 
     def __init__(self, folder: Path):
-        from tensorboard.compat.proto import event_pb2
-
         folder.mkdir(parents=True, exist_ok=True)
         name = "events.out.tfevents.%010d.%s.%s.%s" % (time.time(), socket.gethostname(),
                                                        os.getpid(), next(_uid))
         self.path = folder / name
         self._file = open(self.path, "wb")   # noqa: SIM115 (closed in close())
-        first = event_pb2.Event(wall_time=time.time(), file_version=FILE_VERSION,
-                                source_metadata=event_pb2.SourceMetadata(writer=WRITER_NAME))
-        self.write([first.SerializeToString()])
+        self.write([first_event(time.time())])
 
     def write(self, events: list[bytes]) -> None:
         """Append serialised ``Event``s and flush them to the file."""

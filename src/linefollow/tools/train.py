@@ -181,7 +181,7 @@ def _tabular_progress(bar):
         recent.append(ep.steps)
         laps.append(ep.laps)
         total[0] += ep.steps
-        if bar is not None:
+        if bar is not None and bar.due(len(res.episodes)):
             steps = total[0] / len(recent)
             bar.update(len(res.episodes),
                        f"eps {ep.epsilon:.3f} | last 100: steps/ep {steps:.0f}, most laps "

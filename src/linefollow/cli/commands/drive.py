@@ -87,7 +87,9 @@ def run(args) -> int:
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
     track = load_track_from(args)
     policy = _policy(args, trained, sim_cfg)
-    traj: list = []
+    # the frames are kept only for a file or a video (without them a Q-table's drive is one
+    # compiled call a frame: drive._drive_by_state)
+    traj: list | None = [] if args.out is not None or args.video is not None else None
     # --out is opened (checked, locked) before the drive: a file or a foreign folder costs nothing
     with rundir.optional(args.out) as out:
         view = _live_view(args, track, sim_cfg)

@@ -873,45 +873,85 @@ def _look_some(idx, robots, eye, floor, image, state, scratch):
         state[i] = _look(i, robots, eye, floor, image, scratch)
 
 
-def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, action_wheels, rewards,
-                   max_steps, state0, robots, drive, eye, floor, line, image, scratch):
+def _rejects(raw, count, actions, reject_below):
+    """Whether a 32-bit half of ``raw[count:]`` is one numpy's Lemire method would redraw."""
+    low = np.uint64(0xFFFFFFFF)
+    for w in range(count, raw.shape[0]):
+        for half in (raw[w] & low, raw[w] >> np.uint64(32)):
+            if (half * actions) & low < reject_below:
+                return True
+    return False
+
+
+def _greedy(q, s):
+    """The first action of the largest Q[s] (``QTable.greedy``'s choice)."""
+    a = 0
+    for j in range(1, q.shape[1]):
+        if q[s, j] > q[s, a]:
+            a = j
+    return a
+
+
+def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_below, restart,
+                   start, action_wheels, rewards, max_steps, state0, robots, drive, eye, floor,
+                   line, image, scratch):
     """Robot 0 learns until its line is lost, the step limit, or the random draws run out.
 
     The same algorithm as ``training.train_qlearning`` (its reference): with the draws u, k of
     step t, act k if u < epsilon else argmax Q[s]; drive; update Q[s, a] with the new state's
     reward, bootstrapping unless the line was lost. Returns (steps taken, end, summed reward,
-    last state); end is 0 when the draws ran out, 1 when lost, 2 when truncated.
+    last state); end is 0 when the draws ran out, 1 when lost, 2 when truncated, 3 when ``raw``
+    holds a rejected draw (nothing changed: the caller draws with numpy instead).
+
+    The draws are ``explore_u`` and ``random_a``, or, where ``raw`` is not empty, made here from
+    the generator's raw 64-bit words as numpy's ``random(c)`` and ``integers(0, A, c)`` make them
+    (``qlearning.RawDraws``): c words for the uniforms (the top 53 bits), then c // 2 words
+    whose 32-bit halves, low first, give the actions by Lemire's method (x * A >> 32). A half
+    whose x * A mod 2**32 lies below ``reject_below`` would have been redrawn by numpy, so a
+    chunk with one is handed back (about once in a million episodes). ``restart`` first puts the
+    robot at ``start`` (``Simulator.reset``'s numbers) and renders it; else it is at ``state0``.
     """
     steps = robots.steps
-    s = state0
+    fast = raw.shape[0] > 0
+    count = raw.shape[0] // 3 * 2 if fast else explore_u.shape[0]
+    actions = np.uint64(q.shape[1])
+    low = np.uint64(0xFFFFFFFF)
+    if fast and _rejects(raw, count, actions, reject_below):
+        return 0, 3, 0.0, state0
+    if restart:
+        _restart(0, start, robots)
+        s = _look(0, robots, eye, floor, image, scratch)
+    else:
+        s = state0
     ret = 0.0
     lost = eye.lost
-    for t in range(explore_u.shape[0]):
-        if explore_u[t] < epsilon:
-            a = random_a[t]
+    for t in range(count):
+        if fast:
+            u = (raw[t] >> np.uint64(11)) * (1.0 / 9007199254740992.0)
         else:
-            a = 0
-            for j in range(1, q.shape[1]):
-                if q[s, j] > q[s, a]:
-                    a = j
+            u = explore_u[t]
+        if u < epsilon:
+            if fast:
+                x = (raw[count + t // 2] >> np.uint64(32 * (t & 1))) & low
+                a = np.int64((x * actions) >> np.uint64(32))
+            else:
+                a = random_a[t]
+        else:
+            a = _greedy(q, s)
         _robot_step(0, action_wheels[a, 0], action_wheels[a, 1], robots, drive, line, True)
         s2 = _look(0, robots, eye, floor, image, scratch)
         r = rewards[s2]
         ret += r
         target = r
         if s2 != lost:
-            best = q[s2, 0]
-            for j in range(1, q.shape[1]):
-                if q[s2, j] > best:
-                    best = q[s2, j]
-            target += gamma * best
+            target += gamma * q[s2, _greedy(q, s2)]
         q[s, a] = (1.0 - alpha) * q[s, a] + alpha * target
         s = s2
         if s2 == lost:
             return t + 1, 1, ret, s
         if steps[0] >= max_steps:
             return t + 1, 2, ret, s
-    return explore_u.shape[0], 0, ret, s
+    return count, 0, ret, s
 
 
 # The inlined helpers (every function a kernel calls for a robot but the portable sine, which
@@ -921,7 +961,7 @@ _HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading", "_kn
             "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
             "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
             "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
-            "_where")
+            "_where", "_rejects", "_greedy")
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
 _THREADED = ("step_threads", "step_auto_threads")
 

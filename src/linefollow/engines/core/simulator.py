@@ -196,6 +196,15 @@ class Simulator(Engine):
         st.x[idx], st.y[idx], st.yaw[idx] = xs, ys, yaws
         st.s_near[idx], st.cross[idx], st.seg[idx] = self._locate(xs, ys, len(idx))
 
+    def default_start(self) -> _kernels.Start:
+        """Robot 0's default start and its projection onto the line, as ``reset`` puts it there
+        (a ``_kernels.Start`` of one entry, for kernels that restart the robot themselves)."""
+        x, y, yaw = self._start_arrays(None, 1)
+        s, cross, seg = self._locate(x, y, 1)
+        one = lambda v, dtype=np.float64: np.array([v], dtype=dtype)  # noqa: E731
+        return _kernels.Start(x=one(x), y=one(y), yaw=one(yaw), s_near=one(s), cross=one(cross),
+                              seg=one(seg, np.int64))
+
     def _start_arrays(self, poses: list[Pose] | None, count: int):
         """(x, y, yaw) of ``poses`` as arrays (as ``reset`` builds them), or of the default start."""
         if poses is None:

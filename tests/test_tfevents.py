@@ -86,7 +86,10 @@ def test_hparams_are_the_summaries_of_tensorboards_hparams_plugin(tmp_path):
                                    [hp.Metric("rollout/ep_rew_mean"), hp.Metric("charts/SPS")],
                                    time_created_secs=start),
               hp.hparams_pb(values, start_time_secs=start)]
-    assert [s.SerializeToString() for s in ours] == [s.SerializeToString() for s in theirs]
+    from tensorboard.compat.proto.summary_pb2 import Summary
+
+    assert [Summary.FromString(s) for s in ours] == theirs    # map entries in any order
+    assert all(len(s) == len(t.SerializeToString()) for s, t in zip(ours, theirs))
     f = tfevents.EventFile(tmp_path)
     f.summaries(ours)
     f.close()

@@ -108,14 +108,6 @@ def flat_hparams(config: dict, prefix: str = "") -> dict:
     return out
 
 
-def preload() -> None:
-    """Import tensorboard's writer now (it takes a second): for a learner that must not pause
-    when it writes its run folder (``ros learn``: the simulator waits for every answer)."""
-    if tensorboard_available():
-        import tensorboard.compat.proto.event_pb2  # noqa: F401
-        import tensorboard.plugins.hparams.plugin_data_pb2  # noqa: F401
-
-
 def tensorboard_available() -> bool:
     import importlib.util
 

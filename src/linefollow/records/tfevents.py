@@ -9,8 +9,8 @@ framed at once, the CRC32C computed over all records together with numpy.
 
 A TFRecord is: uint64 length, uint32 masked CRC32C of the length's 8 bytes, the data, uint32
 masked CRC32C of the data (all little-endian). The hyperparameters are the two summaries
-tensorboard's ``hparams.summary_v2`` builds, made here from the same protobufs (that module
-imports tensorboard's TensorFlow stub: half a second).
+tensorboard's ``hparams.summary_v2`` builds, encoded here too (that module imports tensorboard's
+TensorFlow stub, half a second; protobuf itself 20-30 ms).
 """
 
 from __future__ import annotations
@@ -139,39 +139,67 @@ def scalar_events(scalars: list[tuple[str, float, int, float]]) -> list[bytes]:
     return out
 
 
-def _plugin_summary(tag: str, data) -> bytes:
+# The hparams plugin's messages (tensorboard's summary.proto, tensor.proto, the plugin's
+# api.proto and plugin_data.proto, google.protobuf.Value): their field keys
+_SUMMARY_VALUE_METADATA = b"\x4a"     # Summary.Value.metadata (9)
+_SUMMARY_VALUE_TENSOR = b"\x42"       # Summary.Value.tensor (8)
+_METADATA_PLUGIN_DATA = b"\x0a"       # SummaryMetadata.plugin_data (1)
+_PLUGIN_NAME, _PLUGIN_CONTENT = b"\x0a", b"\x12"  # PluginData.plugin_name (1), content (2)
+_DT_FLOAT_TENSOR = b"\x08\x01" + _field(b"\x12", _field(b"\x12", b""))
+# TensorProto{dtype DT_FLOAT, tensor_shape {dim [{}]}}: summary_v2's empty tensor
+_EXPERIMENT, _SESSION_START = b"\x12", b"\x1a"    # HParamsPluginData (2, 3)
+_TIME_CREATED, _HPARAM_INFO, _METRIC_INFO = b"\x19", b"\x22", b"\x2a"   # Experiment (3, 4, 5)
+_NAME = b"\x0a"                      # HParamInfo.name, MetricInfo.name (1)
+_METRIC_TAG = b"\x12"                # MetricName.tag (2)
+_HPARAMS, _GROUP, _START_TIME = b"\x0a", b"\x22", b"\x29"  # SessionStartInfo (1, 4, 5)
+_NUMBER, _STRING, _BOOL = b"\x11", b"\x1a", b"\x20"      # google.protobuf.Value (2, 3, 4)
+
+
+def _text(key: bytes, text: str) -> bytes:
+    return _field(key, text.encode("utf-8"))
+
+
+def _double(key: bytes, x: float) -> bytes:
+    """A double field, left out at 0 as proto3 does."""
+    w = _DOUBLE.pack(x)
+    return b"" if w == bytes(8) else key + w
+
+
+def _plugin_summary(tag: str, content: bytes) -> bytes:
     """A ``Summary`` holding the hparams plugin's data, as ``summary_v2._summary_pb`` makes it."""
-    from tensorboard.compat.proto import summary_pb2, tensor_pb2, tensor_shape_pb2, types_pb2
-
-    meta = summary_pb2.SummaryMetadata(plugin_data=summary_pb2.SummaryMetadata.PluginData(
-        plugin_name=HPARAMS_PLUGIN, content=data.SerializeToString()))
-    null = tensor_pb2.TensorProto(dtype=types_pb2.DT_FLOAT, tensor_shape=tensor_shape_pb2.
-                                  TensorShapeProto(dim=[tensor_shape_pb2.TensorShapeProto.Dim()]))
-    return summary_pb2.Summary(value=[summary_pb2.Summary.Value(tag=tag, metadata=meta,
-                                                                tensor=null)])
+    meta = _field(_METADATA_PLUGIN_DATA, _text(_PLUGIN_NAME, HPARAMS_PLUGIN)
+                  + _field(_PLUGIN_CONTENT, content))
+    value = (_text(_TAG, tag) + _field(_SUMMARY_VALUE_TENSOR, _DT_FLOAT_TENSOR)
+             + _field(_SUMMARY_VALUE_METADATA, meta))
+    return _field(_VALUE, value)
 
 
-def hparams_summaries(hparams: dict, metrics: list[str], start: float) -> list:
+def _hparam_value(value) -> bytes:
+    """A ``google.protobuf.Value``: bool, str, else a number."""
+    if isinstance(value, bool):
+        return _BOOL + _varint(int(value))
+    if isinstance(value, str):
+        return _text(_STRING, value)
+    return _NUMBER + _DOUBLE.pack(float(value))
+
+
+def hparams_summaries(hparams: dict, metrics: list[str], start: float) -> list[bytes]:
     """The experiment (names of the hyperparameters and metrics) and the session start (their
-    values) summaries, as ``hparams_config_pb`` and ``hparams_pb`` of ``summary_v2`` make them.
+    values) summaries, serialised: the messages ``hparams_config_pb`` and ``hparams_pb`` of
+    ``summary_v2`` make (``tests/test_tfevents.py``), without importing protobuf.
     ``hparams`` values are bool, int, float or str."""
-    from tensorboard.plugins.hparams import api_pb2, plugin_data_pb2
-
-    experiment = api_pb2.Experiment(
-        hparam_infos=[api_pb2.HParamInfo(name=k) for k in hparams],
-        metric_infos=[api_pb2.MetricInfo(name=api_pb2.MetricName(tag=m)) for m in metrics],
-        time_created_secs=start)
+    experiment = (_double(_TIME_CREATED, start)
+                  + b"".join(_field(_HPARAM_INFO, _text(_NAME, k)) for k in hparams)
+                  + b"".join(_field(_METRIC_INFO, _field(_NAME, _text(_METRIC_TAG, m)))
+                             for m in metrics))
     group = hashlib.sha256(json.dumps(hparams, sort_keys=True, separators=(",", ":"))
                            .encode("utf-8")).hexdigest()
-    session = plugin_data_pb2.SessionStartInfo(group_name=group, start_time_secs=start)
-    for name in sorted(hparams):
-        value = hparams[name]
-        field = ("bool_value" if isinstance(value, bool) else
-                 "string_value" if isinstance(value, str) else "number_value")
-        setattr(session.hparams[name], field, value)
-    return [_plugin_summary(EXPERIMENT_TAG, plugin_data_pb2.HParamsPluginData(experiment=experiment)),
-            _plugin_summary(SESSION_START_TAG,
-                            plugin_data_pb2.HParamsPluginData(session_start_info=session))]
+    entries = b"".join(_field(_HPARAMS, _text(b"\x0a", name)
+                              + _field(b"\x12", _hparam_value(hparams[name])))
+                       for name in sorted(hparams))      # map entries {key 1, value 2}
+    session = entries + _text(_GROUP, group) + _double(_START_TIME, start)
+    return [_plugin_summary(EXPERIMENT_TAG, _field(_EXPERIMENT, experiment)),
+            _plugin_summary(SESSION_START_TAG, _field(_SESSION_START, session))]
 
 
 class EventFile:
@@ -190,12 +218,9 @@ class EventFile:
         self._file.write(frame(events))
         self._file.flush()
 
-    def summaries(self, summaries: list, step: int = 0) -> None:
-        """Append one event per ``Summary`` at ``step``."""
-        from tensorboard.compat.proto.event_pb2 import Event
-
-        self.write([Event(wall_time=time.time(), step=step, summary=s).SerializeToString()
-                    for s in summaries])
+    def summaries(self, summaries: list[bytes], step: int = 0) -> None:
+        """Append one event per serialised ``Summary`` at ``step``."""
+        self.write([_event_head(time.time(), step) + _field(_SUMMARY, s) for s in summaries])
 
     def close(self) -> None:
         self._file.close()

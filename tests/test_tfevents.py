@@ -75,20 +75,31 @@ def test_scalars_read_back_as_from_tensorboards_writer(tmp_path):
     assert len(new.path.read_bytes()) < len(next((tmp_path / "old").iterdir()).read_bytes())
 
 
+def _hparams_parts(summary) -> tuple:
+    """A hparams summary's fields, its plugin content parsed (a map's entries in any order)."""
+    from tensorboard.compat.proto.summary_pb2 import Summary
+    from tensorboard.plugins.hparams import plugin_data_pb2
+
+    (value,) = Summary.FromString(summary.SerializeToString()).value    # a copy, changed here
+    data = plugin_data_pb2.HParamsPluginData.FromString(value.metadata.plugin_data.content)
+    value.metadata.plugin_data.ClearField("content")
+    return value, data
+
+
 def test_hparams_are_the_summaries_of_tensorboards_hparams_plugin(tmp_path):
+    from tensorboard.compat.proto.summary_pb2 import Summary
     from tensorboard.plugins.hparams import summary_v2 as hp
 
     values = {"qlearning.alpha": 0.5, "qlearning.episodes": 2000, "random_start": True,
-              "track": "race_city"}
+              "track": "race_city", "off": False, "zero": 0, "empty": "", "ünï": -1e300}
     start = time.time()
     ours = tfevents.hparams_summaries(values, ["rollout/ep_rew_mean", "charts/SPS"], start)
     theirs = [hp.hparams_config_pb([hp.HParam(k) for k in values],
                                    [hp.Metric("rollout/ep_rew_mean"), hp.Metric("charts/SPS")],
                                    time_created_secs=start),
               hp.hparams_pb(values, start_time_secs=start)]
-    from tensorboard.compat.proto.summary_pb2 import Summary
-
-    assert [Summary.FromString(s) for s in ours] == theirs    # map entries in any order
+    assert ([_hparams_parts(Summary.FromString(s)) for s in ours]
+            == [_hparams_parts(t) for t in theirs])
     assert all(len(s) == len(t.SerializeToString()) for s, t in zip(ours, theirs))
     f = tfevents.EventFile(tmp_path)
     f.summaries(ours)

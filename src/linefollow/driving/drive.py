@@ -228,7 +228,8 @@ def _drive_by_state(sim, step, by_state, tally: _Tally, frames: int, state: int,
     """``drive``'s loop for a policy whose command is its line state's (``QTablePolicy``:
     ``by_state`` = (each state's action, the actions' wheel speeds)), one compiled call a
     frame returning Python numbers (``Simulator.single_stepper``): the same numbers as the
-    loop in ``drive``, without a frame's arrays (a 3-lap drive 3.7 times faster). The time
+    loop in ``drive``, without a frame's arrays (3 laps of race_city: 27 ms against 83 ms with
+    the frames kept, 17 ms of both the lap limits). The time
     at the end."""
     actions, table = by_state
     rows = np.asarray(table, dtype=np.float64).tolist()

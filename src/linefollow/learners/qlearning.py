@@ -200,7 +200,8 @@ def _run_reference(sim, table, cfg, rng, start_rng, result, on_episode, task) ->
 class RawDraws:
     """The exploration draws of the compiled loop as the generator's raw words, which the
     kernel turns into the numbers ``draw`` gives (``_kernels._qlearning_run``): one
-    ``random_raw`` call instead of ``random`` and ``integers``, 9 us an episode against 35.
+    ``random_raw`` call instead of ``random`` and ``integers``: 24 us against 38 for the 3500
+    draws of an episode of ``train --seed 0``.
 
     numpy's ``integers`` takes 32-bit halves, and a generator keeps an odd half for its next
     call: the raw words serve an even count from a generator holding no half (its state after

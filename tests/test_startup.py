@@ -125,7 +125,7 @@ def _results(out) -> tuple:
 
 
 def test_kernels_built_ahead_of_time_run_without_numba_and_give_the_jits_bytes(tmp_path):
-    """The first train builds its four kernels into linefollow's cache (with the one note);
+    """The first train builds its three kernels into linefollow's cache (with the one note);
     the next runs them without importing numba, and the Q-table, the episodes and the greedy
     drive are byte for byte those of numba's JIT."""
     from linefollow.engines.core import _kernels, aot
@@ -142,7 +142,7 @@ def test_kernels_built_ahead_of_time_run_without_numba_and_give_the_jits_bytes(t
     imported, err = _train(tmp_path / "built", **own)
     assert "compiling the simulator once" in err
     built = sorted(p.name.split(".")[0].rsplit("_", 1)[0][3:] for p in (cache / aot.FOLDER).glob("lf_*"))
-    assert built == ["look_some", "qlearning_run", "step", "step_one"], built
+    assert built == ["look_some", "qlearning_run", "step"], built
     imported, err = _train(tmp_path / "loaded", **own)
     assert imported == "False" and "compiling" not in err
     assert _results(tmp_path / "loaded") == _results(tmp_path / "built") == _results(tmp_path / "jit")

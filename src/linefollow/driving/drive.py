@@ -201,7 +201,7 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
         return tally.finish(sim, t)
     frames = int(math.ceil(budget / sim.dt))
     by_state = getattr(policy, "by_state", None)      # a command that is the line state's
-    step = getattr(sim, "single_stepper", lambda _: None)(by_state[1]) if by_state else None
+    step = getattr(sim, "table_stepper", lambda _: None)(by_state[1]) if by_state else None
     if step is not None and trajectory is None and on_frame is None:
         t = _drive_by_state(sim, step, by_state, tally, frames, int(frame.state[0]), poses)
         return tally.finish(sim, t)
@@ -227,7 +227,7 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
 def _drive_by_state(sim, step, by_state, tally: _Tally, frames: int, state: int, poses) -> float:
     """``drive``'s loop for a policy whose command is its line state's (``QTablePolicy``:
     ``by_state`` = (each state's action, the actions' wheel speeds)), one compiled call a
-    frame returning Python numbers (``Simulator.single_stepper``): the same numbers as the
+    frame returning Python numbers (``Simulator.table_stepper``): the same numbers as the
     loop in ``drive``, without a frame's arrays (3 laps of race_city: 27 ms against 83 ms with
     the frames kept, 17 ms of both the lap limits). The time
     at the end."""
@@ -237,7 +237,7 @@ def _drive_by_state(sim, step, by_state, tally: _Tally, frames: int, state: int,
     for _ in range(frames):
         a = actions[state]
         tally.turn(*rows[a])
-        state, _, lost, _, progress, cross = step(a)
+        state, lost, progress, cross = step(a)
         t += dt
         if tally.at(t, cross, math.floor(progress / length)):
             break

@@ -241,6 +241,27 @@ class Simulator(Engine):
 
         return step_one
 
+    def table_stepper(self, table: np.ndarray):
+        """For one robot on the compiled path without sensor noise (else None): a function of an
+        action a that steps robot 0 at wheel speeds ``table[a]`` as ``step_wheels`` does and
+        returns (state, lost, progress, cross-track) as Python numbers (a drive of a Q-table:
+        ``drive._drive_by_state``). It calls the kernel ``step_wheels`` calls, so a drive loads
+        no other (``single_stepper``'s own kernel is built once more ahead of time: 20 s)."""
+        if self.n != 1 or self.backend != "numba" or self.physics.sensor_noise > 0:
+            return None
+        rows = [np.ascontiguousarray(row.reshape(1, 2), dtype=np.float64) for row in table]
+        out = self._out()
+        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        kargs, scratch, rewards = self._kargs, self._scratch[0], self.rewards
+        run = self._bound("step", (0, 1, rows[0], *kargs, True, out, scratch, rewards, limit))
+        state, lost, progress, cross = out.state, out.lost, out.progress, out.cross
+
+        def step(a: int):
+            run(0, 1, rows[a], *kargs, True, out, scratch, rewards, limit)
+            return int(state[0]), bool(lost[0]), float(progress[0]), float(cross[0])
+
+        return step
+
     def _drive(self, wheels: np.ndarray) -> None:
         if self.drivetrain.dynamic:
             self.drivetrain.step(self.x, self.y, self.yaw, self.odometer, self.steps, wheels)
@@ -385,11 +406,15 @@ class Simulator(Engine):
     def _call(self, name: str, args: tuple):
         """Kernel ``name`` on ``args``, bound to their types at the first call (``_kernels.bind``):
         the arrays are the simulator's own, of fixed dtypes, so the types never change."""
+        return self._bound(name, args)(*args)
+
+    def _bound(self, name: str, args: tuple):
+        """Kernel ``name`` bound to the types of ``args`` (once per simulator)."""
         fn = self._kernels.get(name)
         if fn is None:
             fn = self._kernels[name] = _kernels.bind_named(name, self.analytic, self.portable,
                                                              *args)
-        return fn(*args)
+        return fn
 
     def __getstate__(self):
         state = dict(self.__dict__)

@@ -114,17 +114,22 @@ def test_a_q_table_policy_drives_each_state_at_its_greedy_actions_wheels():
 
 @pytest.mark.parametrize("which", ["learned", "loses the line"])
 def test_a_q_table_drive_in_one_call_a_frame_reports_what_the_frame_loop_does(
-        race_city, trained_q, which):
+        race_city, trained_q, which, monkeypatch):
     """``drive`` steps a state-driven policy with the compiled one-robot step (no trajectory
     asked for); the frame loop (a trajectory asked for) gives the same report, line losses,
     restarts and lap times included, with and without the circle."""
     from linefollow.config import PhysicsConfig
+    from linefollow.driving import drive as driving
     from linefollow.driving.drive import drive
     from linefollow.engines.core import _kernels
     from linefollow.policies import QTablePolicy
 
     if not _kernels.AVAILABLE:
         pytest.skip("numba is not installed")
+    fast_drives = []
+    by_state = driving._drive_by_state
+    monkeypatch.setattr(driving, "_drive_by_state",
+                        lambda *a: fast_drives.append(1) or by_state(*a))
     q = trained_q.table.q.copy()
     if which == "loses the line":
         q[:, 0] += 1e3                       # always the sharpest turn of one side
@@ -134,7 +139,8 @@ def test_a_q_table_drive_in_one_call_a_frame_reports_what_the_frame_loop_does(
         rows: list = []
         slow = drive(race_city, policy, laps=2, sim_cfg=cfg, max_time_s=190.0,
                      trajectory=rows).to_dict()
-        assert fast == slow and len(rows) == fast["steps"] + 1
+        assert fast == slow and len(rows) == fast["steps"] + 1 and len(fast_drives) == 1
+        fast_drives.clear()
         assert (fast["line_lost"] > 3) == (which == "loses the line")
         assert (fast["laps_completed"] == 2) == (which == "learned")
 

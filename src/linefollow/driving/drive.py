@@ -202,7 +202,8 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     frames = int(math.ceil(budget / sim.dt))
     by_state = getattr(policy, "by_state", None)      # a command that is the line state's
     step = getattr(sim, "table_stepper", lambda _: None)(by_state[1]) if by_state else None
-    if step is not None and trajectory is None and on_frame is None:
+    if step is not None and trajectory is None and on_frame is None \
+            and not hasattr(policy, "reset"):           # a policy with a memory takes the loop
         t = _drive_by_state(sim, step, by_state, tally, frames, int(frame.state[0]), poses)
         return tally.finish(sim, t)
     for _ in range(frames):
@@ -229,8 +230,7 @@ def _drive_by_state(sim, step, by_state, tally: _Tally, frames: int, state: int,
     ``by_state`` = (each state's action, the actions' wheel speeds)), one compiled call a
     frame returning Python numbers (``Simulator.table_stepper``): the same numbers as the
     loop in ``drive``, without a frame's arrays (3 laps of race_city: 27 ms against 83 ms with
-    the frames kept, 17 ms of both the lap limits). The time
-    at the end."""
+    the frames kept, 17 ms of both the lap limits). Returns the time at the end."""
     actions, table = by_state
     rows = np.asarray(table, dtype=np.float64).tolist()
     length, dt, t = sim.track.length, sim.dt, 0.0

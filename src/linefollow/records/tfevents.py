@@ -105,22 +105,32 @@ def _field(key: bytes, data: bytes) -> bytes:
     return key + _varint(len(data)) + data
 
 
+def _text(key: bytes, text: str) -> bytes:
+    """A string field."""
+    return _field(key, text.encode("utf-8"))
+
+
+def _double(key: bytes, x: float) -> bytes:
+    """A double field, left out at 0 as proto3 does."""
+    w = _DOUBLE.pack(x)
+    return b"" if w == bytes(8) else key + w
+
+
 def _event_head(wall: float, step: int) -> bytes:
     """An Event's wall_time and step, each left out at its default (zero), as proto3 does."""
-    w = _DOUBLE.pack(wall)
-    return (b"" if w == bytes(8) else _WALL_TIME + w) + (_STEP + _varint(step) if step else b"")
+    return _double(_WALL_TIME, wall) + (_STEP + _varint(step) if step else b"")
 
 
 def first_event(wall: float) -> bytes:
     """The event every file starts with: the file version and who wrote it."""
-    return (_event_head(wall, 0) + _field(_FILE_VERSION, FILE_VERSION.encode())
-            + _field(_SOURCE, _field(b"\x0a", WRITER_NAME.encode())))
+    return (_event_head(wall, 0) + _text(_FILE_VERSION, FILE_VERSION)
+            + _field(_SOURCE, _text(b"\x0a", WRITER_NAME)))
 
 
 def scalar_events(scalars: list[tuple[str, float, int, float]]) -> list[bytes]:
     """Serialised ``Event``s of ``(tag, value, step, wall_time)``: consecutive scalars of the
     same step and wall time share one event. The bytes protobuf's ``SerializeToString`` gives
-    (``tests/test_tfevents.py``), made without its objects: 14,000 scalars in 8 ms, not 30."""
+    (``tests/test_tfevents.py``), made without its objects: 14,000 scalars in 12 ms, not 30."""
     with np.errstate(over="ignore"):    # beyond float32: inf, as protobuf's float field
         values = np.array([s[1] for s in scalars], dtype=np.float64).astype("<f4").tobytes()
     heads: dict[str, bytes] = {}        # a tag's Value up to its float
@@ -131,7 +141,7 @@ def scalar_events(scalars: list[tuple[str, float, int, float]]) -> list[bytes]:
         for tag, _, _, _ in group:
             head = heads.get(tag)
             if head is None:
-                inner = _field(_TAG, tag.encode()) + _SIMPLE_VALUE
+                inner = _text(_TAG, tag) + _SIMPLE_VALUE
                 head = heads[tag] = _VALUE + _varint(len(inner) + 4) + inner
             parts.append(head + values[4 * i:4 * i + 4])
             i += 1
@@ -153,16 +163,6 @@ _NAME = b"\x0a"                      # HParamInfo.name, MetricInfo.name (1)
 _METRIC_TAG = b"\x12"                # MetricName.tag (2)
 _HPARAMS, _GROUP, _START_TIME = b"\x0a", b"\x22", b"\x29"  # SessionStartInfo (1, 4, 5)
 _NUMBER, _STRING, _BOOL = b"\x11", b"\x1a", b"\x20"      # google.protobuf.Value (2, 3, 4)
-
-
-def _text(key: bytes, text: str) -> bytes:
-    return _field(key, text.encode("utf-8"))
-
-
-def _double(key: bytes, x: float) -> bytes:
-    """A double field, left out at 0 as proto3 does."""
-    w = _DOUBLE.pack(x)
-    return b"" if w == bytes(8) else key + w
 
 
 def _plugin_summary(tag: str, content: bytes) -> bytes:

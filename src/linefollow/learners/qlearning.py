@@ -258,10 +258,14 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
     the default start the kernel restarts the robot itself (a Python reset took 40 us)."""
     draws = RawDraws(rng)
     image = np.empty((1, sim.camera.shape[0] * sim.camera.shape[1]), dtype=np.uint8)
-    fixed = (table.q, table.alpha, table.gamma)
     start = sim.default_start()
-    tail = (sim.wheels, sim.rewards, int(cfg.max_steps))
     scene = (*sim._kargs, image, sim._scratch[0])
+
+    def chunk(epsilon, u, k, raw, restart, state):
+        return sim._call("qlearning_run", (
+            table.q, table.alpha, table.gamma, epsilon, u, k, raw, draws.reject_below, restart,
+            start, sim.wheels, sim.rewards, int(cfg.max_steps), state, *scene))
+
     for episode in range(cfg.episodes):
         epsilon = float(cfg.epsilon(episode))
         restart = not cfg.random_start
@@ -270,20 +274,14 @@ def _run_compiled(sim, table, cfg, rng, start_rng, result, on_episode) -> None:
         end = 0
         while end == 0:
             count = min(cfg.max_steps - (0 if restart else int(sim.steps[0])), DRAW_CHUNK)
-            head = (*fixed, epsilon)
             raw = draws.raw(count)
             if raw is not None:
-                _, end, r, state = sim._call("qlearning_run", (
-                    *head, _NONE, _NO_ACTIONS, raw, draws.reject_below, restart, start, *tail,
-                    state, *scene))
+                _, end, r, state = chunk(epsilon, _NONE, _NO_ACTIONS, raw, restart, state)
                 if end == 3:       # a half numpy would have redrawn: numpy draws this chunk
                     draws.give_back(raw)
                     raw = None
             if raw is None:
-                u, k = draws.drawn(count)
-                _, end, r, state = sim._call("qlearning_run", (
-                    *head, u, k, _NO_RAW, draws.reject_below, restart, start, *tail, state,
-                    *scene))
+                _, end, r, state = chunk(epsilon, *draws.drawn(count), _NO_RAW, restart, state)
             restart = False
             ret += r
         _finish(sim, 0, episode, epsilon, ret, end == 1, result, on_episode)

@@ -200,12 +200,14 @@ def drive(track: Track, policy: Policy, laps: int = 3, sim_cfg: SimConfig | None
     if on_frame is not None and on_frame(t, sim, frame) is False:
         return tally.finish(sim, t)
     frames = int(math.ceil(budget / sim.dt))
-    by_state = getattr(policy, "by_state", None)      # a command that is the line state's
-    step = getattr(sim, "table_stepper", lambda _: None)(by_state[1]) if by_state else None
-    if step is not None and trajectory is None and on_frame is None \
-            and not hasattr(policy, "reset"):           # a policy with a memory takes the loop
-        t = _drive_by_state(sim, step, by_state, tally, frames, int(frame.state[0]), poses)
-        return tally.finish(sim, t)
+    # a command that is the line state's, from a policy with no memory (no reset), no frames
+    # asked for: one compiled call a frame where the engine has it
+    by_state = getattr(policy, "by_state", None)
+    if by_state and trajectory is None and on_frame is None and not hasattr(policy, "reset"):
+        step = getattr(sim, "table_stepper", lambda _: None)(by_state[1])
+        if step is not None:
+            t = _drive_by_state(sim, step, by_state, tally, frames, int(frame.state[0]), poses)
+            return tally.finish(sim, t)
     for _ in range(frames):
         cmd = np.asarray(policy.wheels(frame), dtype=np.float64).reshape(1, 2)
         tally.command(cmd)

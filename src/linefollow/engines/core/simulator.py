@@ -178,7 +178,7 @@ class Simulator(Engine):
             idx = np.flatnonzero(again)
             if len(idx):
                 self._set_starts(idx, poses)
-        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        limit = self._limit()
         out = self._out()
         table = np.ascontiguousarray(table, dtype=np.float64)
         if not self._dispatch("step_auto", (actions, again, table, self._starts, *self._kargs,
@@ -216,6 +216,10 @@ class Simulator(Engine):
                 np.array([p.y for p in poses], dtype=np.float64),
                 np.array([p.yaw for p in poses], dtype=np.float64))
 
+    def _limit(self) -> int:
+        """The kernels' step limit (``_NO_LIMIT`` for none)."""
+        return _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+
     def single_stepper(self, table: np.ndarray):
         """For one robot on the compiled path without sensor noise (else None): a function of an
         action a that steps robot 0 at wheel speeds ``table[a]`` (clamped as the caller needs) and
@@ -226,10 +230,10 @@ class Simulator(Engine):
         view ``reset`` copies (with one robot a reset renders it anew). ``LineFollowEnv``'s fast
         path.
         """
-        if self.n != 1 or self.backend != "numba" or self.physics.sensor_noise > 0:
+        if not self.fused_ok:
             return None
         table = np.ascontiguousarray(table, dtype=np.float64)
-        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        limit = self._limit()
         self.single_image = np.empty((1, self._pixels), np.uint8)
         robots, drive, eye, floor, line = self._kargs
         rest = (robots, drive, eye, floor, line, self.single_image, self._scratch[0], self.rewards,
@@ -247,11 +251,11 @@ class Simulator(Engine):
         returns (state, lost, progress, cross-track) as Python numbers (a drive of a Q-table:
         ``drive._drive_by_state``). It calls the kernel ``step_wheels`` calls, so a drive loads
         no other (``single_stepper``'s own kernel is built once more ahead of time: 20 s)."""
-        if self.n != 1 or self.backend != "numba" or self.physics.sensor_noise > 0:
+        if not self.fused_ok:
             return None
         rows = [np.ascontiguousarray(row.reshape(1, 2), dtype=np.float64) for row in table]
         out = self._out()
-        limit = _NO_LIMIT if self.max_steps is None else int(self.max_steps)
+        limit = self._limit()
         kargs, scratch, rewards = self._kargs, self._scratch[0], self.rewards
         run = self._bound("step", (0, 1, rows[0], *kargs, True, out, scratch, rewards, limit))
         state, lost, progress, cross = out.state, out.lost, out.progress, out.cross
@@ -345,7 +349,8 @@ class Simulator(Engine):
 
     @property
     def fused_ok(self) -> bool:
-        """Whether the fused compiled trainer reproduces this simulator (no numpy-side noise)."""
+        """Whether the fused compiled trainer, and one robot's steppers (``single_stepper``,
+        ``table_stepper``), reproduce this simulator: one robot, numba, no numpy-side noise."""
         return self.backend == "numba" and self.n == 1 and self.physics.sensor_noise == 0
 
     def _kernel_args(self):

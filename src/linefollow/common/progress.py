@@ -69,11 +69,17 @@ class Progress:
         than ``STATE_FRESH_S``: a caller that updates thousands of times a second (Q-learning's
         episodes) builds its text only then."""
         now = time.perf_counter()
-        if self.unknown or done >= self.total or now - self._state_t >= STATE_FRESH_S:
-            return True
+        return now - self._state_t >= STATE_FRESH_S or not self._quiet(done, now)
+
+    def _quiet(self, done: int, now: float) -> bool:
+        """Whether an update at ``done`` now, unforced, writes nothing: a terminal is redrawn at
+        most every ``min_interval`` (and at the end), a log gets a line at each tenth and at
+        least every ``log_every_s``, work of unknown size in a log only the heartbeat's line."""
         if self.tty:
-            return now - self._last >= self.min_interval
-        return 10 * done // self.total != self._last_decile or now - self._last >= self.log_every_s
+            return now - self._last < self.min_interval and done < self.total
+        if self.unknown:
+            return now - self._last < self.log_every_s
+        return 10 * done // self.total == self._last_decile and now - self._last < self.log_every_s
 
     def update(self, done: int, text: str = "", force: bool = False,
                elapsed: float | None = None, mean_return: float | None = None) -> None:
@@ -84,17 +90,9 @@ class Progress:
         with self._lock:
             self._state, self._state_t = (done, text, elapsed, mean_return), now
             self._cpu_at_update = time.process_time() - self.c0
-            decile = 10 * done // self.total
-            if self.unknown and not self.tty and not force \
-                    and now - self._last < self.log_every_s:
-                return          # a log gets the heartbeat's line; ``say`` wrote the news
-            if self.tty:
-                if not force and now - self._last < self.min_interval and done < self.total:
-                    return
-            elif not force and decile == self._last_decile \
-                    and now - self._last < self.log_every_s:
-                return
-            self._last_decile = decile
+            if not force and self._quiet(done, now):
+                return          # (a log of unknown work: ``say`` wrote the news)
+            self._last_decile = 10 * done // self.total
             self._write(done, self._line(done, text, elapsed, mean_return, now), now)
 
     def _line(self, done: int, text: str, elapsed, mean_return, now: float) -> str:

@@ -188,6 +188,20 @@ def test_anneal_lr_decays_the_learning_rate_to_zero_over_the_budget(tmp_path):
     assert model.policy.optimizer.param_groups[0]["lr"] < 0.001 / 2   # at the last rollout
 
 
+def test_anneal_from_keeps_the_full_rate_until_its_fraction_of_the_budget(tmp_path):
+    """--ppo-anneal-from 0.5: the full rate over the first half of the budget, then linear to 0."""
+    import io
+
+    from stable_baselines3 import PPO
+
+    out = tmp_path / "late"
+    assert main(["train", *TINY, "--ppo-anneal-lr", "--ppo-anneal-from", "0.5",
+                 "--ppo-learning-rate", "0.001", "--seed", "3", "--out", str(out)]) == 0
+    model = PPO.load(io.BytesIO((out / "model.zip").read_bytes()), device="cpu")  # our own file
+    rates = [model.lr_schedule(left) for left in (1.0, 0.6, 0.5, 0.25, 0.0)]
+    assert rates == pytest.approx([0.001, 0.001, 0.001, 0.0005, 0.0])
+
+
 def test_a_gsde_driver_is_read_back_with_its_exploration_weights(tmp_path):
     """--ppo-sde: the safe loader builds the policy with gSDE's weights and drives as SB3 does."""
     import io

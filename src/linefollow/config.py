@@ -560,6 +560,10 @@ class PPOConfig(_Checked):
     learning_rate: float = _f(3e-4, "Adam learning rate", 0.0, 1.0)
     anneal_lr: bool = _f(False, "decay the learning rate linearly to 0 over the budget (as "
                          "CleanRL's PPO does)")
+    # the last policies of a constant rate differ from update to update (some lose the line,
+    # docs/racing.md); decaying only late keeps most of the budget at the full rate
+    anneal_from: float = _f(0.0, "with --ppo-anneal-lr, the fraction of the budget spent at the "
+                            "full rate before the linear decay to 0 begins", 0.0, 0.99)
     gamma: float = _f(0.99, "discount factor per frame (0.99: about 7 s at 14 frames/s)", 0.0, 1.0)
     gae_lambda: float = _f(0.95, "GAE lambda", 0.0, 1.0)
     clip_range: float = _f(0.2, "PPO's clip range of the probability ratio", 1e-6, 10.0)

@@ -291,12 +291,27 @@ def use_parameters(policy: PPORacePolicy, params: dict[str, np.ndarray]) -> None
     policy.reset()
 
 
+@dataclass(frozen=True)
+class LateDecay:
+    """A learning-rate schedule for SB3 (called with the fraction of the budget left): ``rate``
+    until ``start`` of the budget is spent, then linearly down to 0 at its end."""
+
+    rate: float
+    start: float
+
+    def __call__(self, remaining: float) -> float:
+        return self.rate * min(1.0, remaining / (1.0 - self.start))
+
+
 def ppo_kwargs(cfg: PPOConfig) -> dict:
     """SB3 PPO's arguments of the config."""
     import torch
     from stable_baselines3.common.utils import LinearSchedule
 
-    rate = LinearSchedule(cfg.learning_rate, 0.0, 1.0) if cfg.anneal_lr else cfg.learning_rate
+    rate = cfg.learning_rate
+    if cfg.anneal_lr:
+        rate = (LateDecay(rate, cfg.anneal_from) if cfg.anneal_from
+                else LinearSchedule(rate, 0.0, 1.0))
     return {"n_steps": cfg.n_steps, "batch_size": min(cfg.batch_size, cfg.n_steps * cfg.num_envs),
             "n_epochs": cfg.epochs, "learning_rate": rate, "gamma": cfg.gamma,
             "gae_lambda": cfg.gae_lambda, "clip_range": cfg.clip_range, "ent_coef": cfg.ent_coef,

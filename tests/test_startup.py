@@ -175,6 +175,29 @@ def test_a_module_that_does_not_load_or_cannot_be_built_leaves_the_kernel_to_num
     assert aot.buildable() == "LINEFOLLOW_AOT=0"
 
 
+def _plus_one(n):
+    return n + 1
+
+
+def test_a_build_leaves_the_build_folders_of_other_commands_alone(tmp_path, monkeypatch):
+    """Two commands building one module at once: neither removes the other's pycc folder, and
+    a build leaves nothing in the temporary folder."""
+    import tempfile
+
+    from linefollow.engines.core import aot
+
+    monkeypatch.setenv("LINEFOLLOW_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("LINEFOLLOW_AOT", "1")
+    if aot.buildable() is not None:
+        pytest.skip(f"no module can be built here: {aot.buildable()}")
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    other = tmp_path / "tmp" / f"pycc-build-{aot._module_name('plus_one', '', (2,))}-other"
+    other.mkdir(parents=True)
+    plus_one = aot.build("plus_one", "", (2,), lambda: _plus_one)
+    assert plus_one is not None and plus_one(2) == 3
+    assert [p.name for p in (tmp_path / "tmp").iterdir()] == [other.name]
+
+
 def test_the_types_that_name_a_built_module_are_those_numba_tells_apart():
     import numpy as np
 

@@ -170,16 +170,20 @@ def _compile(module: str, kernel: str, args: tuple, py_func, path: Path) -> None
         warnings.simplefilter("ignore")   # pycc's pending deprecation, said in the docstring
         from numba.pycc import CC
     with tempfile.TemporaryDirectory(dir=path.parent, prefix=".build-") as tmp:
-        cc = CC(module, source_module=sys.modules[py_func.__module__])
-        cc.output_dir = tmp
-        cc.target_cpu = "host"    # the JIT's target too: the same code
-        cc.use_nrt = False        # as the JIT's kernels (_nrt=False): they allocate nothing
-        # the signature's argument types only: numba infers the return type, as the JIT does
-        cc.export(kernel, tuple(numba.typeof(a) for a in args))(py_func)
+        # pycc and its compiler checks make folders with tempfile.mkdtemp() and leave some
+        # behind (all, when a build fails); made inside tmp, they go with it. (Removing
+        # pycc-build-MODULE-* from /tmp afterwards removed the folder of another command
+        # building the same module at once, and that build failed.)
+        saved, tempfile.tempdir = tempfile.tempdir, tmp
         try:
+            cc = CC(module, source_module=sys.modules[py_func.__module__])
+            cc.output_dir = tmp
+            cc.target_cpu = "host"    # the JIT's target too: the same code
+            cc.use_nrt = False        # as the JIT's kernels (_nrt=False): they allocate nothing
+            # the signature's argument types only: numba infers the return type, as the JIT does
+            cc.export(kernel, tuple(numba.typeof(a) for a in args))(py_func)
             with contextlib.redirect_stdout(io.StringIO()):
                 cc.compile()
-        finally:   # pycc's own build folder is left behind when it fails
-            for left in Path(tempfile.gettempdir()).glob(f"pycc-build-{module}-*"):
-                shutil.rmtree(left, ignore_errors=True)
+        finally:
+            tempfile.tempdir = saved
         os.replace(Path(tmp) / cc.output_file, path)

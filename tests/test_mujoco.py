@@ -175,6 +175,25 @@ def test_a_q_table_learned_in_the_core_laps_in_mujoco(race_city):
     assert rep.laps_completed == 3 and rep.line_lost == 0, rep.summary()
 
 
+def test_the_memory_driver_calibrates_its_encoders_and_races_in_mujoco(race_city):
+    """MuJoCo's tyres roll on a smaller radius than the core's calibration says (the encoders
+    read 7.7 % short a lap): closing the loop corrects it, and the second lap races."""
+    import dataclasses
+
+    from linefollow.config import SimConfig
+    from linefollow.driving.drive import drive
+    from linefollow.driving.memory import MemoryPolicy
+
+    cfg = SimConfig()
+    cfg = dataclasses.replace(cfg, physics=dataclasses.replace(cfg.physics, friction_circle=True))
+    policy = MemoryPolicy(cfg)
+    rep = drive(race_city, policy, laps=2, sim_cfg=cfg, engine="mujoco")
+    assert rep.laps_completed == 2 and rep.line_lost == 0, rep.summary()
+    assert policy.lap_length == pytest.approx(race_city.length, rel=0.01)
+    assert policy.odometry_scale > 1.03
+    assert rep.lap_times_s[1] < 0.8 * rep.lap_times_s[0]
+
+
 def _fifth_set(mujoco):
     from linefollow.driving.drive import HandPolicy, drive
     from linefollow.driving.hand import RECORDED, HandController

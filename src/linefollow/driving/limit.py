@@ -97,9 +97,14 @@ class _Lap:
 def _lap(track, sim_cfg: SimConfig, window: int) -> _Lap:
     points = track.line.points   # its own vertices: an arc's are exact (resampling adds kinks)
     kappa, _ = curvature(points, window)
-    seg = np.hypot(*(np.roll(points, -1, axis=0) - points).T)
+    return _lap_of(kappa, np.hypot(*(np.roll(points, -1, axis=0) - points).T), sim_cfg)
+
+
+def _lap_of(kappa: np.ndarray, seg: np.ndarray, sim_cfg: SimConfig, grip: float = 1.0) -> _Lap:
+    """The lap of curvature ``kappa`` at points ``seg`` apart, with ``grip`` times mu g."""
     s = np.concatenate([[0.0], np.cumsum(seg)[:-1]])
     top, mu_g, torque = _limits(sim_cfg)
+    mu_g *= grip
     with np.errstate(divide="ignore"):
         v_max = np.minimum(np.sqrt(mu_g / np.abs(kappa)), top)
     circle = sim_cfg.physics.friction_circle and math.isfinite(mu_g)
@@ -190,6 +195,15 @@ def camera_profile(track, sim_cfg: SimConfig | None = None, ahead: float | None 
     seen = _seen_braking(lap, look_ahead(sim_cfg) if ahead is None else ahead)
     v, lap_s = _fastest(lap, np.minimum(lap.v_max, seen))
     return Profile(lap.s, lap.kappa, lap.v_max, v, lap_s, lap.top)
+
+
+def plan(kappa: np.ndarray, spacing: float, sim_cfg: SimConfig, grip: float = 1.0):
+    """(s, v): the fastest speed profile around a closed lap of curvature ``kappa`` at points
+    ``spacing`` apart, turning and braking with at most ``grip`` times mu g (a driver's plan
+    on a lap it has mapped: ``driving.memory``)."""
+    lap = _lap_of(np.asarray(kappa, dtype=float), np.full(len(kappa), float(spacing)), sim_cfg,
+                  grip)
+    return lap.s, _fastest(lap, lap.v_max)[0]
 
 
 def camera_lap_limit(track, sim_cfg: SimConfig | None = None) -> float:

@@ -29,9 +29,10 @@ def add_parser(sub, name: str, help_text: str) -> None:
     src.add_argument("--model", type=Path, metavar="FILE",
                      help="a model.pt from train --algo dqn, or a Stable-Baselines3 .zip (PPO, A2C, "
                           "DQN; SB3 zips hold pickles: load only your own)")
-    src.add_argument("--policy", choices=["hand", "pid"],
-                     help="a built-in controller: hand (the original's ladder on the camera row) "
-                          "or pid (a PID on the line's centre, the one compare shows)")
+    src.add_argument("--policy", choices=["hand", "pid", "memory"],
+                     help="a built-in controller: hand (the original's ladder on the camera row), "
+                          "pid (a PID on the line's centre, the one compare shows) or memory "
+                          "(maps the lap with its encoders on the first lap, then races it)")
     p.add_argument("--hand-speeds", default=DEFAULT_SPEEDS, metavar="B,b,m,s,S",
                    help="hand controller wheel speeds biggest..smallest in rad/s "
                         "(default: the fastest recorded set)")
@@ -57,7 +58,7 @@ def add_parser(sub, name: str, help_text: str) -> None:
 
 
 def _policy(args, trained: dict, sim_cfg):
-    """The policy the options name: a Q-table, a model or the hand controller."""
+    """The policy the options name: a Q-table, a model or a built-in controller."""
     from linefollow.driving.drive import HandPolicy
     from linefollow.driving.hand import HandController, HandSpeeds
     from linefollow.policies import model_policy, table_policy
@@ -70,6 +71,10 @@ def _policy(args, trained: dict, sim_cfg):
         from linefollow.driving.pid import PIDPolicy
 
         return PIDPolicy(sim_cfg=sim_cfg)
+    if args.policy == "memory":
+        from linefollow.driving.memory import MemoryPolicy
+
+        return MemoryPolicy(sim_cfg)
     return HandPolicy(HandController(HandSpeeds.parse(args.hand_speeds)))
 
 

@@ -197,7 +197,10 @@ def main() -> None:
     ap.add_argument("--trig", choices=TRIG, default=PhysicsConfig().trig)
     args = ap.parse_args()
     # The pieces below inline the module's helpers, which take ``_sincos`` from the module when
-    # they compile (without the cache): point it at the chosen sines first.
+    # they compile (without the cache): wrap them in numba's njit (the simulator's kernels may
+    # come from linefollow's own compiled modules, which never do), then point it at the chosen
+    # sines.
+    K._jit()
     K._sincos = K._sincos_portable if args.trig == "portable" else K._sincos_libm
     rng = np.random.default_rng(0)
     cfg = SimConfig(camera=CameraConfig(renderer=args.renderer),

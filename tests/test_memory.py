@@ -57,6 +57,16 @@ def test_closing_the_loop_calibrates_the_encoders(race_city):
     assert policy.lap_length == pytest.approx(race_city.length, rel=0.01)
 
 
+def test_speeding_up_out_of_a_bend_leaves_the_turn_its_grip():
+    """random:9007 with the circle: commanded at once, the plan's higher speed out of a bend
+    took the grip the turn needed, and the robot slid off in its second lap."""
+    from linefollow.world.track import load_track
+
+    cfg = _circle()
+    rep = drive(load_track("random:9007"), MemoryPolicy(cfg), laps=3, sim_cfg=cfg)
+    assert rep.laps_completed == 3 and rep.line_lost == 0, rep.summary()
+
+
 def test_a_lost_line_keeps_the_map(race_city):
     cfg = _circle()
     policy = MemoryPolicy(cfg)

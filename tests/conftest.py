@@ -51,6 +51,9 @@ def node_kernels(race_city):
 def _own_cache(tmp_path_factory):
     # linefollow's cache (common/cache.py: the floors) in the session's tmp folder, not ~/.cache
     os.environ["LINEFOLLOW_CACHE_DIR"] = str(tmp_path_factory.mktemp("linefollow-cache"))
+    # and torch's compile cache, which it makes as /tmp/torchinductor_USER when SB3 first
+    # builds an optimiser
+    os.environ["TORCHINDUCTOR_CACHE_DIR"] = str(tmp_path_factory.mktemp("torchinductor"))
     yield
 
 

@@ -32,6 +32,7 @@ knows it is at the start of its map again.
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -91,8 +92,9 @@ class MemoryPolicy:
         self._dt = 1.0 / sim_cfg.camera.rate
         self.lap_length: float | None = None
         self.odometry_scale = 1.0  # ground distance per encoder distance, from the closed lap
-        self._plan = None          # (s, v) of the map's speed plan, s from the map's start
+        self._plan = None          # the map's planned speed at each grid point
         self._theta_map = None     # the map's heading at each grid point
+        self._map_turn = 0.0       # the map's heading change over one lap (one grid step on)
         self.reset()
 
     # -- the drive's interface ---------------------------------------------------------------
@@ -124,8 +126,8 @@ class MemoryPolicy:
         mask = perception.segment(row)
         if not mask.any():
             return None
-        cols = np.flatnonzero(mask)
-        centre = 0.5 * (cols[0] + cols[-1])
+        left, right = perception.edges(mask)
+        centre = 0.5 * (left + (len(row) - 1 - right))
         x, y = self._ahead, self._y0 + centre * self._dy
         if y != 0:
             self._last_side = math.copysign(1.0, y)
@@ -163,6 +165,11 @@ class MemoryPolicy:
         self._phase += v * self._dt
         self._trace_s.append(self._s)
         self._trace_theta.append(self._theta)
+        if self._plan is not None and self._trace_s[0] < self._s - 3 * self.cfg.match:
+            # mapped: localising reads the last ``match`` metres only; a whole drive's trace
+            # made every frame's look-up longer (40 laps: 17.7 s, where 10 took 2.5 s)
+            cut = bisect.bisect_left(self._trace_s, self._s - 2 * self.cfg.match) - 1
+            del self._trace_s[:cut], self._trace_theta[:cut]
 
     def _heading_on_grid(self, start: float, stop: float) -> np.ndarray:
         grid = np.arange(start, stop, self.cfg.grid)
@@ -213,15 +220,15 @@ class MemoryPolicy:
 
         g = self.cfg.grid
         half = max(1, int(round(self.cfg.smooth / (2 * g))))
-        ext = np.concatenate([theta[-half:] - (theta[-1] - theta[0] + theta[1] - theta[0]),
-                              theta, theta[:half] + (theta[-1] - theta[0] + theta[1] - theta[0])])
+        turn = theta[-1] - theta[0] + (theta[1] - theta[0])
+        ext = np.concatenate([theta[-half:] - turn, theta, theta[:half] + turn])
         kappa = (ext[2 * half:] - ext[:-2 * half]) / (2 * half * g)
-        self._theta_map = theta
-        self._plan = plan(kappa, g, self.sim_cfg, self.cfg.grip)
+        self._theta_map, self._map_turn = theta, turn
+        self._plan = plan(kappa, g, self.sim_cfg, self.cfg.grip)[1]
 
     def _planned_speed(self) -> float:
         self._localise()
-        s, v = self._plan
+        v = self._plan
         n = len(v)
         ahead = max(self._current_speed(), 0.5) * self._dt * 1.5
         lo = int(math.floor((self._phase - 0.05) / self.cfg.grid))
@@ -240,15 +247,11 @@ class MemoryPolicy:
         recent = self._heading_on_grid(self._s - w, self._s)
         n = len(recent)
         shifts = np.arange(-self.cfg.search, self.cfg.search + g / 2, g)
-        m = len(self._theta_map)
-        turn = self._theta_map[-1] - self._theta_map[0] + (self._theta_map[1] - self._theta_map[0])
-        costs = []
-        for d in shifts:
-            start = self._phase + d - w
-            idx = np.floor(start / g).astype(int) + np.arange(n)
-            ref = self._theta_map[idx % m] + np.floor_divide(idx, m) * turn
-            costs.append(float(np.var(recent - ref)))     # any heading offset: its drift
-        costs = np.array(costs)
+        m, turn = len(self._theta_map), self._map_turn
+        # one row of map indices per shift
+        idx = np.floor((self._phase + shifts - w) / g).astype(int)[:, None] + np.arange(n)
+        ref = self._theta_map[idx % m] + np.floor_divide(idx, m) * turn
+        costs = np.var(recent - ref, axis=1)     # any heading offset: its drift
         # correct only where the heading says where it is: a corner in the window makes the
         # costs a valley; on a straight they are flat, and the speed's lag in the corner
         # behind (the heading turns later at speed) would pull the phase back frame by frame

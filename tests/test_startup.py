@@ -198,6 +198,44 @@ def test_a_build_leaves_the_build_folders_of_other_commands_alone(tmp_path, monk
     assert [p.name for p in (tmp_path / "tmp").iterdir()] == [other.name]
 
 
+def _plus_two(n):
+    return n + 2
+
+
+def test_two_threads_building_at_once_leave_the_temporary_folder_as_it_was(tmp_path,
+                                                                           monkeypatch):
+    """A build points ``tempfile.tempdir`` into its own folder for pycc and puts it back: two
+    threads of one process (a ROS launch's nodes) building at once must not leave it pointing
+    into a build folder that is gone."""
+    import tempfile
+    import threading
+
+    from linefollow.engines.core import aot
+
+    monkeypatch.setenv("LINEFOLLOW_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setenv("LINEFOLLOW_AOT", "1")
+    if aot.buildable() is not None:
+        pytest.skip(f"no module can be built here: {aot.buildable()}")
+    before = str(tmp_path / "tmp")
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr(tempfile, "tempdir", before)
+    start = threading.Barrier(2)
+    built = {}
+
+    def build(name, fn):
+        start.wait()
+        built[name] = aot.build(name, "", (2,), lambda: fn)
+
+    threads = [threading.Thread(target=build, args=a)
+               for a in (("plus_one", _plus_one), ("plus_two", _plus_two))]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert built["plus_one"](2) == 3 and built["plus_two"](2) == 4
+    assert tempfile.tempdir == before
+
+
 def test_the_types_that_name_a_built_module_are_those_numba_tells_apart():
     import numpy as np
 

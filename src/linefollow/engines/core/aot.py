@@ -30,6 +30,7 @@ import shutil
 import sys
 import sysconfig
 import tempfile
+import threading
 import warnings
 from functools import cache
 from pathlib import Path
@@ -44,6 +45,10 @@ KERNELS_SOURCE = Path(__file__).with_name("_kernels.py")   # the Python every mo
 # A module is about 0.6 MB; past this the least recently used go (each change of the kernels'
 # source, numba or Python names new ones)
 MAX_FOLDER_BYTES = 64 * 2**20
+# One build at a time in a process: a build points tempfile.tempdir, which is the process's, into
+# its own folder (_compile); two threads building at once (a ROS launch's nodes) left it
+# pointing into a folder that was gone.
+_BUILD_LOCK = threading.Lock()
 
 
 def enabled() -> bool:
@@ -174,16 +179,18 @@ def _compile(module: str, kernel: str, args: tuple, py_func, path: Path) -> None
         # behind (all, when a build fails); made inside tmp, they go with it. (Removing
         # pycc-build-MODULE-* from /tmp afterwards removed the folder of another command
         # building the same module at once, and that build failed.)
-        saved, tempfile.tempdir = tempfile.tempdir, tmp
-        try:
-            cc = CC(module, source_module=sys.modules[py_func.__module__])
-            cc.output_dir = tmp
-            cc.target_cpu = "host"    # the JIT's target too: the same code
-            cc.use_nrt = False        # as the JIT's kernels (_nrt=False): they allocate nothing
-            # the signature's argument types only: numba infers the return type, as the JIT does
-            cc.export(kernel, tuple(numba.typeof(a) for a in args))(py_func)
-            with contextlib.redirect_stdout(io.StringIO()):
-                cc.compile()
-        finally:
-            tempfile.tempdir = saved
+        with _BUILD_LOCK:
+            saved, tempfile.tempdir = tempfile.tempdir, tmp
+            try:
+                cc = CC(module, source_module=sys.modules[py_func.__module__])
+                cc.output_dir = tmp
+                cc.target_cpu = "host"  # the JIT's target too: the same code
+                cc.use_nrt = False      # as the JIT's kernels (_nrt=False): they allocate nothing
+                # the signature's argument types only: numba infers the return type, as the JIT
+                # does
+                cc.export(kernel, tuple(numba.typeof(a) for a in args))(py_func)
+                with contextlib.redirect_stdout(io.StringIO()):
+                    cc.compile()
+            finally:
+                tempfile.tempdir = saved
         os.replace(Path(tmp) / cc.output_file, path)

@@ -117,7 +117,7 @@ def test_presets_fill_in_only_what_was_not_given():
 
 def test_the_circles_ppo_preset_is_the_measured_runs_options():
     """``race-ppo-circle`` is what docs/racing.md measured as options: nothing else."""
-    given = ("train --preset race-ppo --friction-circle --steps 20000000 --ppo-gamma 0.995 "
+    given = ("train --preset race-ppo --friction-circle --steps 30000000 --ppo-gamma 0.995 "
              "--lost-penalty 10 --ppo-rolling 0.65 --ppo-k 8 --ppo-anneal-lr "
              "--ppo-anneal-from 0.85").split()
     a = build_parser().parse_args(["train", "--preset", "race-ppo-circle"])

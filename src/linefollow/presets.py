@@ -31,12 +31,12 @@ PRESETS: dict[str, tuple[str, dict]] = {
                  {"algo": "ppo", "actions": "wheels-normalised", "reward": "progress",
                   "lost_penalty": 20.0}),
     "race-ppo-circle": ("the gradient racing driver where braking and cornering share one grip: "
-                        "race-ppo with the friction circle, 20 M steps (14-17 CPU-minutes), "
+                        "race-ppo with the friction circle, 30 M steps (23-25 CPU-minutes), "
                         "a discount of 0.995 (about 14 s), a lost line costing 10 m, rolling "
                         "starts up to 0.65 of the cap, the last 8 camera rows and the learning "
-                        "rate decayed to 0 over the last 3 M steps",
+                        "rate decayed to 0 over the last 4.5 M steps",
                         {"algo": "ppo", "actions": "wheels-normalised", "reward": "progress",
-                         "lost_penalty": 10.0, "friction_circle": True, "steps": 20_000_000,
+                         "lost_penalty": 10.0, "friction_circle": True, "steps": 30_000_000,
                          "ppo_gamma": 0.995, "ppo_rolling": 0.65, "ppo_k": 8,
                          "ppo_anneal_lr": True, "ppo_anneal_from": 0.85}),
     "speed4": ("the original's speed learner Speed_4", {"algo": "q-speed"}),

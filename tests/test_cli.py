@@ -105,6 +105,22 @@ def test_bad_inputs_give_one_error_line(tmp_path):
         assert_one_line_error(run_cli(*args))
 
 
+@pytest.mark.parametrize("args, message", [
+    (["train", "--algo", "ppo", "--actions", "wheels-normalised", "--ppo-anneal-from", "1.5"],
+     "error: --ppo-anneal-from 1.5 is outside [0.0, 0.99]"),
+    (["train", "--alpha", "2"], "error: --alpha 2.0 is outside [0.0, 1.0]"),
+    (["drive", "--policy", "pid", "--camera-width", "0"], "error: --camera-width 0 is outside"),
+    (["drive", "--policy", "pid", "--camera-renderer", "foo"],
+     "error: --camera-renderer 'foo': choose texture, analytic"),
+])
+def test_a_value_out_of_range_is_named_as_the_option_typed(tmp_path, capsys, args, message):
+    """The config names its field (``gamma``); the error names the option (``--ppo-gamma``)."""
+    assert main([*args, "--out", str(tmp_path / "run")] if args[0] == "train" else args) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "run").exists()
+
+
 def test_a_failed_run_overwrites_nothing(tmp_path):
     out = tmp_path / "run"
     assert main(["train", "--episodes", "50", "--out", str(out), "--quiet"]) == 0

@@ -28,7 +28,7 @@ LONGER = ["--episodes", "2000", "--max-steps", "300"]
 
 @pytest.mark.parametrize("grid, message", [
     ("nope=1,2", "not a train option"),
-    ("alpha=0.5,2", "alpha = 2.0 is outside [0.0, 1.0]"),
+    ("alpha=0.5,2", "--alpha 2.0 is outside [0.0, 1.0]"),
     ("alpha=", "the list of values is empty"),
     ("alpha=x", "not a valid value"),
     ("alpha=0.5,0.5", "listed twice"),

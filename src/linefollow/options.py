@@ -71,7 +71,22 @@ def config_from_options(args: argparse.Namespace, cls, prefix: str = "", base=No
         v = getattr(args, prefix.replace("-", "_") + f.name, None)
         if v is not None:
             changes[f.name] = v
-    return dataclasses.replace(base, **changes)
+    try:
+        return dataclasses.replace(base, **changes)
+    except ConfigError as exc:
+        raise _as_option(exc, changes, prefix) from None
+
+
+def _as_option(exc: ConfigError, changes: dict, prefix: str) -> ConfigError:
+    """A config's error about a value the user gave, named as the option they typed: "--ppo-gamma
+    2.0 is outside [0.0, 1.0]" where the config says "gamma = 2.0 is outside ..." (a user of
+    ``train`` knows no field ``gamma``). Any other error as it is."""
+    msg = str(exc)
+    for name in changes:
+        field = name.replace("_", "-")
+        if msg.startswith(field + " = "):
+            return ConfigError(f"--{prefix}{field} {msg[len(field) + 3:]}")
+    return exc
 
 
 def sim_config_from_options(args, base: SimConfig | None = None) -> SimConfig:

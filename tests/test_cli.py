@@ -109,6 +109,8 @@ def test_bad_inputs_give_one_error_line(tmp_path):
     (["train", "--algo", "ppo", "--actions", "wheels-normalised", "--ppo-anneal-from", "1.5"],
      "error: --ppo-anneal-from 1.5 is outside [0.0, 0.99]"),
     (["train", "--alpha", "2"], "error: --alpha 2.0 is outside [0.0, 1.0]"),
+    (["train", "--preset", "race-ppo-circle", "--steps", "0"], "error: --steps 0 is outside"),
+    (["train", "--algo", "dqn", "--steps", "0"], "error: --steps 0 is outside"),
     (["drive", "--policy", "pid", "--camera-width", "0"], "error: --camera-width 0 is outside"),
     (["drive", "--policy", "pid", "--camera-renderer", "foo"],
      "error: --camera-renderer 'foo': choose texture, analytic"),

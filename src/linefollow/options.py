@@ -71,6 +71,12 @@ def config_from_options(args: argparse.Namespace, cls, prefix: str = "", base=No
         v = getattr(args, prefix.replace("-", "_") + f.name, None)
         if v is not None:
             changes[f.name] = v
+    return replace_options(base, changes, prefix)
+
+
+def replace_options(base, changes: dict, prefix: str = ""):
+    """``dataclasses.replace(base, **changes)`` for values the user gave as options
+    ``--PREFIX-FIELD``: a value the config rejects is named as that option."""
     try:
         return dataclasses.replace(base, **changes)
     except ConfigError as exc:

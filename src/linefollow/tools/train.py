@@ -27,6 +27,7 @@ from linefollow.options import (
     add_track_options,
     config_from_options,
     load_track_from,
+    replace_options,
     safe_name,
     sim_config_from_options,
 )
@@ -271,7 +272,7 @@ def dqn_config(args) -> DQNConfig:
         v = getattr(args, name, None)
         if v is not None:
             changes[name] = v
-    return dataclasses.replace(cfg, **changes)
+    return replace_options(cfg, changes)
 
 
 def _dqn_progress(bar, cfg, report, metrics):
@@ -415,7 +416,7 @@ def ppo_config(args) -> PPOConfig:
     cfg = config_from_options(args, PPOConfig, "ppo-")
     changes = {name: getattr(args, name) for name in ("steps", "num_envs")
                if getattr(args, name, None) is not None}
-    return dataclasses.replace(cfg, **changes)
+    return replace_options(cfg, changes)
 
 
 def _ppo_progress(bar, metrics):

@@ -18,9 +18,13 @@ $(BIN)/python:
 	$(BIN)/pip install -q --upgrade pip
 
 # Core: numpy, gymnasium, numba, matplotlib.
+# The package's bytecode is written here, as pip does for a wheel: an editable install leaves
+# it to Python, which never writes it where PYTHONDONTWRITEBYTECODE is set (many containers,
+# this machine), and every command then compiled the package's modules again (about 50 ms).
 $(VENV)/.core: pyproject.toml | $(BIN)/python
 	rm -f "$(ROS_PTH)"
 	$(BIN)/pip install -q -e '.[fast,plot]'
+	$(BIN)/python -m compileall -q src/linefollow
 	@$(ROS_LINK)
 	touch $@
 

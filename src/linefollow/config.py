@@ -37,7 +37,8 @@ def _f(default: Any, help: str, lo: float | None = None, hi: float | None = None
 
 
 class ConfigError(LinefollowError):
-    """An option value out of its valid range."""
+    """An option value out of its valid range. A message about one field starts "FIELD = VALUE"
+    (the field's name with dashes): ``options.replace_options`` names it as the option typed."""
 
 
 # The names of the observation, action and reward modes: what a config may choose. Each is one

@@ -186,8 +186,7 @@ def _compile(module: str, kernel: str, args: tuple, py_func, path: Path) -> None
                 cc.output_dir = tmp
                 cc.target_cpu = "host"  # the JIT's target too: the same code
                 cc.use_nrt = False      # as the JIT's kernels (_nrt=False): they allocate nothing
-                # the signature's argument types only: numba infers the return type, as the JIT
-                # does
+                # the argument types only: numba infers the return type, as the JIT does
                 cc.export(kernel, tuple(numba.typeof(a) for a in args))(py_func)
                 with contextlib.redirect_stdout(io.StringIO()):
                     cc.compile()

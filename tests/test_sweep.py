@@ -21,6 +21,9 @@ from linefollow.sweeps import sweep
 
 SMALL = ["--episodes", "30", "--max-steps", "300"]
 LONGER = ["--episodes", "2000", "--max-steps", "300"]
+# ~2 s a trial: a test that signals a sweep midway freezes it first (_signalled_midway), and the
+# trials left must not all finish between the first one's end and that freeze
+SLOW = ["--episodes", "30000", "--max-steps", "300"]
 
 
 # -- the plan (no Ray) ---------------------------------------------------------------------------
@@ -284,23 +287,34 @@ def _done_lines(out: Path) -> list[str]:
         if log.exists() else []
 
 
+def _signalled_midway(p: subprocess.Popen, out: Path, sig: int, trials: int) -> None:
+    """``sig`` to the sweep ``p`` once its first trial has finished. The sweep is frozen
+    (SIGSTOP) before it is signalled, so that it cannot end first however slowly this test
+    runs: while frozen it starts no trial, and its workers finish only those they have begun."""
+    _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
+    p.send_signal(signal.SIGSTOP)
+    assert p.poll() is None and len(_done_lines(out)) < trials, \
+        "the sweep ended before it was signalled: its trials need more episodes (SLOW)"
+    p.send_signal(sig)   # pending until the sweep runs on
+    p.send_signal(signal.SIGCONT)
+
+
 @pytest.mark.ray
 @pytest.mark.slow
 def test_an_interrupted_sweep_resumes_without_running_a_finished_trial_again(cluster, tmp_path):
     out = tmp_path / "sweep"
-    argv = ["--seeds", "0..11", "--episodes", "300", "--batch", "2", "--address",
-            cluster["address"], "--out", str(out)]
+    argv = ["--seeds", "0..7", *SLOW, "--batch", "2", "--address", cluster["address"],
+            "--out", str(out)]
     p = _sweep(argv, cluster["env"])
     try:
-        _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
-        p.send_signal(signal.SIGINT)   # Ctrl-C
+        _signalled_midway(p, out, signal.SIGINT, 8)   # Ctrl-C
         text, _ = p.communicate(timeout=120)
     finally:
         if p.poll() is None:
             p.kill()
     before = _done_lines(out)
     assert p.returncode == 130, text
-    assert "--resume" in text and 1 <= len(before) < 12
+    assert "--resume" in text and 1 <= len(before) < 8
     for name in before:   # every finished trial's folder is complete
         folder = out / "trials" / name
         assert {"q_table.npy", "records.json", "drive.json", "trial.json"} <= \
@@ -309,8 +323,8 @@ def test_an_interrupted_sweep_resumes_without_running_a_finished_trial_again(clu
     text, _ = q.communicate(timeout=600)
     assert q.returncode == 0, text
     after = _done_lines(out)
-    assert sorted(after) == sorted(set(after)) and len(after) == 12, "a trial ran twice"
-    assert json.loads((out / "summary.json").read_text())["finished"] == 12
+    assert sorted(after) == sorted(set(after)) and len(after) == 8, "a trial ran twice"
+    assert json.loads((out / "summary.json").read_text())["finished"] == 8
     assert not any(out.glob("trials/*/.partial-*"))
     first = np.load(out / "trials" / "c000-race_city-seed0" / "q_table.npy")
     assert first.shape[0] > 0
@@ -453,7 +467,7 @@ def test_a_sweep_killed_outright_leaves_no_ray_process_nor_temp_folder(tmp_path,
     from linefollow.sweeps import reaper
 
     out = tmp_path / "s"
-    p = _embedded_sweep_started(out, ["--seeds", "0..3", "--batch", "2", *SMALL])
+    p = _embedded_sweep_started(out, ["--seeds", "0..3", "--batch", "2", *SLOW])
     _wait_for(lambda: len(json.loads((out / reaper.STATE).read_text())["procs"]) >= 4, 60,
               "the watcher noting the cluster")
     state = json.loads((out / reaper.STATE).read_text())
@@ -490,19 +504,18 @@ def test_a_sweep_killed_outright_leaves_no_ray_process_nor_temp_folder(tmp_path,
 def test_a_sigterm_stops_the_sweep_like_ctrl_c_with_exit_143_and_one_line(tmp_path):
     pytest.importorskip("ray.tune")
     out = tmp_path / "s"
-    p = _embedded_sweep_started(out, ["--seeds", "0..5", "--batch", "2", *SMALL])
-    _wait_for(lambda: _done_lines(out) or p.poll() is not None, 300, "a first finished trial")
-    p.send_signal(signal.SIGTERM)
+    p = _embedded_sweep_started(out, ["--seeds", "0..7", "--batch", "2", *SLOW])
+    _signalled_midway(p, out, signal.SIGTERM, 8)
     text, _ = p.communicate(timeout=300)
     assert p.returncode == 143, text
     lines = [ln for ln in text.strip().splitlines() if "linefollow" in ln or "rror" in ln
              or "SIGTERM" in ln or "Traceback" in ln]
-    assert lines == [f"sweep stopped with {len(_done_lines(out))} of 6 trials finished: resume "
+    assert lines == [f"sweep stopped with {len(_done_lines(out))} of 8 trials finished: resume "
                      f"with linefollow sweep --resume {out}"], text
     q = _sweep(["--resume", str(out)], {**os.environ})
     text, _ = q.communicate(timeout=600)
     assert q.returncode == 0, text
-    assert json.loads((out / "summary.json").read_text())["finished"] == 6
+    assert json.loads((out / "summary.json").read_text())["finished"] == 8
 
 
 FULL_TRAIN = r"""

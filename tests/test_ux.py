@@ -25,11 +25,20 @@ SRC = Path(__file__).resolve().parents[1] / "src"
 # -- progress ---------------------------------------------------------------------------------
 
 
+def _lines_within(out: io.StringIO, n: int, timeout_s: float = 60.0) -> None:
+    """Wait until ``out`` has ``n`` lines (a heartbeat thread starved by a loaded machine only
+    comes later)."""
+    t0 = time.monotonic()
+    while len(out.getvalue().splitlines()) < n:
+        assert time.monotonic() - t0 < timeout_s, out.getvalue()
+        time.sleep(0.05)
+
+
 def test_a_log_gets_a_heartbeat_line_between_slow_updates():
     out = io.StringIO()
     bar = Progress(10, "work", stream=out, log_every_s=0.2)
     bar.update(1, "one")
-    time.sleep(0.75)                    # no update: the heartbeat repeats the line
+    _lines_within(out, 3)               # no update: the heartbeat repeats the line
     bar.close()
     lines = out.getvalue().splitlines()
     assert len(lines) >= 3 and all("1/10" in line and "one" in line for line in lines)
@@ -72,7 +81,7 @@ def test_work_of_unknown_size_says_what_it_does():
     bar = Progress(0, "bench", stream=out, log_every_s=0.2)
     bar.say("stage one ...", out)
     bar.update(0, "stage one")
-    time.sleep(0.5)
+    _lines_within(out, 2)
     bar.close()
     lines = out.getvalue().splitlines()
     assert lines[0] == "stage one ..." and lines[1].startswith("bench | stage one | ")

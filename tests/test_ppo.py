@@ -269,3 +269,51 @@ def test_the_speed_turn_basis_learns_a_speed_and_a_turn_and_drives_them_as_wheel
     frame = Simulator(race_city(), 1, policy.sim_cfg).reset()
     cap = policy.scale
     np.testing.assert_allclose(policy.wheels(frame), [[1.75 * cap / 2, 1.25 * cap / 2]])
+
+
+def _both_physics_env(num_envs: int):
+    from dataclasses import replace
+
+    from linefollow.config import PPOConfig, SimConfig
+    from linefollow.learners import ppo
+
+    sim = SimConfig()
+    sim = replace(sim, actions=replace(sim.actions, actions=ppo.ACTIONS),
+                  reward=replace(sim.reward, reward="progress"))
+    return ppo.BothPhysicsVecEnv(PPOConfig(num_envs=num_envs, rolling=0.0), sim, seed=3)
+
+
+def test_both_physics_drives_the_first_half_with_the_circle_and_the_second_without():
+    """From rest at full throttle the circle's half gains grip-limited wheel speed frame by frame;
+    the other half is at the cap within two frames. The seeds are those of one env of all."""
+    env = _both_physics_env(8)
+    assert [p.fleet.sim.physics.friction_circle for p in env.parts] == [True, False]
+    assert env.seed(7) == list(range(7, 15))
+    assert env.reset().shape == (8, env.observation_space.shape[0])
+    circle, other = (p.fleet.sim.x.copy() for p in env.parts)
+    assert not np.any(circle == other)        # each half draws its own starts
+    for _ in range(2):
+        env.step_async(np.ones((8, 2), np.float32))
+        x, reward, done, infos = env.step_wait()
+    wheels = x[:, -3]                  # the right encoder / the cap (cem.features)
+    assert np.all(wheels[:4] < 0.1) and np.all(wheels[4:] == 1.0), wheels
+    assert reward.shape == done.shape == (8,) and len(infos) == 8
+    env.close()
+
+
+def test_both_physics_learns_the_same_bytes_twice_and_not_those_of_one_physics(tmp_path):
+    runs = {}
+    for name, extra in (("a", ["--ppo-both-physics"]), ("b", ["--ppo-both-physics"]),
+                        ("circle", ["--friction-circle"])):
+        runs[name] = tmp_path / name
+        assert main(["train", *TINY, *extra, "--seed", "3", "--out", str(runs[name])]) == 0
+    a, b, circle = ((runs[n] / "model.zip").read_bytes() for n in ("a", "b", "circle"))
+    assert a == b and a != circle
+
+
+def test_both_physics_with_an_odd_number_of_robots_is_one_line(tmp_path, capsys):
+    out = tmp_path / "x"
+    assert main(["train", *TINY, "--ppo-both-physics", "--num-envs", "7", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--num-envs 7 is odd" in err[0], err
+    assert not out.exists()

@@ -601,5 +601,10 @@ class PPOConfig(_Checked):
     grip_scale: float = _f(0.1, "the grip input is min(1, peak / this) (as --cem-grip-scale)",
                            1e-6, 1.0)
     track: str = _f("race_city", "training track (every episode starts at a random point of it)")
+    # the circle-only driver learns speeds it holds only where grip is shared, and loses the
+    # line without the circle (docs/racing.md); the CEM's race preset drives both for this too
+    both_physics: bool = _f(False, "half the robots drive with the friction circle and half "
+                            "without it, whatever --friction-circle says, so that one driver "
+                            "learns both (an even --num-envs)")
     checkpoints: int = _f(10, "policies of the last rollouts kept (last_policies.npz), each "
                           "driven 10 laps by scripts/race_results.py --means", 0, 1000)

@@ -26,7 +26,7 @@ import re
 import time
 import zipfile
 from collections import deque
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -64,7 +64,8 @@ class RaceVecEnv(sb3.LineFollowVecEnv):
     """SB3's ``VecEnv`` of N racing robots: ``cem.features`` in, normalised wheel speeds out,
     starts at random points of the line (rolling under the friction circle)."""
 
-    def __init__(self, cfg: PPOConfig, sim_cfg: SimConfig, seed: int, backend=None):
+    def __init__(self, cfg: PPOConfig, sim_cfg: SimConfig, seed: int, backend=None,
+                 stream: tuple[int, ...] = ()):
         from gymnasium import spaces
 
         from linefollow.env.gym_env import LineFollowVectorEnv
@@ -80,7 +81,7 @@ class RaceVecEnv(sb3.LineFollowVecEnv):
         envs.sim._threads_ok = False      # as make_vec: numba's threads and torch's fight
         super().__init__(envs, threads=1)
         self.observation_space = spaces.Box(-np.inf, np.inf, (n_inputs(cfg.k),), np.float32)
-        self.rng = np.random.default_rng([seed, 25])
+        self.rng = np.random.default_rng([seed, 25, *stream])
         self.fleet = envs._fleet
         self.wheel_max = sim_cfg.physics.max_wheel_speed
         self.rolls = sim_cfg.physics.friction_circle
@@ -141,6 +142,73 @@ class RaceVecEnv(sb3.LineFollowVecEnv):
             self._start(idx)
             x[idx] = self.features()[idx]
         return x, reward.astype(np.float32), done, infos
+
+
+class BothPhysicsVecEnv(sb3.VecEnv):
+    """``PPOConfig.both_physics``: a ``RaceVecEnv`` of half the robots with the friction circle
+    beside one of the other half without it, seen by SB3 as one ``VecEnv`` (the first half
+    with the circle). Each half draws its own starts; the seeds are those one env of all the
+    robots would get."""
+
+    def __init__(self, cfg: PPOConfig, sim_cfg: SimConfig, seed: int, backend=None):
+        if cfg.num_envs % 2:
+            raise LinefollowError(f"--ppo-both-physics splits the robots in two halves: "
+                                  f"--num-envs {cfg.num_envs} is odd")
+        half = replace(cfg, num_envs=cfg.num_envs // 2)
+        self.parts = [RaceVecEnv(half, with_circle(sim_cfg, on), seed, backend, stream=(i,))
+                      for i, on in enumerate((True, False))]
+        first = self.parts[0]
+        self.cfg = cfg
+        super().__init__(cfg.num_envs, first.observation_space, first.action_space)
+
+    @property
+    def finished(self) -> list[tuple[float, bool, float, int, int]]:
+        return self.parts[0].finished + self.parts[1].finished
+
+    @finished.setter
+    def finished(self, value: list) -> None:
+        for part in self.parts:
+            part.finished = list(value)
+
+    def seed(self, seed: int | None = None):
+        first = self.parts[0].seed(seed)
+        return first + self.parts[1].seed(first[0] + len(first))
+
+    def reset(self):
+        return np.concatenate([part.reset() for part in self.parts])
+
+    def step_async(self, actions: np.ndarray) -> None:
+        half = self.num_envs // 2
+        self.parts[0].step_async(actions[:half])
+        self.parts[1].step_async(actions[half:])
+
+    def step_wait(self):
+        steps = [part.step_wait() for part in self.parts]
+        x, reward, done = (np.concatenate([s[j] for s in steps]) for j in range(3))
+        return x, reward, done, steps[0][3] + steps[1][3]
+
+    def close(self) -> None:
+        for part in self.parts:
+            part.close()
+
+    def get_attr(self, attr_name: str, indices=None) -> list:
+        return self.parts[0].get_attr(attr_name, indices)
+
+    def set_attr(self, attr_name: str, value, indices=None) -> None:
+        for part in self.parts:
+            part.set_attr(attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        return self.parts[0].env_method(method_name, *method_args, indices=indices,
+                                        **method_kwargs)
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False for _ in self._get_indices(indices)]
+
+
+def with_circle(sim_cfg: SimConfig, on: bool) -> SimConfig:
+    """``sim_cfg`` with the friction circle ``on`` or off."""
+    return replace(sim_cfg, physics=replace(sim_cfg.physics, friction_circle=on))
 
 
 def check_sim(sim_cfg: SimConfig) -> None:
@@ -328,7 +396,7 @@ def train_ppo(cfg: PPOConfig | None = None, sim_cfg: SimConfig | None = None, se
     from stable_baselines3.common.logger import Logger
 
     cfg, sim_cfg = cfg or PPOConfig(), sim_cfg or SimConfig()
-    env = RaceVecEnv(cfg, sim_cfg, seed, backend)
+    env = (BothPhysicsVecEnv if cfg.both_physics else RaceVecEnv)(cfg, sim_cfg, seed, backend)
     model = PPO("MlpPolicy", env, seed=seed, verbose=0, device="cpu", **ppo_kwargs(cfg))
     model.set_logger(Logger(None, []))   # SB3's default makes a /tmp/SB3-<time> folder
     if cfg.initial_action:

@@ -317,3 +317,20 @@ def test_both_physics_with_an_odd_number_of_robots_is_one_line(tmp_path, capsys)
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--num-envs 7 is odd" in err[0], err
     assert not out.exists()
+
+
+@pytest.mark.slow
+def test_a_ppo_run_leaves_torch_s_cache_folder_in_linefollow_s_cache_not_the_temp_folder(tmp_path):
+    """torch makes $TMPDIR/torchinductor_USER when it first builds an optimiser."""
+    import os
+    import subprocess
+    import sys
+
+    temp, cache = tmp_path / "tmp", tmp_path / "cache"
+    temp.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "TORCHINDUCTOR_CACHE_DIR"}
+    env.update(TMPDIR=str(temp), LINEFOLLOW_CACHE_DIR=str(cache))
+    subprocess.run([sys.executable, "-m", "linefollow", "train", *TINY, "--out",
+                    str(tmp_path / "run")], check=True, capture_output=True, env=env)
+    assert not any(temp.iterdir()), list(temp.iterdir())
+    assert (cache / "torchinductor").is_dir()

@@ -52,6 +52,40 @@ def test_a_second_writer_of_the_same_folder_is_refused(tmp_path):
     _write(out, **{"config.json": "{}"})   # free again once the first has committed
 
 
+def test_a_run_leaves_nothing_beside_its_folder(tmp_path):
+    out = tmp_path / "run"
+    _write(out, **{"config.json": "{}"})
+    with pytest.raises(RuntimeError):
+        with RunFolder(out):
+            raise RuntimeError("a failed run")
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]
+
+
+def test_a_lock_taken_on_a_lock_file_its_holder_removed_is_taken_again(tmp_path, monkeypatch):
+    """The last holder removes the lock file as it lets go. A run that had opened that file
+    then locks a file no longer there, which guards nothing: it must look again and find the
+    writer that has locked the new file since."""
+    import fcntl
+
+    from linefollow.records import rundir
+
+    out = tmp_path / "run"
+    path = tmp_path / ".run.lock"
+    real, newer = fcntl.flock, []
+
+    def flock(f, how):   # between our open and our lock: the holder lets go, another run locks
+        if not newer:
+            os.unlink(path)
+            newer.append(open(path, "a+"))
+            real(newer[0], fcntl.LOCK_EX | fcntl.LOCK_NB)
+        real(f, how)
+
+    monkeypatch.setattr(rundir.fcntl, "flock", flock)
+    with pytest.raises(LinefollowError, match="being written by another run"):
+        RunFolder(out)
+    newer[0].close()
+
+
 def test_a_failed_run_leaves_the_earlier_one_and_no_stage(tmp_path):
     out = tmp_path / "run"
     _write(out, **{"config.json": "1"})

@@ -5,7 +5,7 @@ The policy every command that writes a run follows:
 - The destination is checked before any work (``RunFolder(out)`` raises at once when ``out`` is a
   file or cannot be created).
 - One writer at a time: a lock file beside the folder (``.NAME.lock``) is held for the whole run;
-  a second run into the same folder is refused with one line.
+  a second run into the same folder is refused with one line. The run removes it as it ends.
 - Outputs are staged in ``.partial-NAME-*`` beside the folder. A training run (the default)
   replaces the folder as a whole at commit, so no file of an older run survives beside a newer one.
   ``keep_others=True`` (a drive or a comparison written into a training run's folder) replaces only
@@ -136,6 +136,10 @@ class RunFolder:
 
     def _release(self) -> None:
         if self._lock is not None:
+            # removed while still held, so that no file is left beside the folder: a run that
+            # opened it meanwhile finds its lock on a file no longer there, and tries again
+            with contextlib.suppress(OSError):
+                os.unlink(self._lock.name)
             self._lock.close()   # closing the file releases the lock
             self._lock = None
 
@@ -185,6 +189,20 @@ def check_file(path: str | Path, option: str = "--out") -> Path:
 
 def _lock(path: Path, out: Path):
     """An exclusive lock on ``path`` (kept open), or one error line naming the other writer."""
+    while True:
+        f = _locked(path, out)
+        if _still_at(f, path):
+            break
+        f.close()    # its holder removed it as it let go (``RunFolder._release``)
+    f.seek(0)
+    f.truncate()
+    f.write(f"pid {os.getpid()}\n")
+    f.flush()
+    return f
+
+
+def _locked(path: Path, out: Path):
+    """``path`` opened and locked, or one error line naming the writer that holds it."""
     try:
         f = open(path, "a+")
     except OSError as exc:
@@ -199,11 +217,16 @@ def _lock(path: Path, out: Path):
             raise LinefollowError(f"{out} is being written by another run ({holder}); "
                                   "wait for it or choose another --out") from None
         raise
-    f.seek(0)
-    f.truncate()
-    f.write(f"pid {os.getpid()}\n")
-    f.flush()
     return f
+
+
+def _still_at(f, path: Path) -> bool:
+    """Whether the open file ``f`` is still the file at ``path``."""
+    try:
+        here, held = os.stat(path), os.fstat(f.fileno())
+    except FileNotFoundError:
+        return False
+    return (here.st_dev, here.st_ino) == (held.st_dev, held.st_ino)
 
 
 MANIFEST = ".linefollow.json"   # in every folder linefollow wrote: the names it wrote there

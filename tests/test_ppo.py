@@ -289,6 +289,7 @@ def test_both_physics_drives_the_first_half_with_the_circle_and_the_second_witho
     env = _both_physics_env(8)
     assert [p.fleet.sim.physics.friction_circle for p in env.parts] == [True, False]
     assert env.seed(7) == list(range(7, 15))
+    assert len(env.get_attr("render_mode")) == 8
     assert env.reset().shape == (8, env.observation_space.shape[0])
     circle, other = (p.fleet.sim.x.copy() for p in env.parts)
     assert not np.any(circle == other)        # each half draws its own starts

@@ -166,9 +166,8 @@ class BothPhysicsVecEnv(sb3.VecEnv):
         return self.parts[0].finished + self.parts[1].finished
 
     @finished.setter
-    def finished(self, value: list) -> None:
-        for part in self.parts:
-            part.finished = list(value)
+    def finished(self, value: list) -> None:   # (the curve's callback empties it each rollout)
+        self.parts[0].finished, self.parts[1].finished = list(value), []
 
     def seed(self, seed: int | None = None):
         first = self.parts[0].seed(seed)
@@ -191,16 +190,19 @@ class BothPhysicsVecEnv(sb3.VecEnv):
         for part in self.parts:
             part.close()
 
+    # the attribute calls of VecEnv, answered as sb3.LineFollowVecEnv does, by the first half's
+    # env (set_attr: both halves')
     def get_attr(self, attr_name: str, indices=None) -> list:
-        return self.parts[0].get_attr(attr_name, indices)
+        value = getattr(self.parts[0].envs, attr_name)
+        return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value, indices=None) -> None:
         for part in self.parts:
             part.set_attr(attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        return self.parts[0].env_method(method_name, *method_args, indices=indices,
-                                        **method_kwargs)
+        result = getattr(self.parts[0].envs, method_name)(*method_args, **method_kwargs)
+        return [result for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]

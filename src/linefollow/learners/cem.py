@@ -237,12 +237,16 @@ def track_names(text: str) -> list[str]:
     return names
 
 
+def with_circle(sim_cfg: SimConfig, on: bool) -> SimConfig:
+    """``sim_cfg`` with the friction circle ``on`` or off."""
+    return replace(sim_cfg, physics=replace(sim_cfg.physics, friction_circle=on))
+
+
 def _physics(sim_cfg: SimConfig, both: bool) -> list[SimConfig]:
     """The simulator settings every start is driven in: the circle off and on, or as given."""
     if not both:
         return [sim_cfg]
-    return [replace(sim_cfg, physics=replace(sim_cfg.physics, friction_circle=c))
-            for c in (False, True)]
+    return [with_circle(sim_cfg, c) for c in (False, True)]
 
 
 class _Search:

@@ -155,10 +155,9 @@ class BothPhysicsVecEnv(sb3.VecEnv):
             raise LinefollowError(f"--ppo-both-physics splits the robots in two halves: "
                                   f"--num-envs {cfg.num_envs} is odd")
         half = replace(cfg, num_envs=cfg.num_envs // 2)
-        self.parts = [RaceVecEnv(half, with_circle(sim_cfg, on), seed, backend, stream=(i,))
+        self.parts = [RaceVecEnv(half, cem.with_circle(sim_cfg, on), seed, backend, stream=(i,))
                       for i, on in enumerate((True, False))]
         first = self.parts[0]
-        self.cfg = cfg
         super().__init__(cfg.num_envs, first.observation_space, first.action_space)
 
     @property
@@ -206,11 +205,6 @@ class BothPhysicsVecEnv(sb3.VecEnv):
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
         return [False for _ in self._get_indices(indices)]
-
-
-def with_circle(sim_cfg: SimConfig, on: bool) -> SimConfig:
-    """``sim_cfg`` with the friction circle ``on`` or off."""
-    return replace(sim_cfg, physics=replace(sim_cfg.physics, friction_circle=on))
 
 
 def check_sim(sim_cfg: SimConfig) -> None:

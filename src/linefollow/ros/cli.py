@@ -90,6 +90,9 @@ def _common(p) -> None:
 
 # How long `ros record` waits for rosbag to close its bag after an interruption.
 RECORD_CLOSE_S = 60.0
+# How often `ros record` looks up from waiting for rosbag: a blocking wait sees a stop signal
+# only when the main thread receives it, and another thread (numpy's, once imported) may.
+RECORD_POLL_S = 0.2
 # ``ros --help``'s text: plain words (the module docstring above is reST for the API docs).
 DESCRIPTION = ("linefollow ros learn|drive|sim|record|launch: the agent and the simulator as ROS 1 "
                "nodes (learn a Q-table, drive a learned policy, the simulator in place of "
@@ -503,7 +506,11 @@ def _run_record(args) -> int:
     signals.stop_like_ctrl_c()
     proc = subprocess.Popen(cmd + topics)
     try:
-        return proc.wait()
+        while True:
+            try:
+                return proc.wait(RECORD_POLL_S)
+            except subprocess.TimeoutExpired:
+                pass
     except KeyboardInterrupt:
         return _close_recording(proc, args.out)
 

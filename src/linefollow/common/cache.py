@@ -13,8 +13,10 @@ import os
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:   # numpy only where an array is read or kept: cache_dir is for every command
+    import numpy as np
 
 CACHE_ENV = "LINEFOLLOW_CACHE_DIR"
 MAX_ENTRY_BYTES = 256 * 2**20   # a floor texture is a few MB; refuse to keep anything huge
@@ -42,6 +44,8 @@ def cached_array(kind: str, key: str, shape: tuple, dtype, make: Callable[[], np
                  ) -> np.ndarray:
     """The array ``make()`` returns, read from the cache when an entry of ``kind`` and ``key``
     with this shape and dtype is there, else made and kept."""
+    import numpy as np
+
     path = cache_dir() / kind / f"{key}.npy"
     try:
         arr = np.load(path, allow_pickle=False)
@@ -87,6 +91,8 @@ def trim(folder: Path, limit: int, suffix: str = ".npy") -> None:
 
 def _keep(path: Path, arr: np.ndarray) -> None:
     """Write atomically (a temporary file renamed): a parallel reader sees all or nothing."""
+    import numpy as np
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")

@@ -1,11 +1,15 @@
 """``linefollow bench`` runs and reports (behaviour only: no timing is asserted)."""
 
 import json
+import signal
+import subprocess
+import sys
+import time
 
 import pytest
 
 from linefollow.cli import app as cli
-from linefollow.tools import bench
+from linefollow.tools import bench, neighbour
 
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
@@ -32,6 +36,9 @@ def test_bench_measures_every_figure_side_by_side(results):
     assert "analytic" in rows[(bench.ANALYTIC, 4)]["note"]
     assert rows[(bench.ANALYTIC + ", one core", 4)]["note"].startswith("NUMBA_NUM_THREADS=1, ")
     assert not any(r["what"].startswith(bench.LIBM) for r in results["rows"])
+    assert rows[(bench.BUSY, 4)]["note"] == bench.BUSY_NOTE             # the largest size only
+    assert rows[(bench.BUSY_ONE_CORE, 4)]["note"] == "NUMBA_NUM_THREADS=1, " + bench.BUSY_NOTE
+    assert (bench.BUSY, 2) not in rows
     for r in results["rows"]:
         assert r["linefollow"] > 0 and r["cartpole"] > 0
         assert 0 < r["ratio_low"] <= r["ratio"] <= r["ratio_high"]
@@ -154,3 +161,36 @@ def test_the_machine_line_names_the_cpu_and_avx512(results):
     if cpu["model"]:
         wide = "with AVX-512" if cpu["avx512"] else "without AVX-512"
         assert f"{cpu['model']} {wide}" in bench.table(results)
+
+
+def _alive(pid: int) -> bool:
+    """Whether process pid runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+def test_the_busy_neighbour_spins_during_the_block_and_is_gone_after_it():
+    with neighbour.busy_neighbour() as proc:
+        assert proc.poll() is None and _alive(proc.pid)
+    assert proc.returncode is not None and not _alive(proc.pid)
+    with pytest.raises(KeyboardInterrupt), neighbour.busy_neighbour() as proc:
+        raise KeyboardInterrupt       # a Ctrl-C during the rows stops it too
+    assert not _alive(proc.pid)
+
+
+def test_a_busy_neighbour_ends_when_its_bench_is_killed_outright():
+    # A bench killed by SIGKILL runs no finally: its neighbour notices the parent gone.
+    code = ("import os, signal; from linefollow.tools import neighbour\n"
+            "with neighbour.busy_neighbour() as p:\n"
+            "    print(p.pid, flush=True); os.kill(os.getpid(), signal.SIGKILL)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         timeout=120)
+    assert out.returncode == -signal.SIGKILL
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 60        # a generous bound on a loaded machine, not a timing
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _alive(pid)

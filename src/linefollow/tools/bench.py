@@ -63,6 +63,9 @@ def add_parser(sub, name: str, help_text: str) -> None:
     p.add_argument("--mujoco-n", type=int_in(0, 4096), default=8, metavar="N",
                    help="robots of the MuJoCo engine's batched row, beside the core's (default: "
                         "8; 0 = skip the MuJoCo rows; needs the mujoco extra)")
+    p.add_argument("--no-busy", action="store_true",
+                   help="skip the rows beside a busy process (the largest size on two cores and "
+                        "on one, with a process spinning on a core beside them)")
     p.add_argument("--no-ros", action="store_true",
                    help="skip the ROS latency (image to Twist through a real ROS master)")
     p.add_argument("--no-commands", action="store_true",
@@ -335,6 +338,9 @@ def _load() -> list[float]:
 
 
 ONE_CORE = "native vector env, one core"
+BUSY = "native vector env, beside a busy process"
+BUSY_ONE_CORE = "native vector env, one core, beside a busy process"
+BUSY_NOTE = "one process spinning beside it"
 ANALYTIC = "native vector env, analytic renderer"
 LIBM = "native vector env, libm sines"
 
@@ -342,7 +348,7 @@ LIBM = "native vector env, libm sines"
 def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episodes: int = 2000,
             memory_n: int = MEMORY_N, ideal: bool = True, log=None, sync_n: int = 64,
             ros: bool = True, sb3_n: int = 0, libm: bool = True, commands: bool = False,
-            mujoco_n: int = 0) -> dict:
+            mujoco_n: int = 0, busy: bool = True) -> dict:
     """Every benchmark; returns a JSON-able dict (``rows``, ``reset``, ``training``, ``memory``)."""
     import gymnasium as gym
 
@@ -363,6 +369,9 @@ def measure(sizes=DEFAULT_SIZES, seconds: float = 0.3, repeats: int = 5, episode
     n = max(sizes)
     row(ONE_CORE, n, _in_child(ENV_ID, n, seconds, repeats, pair=True, one_core=True),
         "NUMBA_NUM_THREADS=1")
+    if busy:
+        say("native vector env beside a busy process, two cores and one ...")
+        _busy_rows(row, n, t)
     say("native vector env with the analytic renderer, two cores and one ...")
     _configured_rows(row, n, t, ANALYTIC, "analytic")
     if libm:
@@ -444,6 +453,18 @@ def _configured_rows(row, n: int, t: tuple, what: str, renderer: str,
     row(what + ", one core", n, _in_child(ENV_ID, n, *t, pair=True, one_core=True,
                                           renderer=renderer, trig=trig),
         "NUMBA_NUM_THREADS=1, " + note)
+
+
+def _busy_rows(row, n: int, t: tuple) -> None:
+    """The default vector env at N = n against CartPoleVectorEnv, on two cores and on one, with
+    one busy process on the machine for both rows."""
+    from linefollow.tools.neighbour import busy_neighbour
+
+    with busy_neighbour():
+        row(BUSY, n, _pair(_vector_env_work(ENV_ID, n), _vector_env_work(CARTPOLE_ID, n), t),
+            BUSY_NOTE)
+        row(BUSY_ONE_CORE, n, _in_child(ENV_ID, n, *t, pair=True, one_core=True),
+            "NUMBA_NUM_THREADS=1, " + BUSY_NOTE)
 
 
 def _single_env_rows(row, t: tuple, ideal: bool, sync_n: int, say) -> None:
@@ -655,7 +676,8 @@ def run(args) -> int:
         res = measure(sizes, args.seconds, args.repeats, args.episodes, args.memory_n,
                       ideal=not args.no_ideal, log=log, sync_n=args.sync_n, ros=not args.no_ros,
                       sb3_n=args.sb3_n, libm=not args.no_libm,
-                      commands=not args.no_commands, mujoco_n=args.mujoco_n)
+                      commands=not args.no_commands, mujoco_n=args.mujoco_n,
+                      busy=not args.no_busy)
     finally:
         bar.close()
     if args.out:

@@ -479,3 +479,45 @@ def test_an_sb3_zip_whose_n_envs_is_nan_drives(tmp_path):
             out.writestr(item, data)
     proc = run_cli("drive", "--model", tmp_path / "nan.zip", "--max-time", 2)
     assert proc.returncode == 1 and "sb3-dqn on race_city" in proc.stdout, proc.stderr
+
+
+READERS = [("drive", "--q-table", "{}", "Q-table file"), ("drive", "--model", "{}", "model file"),
+           ("drive", "--model", "{}.zip", "model file"), ("perceive", "{}", "file"),
+           ("replay", "{}", "bag file"), ("tracks", "--track", "{}.png", "--png", "o.png", "file")]
+
+
+@pytest.mark.parametrize("argv", READERS, ids=lambda a: " ".join(a[:-1]))
+@pytest.mark.parametrize("kind", ["missing", "folder", "device"])
+def test_a_file_argument_that_is_no_file_is_named_as_what_it_is(tmp_path, capsys, argv, kind):
+    from linefollow.cli.app import main
+
+    if kind == "device" and not os.path.exists("/dev/null"):
+        pytest.skip("no /dev/null here")
+    base = {"missing": str(tmp_path / "gone"), "folder": str(tmp_path / "dir"),
+            "device": str(tmp_path / "dev")}[kind]
+    *args, what = argv
+    path = args[[a.startswith("{}") for a in args].index(True)].format(base)
+    if kind == "folder":
+        os.mkdir(path)
+    elif kind == "device":
+        os.symlink("/dev/null", path)
+    if args[0] == "replay":
+        pytest.importorskip("rosbags")
+    assert main([a.format(base) for a in args]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    expect = {"missing": f"{path}: no such {what}", "folder": f"{path}: a folder, not a {what}",
+              "device": f"{path}: a device, pipe or socket, not a {what}"}[kind]
+    assert len(err) == 1 and err[0].endswith(expect), err
+    assert not os.path.exists(tmp_path / "o.png")
+
+
+@pytest.mark.parametrize("kind", ["missing", "file"])
+def test_plot_names_a_run_folder_that_is_none(tmp_path, capsys, kind):
+    from linefollow.cli.app import main
+
+    path = tmp_path / "run"
+    if kind == "file":
+        path.write_text("x")
+    assert main(["plot", str(path)]) == 2
+    expect = "a file, not a run folder" if kind == "file" else "no such run folder"
+    assert capsys.readouterr().err.strip().endswith(f"{path}: {expect}")

@@ -95,14 +95,16 @@ def test_a_png_drawing_loads_as_a_track(tmp_path):
 def test_bad_track_names_and_files_are_clear_errors(tmp_path):
     with pytest.raises(TrackError, match="unknown track"):
         load_track("moon")
-    with pytest.raises(TrackError, match="--scale"):
-        load_track("x.png")
     with pytest.raises(TrackError, match="no such file"):
         load_track(str(tmp_path / "none.png"), scale=0.01)
+    with pytest.raises(TrackError, match="no such file"):   # before the scale it would need
+        load_track(str(tmp_path / "none.png"))
     blank = tmp_path / "blank.png"
     from PIL import Image
 
     Image.fromarray(np.full((50, 50), 255, np.uint8)).save(blank)
+    with pytest.raises(TrackError, match="--scale"):
+        load_track(str(blank))
     with pytest.raises(TrackError, match="no dark line"):
         load_track(str(blank), scale=0.01)
     with pytest.raises(TrackError):

@@ -439,7 +439,8 @@ def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise LinefollowError(f"{run_dir}: no such run folder")
+        what = "a file, not a run folder" if run_dir.exists() else "no such run folder"
+        raise LinefollowError(f"{run_dir}: {what}")
     bar = Progress(len(RUN_PLOTS), f"plot {run_dir}", text="loading matplotlib") \
         if progress else None
     written = []

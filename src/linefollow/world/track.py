@@ -23,7 +23,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from linefollow.common.cache import cached_array, key_of
-from linefollow.common.errors import LinefollowError
+from linefollow.common.errors import LinefollowError, not_a_file
 
 ROAD_GREY = 74
 LINE_BLACK = 0
@@ -596,9 +596,9 @@ def load_track(spec: str, scale: float | None = None) -> Track:
     if m:
         return random_track(int(m.group(1)))
     if spec.lower().endswith(".png"):
+        if not FsPath(spec).is_file():
+            raise TrackError(not_a_file(spec))
         if scale is None:
             raise TrackError(f"{spec}: a drawing needs --scale METRES_PER_PIXEL")
-        if not FsPath(spec).is_file():
-            raise TrackError(f"{spec}: no such file")
         return track_from_drawing(spec, scale)
     raise TrackError(f"unknown track {spec!r}; choose one of: {', '.join(track_names())}")

@@ -31,7 +31,8 @@ def test_analytic_images_are_the_textures_but_at_edges(name):
 def test_the_fidelity_laps_stay_within_half_a_percent(physics):
     """The recorded hand-controller laps (``calibrate.hand_sets``): the four sets that lap in
     Gazebo lap within 0.5 % of the texture's times. The fifth, the one that left the line in
-    Gazebo and does so with the texture, laps with the analytic renderer (README, "Speed")."""
+    Gazebo and does so with the texture, laps with the analytic renderer (docs/benchmarks.md,
+    "The analytic renderer")."""
     from linefollow.tools.calibrate import hand_sets
 
     cam = SimConfig(camera=CameraConfig(renderer="analytic"), physics=physics)

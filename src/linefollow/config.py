@@ -103,7 +103,7 @@ class CameraConfig(_Checked):
                      0.1, 10000.0)
     renderer: str = _f("texture", "how the camera sees the floor: texture (the floor's texels; "
                        "every track, the reference) or analytic (from the line's geometry; "
-                       "built-in and random tracks, faster: README, Speed; analytic.py)",
+                       "built-in and random tracks, faster: docs/benchmarks.md; analytic.py)",
                        choices=RENDERERS)
 
     def __post_init__(self) -> None:

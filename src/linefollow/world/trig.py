@@ -5,8 +5,9 @@ sources give them:
 
 * ``portable``, the default: ``sincos`` below, the same arithmetic in numpy and in the kernels,
   of IEEE additions and multiplications only, so it gives the same bits on every machine and in
-  both backends; compiled into the kernels it is also faster than libm's (README, Speed). Within 1 ulp of 1
-  of glibc's over the headings a robot has (``tests/test_trig.py``).
+  both backends; compiled into the kernels it is also faster than libm's (docs/benchmarks.md,
+  "Portable sines"). Within 1 ulp of 1 of glibc's over the headings a robot has
+  (``tests/test_trig.py``).
 * ``libm``: numpy's ``np.sin`` and ``np.cos``, and in the compiled kernels the platform's maths
   library (glibc here); the default until 2026-12-22. Its last bit is the platform's: numpy
   computes float64 sines with its own AVX-512 code on CPUs that have AVX-512 (numpy issue

@@ -10,10 +10,13 @@ import time
 import numpy as np
 import torch
 
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.config import DQNConfig
 from linefollow.env.gym_env import LineFollowVectorEnv
 from linefollow.learners import dqn
 from linefollow.world.track import load_track
+
+keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
 
 torch.set_num_threads(1)
 t = load_track("race_city")

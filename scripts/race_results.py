@@ -27,6 +27,7 @@ import numpy as np
 
 from linefollow import options, policies
 from linefollow.cli import app as cli
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.driving.drive import drive
 from linefollow.driving.limit import camera_lap_limit, lap_limit
 from linefollow.learners import cem, ppo
@@ -126,6 +127,7 @@ def one_run(run: Path, friction_circle: bool = False, laps: int = 3, held_out: b
 
 
 def main(argv=None) -> int:
+    keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("runs", nargs="+", type=Path)
     p.add_argument("--json", type=Path, default=None)

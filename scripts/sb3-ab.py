@@ -15,7 +15,10 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.learners import sb3
+
+keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
 
 rev, rounds = sys.argv[1], int(sys.argv[2]) if len(sys.argv) > 2 else 7
 root = Path(__file__).resolve().parent.parent

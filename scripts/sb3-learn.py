@@ -13,7 +13,10 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.learners import sb3
+
+keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
 
 steps, out = int(sys.argv[1]), sys.argv[2]
 setup = json.loads(sys.argv[3]) if len(sys.argv) > 3 else sb3.BENCH_PPO

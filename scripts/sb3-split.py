@@ -17,7 +17,10 @@ import torch
 from stable_baselines3 import PPO
 from stable_baselines3.common.logger import Logger
 
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.learners import sb3
+
+keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
 
 N = 1024
 torch.set_num_threads(1)

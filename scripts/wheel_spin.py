@@ -17,6 +17,7 @@ import dataclasses
 import numpy as np
 
 from linefollow import load_policy, load_track
+from linefollow.common.cache import keep_torch_cache_here
 from linefollow.config import SimConfig
 from linefollow.driving.drive import drive
 
@@ -35,6 +36,7 @@ def first_seconds(policy, engine: str, seconds: float) -> np.ndarray:
 
 
 def main() -> None:
+    keep_torch_cache_here()   # torch's compiler cache, not $TMPDIR/torchinductor_USER
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("model")
     ap.add_argument("--seconds", type=float, default=3.0)

@@ -20,8 +20,6 @@ from linefollow.common import signals
 from linefollow.common.errors import LinefollowError
 from linefollow.options import Parser
 
-TORCH_CACHE_ENV = "TORCHINDUCTOR_CACHE_DIR"
-
 
 # Each command's module, imported when that command runs: all of them together took 0.2 s
 # (numpy among them), which ``linefollow --help`` paid for a list of names.
@@ -131,11 +129,9 @@ def main(argv: list[str] | None = None) -> int:
         # `kill -USR1 PID` prints every thread's stack: what a hung node (or run) is waiting for
         # (a process's own stderr only: a caller's captured one has no file descriptor)
         faulthandler.register(signal.SIGUSR1, all_threads=True)
-    # torch makes $TMPDIR/torchinductor_USER when it first builds an optimiser (we compile
-    # nothing with it): a folder no command of ours should leave in the temp folder
-    from linefollow.common.cache import cache_dir
+    from linefollow.common.cache import keep_torch_cache_here
 
-    os.environ.setdefault(TORCH_CACHE_ENV, str(cache_dir() / "torchinductor"))
+    keep_torch_cache_here()
     if args.command != "ros":   # the ROS nodes handle their signals themselves (ros/rosutil.py)
         signals.stop_like_ctrl_c()   # the learners catch the KeyboardInterrupt and save
     try:

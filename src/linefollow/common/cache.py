@@ -32,6 +32,18 @@ def cache_dir() -> Path:
     return Path(base) / "linefollow"
 
 
+TORCH_CACHE_ENV = "TORCHINDUCTOR_CACHE_DIR"
+
+
+def keep_torch_cache_here() -> None:
+    """Point torch's compiler cache into linefollow's cache, unless the user has set it: torch
+    makes $TMPDIR/torchinductor_USER when it first builds an optimiser (we compile nothing with
+    it), a folder no command or script of ours should leave in the temp folder. Called by the
+    command line and by the scripts that load models, not on import (a program that imports
+    linefollow keeps torch's environment as it set it)."""
+    os.environ.setdefault(TORCH_CACHE_ENV, str(cache_dir() / "torchinductor"))
+
+
 def key_of(*parts: bytes | str) -> str:
     h = hashlib.sha256()
     for p in parts:

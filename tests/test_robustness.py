@@ -511,13 +511,18 @@ def test_a_file_argument_that_is_no_file_is_named_as_what_it_is(tmp_path, capsys
     assert not os.path.exists(tmp_path / "o.png")
 
 
-@pytest.mark.parametrize("kind", ["missing", "file"])
+@pytest.mark.parametrize("kind", ["missing", "file", "device"])
 def test_plot_names_a_run_folder_that_is_none(tmp_path, capsys, kind):
     from linefollow.cli.app import main
 
+    if kind == "device" and not os.path.exists("/dev/null"):
+        pytest.skip("no /dev/null here")
     path = tmp_path / "run"
     if kind == "file":
         path.write_text("x")
+    elif kind == "device":
+        os.symlink("/dev/null", path)
     assert main(["plot", str(path)]) == 2
-    expect = "a file, not a run folder" if kind == "file" else "no such run folder"
+    expect = {"missing": "no such run folder", "file": "a file, not a run folder",
+              "device": "a device, pipe or socket, not a run folder"}[kind]
     assert capsys.readouterr().err.strip().endswith(f"{path}: {expect}")

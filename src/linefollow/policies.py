@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 from linefollow.config import SimConfig
 from linefollow.engines.frame import Frame
 from linefollow.learners.qtable import QTable
@@ -72,7 +72,7 @@ def load_model(path: str | Path) -> dict:
     torch = dqn._torch()
     path = Path(path)
     if not path.is_file():
-        raise LinefollowError(not_a_file(path, "model file"))
+        raise LinefollowError(not_a(path, "model file"))
     try:
         model = torch.load(str(path), map_location="cpu", weights_only=True)
     except Exception as exc:  # corrupt or not a torch file

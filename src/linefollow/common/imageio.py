@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 
 
 class ImageFileError(LinefollowError):
@@ -32,7 +32,7 @@ def read_image(path: str | Path) -> np.ndarray:
     Image = _pil()
     p = Path(path)
     if not p.is_file():
-        raise ImageFileError(not_a_file(p))
+        raise ImageFileError(not_a(p))
     try:
         with warnings.catch_warnings():
             # Pillow warns at 89 M pixels, above MAX_PIXELS: such an image is refused below in

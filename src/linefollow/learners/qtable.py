@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 from linefollow.common.npyfile import read_npy
 from linefollow.world.actions import ACTION_NAMES, NUM_ACTIONS, STOP
 from linefollow.world.perception import LOST, NUM_STATES, STATE_NAMES
@@ -82,7 +82,7 @@ class QTable:
     def load(cls, path: str | Path, **kw) -> "QTable":
         path = Path(path)
         if not path.is_file():
-            raise QTableError(not_a_file(path, "Q-table file"))
+            raise QTableError(not_a(path, "Q-table file"))
         q = read_npy(path, max_elements=MAX_TABLE_ELEMENTS, error=QTableError)
         return cls(cls._checked(q, str(path)), **kw)
 

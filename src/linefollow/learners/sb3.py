@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 from linefollow.common.extras import install_hint
 
 try:
@@ -317,7 +317,7 @@ def _read_entry(z: zipfile.ZipFile, name: str, limit: int, path: Path) -> bytes:
 def _read_zip(path: Path, name: str, limit: int) -> bytes:
     """One entry of an SB3 zip as bytes, nothing deserialised."""
     if not path.is_file():
-        raise LinefollowError(not_a_file(path, "model file"))
+        raise LinefollowError(not_a(path, "model file"))
     if not zipfile.is_zipfile(path):
         raise LinefollowError(f"{path}: not a Stable-Baselines3 .zip")
     try:

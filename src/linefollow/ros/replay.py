@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from linefollow.argtypes import float_in, int_in
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 from linefollow.common.extras import install_hint
 from linefollow.driving.hand import DEFAULT_SPEEDS
 
@@ -120,7 +120,7 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = Non
     except ImportError as exc:
         raise LinefollowError("replay needs rosbags: " + install_hint("ros")) from exc
     if not bag.is_file():
-        raise LinefollowError(not_a_file(bag, "bag file"))
+        raise LinefollowError(not_a(bag, "bag file"))
     try:
         reader = AnyReader([bag])
         reader.open()

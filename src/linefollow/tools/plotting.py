@@ -8,7 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
-from linefollow.common.errors import LinefollowError
+from linefollow.common.errors import LinefollowError, not_a
 from linefollow.common.extras import install_hint
 from linefollow.world.track import LINE_BLACK
 
@@ -439,8 +439,7 @@ def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        what = "a file, not a run folder" if run_dir.exists() else "no such run folder"
-        raise LinefollowError(f"{run_dir}: {what}")
+        raise LinefollowError(not_a(run_dir, "run folder"))
     bar = Progress(len(RUN_PLOTS), f"plot {run_dir}", text="loading matplotlib") \
         if progress else None
     written = []

@@ -23,7 +23,7 @@ from pathlib import Path as FsPath
 import numpy as np
 
 from linefollow.common.cache import cached_array, key_of
-from linefollow.common.errors import LinefollowError, not_a_file
+from linefollow.common.errors import LinefollowError, not_a
 
 ROAD_GREY = 74
 LINE_BLACK = 0
@@ -597,7 +597,7 @@ def load_track(spec: str, scale: float | None = None) -> Track:
         return random_track(int(m.group(1)))
     if spec.lower().endswith(".png"):
         if not FsPath(spec).is_file():
-            raise TrackError(not_a_file(spec))
+            raise TrackError(not_a(spec))
         if scale is None:
             raise TrackError(f"{spec}: a drawing needs --scale METRES_PER_PIXEL")
         return track_from_drawing(spec, scale)

@@ -12,7 +12,6 @@ in), MuJoCo with its own contact.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -20,13 +19,12 @@ from linefollow import load_policy, load_track
 from linefollow.common.cache import keep_torch_cache_here
 from linefollow.config import SimConfig
 from linefollow.driving.drive import drive
+from linefollow.learners.cem import with_circle
 
 
 def first_seconds(policy, engine: str, seconds: float) -> np.ndarray:
     """(t, ground speed, right encoder, left encoder) of every frame but the first."""
-    cfg = getattr(policy, "sim_cfg", None) or SimConfig()
-    cfg = dataclasses.replace(cfg, physics=dataclasses.replace(
-        cfg.physics, friction_circle=engine == "core"))
+    cfg = with_circle(getattr(policy, "sim_cfg", None) or SimConfig(), engine == "core")
     traj: list = []
     drive(load_track("race_city"), policy, laps=1, sim_cfg=cfg, max_time_s=seconds,
           trajectory=traj, engine=engine)

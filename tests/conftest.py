@@ -15,6 +15,18 @@ def need_shared(path: Path) -> Path:
     return path
 
 
+def alive(pid: int) -> bool:
+    """Whether process pid runs (a zombie, dead but not yet reaped, does not)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:   # the state follows the command's name, which is in brackets and may hold spaces
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
 @pytest.fixture(scope="session")
 def race_city():
     from linefollow.world.track import race_city

@@ -11,6 +11,8 @@ import pytest
 from linefollow.cli import app as cli
 from linefollow.tools import bench, neighbour
 
+from .conftest import alive
+
 TINY = ["--sizes", "2,4", "--seconds", "0.01", "--repeats", "2", "--episodes", "5",
         "--memory-n", "4", "--sync-n", "2", "--no-ideal", "--no-ros", "--sb3-n", "0",
         "--no-libm", "--no-commands",   # its kernels' first compilation alone takes about half a minute
@@ -163,22 +165,13 @@ def test_the_machine_line_names_the_cpu_and_avx512(results):
         assert f"{cpu['model']} {wide}" in bench.table(results)
 
 
-def _alive(pid: int) -> bool:
-    """Whether process pid runs (a zombie, dead but not yet reaped, does not)."""
-    try:
-        with open(f"/proc/{pid}/stat") as fh:
-            return fh.read().rsplit(")", 1)[1].split()[0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def test_the_busy_neighbour_spins_during_the_block_and_is_gone_after_it():
     with neighbour.busy_neighbour() as proc:
-        assert proc.poll() is None and _alive(proc.pid)
-    assert proc.returncode is not None and not _alive(proc.pid)
+        assert proc.poll() is None and alive(proc.pid)
+    assert proc.returncode is not None and not alive(proc.pid)
     with pytest.raises(KeyboardInterrupt), neighbour.busy_neighbour() as proc:
         raise KeyboardInterrupt       # a Ctrl-C during the rows stops it too
-    assert not _alive(proc.pid)
+    assert not alive(proc.pid)
 
 
 def test_a_busy_neighbour_ends_when_its_bench_is_killed_outright():
@@ -191,6 +184,6 @@ def test_a_busy_neighbour_ends_when_its_bench_is_killed_outright():
     assert out.returncode == -signal.SIGKILL
     pid = int(out.stdout.split()[0])
     deadline = time.monotonic() + 60        # a generous bound on a loaded machine, not a timing
-    while _alive(pid) and time.monotonic() < deadline:
+    while alive(pid) and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert not _alive(pid)
+    assert not alive(pid)

@@ -1,18 +1,18 @@
 """``linefollow train --seeds``: several seeds at once, each the same run as ``--seed S``."""
 
 import json
-import os
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from linefollow import options
 from linefollow.cli import app as cli
 from linefollow.common.errors import LinefollowError
+
+from .conftest import alive
 
 
 @pytest.mark.parametrize("text, seeds", [("1..4", [1, 2, 3, 4]), ("1,2,5", [1, 2, 5]),
@@ -46,15 +46,6 @@ def _children(pid: int) -> list[int]:
     return [int(x) for x in out.stdout.split()]
 
 
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    stat = Path(f"/proc/{pid}/stat")
-    return stat.exists() and stat.read_text().split()[2] != "Z"
-
-
 def test_sigterm_to_several_seeds_saves_the_begun_ones_and_leaves_no_worker(tmp_path):
     base = tmp_path / "seeds"
     proc = subprocess.Popen([sys.executable, "-m", "linefollow", "train", "--seeds", "0..5",
@@ -77,4 +68,4 @@ def test_sigterm_to_several_seeds_saves_the_begun_ones_and_leaves_no_worker(tmp_
     assert all(r["records"]["interrupted"] for r in begun)
     assert [r["exit"] for r in summary["runs"][len(begun):]] == [None] * (6 - len(begun))
     time.sleep(1.0)
-    assert workers and not [w for w in workers if _alive(w)]
+    assert workers and not [w for w in workers if alive(w)]

@@ -189,22 +189,19 @@ class BothPhysicsVecEnv(sb3.VecEnv):
         for part in self.parts:
             part.close()
 
-    # the attribute calls of VecEnv, answered as sb3.LineFollowVecEnv does, by the first half's
-    # env (set_attr: both halves')
-    def get_attr(self, attr_name: str, indices=None) -> list:
-        value = getattr(self.parts[0].envs, attr_name)
-        return [value for _ in self._get_indices(indices)]
+    # the attribute calls of VecEnv, answered as sb3.LineFollowVecEnv answers them, by the
+    # first half's env for all the robots (set_attr: both halves')
+    @property
+    def envs(self):
+        return self.parts[0].envs
+
+    get_attr = sb3.LineFollowVecEnv.get_attr
+    env_method = sb3.LineFollowVecEnv.env_method
+    env_is_wrapped = sb3.LineFollowVecEnv.env_is_wrapped
 
     def set_attr(self, attr_name: str, value, indices=None) -> None:
         for part in self.parts:
             part.set_attr(attr_name, value)
-
-    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
-        result = getattr(self.parts[0].envs, method_name)(*method_args, **method_kwargs)
-        return [result for _ in self._get_indices(indices)]
-
-    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
-        return [False for _ in self._get_indices(indices)]
 
 
 def check_sim(sim_cfg: SimConfig) -> None:

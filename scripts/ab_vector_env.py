@@ -5,8 +5,9 @@ process, timed in alternating slices: a before/after that a drifting machine kee
         [--renderer analytic] [--trig libm] [--old-renderer analytic] [--old-trig T]
 
 OLD_CHECKOUT is a folder holding an older ``src/linefollow`` (``git worktree add --detach DIR
-COMMIT``). Its package is copied to a temporary folder as ``linefollow_old`` (the core modules
-import each other relatively), so both codes run side by side. Each round times the three envs
+COMMIT``). Its package is copied to a temporary folder as ``linefollow_old``, each of its
+imports of ``linefollow`` renamed to the copy, so both codes run side by side; the script
+exits if the older env's simulator is not the copy's. Each round times the three envs
 one after the other for at least ``--slice`` seconds each (``bench._timed_once`` of
 ``bench._stepping``, the bench's own work), in a rotating order; the figures are medians
 over the rounds of each rate and of each round's ratios. ``--clock cpu`` (default) counts the
@@ -20,15 +21,22 @@ Random actions, autoresets included, as in ``make bench``.
 from __future__ import annotations
 
 import argparse
+import glob
 import importlib
 import os
+import re
 import shutil
 import statistics
 import sys
 import tempfile
 import time
+import warnings
 
 import gymnasium as gym
+
+# "linefollow" as a module name (``linefollow.x``, ``import linefollow``), not in
+# "linefollow_old" nor in the env id "linefollow/LineFollow-v0"
+_OWN_NAME = re.compile(r"\blinefollow(?=\.|\s|$|,)")
 
 
 def _old_env(env_class, n: int, renderer: str | None, trig: str | None):
@@ -42,13 +50,34 @@ def _old_env(env_class, n: int, renderer: str | None, trig: str | None):
 
 
 def _load_old(checkout: str, tmp: str):
+    """The older checkout's LineFollowVectorEnv, from a copy of its package named
+    ``linefollow_old`` in which every import of ``linefollow`` names the copy: the package
+    imports itself absolutely, and a copy left as it was ran this checkout's kernels."""
     src = os.path.join(checkout, "src", "linefollow")
     if not os.path.isdir(src):
         raise SystemExit(f"{checkout}: no src/linefollow there")
-    shutil.copytree(src, os.path.join(tmp, "linefollow_old"),
-                    ignore=shutil.ignore_patterns("__pycache__"))
+    dst = os.path.join(tmp, "linefollow_old")
+    shutil.copytree(src, dst, ignore=shutil.ignore_patterns("__pycache__"))
+    for path in glob.glob(os.path.join(dst, "**", "*.py"), recursive=True):
+        with open(path, encoding="utf-8") as f:
+            text = f.read()
+        with open(path, "w", encoding="utf-8") as f:
+            f.write(_OWN_NAME.sub("linefollow_old", text))
     sys.path.insert(0, tmp)
-    return importlib.import_module("linefollow_old.env").LineFollowVectorEnv
+    with warnings.catch_warnings():   # its env id is this checkout's: registered again
+        warnings.simplefilter("ignore")
+        env_class = importlib.import_module("linefollow_old.env").LineFollowVectorEnv
+    if not env_class.__module__.startswith("linefollow_old."):
+        raise SystemExit(f"{checkout}: its vector env came from {env_class.__module__}")
+    return env_class
+
+
+def _runs_its_own(env, checkout: str) -> None:
+    """Exit unless the older env steps with the copy's simulator and kernels."""
+    sim = type(env.sim).__module__
+    kernels = sys.modules.get("linefollow_old.engines.core._kernels")
+    if not sim.startswith("linefollow_old.") or kernels is None:
+        raise SystemExit(f"{checkout}: its env runs {sim}, not the copy's simulator")
 
 
 def main() -> None:
@@ -75,8 +104,10 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         old_env = _load_old(a.old, tmp)
         cart = gym.make_vec("CartPole-v1", num_envs=a.n, vectorization_mode="vector_entry_point")
+        old = _old_env(old_env, a.n, a.old_renderer, a.old_trig)
+        _runs_its_own(old, a.old)
         works = {"new": bench._stepping(LineFollowVectorEnv(a.n, sim_cfg=cfg), a.n),
-                 "old": bench._stepping(_old_env(old_env, a.n, a.old_renderer, a.old_trig), a.n),
+                 "old": bench._stepping(old, a.n),
                  "cartpole": bench._stepping(cart, a.n)}
         rates = {k: [] for k in works}
         names = list(works)

@@ -5,6 +5,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -187,3 +188,26 @@ def test_a_busy_neighbour_ends_when_its_bench_is_killed_outright():
     while alive(pid) and time.monotonic() < deadline:
         time.sleep(0.05)
     assert not alive(pid)
+
+
+def test_the_a_b_script_steps_the_older_checkout_s_own_simulator(tmp_path):
+    # scripts/ab_vector_env.py times this code against a copy of another checkout's package;
+    # the package imports itself absolutely, so a copy that kept those imports ran this code
+    # twice. In a child process: the copy's modules stay out of this one's.
+    root = Path(__file__).resolve().parents[1]
+    code = ("import sys; sys.path.insert(0, 'scripts'); import ab_vector_env as ab\n"
+            f"cls = ab._load_old('.', {str(tmp_path)!r}); env = cls(8)\n"
+            "ab._runs_its_own(env, '.')\n"
+            "from linefollow.env.gym_env import LineFollowVectorEnv as Mine\n"
+            "print(type(env.sim).__module__, cls is Mine)\n"
+            "try:\n"
+            "    ab._runs_its_own(Mine(8), 'this checkout')\n"
+            "except SystemExit as e:\n"
+            "    print(e)\n")
+    out = subprocess.run([sys.executable, "-c", code], cwd=root, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.splitlines()
+    assert lines[0] == "linefollow_old.engines.core.simulator False"
+    assert lines[1] == ("this checkout: its env runs linefollow.engines.core.simulator, not the "
+                        "copy's simulator")

@@ -7,27 +7,30 @@ thread whose core another process holds. Here the main thread and THREADS - 1 he
 claim chunks of robots from a shared counter and run the serial kernel on them (it releases
 the GIL); the main thread claims the chunks a helper has not woken up for, and waits only for
 chunks already claimed. The script first checks that the pool gives the default's bytes over
-300 steps, then times the default dispatch (``Simulator._dispatch``), the pool, the serial loop
-and CartPoleVectorEnv, N = 4096, in alternating slices of wall time (``bench._timed_once``);
-``--busy`` runs a ``while True: pass`` process beside them. docs/benchmarks.md has its figures.
+300 steps, then times the default dispatch (``Simulator._dispatch``), the pool, the serial loop,
+numba's threads at every step, numba's threads over ``--chunks`` parts handed out one at a
+time (``numba.parallel_chunksize(1)``) and CartPoleVectorEnv, N = 4096, in alternating slices
+of wall time (``bench._timed_once``); ``--busy`` runs a spinning process beside them
+(``neighbour.busy_neighbour``, as ``make bench``). docs/benchmarks.md has its figures.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import statistics
-import subprocess
-import sys
 import threading
 
 import gymnasium as gym
+import numba
 import numpy as np
 
 from linefollow.engines.core import _kernels
 from linefollow.env.gym_env import LineFollowVectorEnv
-from linefollow.tools import bench
+from linefollow.tools import bench, neighbour
 
 N = 4096
+MODES = ("default", "pool", "serial", "threads", "parts")
 
 
 class ChunkPool:
@@ -98,26 +101,42 @@ def pooled_dispatch(pool: ChunkPool, chunks: int):
     return dispatch
 
 
-def make(mode: str, dispatch) -> LineFollowVectorEnv:
+def make(mode: str, dispatch, chunks: int = 8) -> LineFollowVectorEnv:
+    """The vector env with the default dispatch, the pool, the loop alone, numba's threads at
+    every step, or numba's threads over ``chunks`` parts handed out one at a time."""
     env = LineFollowVectorEnv(N)
+    sim = env.sim
     if mode == "pool":
-        env.sim._dispatch = dispatch.__get__(env.sim)
+        sim._dispatch = dispatch.__get__(sim)
     elif mode == "serial":
-        env.sim._threads_ok = False
+        sim._threads_ok = False
+    elif mode in ("threads", "parts"):
+        sim._use_threads = lambda: True
+    if mode == "parts":
+        sim._scratch = np.zeros((chunks, sim._scratch.shape[1]), np.int32)
+        call = sim._call
+
+        def one_at_a_time(name, args):
+            with numba.parallel_chunksize(1):
+                return call(name, args)
+        sim._call = one_at_a_time
     return env
 
 
-def same_steps(dispatch, steps: int = 300) -> None:
-    a, b = make("default", dispatch), make("pool", dispatch)
-    a.reset(seed=3)
-    b.reset(seed=3)
+def same_steps(dispatch, chunks: int, steps: int = 300) -> None:
+    """Exit unless the pool and the parts give the default's steps."""
+    envs = {m: make(m, dispatch, chunks) for m in ("default", "pool", "parts")}
+    for env in envs.values():
+        env.reset(seed=3)
     rng = np.random.default_rng(1)
     for _ in range(steps):
-        act = rng.integers(0, a.single_action_space.n, N)
-        ra, rb = a.step(act), b.step(act)
-        if not all(np.array_equal(x, y) for x, y in zip(ra[:4], rb[:4])):
-            raise SystemExit("the pool's steps differ from the default's")
-    print(f"the pool gives the default's observations, rewards and flags over {steps} steps")
+        act = rng.integers(0, envs["default"].single_action_space.n, N)
+        want, *got = (env.step(act) for env in envs.values())
+        for r in got:
+            if not all(np.array_equal(x, y) for x, y in zip(want[:4], r[:4])):
+                raise SystemExit("a dispatch's steps differ from the default's")
+    print(f"the pool and the parts give the default's observations, rewards and flags over "
+          f"{steps} steps")
 
 
 def main() -> None:
@@ -128,21 +147,17 @@ def main() -> None:
     ap.add_argument("--slice", type=float, default=0.3, help="seconds per env and round")
     a = ap.parse_args()
     dispatch = pooled_dispatch(ChunkPool(_kernels.THREADS - 1), a.chunks)
-    same_steps(dispatch)
-    works = {m: bench._stepping(make(m, dispatch), N) for m in ("default", "pool", "serial")}
+    same_steps(dispatch, a.chunks)
+    works = {m: bench._stepping(make(m, dispatch, a.chunks), N) for m in MODES}
     works["cartpole"] = bench._stepping(
         gym.make_vec("CartPole-v1", num_envs=N, vectorization_mode="vector_entry_point"), N)
     names = list(works)
     rates: dict = {k: [] for k in names}
-    spin = subprocess.Popen([sys.executable, "-c", "while True: pass"]) if a.busy else None
-    try:
+    with neighbour.busy_neighbour() if a.busy else contextlib.nullcontext():
         for r in range(a.rounds):
-            for k in names[r % 4:] + names[:r % 4]:
+            k0 = r % len(names)
+            for k in names[k0:] + names[:k0]:
                 rates[k].append(bench._timed_once(works[k], a.slice))
-    finally:
-        if spin is not None:
-            spin.kill()
-            spin.wait()
     for k in names[:-1]:
         ratio = statistics.median(c / x for c, x in zip(rates["cartpole"], rates[k]))
         print(f"{k}: {statistics.median(rates[k]) / 1e6:.2f} M steps/s, 1/{ratio:.2f} of CartPole")

@@ -47,6 +47,8 @@ def test_libm_is_numpys_own():
 def test_the_kernels_sincos_is_the_numpy_one_bit_for_bit():
     import numba
 
+    _kernels._jit()   # the helpers as numba functions (else only after some kernel was needed)
+
     @numba.njit
     def portable(x, out):
         for i in range(x.shape[0]):

@@ -324,6 +324,12 @@ def _sincos_portable(x):
     both backends give the same bits; branch-free but for the hand-over to libm."""
     if not abs(x) <= trig.LIMIT:
         return math.sin(x), math.cos(x)
+    return _sincos_reduced(x)
+
+
+def _sincos_reduced(x):
+    """``_sincos_portable`` of an x within ``trig.LIMIT``: no branch, no call (a loop of them
+    vectorises; ``scripts/drive_lockstep_try.py``)."""
     k = np.floor(x * trig.TWO_OVER_PI + 0.5)
     r = (x - k * trig.PIO2_HI) - k * trig.PIO2_LO
     z = r * r
@@ -956,9 +962,9 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 
 # The inlined helpers (every function a kernel calls for a robot but the portable sine, which
 # is called: see below), and the kernels that ``kernel`` hands out.
-_HELPERS = ("_sincos_libm", "_arc", "_grip", "_wrap", "_slots", "_heading", "_known",
-            "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2", "_walk",
-            "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
+_HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
+            "_known", "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2",
+            "_walk", "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
             "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
             "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
             "_where", "_rejects", "_greedy")

@@ -139,3 +139,11 @@ def test_a_spoilt_csv_is_one_error_line(run, tmp_path, capsys, spoil):
     err = capsys.readouterr().err.splitlines()
     others = [line for line in err if not line.startswith(f"plot {folder} ")]   # no progress
     assert len(others) == 1 and others[0].startswith(f"linefollow plot: error: {folder / expected}")
+
+
+def test_a_folder_with_nothing_to_plot_says_so_before_any_progress(tmp_path, capsys):
+    (tmp_path / "notes.txt").write_text("not a run\n")
+    assert main(["plot", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"linefollow plot: error: {tmp_path}: nothing to plot (no episodes.csv, "
+                   "q_table.npy or trajectory.csv)\n")

@@ -430,6 +430,7 @@ def plot_track(track, out: str | Path) -> Path:
 # What ``plot_run`` draws, in order, with the words of its progress line.
 RUN_PLOTS = (("learning curve", plot_learning_curve), ("Q-table", plot_q_table),
              ("trajectory", plot_trajectory))
+RUN_FILES = ("episodes.csv", "q_table.npy", "trajectory.csv")   # what they read
 
 
 def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
@@ -440,6 +441,9 @@ def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
         raise LinefollowError(not_a(run_dir, "run folder"))
+    nothing = f"{run_dir}: nothing to plot (no {', '.join(RUN_FILES[:-1])} or {RUN_FILES[-1]})"
+    if not any((run_dir / name).is_file() for name in RUN_FILES):
+        raise LinefollowError(nothing)   # said before matplotlib's import and a progress line
     bar = Progress(len(RUN_PLOTS), f"plot {run_dir}", text="loading matplotlib") \
         if progress else None
     written = []
@@ -456,8 +460,7 @@ def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
             bar.close()
     written = [p for p in written if p is not None]
     if not written:
-        raise LinefollowError(f"{run_dir}: nothing to plot (no episodes.csv, q_table.npy or "
-                              "trajectory.csv)")
+        raise LinefollowError(nothing)
     return written
 
 

@@ -356,6 +356,18 @@ def test_rewards_that_would_learn_an_infinite_table_and_a_complex_table_are_refu
         QTable.load(tmp_path / "c.npy")
 
 
+@pytest.mark.parametrize("table,words", [
+    (np.zeros((8, 7), bool), "not true/false values"),     # was "must hold finite numbers"
+    (np.full((8, 7), "a"), "not text"),
+    (np.zeros((8, 7), "datetime64[s]"), "not dates"),
+    (np.full((8, 7), np.nan), "must hold finite numbers"),
+])
+def test_a_q_table_of_no_numbers_says_what_it_holds(tmp_path, table, words):
+    np.save(tmp_path / "t.npy", table)
+    with pytest.raises(QTableError, match=words):
+        QTable.load(tmp_path / "t.npy")
+
+
 @pytest.mark.parametrize("drawing,scale,words", [
     ("all-dark", 0.001, "dark across"),           # the tracer followed it for 25 s
     ("all-dark-big", 0.001, "pixels are dark"),    # 8000 x 8000: 3.6 GB of coordinates

@@ -23,6 +23,9 @@ from linefollow.world.perception import LOST, NUM_STATES, STATE_NAMES
 # A Q-table file is read only if its header claims no more entries than this: the header of a
 # hostile or broken .npy can claim any shape, and numpy would try to allocate it.
 MAX_TABLE_ELEMENTS = 1_000_000
+# What a .npy of another kind than numbers holds, in the refusal's words (numpy's dtype.kind)
+_KINDS = {"b": "true/false values", "U": "text", "S": "bytes", "M": "dates", "m": "time spans",
+          "V": "records"}
 
 
 class QTableError(LinefollowError):
@@ -45,7 +48,10 @@ class QTable:
             raise QTableError(f"{what}: expected a Q-table of shape {cls.shape}, got {q.shape}")
         if np.iscomplexobj(q):   # astype(float64) would drop the imaginary parts silently
             raise QTableError(f"{what}: a Q-table holds real numbers, not complex ones")
-        if not np.issubdtype(q.dtype, np.number) or not np.all(np.isfinite(q)):
+        if not np.issubdtype(q.dtype, np.number):
+            kind = _KINDS.get(q.dtype.kind, f"{q.dtype.name} values")
+            raise QTableError(f"{what}: a Q-table holds numbers, not {kind}")
+        if not np.all(np.isfinite(q)):
             raise QTableError(f"{what}: a Q-table must hold finite numbers")
         return q.astype(np.float64)
 

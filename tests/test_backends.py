@@ -276,10 +276,10 @@ def test_a_heading_changed_without_a_look_drives_from_the_new_heading(race_city)
         _same(a, b, a.step(act), b.step(act), f"step {t}")
 
 
-def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
-    """The loop-or-threads choice: threads until their steps take THREADS_MARGIN times a
-    loop's, the other path re-tried every PROBE_EVERY steps, each path's time the median of its
-    last PACE_WINDOW steps."""
+def test_the_faster_path_is_taken_and_the_other_re_tried_for_two_steps(race_city):
+    """The loop-or-threads choice: the faster by their estimates, the other path re-tried for
+    two steps every PROBE_EVERY steps, each path's time the median of its last PACE_WINDOW
+    steps, less the first step after the other path."""
     from linefollow.engines.core import simulator as simmod
 
     sim = Simulator(race_city, 1, backend="numpy")
@@ -288,10 +288,19 @@ def test_threads_stay_through_noise_and_give_way_when_much_slower(race_city):
         sim._pace, sim._probes = [serial, threads], 0
         return [sim._use_threads() for _ in range(steps)]
 
-    noisy = choices(1.0, 1.1)               # a little slower now: still threads, probing the loop
-    assert noisy.count(False) == 2 and not noisy[simmod.PROBE_EVERY - 1]
-    slow = choices(1.0, 2.0)                # another process holds a core: the loop
-    assert slow.count(True) == 2 and slow[simmod.PROBE_EVERY - 1]
+    every = simmod.PROBE_EVERY
+    slower = choices(1.0, 1.05)             # beside a busy process: the loop, probing threads
+    assert slower.count(True) == 4 and slower[every - 1] and slower[every]
+    faster = choices(1.0, 0.6)              # idle: threads, probing the loop
+    assert faster.count(False) == 4 and not faster[every - 1] and not faster[every]
+    sim._paces[1].clear()
+    sim._pace, sim._last_path = [1.0, None], 0
+    sim._clock(1, 9.0)                      # the first threaded step after the loop: not timed
+    assert sim._pace[1] is None
+    sim._clock(1, 0.6)
+    assert sim._pace[1] == 0.6
+    sim._paces[0].clear()
+    sim._pace, sim._last_path = [None, None], 0   # in the loop already: every step timed
     for dt in (1.0, 1.0, 9.0):              # one preempted step does not move the estimate
         sim._clock(0, dt)
     assert sim._pace[0] == 1.0

@@ -32,10 +32,9 @@ _NO_LIMIT = np.iinfo(np.int64).max
 # numba's default threading layer must not be entered by two threads at once: a step that finds
 # it busy (another thread's simulator is stepping in parallel) runs serially instead.
 _PARALLEL = threading.Lock()
-# The choice between one loop and threads (Simulator._use_threads): threads stay until their
-# steps take this many times a loop's; the other path is timed again every PROBE_EVERY steps.
-THREADS_MARGIN = 1.25
-PROBE_EVERY = 64
+# The choice between one loop and threads (Simulator._use_threads): the faster, the other path
+# timed again for two steps every PROBE_EVERY steps (2 of 128 idle: about 1 % of the time).
+PROBE_EVERY = 128
 PACE_WINDOW = 5   # a path's estimate: the median of its last steps' times
 
 
@@ -88,6 +87,7 @@ class Simulator(Engine):
         self._pace: list[float | None] = [None, None]   # seconds per step: one loop, threads
         self._paces = (collections.deque(maxlen=PACE_WINDOW), collections.deque(maxlen=PACE_WINDOW))
         self._probes = 0
+        self._last_path: int | None = None   # the path of the last clocked step (_clock)
         self.physics = self.cfg.physics
         self.drivetrain = robot.Drivetrain(self.cfg.robot, self.physics, self.dt, n)
         # Sensor noise is drawn here, in numpy, for both backends (same draws, same images).
@@ -485,27 +485,34 @@ class Simulator(Engine):
     def _use_threads(self) -> bool:
         """Threads or one loop, whichever the last steps found faster (same results either way).
 
-        Threads win on idle cores and lose badly when another process holds a core (each step
-        then waits for the scheduler), so both are timed and the other is re-tried now and
-        then. Threads stay in use until they are ``THREADS_MARGIN`` times slower than the loop:
-        on a shared host single threaded steps are often slow for a moment, and switching on
-        such noise ran a third of the steps serially (877 of 3000 in one run here).
+        Threads win on idle cores and lose when another process holds a core (each step then
+        waits for the scheduler), so both are timed and the other is re-tried now and then, for
+        two steps of which ``_clock`` times the second. With the first timed too, the path in
+        use kept a margin it had not earned: idle, the loop ran 2217 to 2951 of 3000 steps in
+        four of six runs with threads 1.6 x as fast, and beside a busy process threads stayed
+        at 1.04 x the loop's time (hence an older margin of 1.25 for threads, which let them
+        run at up to 1.25 x).
         """
         serial, threads = self._pace
         self._probes += 1
         if threads is None or serial is None:
             return serial is not None
-        favour = threads <= serial * THREADS_MARGIN
-        if self._probes % PROBE_EVERY == 0:
-            return not favour            # re-try the one not in use
+        favour = threads <= serial
+        if self._probes % PROBE_EVERY in (0, 1):
+            return not favour            # re-try the one not in use, for two steps (_clock)
         return favour
 
     def _clock(self, k: int, dt: float) -> None:
         """A step's duration into the estimate of its path (0: one loop, 1: threads): the median
-        of its last ``PACE_WINDOW``. A smoothed mean let one preempted loop step (the loop is
-        timed once in ``PROBE_EVERY`` steps) keep threads in use at twice the loop's time with
-        other processes busy (loop median 0.75 ms, threads 1.5 ms, 1400 of 1500 steps threaded,
-        N = 4096 at load 11 on 2 cores)."""
+        of its last ``PACE_WINDOW``, leaving out the first step after the other path (or the
+        first of all). That step is slow for the path, not for its speed: the other core
+        holds half the robots' state in its caches, and a path's first call loads its kernel
+        (0.3 s for the threaded one). A smoothed mean let one preempted loop step keep threads
+        in use at twice the loop's time with other processes busy (loop median 0.75 ms, threads
+        1.5 ms, 1400 of 1500 steps threaded, N = 4096 at load 11 on 2 cores)."""
+        first, self._last_path = self._last_path != k, k
+        if first:
+            return
         times = self._paces[k]
         times.append(dt)
         self._pace[k] = sorted(times)[len(times) // 2]

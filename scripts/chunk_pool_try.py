@@ -6,8 +6,8 @@ numba's parallel loop joins its threads at the end of every step, so a step wait
 thread whose core another process holds. Here the main thread and THREADS - 1 helper threads
 claim chunks of robots from a shared counter and run the serial kernel on them (it releases
 the GIL); the main thread claims the chunks a helper has not woken up for, and waits only for
-chunks already claimed. The script first checks that the pool gives the default's bytes over
-300 steps, then times the default dispatch (``Simulator._dispatch``), the pool, the serial loop,
+chunks already claimed. The script first checks that the pool and the parts (below) give the
+default's bytes over 300 steps, then times the default dispatch (``Simulator._dispatch``), the pool, the serial loop,
 numba's threads at every step, numba's threads over ``--chunks`` parts handed out one at a
 time (``numba.parallel_chunksize(1)``) and CartPoleVectorEnv, N = 4096, in alternating slices
 of wall time (``bench._timed_once``); ``--busy`` runs a spinning process beside them

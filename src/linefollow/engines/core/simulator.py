@@ -507,9 +507,10 @@ class Simulator(Engine):
         of its last ``PACE_WINDOW``, leaving out the first step after the other path (or the
         first of all). That step is slow for the path, not for its pace: a path's first call
         loads its kernel (0.3 s for the threaded one), and most likely the other core still
-        holds half the robots' state in its caches. A smoothed mean let one preempted loop step keep threads
-        in use at twice the loop's time with other processes busy (loop median 0.75 ms, threads
-        1.5 ms, 1400 of 1500 steps threaded, N = 4096 at load 11 on 2 cores)."""
+        holds half the robots' state in its caches. A smoothed mean let one preempted loop
+        step keep threads in use at twice the loop's time with other processes busy (loop
+        median 0.75 ms, threads 1.5 ms, 1400 of 1500 steps threaded, N = 4096 at load 11 on 2
+        cores)."""
         first, self._last_path = self._last_path != k, k
         if first:
             return

@@ -11,14 +11,21 @@ default's bytes over 300 steps, then times the default dispatch (``Simulator._di
 numba's threads at every step, numba's threads over ``--chunks`` parts handed out one at a
 time (``numba.parallel_chunksize(1)``) and CartPoleVectorEnv, N = 4096, in alternating slices
 of wall time (``bench._timed_once``); ``--busy`` runs a spinning process beside them
-(``neighbour.busy_neighbour``, as ``make bench``). docs/benchmarks.md has its figures.
+(``neighbour.busy_neighbour``, as ``make bench``). ``--sched-slice-us US`` asks the kernel
+for scheduler slices of US microseconds for every thread of the process (Linux 6.12 and later
+let a fair-class thread with a shorter slice preempt a running one when it wakes), and
+numba's threading layer and libgomp's waiting are chosen by their environment variables
+(``NUMBA_THREADING_LAYER``, ``OMP_WAIT_POLICY``). docs/benchmarks.md has its figures.
 """
 
 from __future__ import annotations
 
 import argparse
 import contextlib
+import ctypes
+import os
 import statistics
+import struct
 import threading
 
 import gymnasium as gym
@@ -139,15 +146,30 @@ def same_steps(dispatch, chunks: int, steps: int = 300) -> None:
           f"{steps} steps")
 
 
+def short_slices(us: int) -> None:
+    """Every thread of this process on scheduler slices of ``us`` microseconds (sched_setattr:
+    the fair class, nice 0, runtime = the slice; x86-64's system call numbers)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    attr = struct.pack("IIQiIQQQII", 56, 0, 0, 0, 0, us * 1000, 0, 0, 0, 0)
+    for tid in os.listdir("/proc/self/task"):
+        if libc.syscall(314, int(tid), ctypes.create_string_buffer(attr, 56), 0) != 0:
+            raise SystemExit(f"sched_setattr: {os.strerror(ctypes.get_errno())}")
+    print(f"every thread on {us} us scheduler slices")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--busy", action="store_true", help="a busy process beside the rounds")
     ap.add_argument("--rounds", type=int, default=9)
     ap.add_argument("--chunks", type=int, default=8)
     ap.add_argument("--slice", type=float, default=0.3, help="seconds per env and round")
+    ap.add_argument("--sched-slice-us", type=int, default=0,
+                    help="scheduler slices of this many microseconds for every thread")
     a = ap.parse_args()
     dispatch = pooled_dispatch(ChunkPool(_kernels.THREADS - 1), a.chunks)
-    same_steps(dispatch, a.chunks)
+    same_steps(dispatch, a.chunks)   # numba's threads and the pool's are running after it
+    if a.sched_slice_us:
+        short_slices(a.sched_slice_us)
     works = {m: bench._stepping(make(m, dispatch, a.chunks), N) for m in MODES}
     works["cartpole"] = bench._stepping(
         gym.make_vec("CartPole-v1", num_envs=N, vectorization_mode="vector_entry_point"), N)

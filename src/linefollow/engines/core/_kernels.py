@@ -742,9 +742,11 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, r
     """
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
-    if move:  # two loops: the look loop alone vectorises better
+    if move:  # three loops (see _step_auto), and the look loop alone vectorises better
         for i in range(np.uint64(lo), np.uint64(hi)):
-            _robot_step(i, wheels[i, 0], wheels[i, 1], robots, drive, line, move)
+            _drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
+        for i in range(np.uint64(lo), np.uint64(hi)):
+            _project(i, robots, line)
     for i in range(np.uint64(lo), np.uint64(hi)):
         st = _look(i, robots, eye, floor, image, scratch)
         state[i] = st
@@ -813,7 +815,13 @@ def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, 
             _restart(i, start, robots)
         else:
             a = actions[i]
-            _robot_step(i, table[a, 0], table[a, 1], robots, drive, line, True)
+            _drive(i, table[a, 0], table[a, 1], robots, drive)
+    # The projection in a loop of its own: after its robot's drive in one loop, it waited for
+    # that drive's last arc; alone, the walks of neighbouring robots overlap (the vector env
+    # 1.054 x and 1.061 x, scripts/ab_vector_env.py --rounds 15).
+    for i in range(np.uint64(lo), np.uint64(hi)):
+        if not again[i]:
+            _project(i, robots, line)
     for i in range(np.uint64(lo), np.uint64(hi)):
         st = _look(i, robots, eye, floor, image, scratch)
         state[i] = st

@@ -238,10 +238,17 @@ def _drive_dynamic(i, right, left, robots, drive):
             a1 = r1
             tick += p
         if a0 == w0 and a1 == w1 and j > 0:
-            # Wheels at the applied command: (v, omega) stays until the next read or tick.
+            # Wheels at the applied command: (v, omega) stays until the next read or tick; to
+            # the frame's end when no read is due and every tick left re-applies the command
+            # received, which the wheels are at (the loop's result, in fewer rounds).
             nxt = min(tick, k)
             if j < read < nxt:
                 nxt = read
+            elif not j < read < k and r0 == a0 and r1 == a1:
+                if nxt < k:
+                    a0 = r0     # the ticks' assignments: the same values, the received bits
+                    a1 = r1
+                nxt = k
             cnt += nxt - j
             j = nxt
             continue

@@ -238,17 +238,8 @@ def _drive_dynamic(i, right, left, robots, drive):
             a1 = r1
             tick += p
         if a0 == w0 and a1 == w1 and j > 0:
-            # Wheels at the applied command: (v, omega) stays until the next read or tick; to
-            # the frame's end when no read is due and every tick left re-applies the command
-            # received, which the wheels are at (the loop's result, in fewer rounds).
-            nxt = min(tick, k)
-            if j < read < nxt:
-                nxt = read
-            elif not j < read < k and r0 == a0 and r1 == a1:
-                if nxt < k:
-                    a0 = r0     # the ticks' assignments: the same values, the received bits
-                    a1 = r1
-                nxt = k
+            # Wheels at the applied command: (v, omega) stays until the next read or tick.
+            nxt, a0, a1 = _settled_until(j, tick, read, k, r0, r1, a0, a1)
             cnt += nxt - j
             j = nxt
             continue
@@ -269,6 +260,21 @@ def _drive_dynamic(i, right, left, robots, drive):
     recv[i, 0], recv[i, 1] = r0, r1
     applied[i, 0], applied[i, 1] = a0, a1
     w[i, 0], w[i, 1] = w0, w1
+
+
+def _settled_until(j, tick, read, k, r0, r1, a0, a1):
+    """For wheels at the applied command (a0, a1) at sub-step j: the sub-step where that may
+    change (the next read or tick), and the applied command then. To the frame's end when no
+    read is due and every tick left re-applies the command received, which the wheels are at:
+    the sub-step loop's result in fewer rounds (the vector env 1.02 x)."""
+    nxt = min(tick, k)
+    if j < read < nxt:
+        return read, a0, a1
+    if not j < read < k and r0 == a0 and r1 == a1:
+        if nxt < k:
+            return k, r0, r1     # the ticks' assignments: the same values, the received bits
+        return k, a0, a1
+    return nxt, a0, a1
 
 
 def _wheel_substep(w0, w1, a0, a1, drive):
@@ -978,9 +984,9 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 # The inlined helpers (every function a kernel calls for a robot but the portable sine, which
 # is called: see below), and the kernels that ``kernel`` hands out.
 _HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
-            "_known", "_look_along", "_wheel_substep", "_drive_dynamic", "_drive", "_seg_d2",
-            "_walk", "_project", "_along", "_far_from", "_edges", "_paint", "_analytic_rows",
-            "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
+            "_known", "_look_along", "_settled_until", "_wheel_substep", "_drive_dynamic",
+            "_drive", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
+            "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
             "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
             "_where", "_rejects", "_greedy")
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")

@@ -92,3 +92,15 @@ def test_drive_cli_offers_it(tmp_path, capsys):
 
     rep = json.loads(capsys.readouterr().out)
     assert rep["policy"] == "memory" and rep["laps_completed"] == 2 and rep["line_lost"] == 0
+
+
+def test_drive_cli_refuses_it_on_the_kinematic_robot_up_front(tmp_path, capsys):
+    """--ideal leaves the core's robot without encoders: the drive was a traceback at its first
+    frame (after --out was claimed); now it is one line before any work."""
+    from linefollow.cli.app import main
+
+    out = tmp_path / "d"
+    assert main(["drive", "--policy", "memory", "--ideal", "--laps", "1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--policy memory" in err[0] and "--ideal" in err[0], err
+    assert not out.exists()

@@ -3,6 +3,8 @@ cross-track error with the direction; values on the comparison bars; tracks --pn
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -147,3 +149,101 @@ def test_a_folder_with_nothing_to_plot_says_so_before_any_progress(tmp_path, cap
     err = capsys.readouterr().err
     assert err == (f"linefollow plot: error: {tmp_path}: nothing to plot (no episodes.csv, "
                    "q_table.npy or trajectory.csv)\n")
+
+
+def _first_rows(text: str, value: str, rows: int) -> str:
+    """episodes.csv with every number of its first ``rows`` data rows replaced by ``value``."""
+    import re
+
+    lines = text.splitlines()
+    for i in range(1, rows + 1):
+        lines[i] = re.sub(r"-?\d[\d.e+-]*|nan", value, lines[i])
+    return "\n".join(lines) + "\n"
+
+
+SPOILT = [   # (file, its new text from the good one or None to remove it, the error's start)
+    ("drive_config.json", lambda t: "garbage\n", "not a JSON file of linefollow's"),
+    ("config.json", lambda t: "[]", "holds [], not a JSON object"),
+    ("config.json", lambda t: '{"sim": "x"}', 'sim is "x", not a JSON object'),
+    ("config.json", lambda t: '{"sim": {"reward": "x"}}', 'sim.reward is "x", not a JSON'),
+    ("drive.json", lambda t: '{"lap_times_s": "abc"}', 'lap_times_s is "abc", not a list'),
+    ("drive.json", lambda t: json.dumps({**json.loads(t), "lap_ratios_to_limit": ["a"]}),
+     'lap_ratios_to_limit is ["a"], not a list of finite numbers'),
+    ("episodes.csv", lambda t: _first_rows(t, "inf", 1), "column 'ret' holds inf, not a finite"),
+    ("episodes.csv", lambda t: _first_rows(t, "1e308", 2), "column 'ret' holds 1e+308, not a"),
+]
+
+
+@pytest.mark.parametrize("name, spoil, expected", SPOILT)
+def test_a_spoilt_file_of_a_run_is_one_line_and_no_plot_is_drawn(run, tmp_path, capsys, name,
+                                                                   spoil, expected):
+    """Each crashed with a traceback (JSONDecodeError, AttributeError, ValueError, TypeError,
+    matplotlib's NaN/Inf limits, numpy's arange) after some plots were written; every file is
+    now checked before the first is drawn, so the folder's plots stay as they were."""
+    import shutil
+
+    folder = tmp_path / "spoilt"
+    shutil.copytree(run, folder)
+    old = {}
+    for png in ("learning_curve.png", "q_table.png", "trajectory.png"):
+        (folder / png).write_bytes(b"old " + png.encode())
+        old[png] = (folder / png).read_bytes()
+    if name == "config.json":   # the variant of the audit: a config.json alone names the track
+        (folder / "drive_config.json").unlink()
+    (folder / name).write_text(spoil((folder / name).read_text()))
+    assert main(["plot", str(folder)]) == 2
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"linefollow plot: error: {folder / name}: "
+                                               + expected), err
+    assert {p.name: p.read_bytes() for p in folder.glob("*.png")} == old
+    assert not list(folder.glob(".partial-*"))
+
+
+def _full_disk_at(monkeypatch, call: int):
+    """``Figure.savefig`` writes half a PNG and fails for want of space at its ``call``-th call."""
+    import errno
+
+    from matplotlib.figure import Figure
+
+    real, calls = Figure.savefig, []
+
+    def savefig(fig, path, **kw):
+        calls.append(path)
+        if len(calls) != call:
+            return real(fig, path, **kw)
+        with open(path, "wb") as f:
+            f.write(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(Figure, "savefig", savefig)
+
+
+def test_a_full_disk_while_plotting_leaves_the_old_plots_whole(run, tmp_path, capsys,
+                                                              monkeypatch):
+    """savefig wrote straight to the PNG: a full disk left a truncated one. Now each is drawn
+    beside its target and renamed, all of a run's together: the second failing leaves every
+    old PNG as it was, and no temporary file."""
+    import shutil
+
+    folder = tmp_path / "full"
+    shutil.copytree(run, folder)
+    for png in ("learning_curve.png", "q_table.png", "trajectory.png"):
+        (folder / png).write_bytes(b"old " + png.encode())
+    before = {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()}
+    _full_disk_at(monkeypatch, 2)
+    assert main(["plot", str(folder)]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if not line.startswith("plot ")]
+    assert err == [f"linefollow plot: error: cannot write {folder / 'q_table.png'}: No space "
+                   "left on device"]
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.is_file()} == before
+
+
+def test_tracks_png_on_a_full_disk_keeps_the_old_map(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "map.png"
+    assert main(["tracks", "--track", "random:1", "--png", str(out)]) == 0
+    good = out.read_bytes()
+    _full_disk_at(monkeypatch, 1)
+    assert main(["tracks", "--track", "random:2", "--png", str(out)]) == 2
+    assert capsys.readouterr().err == (f"linefollow tracks: error: cannot write {out}: No space "
+                                       "left on device\n")
+    assert out.read_bytes() == good and [p.name for p in tmp_path.iterdir()] == ["map.png"]

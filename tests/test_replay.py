@@ -96,3 +96,70 @@ def test_replay_a_dqn_model(tmp_path, capsys):
     for r in recs:
         assert r["action_name"] == "dqn" and all(np.isfinite(r["wheels"]))
     assert main(["replay", str(bag), "--model", str(tmp_path / "nope.pt")]) == 2
+
+
+def _spoilt_bags(folder):
+    """A bag whose image and command do not deserialize, one with a NaN and an inf command."""
+    from rosbags.rosbag1 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    ts = get_typestore(Stores.ROS1_NOETIC)
+    Image, Twist, Vector3 = (ts.types[n] for n in ("sensor_msgs/msg/Image",
+                                                   "geometry_msgs/msg/Twist",
+                                                   "geometry_msgs/msg/Vector3"))
+    Header, Time = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+    img = Image(header=Header(seq=0, stamp=Time(sec=1, nanosec=0), frame_id="c"), height=1,
+                width=50, encoding="rgb8", is_bigendian=0, step=150,
+                data=np.full(150, 255, np.uint8))
+    nan = Twist(linear=Vector3(x=float("nan"), y=float("inf"), z=0.0),
+                angular=Vector3(x=0.0, y=0.0, z=0.0))
+    for name, image, cmd in (("garbage.bag", b"\x01\x02\x03", b"\x04"),
+                             ("nan.bag", ts.serialize_ros1(img, Image.__msgtype__),
+                              ts.serialize_ros1(nan, Twist.__msgtype__))):
+        with Writer(folder / name) as w:
+            ci = w.add_connection("/camera/image_raw", Image.__msgtype__, typestore=ts)
+            ct = w.add_connection("/cmd_vel", Twist.__msgtype__, typestore=ts)
+            w.write(ci, 10**9, image)
+            w.write(ct, 10**9 + 1000, cmd)
+    return folder / "garbage.bag", folder / "nan.bag"
+
+
+def test_replay_counts_messages_that_do_not_deserialize_and_writes_valid_json(tmp_path, capsys):
+    """A message whose bytes are not its type is skipped and counted; a NaN or inf recorded
+    command is JSON's null, not the invalid NaN / Infinity."""
+    pytest.importorskip("rosbags")
+    from linefollow.cli.app import main
+
+    garbage, nan = _spoilt_bags(tmp_path)
+    assert main(["replay", str(garbage), "--policy", "hand", "--json"]) == 0
+    out = capsys.readouterr()
+    assert out.out == ""
+    assert "frame 0: skipped (not a sensor_msgs/Image" in out.err
+    assert "1 frames (1 malformed)" in out.err and "1 commands skipped" in out.err
+    assert main(["replay", str(nan), "--policy", "hand", "--json"]) == 0
+
+    def refuse(name):
+        raise AssertionError(f"{name} is not JSON")
+
+    (rec,) = [json.loads(line, parse_constant=refuse)
+              for line in capsys.readouterr().out.splitlines()]
+    assert rec["recorded_cmd"] == [None, None, 0.0]
+
+
+def test_replay_of_a_damaged_bag_is_one_error_line(tmp_path, capsys):
+    """200 bytes flipped in the middle of a good bag break a record header: one line naming
+    the bag (the message loop was outside the error handling)."""
+    pytest.importorskip("rosbags")
+    from linefollow.cli.app import main
+    from linefollow.ros.latency import synthetic_images
+
+    bag = tmp_path / "damaged.bag"
+    _write_bag(bag, synthetic_images() * 4)
+    data = bytearray(bag.read_bytes())
+    mid = len(data) // 2
+    data[mid:mid + 200] = bytes(b ^ 0xFF for b in data[mid:mid + 200])
+    bag.write_bytes(bytes(data))
+    assert main(["replay", str(bag), "--policy", "hand"]) == 2
+    err = [line for line in capsys.readouterr().err.splitlines() if not line.startswith("replay")]
+    assert err == [f"linefollow replay: error: {bag}: a damaged ROS 1 bag (Header could not be "
+                   "read from file.)"]

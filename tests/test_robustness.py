@@ -538,3 +538,126 @@ def test_plot_names_a_run_folder_that_is_none(tmp_path, capsys, kind):
     expect = {"missing": "no such run folder", "file": "a file, not a run folder",
               "device": "a device, pipe or socket, not a run folder"}[kind]
     assert capsys.readouterr().err.strip().endswith(f"{path}: {expect}")
+
+
+# -- model files whose description disagrees with their weights -----------------------------------
+
+
+def _main_one_error_line(capsys, argv, *words):
+    """``linefollow ARGV`` in this process: exit 2 and one error line holding ``words``."""
+    from linefollow.cli.app import main
+
+    assert main([str(a) for a in argv]) == 2
+    captured = capsys.readouterr()
+    lines = [ln for ln in captured.err.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "Traceback" not in captured.err, captured.err
+    for w in words:
+        assert w in lines[0], lines[0]
+
+
+def _dqn_model(n_outputs=7):
+    """A tiny DQN model.pt's contents, as train --algo dqn writes them (random weights, one
+    hidden layer of 4): no training needed."""
+    from dataclasses import asdict
+
+    from linefollow.config import DQNConfig, SimConfig
+    from linefollow.learners import dqn
+
+    cfg, sim = DQNConfig(hidden="4"), SimConfig()
+    n_in = cfg.k * sim.camera.width
+    net = dqn.build_qnet(n_in, (4,), n_outputs)
+    return {"format": dqn.MODEL_FORMAT, "algo": "dqn", "state_dict": net.state_dict(),
+            "n_inputs": n_in, "n_outputs": n_outputs, "hidden": [4], "obs": cfg.obs, "k": cfg.k,
+            "width": sim.camera.width, "track": "race_city", "seed": 0, "dqn": asdict(cfg),
+            "sim": asdict(sim)}
+
+
+def _complex(state_dict):
+    return {k: v.to(_torch().complex64) for k, v in state_dict.items()}
+
+
+def _torch():
+    return pytest.importorskip("torch")
+
+
+@pytest.mark.parametrize("change,words", [
+    (lambda m: m.update(k=2), ("n_inputs = 200", "k = 2", "give 100")),
+    (lambda m: m.update(obs="state"), ("n_inputs = 200", "obs state", "give 8")),
+    (lambda m: m.update(obs="row"), ("n_inputs = 200", "give 50")),
+    (lambda m: m["sim"]["actions"].update(actions="steer-speed"), ("give 202", "has 21")),
+    (lambda m: m["sim"]["actions"].update(actions="wheels"), ("wheels is continuous",)),
+    (lambda m: m.update({**_dqn_model(21), "n_outputs": 21}), ("n_outputs = 21", "has 7")),
+    (lambda m: m.update(state_dict=_complex(m["state_dict"])), ("complex",)),
+], ids=["k", "obs-state", "obs-row", "steer-speed", "wheels", "outputs", "complex"])
+def test_a_dqn_whose_description_disagrees_with_its_weights_is_one_error_line(
+        tmp_path, capsys, change, words):
+    """A network whose inputs or outputs are not the ones its k, camera, obs and action mode
+    imply was a shape error or an IndexError at the first frame; complex weights drove on their
+    real parts after one torch warning."""
+    import warnings
+
+    from linefollow import policies
+
+    torch = _torch()
+    torch.save(_dqn_model(), tmp_path / "good.pt")
+    assert policies.model_policy(tmp_path / "good.pt").name == "dqn"
+    model = _dqn_model()
+    change(model)
+    torch.save(model, tmp_path / "bad.pt")
+    for extra in (["drive"], ["compare", "--drivers", "pid,dqn"]):
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            _main_one_error_line(capsys, [*extra, "--model", tmp_path / "bad.pt", "--laps", 1],
+                                 str(tmp_path / "bad.pt"), *words)
+        assert not [w for w in caught if "complex" in str(w.message)]   # refused, not warned
+
+
+def _cem_model():
+    """A tiny racing driver's model.pt contents (random weights): no training needed."""
+    from linefollow import config
+    from linefollow.config import CEMConfig, SimConfig
+    from linefollow.learners import cem
+
+    cfg, sim = CEMConfig(hidden=2), SimConfig()
+    sim = config.replace(sim, actions=config.replace(sim.actions, actions="wheels"))
+    n_in = cem.n_inputs(cfg.k, True)
+    mean = np.random.default_rng(0).normal(0.0, 0.1, cem.n_weights(n_in, cfg.hidden))
+    return cem._model(mean, cfg, sim, 0, n_in)
+
+
+@pytest.mark.parametrize("change,words", [
+    (lambda m: m["sim"]["actions"].update(actions="steer"), ("action mode 'steer'",)),
+    (lambda m: m["sim"]["actions"].update(actions="wheels-normalised"), ("is not wheels",)),
+    (lambda m: m["weights"].__setitem__(0, "x"), ("weights are not one list of real numbers",)),
+    (lambda m: m.update(weights=[[1, 2], [3]]), ("weights are not one list",)),
+    (lambda m: m.update(weights={"a": 1}), ("weights are not one list",)),
+    (lambda m: m.update(weights=_torch().tensor(m["weights"], dtype=_torch().complex128)),
+     ("complex",)),
+    (lambda m: m["cem"].update(speed_input="no"), ("speed_input = 'no'",)),
+], ids=["steer", "normalised", "string", "ragged", "dict", "complex", "speed-input"])
+def test_a_racing_driver_of_wrong_weights_or_actions_is_one_error_line(tmp_path, capsys, change,
+                                                                       words):
+    """A racing driver's weights that are not one list of real numbers, an action mode that is
+    not its wheel speeds, a string for a bool: each was a traceback or drove wrongly."""
+    from linefollow import policies
+
+    torch = _torch()
+    torch.save(_cem_model(), tmp_path / "good.pt")
+    assert policies.model_policy(tmp_path / "good.pt").name == "cem"
+    model = _cem_model()
+    change(model)
+    torch.save(model, tmp_path / "bad.pt")
+    _main_one_error_line(capsys, ["drive", "--model", tmp_path / "bad.pt", "--laps", 1],
+                         str(tmp_path / "bad.pt"), "metadata is wrong", *words)
+
+
+@pytest.mark.parametrize("hidden", ["64,,64", "64,", ",64", "64,0", "64,-3", " "])
+def test_an_empty_or_non_positive_q_network_layer_is_refused(tmp_path, capsys, hidden):
+    """"64,,64" was read as 64,64 and stored as written in config.json."""
+    from linefollow.config import DQNConfig
+
+    with pytest.raises(ConfigError, match="hidden"):
+        DQNConfig(hidden=hidden)
+    _main_one_error_line(capsys, ["train", "--algo", "dqn", f"--dqn-hidden={hidden}", "--steps",
+                                  10, "--out", tmp_path / "d", "--quiet"], "--dqn-hidden")
+    assert not (tmp_path / "d").exists()

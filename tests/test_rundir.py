@@ -86,6 +86,34 @@ def test_a_lock_taken_on_a_lock_file_its_holder_removed_is_taken_again(tmp_path,
     newer[0].close()
 
 
+def test_a_full_disk_at_the_lock_leaves_no_lock_file_and_names_it(tmp_path, monkeypatch):
+    """The lock file can be created on a full disk, but not written: the run is refused with
+    one line naming it, and no empty ``.NAME.lock`` stays beside the folder."""
+    import errno
+
+    from linefollow.records import rundir
+
+    class Full:   # the opened lock file, on a disk with no room for its text
+        def __init__(self, f):
+            self.f = f
+
+        def __getattr__(self, name):
+            return getattr(self.f, name)
+
+        def flush(self):
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        def close(self):   # its text still buffered: closing flushes, and fails too
+            self.f.close()
+            self.flush()
+
+    real = rundir._locked
+    monkeypatch.setattr(rundir, "_locked", lambda path, out: Full(real(path, out)))
+    with pytest.raises(LinefollowError, match=f"cannot write {tmp_path / '.run.lock'}: No space"):
+        RunFolder(tmp_path / "run")
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_failed_run_leaves_the_earlier_one_and_no_stage(tmp_path):
     out = tmp_path / "run"
     _write(out, **{"config.json": "1"})
@@ -252,3 +280,21 @@ def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
+
+
+def test_replace_ours_removes_only_listed_entries_of_the_folder_itself(tmp_path):
+    """``replace_ours`` (``train --seeds``) drops what an earlier run listed, never a file it
+    did not write nor one outside the folder that an edited list names."""
+    out = tmp_path / "run"
+    _write(out, **{"config.json": "{}", "q_table.txt": "old"})
+    (out / "notes.txt").write_text("mine")
+    (tmp_path / "outside").write_text("keep")
+    listed = json.loads((out / ".linefollow.json").read_text())
+    listed["files"] += ["../outside"]
+    (out / ".linefollow.json").write_text(json.dumps(listed))
+    with RunFolder(out, keep_others=True, replace_ours=True) as run:
+        run.write_text("summary.json", "{}")
+    assert sorted(p.name for p in out.iterdir()) == [".linefollow.json", "notes.txt",
+                                                      "summary.json"]
+    assert (tmp_path / "outside").read_text() == "keep"
+    assert json.loads((out / ".linefollow.json").read_text())["files"] == ["summary.json"]

@@ -331,3 +331,35 @@ def test_an_sb3_zip_with_settings_we_cannot_read_is_one_line(tmp_path, capsys):
         assert main(["drive", "--model", str(path)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and str(path) in err[0], err
+
+
+@pytest.mark.parametrize("kind,words", [("nan", "not all finite"), ("complex", "complex")])
+def test_an_sb3_zip_of_nan_or_complex_weights_is_one_line(tmp_path, capsys, kind, words):
+    """NaN weights were a traceback in the first frame's distribution; complex ones drove on
+    their real parts after one torch warning. Both are refused as the DQN loader refuses them."""
+    import io
+    import warnings
+
+    from stable_baselines3 import PPO
+
+    good = tmp_path / "good.zip"
+    PPO("MlpPolicy", make_vec(num_envs=2, obs="state"), n_steps=8, batch_size=8, seed=0).save(good)
+    with zipfile.ZipFile(good) as z:
+        parts = {n: z.read(n) for n in z.namelist()}
+    state = torch.load(io.BytesIO(parts["policy.pth"]), weights_only=True)
+    for name, v in state.items():
+        if v.is_floating_point():
+            state[name] = v.to(torch.complex64) if kind == "complex" else torch.full_like(
+                v, float("nan"))
+    raw = io.BytesIO()
+    torch.save(state, raw)
+    path = tmp_path / f"{kind}.zip"
+    with zipfile.ZipFile(path, "w") as z:
+        for n, b in parts.items():
+            z.writestr(n, raw.getvalue() if n == "policy.pth" else b)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        assert main(["drive", "--model", str(path), "--laps", "1", "--max-time", "1"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0] and words in err[0], err
+    assert not [w for w in caught if "complex" in str(w.message)]   # refused, not warned about

@@ -69,3 +69,38 @@ def test_sigterm_to_several_seeds_saves_the_begun_ones_and_leaves_no_worker(tmp_
     assert [r["exit"] for r in summary["runs"][len(begun):]] == [None] * (6 - len(begun))
     time.sleep(1.0)
     assert workers and not [w for w in workers if alive(w)]
+
+
+def test_seeds_replace_what_an_earlier_run_left_in_their_folder(tmp_path, capsys):
+    """A seeds run replaces its folder's earlier run as a training run does (fewer seeds, a
+    single run's files), and keeps what linefollow did not write."""
+    small = ["--episodes", "3", "--max-steps", "100", "--jobs", "1", "--quiet"]
+    base, single, notes = tmp_path / "seeds", tmp_path / "single", tmp_path / "notes"
+    assert cli.main(["train", "--seeds", "1..3", "--out", str(base), *small]) == 0
+    assert cli.main(["train", "--seeds", "1..2", "--out", str(base), *small]) == 0
+    assert sorted(p.name for p in base.iterdir()) == [".linefollow.json", "seed1", "seed2",
+                                                       "summary.json"]
+    assert json.loads((base / ".linefollow.json").read_text())["files"] == [
+        "seed1", "seed2", "summary.json"]
+    assert cli.main(["train", "--out", str(single), *small[:-3]]) == 0
+    assert cli.main(["train", "--seeds", "1", "--out", str(single), *small]) == 0
+    assert sorted(p.name for p in single.iterdir()) == [".linefollow.json", "seed1",
+                                                         "summary.json"]
+    notes.mkdir()
+    (notes / "notes.txt").write_text("mine")
+    assert cli.main(["train", "--seeds", "1", "--out", str(notes), *small]) == 0
+    assert cli.main(["train", "--seeds", "2", "--out", str(notes), *small]) == 0
+    assert sorted(p.name for p in notes.iterdir()) == [".linefollow.json", "notes.txt", "seed2",
+                                                        "summary.json"]
+    assert (notes / "notes.txt").read_text() == "mine"
+
+
+def test_the_last_line_of_interrupted_seeds_says_what_was_saved(tmp_path, capsys, monkeypatch):
+    from linefollow.sweeps import seeds
+
+    # the first seed is interrupted and saves what it learned: the others do not start
+    monkeypatch.setattr(seeds, "_train_one", lambda args: (args.seed, 130, "interrupted"))
+    assert cli.main(["train", "--seeds", "1..3", "--jobs", "1", "--episodes", "3",
+                     "--out", str(tmp_path / "seeds")]) == 130
+    out = capsys.readouterr().out
+    assert "trained 0 of 3 seeds" in out and "(interrupted: 1 saved part-way, 2 not started)" in out

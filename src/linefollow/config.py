@@ -442,12 +442,13 @@ class DQNConfig(_Checked):
         return self.epsilon_start + frac * (self.epsilon_end - self.epsilon_start)
 
     def hidden_sizes(self) -> tuple[int, ...]:
-        try:
-            sizes = tuple(int(h) for h in self.hidden.split(",") if h.strip())
+        try:   # an empty size ("64,,64", "64,") is refused, not skipped: it is a typo
+            sizes = tuple(int(h) for h in self.hidden.split(","))
         except ValueError:
             sizes = (0,)
         if not sizes or min(sizes) < 1:
-            raise ConfigError(f"hidden = {self.hidden!r}: give layer sizes like 64,64")
+            raise ConfigError(f"hidden = {self.hidden!r}: give layer sizes like 64,64 (whole "
+                              "numbers, each at least 1)")
         return sizes
 
     def __post_init__(self) -> None:

@@ -61,7 +61,11 @@ def model_policy(path, sim_cfg: SimConfig | None = None):
 
             return ppo.load_policy(path, sim_cfg)
         return sb3.load_policy(path, sim_cfg)
-    return policy_from_model(load_model(path), sim_cfg)
+    model = load_model(path)
+    try:
+        return policy_from_model(model, sim_cfg)
+    except LinefollowError as exc:   # the learners' checks know the model, not its file
+        raise LinefollowError(f"{path}: {exc}") from None
 
 
 def load_model(path: str | Path) -> dict:

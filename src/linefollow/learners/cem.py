@@ -455,9 +455,13 @@ def _positive(v, hi: float) -> bool:
 
 def check_model(model: dict) -> None:
     """A racing driver's model.pt, checked before anything is built from it: whole numbers in
-    their ranges (a row count of 10^9 would allocate tens of GiB), finite weights and scales."""
+    their ranges (a row count of 10^9 would allocate tens of GiB), finite weights and scales,
+    the wheel speeds it commands."""
     cem_part, sim = model.get("cem"), model.get("sim", {})
     physics = sim.get("physics", {}) if isinstance(sim, dict) else None
+    actions = sim.get("actions", {}) if isinstance(sim, dict) else None
+    mode = actions.get("actions") if isinstance(actions, dict) else None
+    speed_input = cem_part.get("speed_input", True) if isinstance(cem_part, dict) else True
     weights = model.get("weights")
     problems = [
         (_whole(model.get("k"), 1, 64), f"k = {model.get('k')!r} is not a whole number in [1, 64]"),
@@ -465,15 +469,38 @@ def check_model(model: dict) -> None:
         (_whole(model.get("n_inputs"), 1, 10**6), f"n_inputs = {model.get('n_inputs')!r}"),
         (isinstance(cem_part, dict) and _positive(cem_part.get("grip_scale"), 1e6),
          "its grip scale is not a finite number above 0"),
+        # bool("no") is True: a string would have turned the speed inputs on
+        (isinstance(speed_input, bool), f"cem.speed_input = {str(speed_input)[:40]!r} is not "
+                                        "true or false"),
         (isinstance(physics, dict) and _positive(physics.get("max_wheel_speed", 1.0), 1e4),
          "its wheel scale (sim.physics.max_wheel_speed) is not a number in (0, 1e4]"),
+        # the network's outputs are wheel speeds in rad/s: another mode would read them as
+        # action numbers (an IndexError) or as speeds in [-1, 1]
+        (mode == "wheels", f"its action mode {str(mode)[:40]!r} is not wheels, the wheel speeds "
+                           "a racing driver commands"),
         (hasattr(weights, "__len__") and len(weights) <= 10**8, "it has no weights"),
     ]
     bad = [what for ok, what in problems if not ok]
-    if not bad and not np.all(np.isfinite(np.asarray(weights, dtype=np.float64))):
-        bad = ["its weights are not all finite"]
+    if not bad:
+        bad = _weights_problems(weights)
     if bad:
         raise LinefollowError(f"the model's metadata is wrong: {'; '.join(bad)}")
+
+
+def _weights_problems(weights) -> list[str]:
+    """What keeps ``weights`` from being one flat list of finite real numbers, in words
+    (np.asarray(weights, float) raised on strings, ragged lists and dicts, a traceback, and
+    dropped the imaginary parts of complex numbers with only a warning)."""
+    try:
+        theta = np.asarray(weights)
+    except (ValueError, TypeError):            # ragged nested lists
+        return ["its weights are not one list of real numbers"]
+    if theta.ndim != 1 or theta.dtype.kind not in "iuf":
+        kind = "complex numbers" if theta.dtype.kind == "c" else "not one list of real numbers"
+        return [f"its weights are {kind}"]
+    if not np.all(np.isfinite(theta)):
+        return ["its weights are not all finite"]
+    return []
 
 
 def policy_from_model(model: dict, sim_cfg: SimConfig) -> CEMPolicy:

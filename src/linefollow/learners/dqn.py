@@ -513,6 +513,10 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
     if model["obs"] != "state" and sim_cfg.camera.width != model["width"]:
         raise LinefollowError(f"the model was trained on a {model['width']}-pixel camera row, "
                               f"not {sim_cfg.camera.width}")
+    _check_sizes(model, sim_cfg)
+    problem = weights_problem(model["state_dict"].values())
+    if problem:
+        raise LinefollowError(problem)
     _torch().set_num_threads(1)   # one small forward per frame: more threads only wait
     net = build_qnet(model["n_inputs"], tuple(model["hidden"]), model.get("n_outputs", NUM_ACTIONS))
     try:
@@ -520,9 +524,45 @@ def policy_from_model(model: dict, sim_cfg: SimConfig | None = None):
     except (RuntimeError, KeyError, TypeError) as exc:
         first = " ".join(str(exc).split())[:200]   # torch's message spans lines: one line here
         raise LinefollowError(f"model weights do not fit its network: {first}") from None
-    if not all(bool(_torch().isfinite(p).all()) for p in net.parameters()):
-        raise LinefollowError("the model's weights are not all finite (NaN or inf)")
     return DQNPolicy(net, model["obs"], model["k"], sim_cfg, name=model.get("algo", "dqn"))
+
+
+def weights_problem(tensors) -> str | None:
+    """Why these weights cannot drive, in words, or None: complex numbers (torch copies them
+    into a real network with only a warning, dropping the imaginary parts) or NaN or inf.
+    Entries that are not tensors are left to ``load_state_dict``, which names them."""
+    torch = _torch()
+    tensors = [v for v in tensors if isinstance(v, torch.Tensor)]
+    if any(v.is_complex() for v in tensors):
+        return "the model's weights are complex numbers: a network's weights are real"
+    if not all(bool(torch.isfinite(v).all()) for v in tensors if v.is_floating_point()):
+        return "the model's weights are not all finite (NaN or inf)"
+    return None
+
+
+def _check_sizes(model: dict, sim_cfg: SimConfig) -> None:
+    """The network's input and output counts against what its description implies: the
+    observation's inputs (k rows of the camera, or the line state; the wheel speeds when the
+    actions set the speed) and the action mode's actions. A model.pt whose numbers disagree
+    (a k, obs or action mode changed) was a shape error at the first frame, a traceback."""
+    mode = sim_cfg.actions.actions
+    act = modes.action_mode(sim_cfg, 1)
+    if not act.discrete:
+        raise LinefollowError(f"the model's metadata is wrong: its action mode {mode} is "
+                              "continuous, a Q-network's actions are discrete (steer or "
+                              "steer-speed)")
+    seen = modes.observation(model["obs"], 1, sim_cfg.camera.width, model["k"],
+                             act.max if act.learns_speed else None)
+    n_in, n_out = model["n_inputs"], model.get("n_outputs", NUM_ACTIONS)
+    problems = [
+        (n_in == seen.input_size, f"n_inputs = {n_in}, but obs {model['obs']} (k = {seen.k}, "
+                                  f"a {sim_cfg.camera.width}-pixel camera) and actions {mode} "
+                                  f"give {seen.input_size} inputs"),
+        (n_out == act.size, f"n_outputs = {n_out}, but actions {mode} has {act.size}"),
+    ]
+    bad = [what for ok, what in problems if not ok]
+    if bad:
+        raise LinefollowError(f"the model's metadata is wrong: {'; '.join(bad)}")
 
 
 def _whole(v, lo: int, hi: int) -> bool:

@@ -47,7 +47,7 @@ except ImportError as _exc:   # one line from the CLI; a clear ImportError for `
                           "pip install torch, then " + install_hint("sb3")) from _exc
 
 from linefollow.env.gym_env import LineFollowVectorEnv
-from linefollow.learners.dqn import DQNPolicy
+from linefollow.learners.dqn import DQNPolicy, weights_problem
 
 
 class ProgressLine(BaseCallback):
@@ -473,13 +473,24 @@ def load_model(path: str | Path) -> SB3Model:
     try:
         policy = policy_class(observation_space, action_space, lambda _: 0.0, **kwargs)
         state = torch.load(io.BytesIO(weights), map_location="cpu", weights_only=True)
-        policy.load_state_dict(state)
     except Exception as exc:  # a corrupt or foreign zip: torch raises many kinds
-        first = " ".join(str(exc).split())[:120]
-        raise LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: "
-                              f"{first})") from None
+        raise _not_loadable(path, exc) from None
+    # before they are copied in: a complex tensor would lose its imaginary part with only a
+    # warning, and NaN weights were a traceback in the first frame's Gaussian
+    problem = weights_problem(state.values()) if isinstance(state, dict) else None
+    if problem:
+        raise LinefollowError(f"{path}: {problem}")
+    try:
+        policy.load_state_dict(state)
+    except Exception as exc:
+        raise _not_loadable(path, exc) from None
     policy.set_training_mode(False)
     return SB3Model(algo, policy, observation_space, action_space, read_meta(path))
+
+
+def _not_loadable(path: Path, exc: Exception) -> LinefollowError:
+    first = " ".join(str(exc).split())[:120]
+    return LinefollowError(f"{path}: not a loadable SB3 model ({type(exc).__name__}: {first})")
 
 
 def read_meta(path: str | Path) -> dict | None:

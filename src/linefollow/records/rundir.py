@@ -9,7 +9,8 @@ The policy every command that writes a run follows:
 - Outputs are staged in ``.partial-NAME-*`` beside the folder. A training run (the default)
   replaces the folder as a whole at commit, so no file of an older run survives beside a newer one.
   ``keep_others=True`` (a drive or a comparison written into a training run's folder) replaces only
-  the files it writes.
+  the files it writes; with ``replace_ours=True`` too (``train --seeds``, whose seed folders are
+  written in place) it removes the rest of what linefollow wrote there before.
 - Only what linefollow wrote is ever replaced: every commit lists the names it wrote in the
   folder's ``.linefollow.json`` (a drive into a folder of notes lists its own files, not the
   notes), and a training run replaces a folder whole only when that list holds every entry in
@@ -40,9 +41,13 @@ _STOP_SIGNALS = {signal.SIGINT, signal.SIGTERM, signal.SIGHUP}
 
 
 class RunFolder:
-    def __init__(self, out: str | Path, keep_others: bool = False):
+    def __init__(self, out: str | Path, keep_others: bool = False, replace_ours: bool = False):
         self.out = Path(os.path.abspath(out))
         self.keep_others = keep_others
+        # with keep_others: at commit, what linefollow wrote here before and this run did not
+        # goes too (``train --seeds``, whose seed folders are written in place, so that the
+        # folder cannot be replaced whole; files linefollow did not write stay)
+        self.replace_ours = replace_ours
         if not self.out.name:
             raise LinefollowError(f"{out} cannot be a run folder")
         _check_utf8(self.out)
@@ -125,7 +130,10 @@ class RunFolder:
                 shutil.rmtree(target)
             os.replace(staged, target)
         shutil.rmtree(self.stage, ignore_errors=True)
-        _write_manifest(self.out, sorted(set(ours(self.out)) | set(written)))
+        kept = [] if self.replace_ours else ours(self.out)
+        if self.replace_ours:
+            _remove_ours(self.out, set(written))
+        _write_manifest(self.out, sorted(set(kept) | set(written)))
 
     def abort(self) -> None:
         """Drop what was staged; nothing (and harmless) after a commit."""
@@ -194,10 +202,17 @@ def _lock(path: Path, out: Path):
         if _still_at(f, path):
             break
         f.close()    # its holder removed it as it let go (``RunFolder._release``)
-    f.seek(0)
-    f.truncate()
-    f.write(f"pid {os.getpid()}\n")
-    f.flush()
+    try:
+        f.seek(0)
+        f.truncate()
+        f.write(f"pid {os.getpid()}\n")
+        f.flush()
+    except OSError as exc:   # a full disk: no empty lock file may stay beside the folder
+        with contextlib.suppress(OSError):
+            os.unlink(path)  # while still held, as ``RunFolder._release`` does
+        with contextlib.suppress(OSError):
+            f.close()        # its flush fails the same way; the file is closed all the same
+        raise LinefollowError(f"cannot write {path}: {exc.strerror or exc}") from None
     return f
 
 
@@ -248,6 +263,19 @@ def ours(folder: Path) -> list[str]:
         return []
     files = data["files"]
     return [f for f in files if isinstance(f, str)]
+
+
+def _remove_ours(folder: Path, keep: set[str]) -> None:
+    """Remove what ``folder``'s list says linefollow wrote there, but for ``keep``."""
+    for name in set(ours(folder)) - keep:
+        if name in ("", ".", "..", MANIFEST) or os.sep in name or "/" in name:
+            continue   # a list edited by hand names only entries of the folder itself
+        path = folder / name
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            with contextlib.suppress(FileNotFoundError):
+                path.unlink()
 
 
 def _replaceable(out: Path) -> bool:

@@ -15,6 +15,7 @@ and how many commands were left over is printed at the end.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import time
 from pathlib import Path
@@ -114,7 +115,8 @@ def pair_commands(frame_t: list[float], cmd_t: list[float], period: float) -> li
 def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = None,
                 on_count=None):
     """Yield (time [s], kind, message) for the camera topic ("image") and the commands ("cmd");
-    ``on_count(n)`` first, with how many such messages the bag holds."""
+    ``on_count(n)`` first, with how many such messages the bag holds. The message is None when
+    its bytes do not deserialize as its type; a bag whose structure breaks is one error line."""
     try:
         from rosbags.highlevel import AnyReader
     except ImportError as exc:
@@ -143,18 +145,39 @@ def read_frames(bag: Path, topic: str | None = None, cmd_topic: str | None = Non
                 if c.topic == cmd_topic and c.msgtype == "geometry_msgs/msg/Twist"]
         if on_count is not None:
             on_count(sum(c.msgcount for c in cam + cmds))
-        for conn, t_ns, raw in reader.messages(connections=cam + cmds):
-            kind = "image" if conn in cam else "cmd"
-            yield t_ns * 1e-9, kind, reader.deserialize(raw, conn.msgtype)
+        for conn, t_ns, raw in _messages(bag, reader, cam + cmds):
+            yield t_ns * 1e-9, "image" if conn in cam else "cmd", _deserialize(reader, raw, conn)
     finally:
         reader.close()
+
+
+def _messages(bag: Path, reader, connections):
+    """The bag's messages on ``connections``; one error line when its records cannot be read
+    (a damaged chunk or index: what follows cannot be found)."""
+    messages = reader.messages(connections=connections)
+    while True:
+        try:
+            item = next(messages)
+        except StopIteration:
+            return
+        except Exception as exc:  # rosbags raises its own error types for corrupt files
+            raise LinefollowError(f"{bag}: a damaged ROS 1 bag ({exc})") from exc
+        yield item
+
+
+def _deserialize(reader, raw: bytes, conn):
+    """The message, or None when its bytes are not one of its type (counted as malformed)."""
+    try:
+        return reader.deserialize(raw, conn.msgtype)
+    except Exception:  # rosbags' own error types, or a struct or index error of its parser
+        return None
 
 
 def _emit(rec, as_json: bool, bar) -> None:
     """One frame's line on stdout, through the progress line ``bar`` (a terminal's is drawn
     again below it)."""
-    if as_json:
-        bar.say(json.dumps(rec))
+    if as_json:   # a recorded command may hold NaN or inf, which JSON has no number for
+        bar.say(json.dumps({k: _finite_or_none(v) for k, v in rec.items()}, allow_nan=False))
         return
     line = f"{rec['frame']:6d} {rec['t']:9.3f} s  state {rec['state']} {rec['state_name']:<14}"
     if "action" in rec:
@@ -162,6 +185,15 @@ def _emit(rec, as_json: bool, bar) -> None:
     if "recorded_cmd" in rec:
         line += f"  recorded ({rec['recorded_cmd'][0]:.2f}, {rec['recorded_cmd'][1]:.2f})"
     bar.say(line)
+
+
+def _finite_or_none(value):
+    """``value`` with every non-finite float of it (a list's too) as None (JSON's null)."""
+    if isinstance(value, list):
+        return [_finite_or_none(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
 
 
 def _frame_period(times: list[float]) -> float:
@@ -175,12 +207,13 @@ def _frame_period(times: list[float]) -> float:
     return float(np.median(np.diff(times)))
 
 
-def _read(args) -> tuple[list, list]:
-    """The bag's camera frames [(t, Image)] (the first ``--limit``) and commands [(t, [x, y,
-    z])], with a progress line: a long bag takes seconds to read."""
+def _read(args) -> tuple[list, list, int]:
+    """The bag's camera frames [(t, Image or None)] (the first ``--limit``; None: it did not
+    deserialize), commands [(t, [x, y, z])] and how many commands did not deserialize, with a
+    progress line: a long bag takes seconds to read."""
     from linefollow.common.progress import Progress
 
-    frames, cmds = [], []
+    frames, cmds, bad_cmds = [], [], 0
     bar = Progress(0, f"replay: reading {args.bag.name}", text="opening the bag")
     try:
         def count(n: int) -> None:
@@ -188,7 +221,9 @@ def _read(args) -> tuple[list, list]:
             bar.unknown, bar.total, bar.t0 = False, max(n, 1), time.perf_counter()
 
         for t, kind, msg in read_frames(args.bag, args.topic, args.cmd_topic, on_count=count):
-            if kind == "cmd":
+            if kind == "cmd" and msg is None:
+                bad_cmds += 1
+            elif kind == "cmd":
                 cmds.append((t, [msg.linear.x, msg.linear.y, msg.angular.z]))
             elif args.limit and len(frames) >= args.limit:
                 break       # the commands up to the next frame are read: the last one's too
@@ -199,7 +234,7 @@ def _read(args) -> tuple[list, list]:
         bar.update(len(frames) + len(cmds), "messages")
     finally:
         bar.close()
-    return frames, cmds
+    return frames, cmds, bad_cmds
 
 
 def run(args) -> int:
@@ -209,7 +244,7 @@ def run(args) -> int:
     from linefollow.world.perception import STATE_NAMES
 
     act = _policy(args)
-    frames, cmds = _read(args)
+    frames, cmds, bad_cmds = _read(args)
     period = _frame_period([t for t, _ in frames])
     pairs = pair_commands([t for t, _ in frames], [t for t, _ in cmds], period)
     counts = [0] * len(STATE_NAMES)
@@ -220,6 +255,9 @@ def run(args) -> int:
         for n, ((t, msg), j) in enumerate(zip(frames, pairs)):
             bar.update(n, "frames")
             try:
+                if msg is None:
+                    raise MalformedImage("bytes", "not a sensor_msgs/Image: its bytes do not "
+                                                  "deserialize")
                 row = image_row(msg)
             except MalformedImage as exc:
                 bad += 1
@@ -240,15 +278,20 @@ def run(args) -> int:
         bar.update(len(frames), "frames")
     finally:
         bar.close()
-    _summary(frames, cmds, pairs, counts, bad, period)
+    _summary(frames, cmds, pairs, counts, (bad, bad_cmds), period)
     return 1 if not frames else 0
 
 
-def _summary(frames, cmds, pairs, counts, bad: int, period: float) -> None:
+def _summary(frames, cmds, pairs, counts, bad: tuple[int, int], period: float) -> None:
+    """The counts on stderr; ``bad``: the malformed frames and the commands that did not
+    deserialize (left out of the pairing)."""
     from linefollow.world.perception import STATE_NAMES
 
     summary = ", ".join(f"{STATE_NAMES[s]} {c}" for s, c in enumerate(counts) if c)
-    print(f"{len(frames)} frames ({bad} malformed): {summary or 'none'}", file=sys.stderr)
+    print(f"{len(frames)} frames ({bad[0]} malformed): {summary or 'none'}", file=sys.stderr)
+    if bad[1]:
+        print(f"{bad[1]} commands skipped: not a geometry_msgs/Twist (their bytes do not "
+              "deserialize)", file=sys.stderr)
     if cmds:
         unpaired = sum(j is None for j in pairs)
         used = len(pairs) - unpaired

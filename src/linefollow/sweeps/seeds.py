@@ -60,8 +60,9 @@ def run_seeds(args) -> int:
     from linefollow.records.rundir import RunFolder
 
     # DIR is locked for the whole command (a second `--seeds --out DIR` is refused at once) and
-    # its summary.json checked to be ours before any seed trains
-    folder = RunFolder(base, keep_others=True)
+    # its summary.json checked to be ours before any seed trains; at the end what an earlier run
+    # left there goes (its other seeds, a single run's files), as a training run replaces its folder
+    folder = RunFolder(base, keep_others=True, replace_ours=True)
     try:
         return _run_seeds(args, seeds, jobs, track, base, folder)
     finally:
@@ -96,13 +97,25 @@ def _run_seeds(args, seeds, jobs, track, base: Path, folder) -> int:
         if (base / f"seed{seed}").is_dir():
             folder.claim(f"seed{seed}")
     folder.commit()
-    ok = sum(results[s][0] == 0 for s in results)
-    note = f" (interrupted: {len(seeds) - len(results)} not started)" if interrupted else ""
-    print(f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes){note}; "
-          f"saved {base}/seed<S>/ and {base}/summary.json")
+    print(_done_line(seeds, results, interrupted, wall, jobs)
+          + f"; saved {base}/seed<S>/ and {base}/summary.json")
     if interrupted:
         raise KeyboardInterrupt   # main() reports it and exits 130 (or 128 + the signal)
+    ok = sum(results[s][0] == 0 for s in results)
     return 0 if ok == len(seeds) else max(results[s][0] for s in seeds)
+
+
+def _done_line(seeds, results, interrupted: bool, wall: float, jobs: int) -> str:
+    """What was trained: "trained 2 of 4 seeds ... (interrupted: 1 saved part-way, 1 not
+    started)"; an interrupted seed (exit 130) saved what it had learned."""
+    ok = sum(rc == 0 for rc, _ in results.values())
+    cut = sum(rc == 130 for rc, _ in results.values())
+    notes = [f"{cut} saved part-way"] if cut else []
+    if interrupted:
+        notes.append(f"{len(seeds) - len(results)} not started")
+    note = f" (interrupted: {', '.join(notes)})" if interrupted else \
+        (f" ({', '.join(notes)})" if notes else "")
+    return f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes){note}"
 
 
 def _write_summary(args, track, seeds, jobs, wall, interrupted, results, base: Path,

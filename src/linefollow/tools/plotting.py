@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
+import os
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -45,14 +48,24 @@ def _read_csv(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
+# Larger than any step count, return, distance or time a run writes; matplotlib's axes fail on
+# inf and NaN, and its ticks near 1e308 (the span between two limits overflows).
+MAX_VALUE = 1e15
+
+
 def _numbers(table: dict[str, np.ndarray], path: Path, names) -> None:
-    """Raise one line unless every column of ``names`` is in ``table`` and holds numbers."""
+    """Raise one line unless every column of ``names`` is in ``table`` and holds finite numbers
+    of at most ``MAX_VALUE``."""
     for name in names:
         if name not in table:
             raise LinefollowError(f"{path}: no column {name!r} (it has: {', '.join(table)})")
         if table[name].dtype.kind != "f":
             text = str(next(v for v in table[name] if not _is_number(v)))
             raise LinefollowError(f"{path}: column {name!r} holds text ({text!r}), not numbers")
+        bad = np.flatnonzero(~(np.abs(table[name]) <= MAX_VALUE))   # NaN compares False
+        if bad.size:
+            raise LinefollowError(f"{path}: column {name!r} holds {float(table[name][bad[0]])!r}"
+                                  f", not a finite number of at most {MAX_VALUE:.0e}")
 
 
 def _is_number(text: str) -> bool:
@@ -68,13 +81,73 @@ def _smooth(v: np.ndarray, k: int) -> np.ndarray:
     return np.convolve(v, np.ones(k) / k, mode="valid")
 
 
+NUMBER, NUMBERS = "a finite number", "a list of finite numbers"
+# What plot reads of a run's JSON files (key paths), and what each must be when it is there.
+JSON_FIELDS = {
+    "records.json": {("algo",): str, ("steps",): NUMBER, ("greedy",): dict,
+                     ("greedy", "laps_completed"): NUMBER, ("greedy", "laps_requested"): NUMBER,
+                     ("greedy", "lap_times_s"): NUMBERS,
+                     ("greedy", "lap_ratios_to_limit"): NUMBERS,
+                     ("greedy", "mean_speed_m_per_s"): NUMBER},
+    "config.json": {("algo",): str, ("track",): str, ("scale",): NUMBER, ("sim",): dict,
+                    ("sim", "reward"): dict, ("sim", "reward", "reward"): str,
+                    ("sim", "reward", "lost_penalty"): NUMBER, ("sim", "camera"): dict,
+                    ("sim", "camera", "rate"): NUMBER},
+    "drive_config.json": {("track",): str, ("policy",): str},
+    "drive.json": {("lap_times_s",): NUMBERS, ("lap_ratios_to_limit",): NUMBERS,
+                   ("mean_speed_m_per_s",): NUMBER},
+}
+_KIND_WORDS = {dict: "a JSON object", str: "a string"}
+
+
 def _read_json(path: Path) -> dict:
-    """A run's records.json or config.json; {} when missing or not a JSON object."""
-    try:
-        d = json.loads(path.read_text())
-    except (OSError, ValueError):
+    """A run's JSON file, what plot reads of it checked (``JSON_FIELDS``); {} when missing."""
+    if not path.exists():
         return {}
-    return d if isinstance(d, dict) else {}
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise LinefollowError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+    except ValueError as exc:   # not JSON, or not UTF-8 text
+        raise LinefollowError(f"{path}: not a JSON file of linefollow's ({exc})") from None
+    if not isinstance(d, dict):
+        raise LinefollowError(f"{path}: holds {_shown(d)}, not a JSON object")
+    for keys, kind in JSON_FIELDS.get(path.name, {}).items():
+        _check_field(d, path, keys, kind)
+    for laps, where in ((d, ""), (d.get("greedy"), "greedy.")):
+        if isinstance(laps, dict) and len(laps.get("lap_ratios_to_limit") or []) \
+                not in (0, len(laps.get("lap_times_s") or [])):
+            raise LinefollowError(f"{path}: {where}lap_ratios_to_limit and {where}lap_times_s "
+                                  "have different lengths")
+    return d
+
+
+def _check_field(d: dict, path: Path, keys: tuple, kind) -> None:
+    """One line unless ``d[keys[0]][keys[1]]...`` is of ``kind``, or absent (or null); its
+    parents come first in ``JSON_FIELDS``, so they are objects."""
+    value = d
+    for key in keys:
+        if value.get(key) is None:
+            return
+        value = value[key]
+    if kind == NUMBER:
+        good = _finite(value)
+    elif kind == NUMBERS:
+        good = isinstance(value, list) and all(_finite(v) for v in value)
+    else:
+        good = isinstance(value, kind)
+    if not good:
+        raise LinefollowError(f"{path}: {'.'.join(keys)} is {_shown(value)}, not "
+                              f"{_KIND_WORDS.get(kind, kind)}")
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and abs(v) <= MAX_VALUE
+
+
+def _shown(value) -> str:
+    text = json.dumps(value)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _return_unit(config: dict) -> str:
@@ -94,21 +167,91 @@ def _steps_axis(ax, label: str) -> None:
     ax.set_xlabel(label)
 
 
-def plot_learning_curve(run_dir: Path, plt) -> Path | None:
+def read_run(run_dir: Path) -> dict:
+    """Every file of ``run_dir`` that plot reads, checked before anything is drawn (one error
+    line naming the file and what is wrong); a missing file gives {} (the Q-table: None)."""
+    from linefollow.learners.qtable import QTable
+
+    files = {name.split(".")[0]: _read_json(run_dir / name) for name in JSON_FIELDS}
+    files["episodes"] = ep = _read_csv(run_dir / "episodes.csv")
+    if ep:
+        cem = _algo(files) in RACING_POLICIES
+        _numbers(ep, run_dir / "episodes.csv", ("ret", "step" if "step" in ep else "steps")
+                 + (("progress_m", "steps") if cem else ("laps",))
+                 + (("epsilon",) if "epsilon" in ep else ()))
+    files["trajectory"] = tr = _read_csv(run_dir / "trajectory.csv")
+    if tr:
+        _numbers(tr, run_dir / "trajectory.csv", ("t", "x", "y", "yaw", "state"))
+        if len(tr["t"]) < 2:
+            raise LinefollowError(f"{run_dir / 'trajectory.csv'}: one row; a driven path has "
+                                  "at least two")
+        files["track"] = _run_track(run_dir, files)
+    q_path = run_dir / "q_table.npy"
+    files["q_table"] = QTable.load(q_path) if q_path.is_file() else None
+    return files
+
+
+def _algo(files: dict):
+    return files["records"].get("algo") or files["config"].get("algo")
+
+
+def _save(fig, path: Path, plt, staged: list | None = None) -> Path:
+    """``fig`` as the PNG ``path``, written to a temporary file beside it and renamed over it, so
+    that a full disk leaves the old file whole; one error line naming ``path`` on failure.
+    ``staged``: the temporary is left there and listed as (temporary, path) for the caller to
+    rename (``plot_run``: all of a run's plots or none)."""
+    try:
+        tmp = _png_beside(fig, path)
+    finally:
+        plt.close(fig)
+    if staged is None:
+        _rename(tmp, path)
+    else:
+        staged.append((tmp, path))
+    return path
+
+
+def _png_beside(fig, path: Path) -> str:
+    """A new temporary file beside ``path`` holding ``fig`` as a PNG (removed on failure)."""
+    tmp = None
+    try:
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".partial-{path.stem}-", suffix=".png")
+        os.close(fd)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)   # mkstemp's 0600 would become the PNG's mode
+        fig.savefig(tmp, dpi=110, format="png")
+    except BaseException as exc:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise LinefollowError(f"cannot write {path}: {exc.strerror or exc}") from None
+        raise
+    return tmp
+
+
+def _rename(tmp: str, path: Path) -> None:
+    try:
+        os.replace(tmp, path)
+    except OSError as exc:   # e.g. a folder of that name
+        raise LinefollowError(f"cannot write {path}: {exc.strerror or exc}") from None
+
+
+def plot_learning_curve(run_dir: Path, plt, files: dict | None = None,
+                        staged: list | None = None) -> Path | None:
     """Return and laps per episode over environment steps (every learner's episodes.csv); for
     the racing driver (CEM) one row per generation: its candidates' mean return, distance and
     speed, and the search's standard deviation; the greedy drive after learning, when the run
-    recorded one (records.json ``greedy``)."""
-    ep = _read_csv(run_dir / "episodes.csv")
+    recorded one (records.json ``greedy``). ``files``: ``read_run``'s; ``staged``: ``_save``'s."""
+    files = files or read_run(run_dir)
+    ep = files["episodes"]
     if not ep:
         return None
-    records, config = _read_json(run_dir / "records.json"), _read_json(run_dir / "config.json")
-    algo = records.get("algo") or config.get("algo")
+    records, config = files["records"], files["config"]
+    algo = _algo(files)
     cem = algo in RACING_POLICIES     # one row per generation (CEM) or rollout (PPO), not episode
     group = "rollout" if algo == "ppo" else "generation"
-    _numbers(ep, run_dir / "episodes.csv", ("ret", "step" if "step" in ep else "steps")
-             + (("progress_m", "steps") if cem else ("laps",))
-             + (("epsilon",) if "epsilon" in ep else ()))
     # x: environment steps when the episode ended (older CSVs: the running sum of steps)
     x = ep["step"] if "step" in ep else np.cumsum(ep["steps"])
     k = int(min(100, max(1, len(x) // 10)))
@@ -136,14 +279,11 @@ def plot_learning_curve(run_dir: Path, plt) -> Path | None:
     unit = f"{group}s" if cem else "episodes"
     steps = int(records.get("steps") or x[-1])
     title = f"Learning curve: {run_dir.name} ({len(x):,} {unit}, {steps:,} steps)"
-    if _wall_axis(top, run_dir) is not None:
+    if _wall_axis(top, records) is not None:
         title += ", top axis: learning wall time"
     top.set_title(title, fontsize=10)
     fig.tight_layout()
-    out = run_dir / "learning_curve.png"
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, run_dir / "learning_curve.png", plt, staged)
 
 
 def _laps_panel(ax, x, ep, k: int) -> None:
@@ -176,7 +316,7 @@ def _cem_panels(dist, speed, x, ep, config: dict, algo: str = "cem") -> None:
         sd.set_ylabel("action std. dev. (normalised wheels)" if algo == "ppo"
                       else "search std. dev. (mean over weights)", color="tab:orange", fontsize=8)
         sd.set_ylim(bottom=0)
-    rate = float(((config.get("sim") or {}).get("camera") or {}).get("rate", 14.0))
+    rate = float(((config.get("sim") or {}).get("camera") or {}).get("rate") or 14.0)
     v = ep["progress_m"] / np.maximum(ep["steps"] / rate, 1e-9)
     speed.plot(x, v, color="tab:red", lw=1.5, label="mean speed along the line per episode")
     speed.set_ylabel("speed [m/s]", color="tab:red")
@@ -189,11 +329,11 @@ def _greedy_note(ax, records: dict, x_end: float, cem: bool) -> None:
     laps on the laps panel, its mean speed on the racing driver's speed panel) and the panel's
     title."""
     g = records.get("greedy")
-    if not isinstance(g, dict) or "laps_completed" not in g:
+    if not isinstance(g, dict) or g.get("laps_completed") is None:
         return
     from linefollow.tools.greedy import curve_label
 
-    y = g.get("mean_speed_m_per_s", 0.0) if cem else g["laps_completed"]
+    y = g.get("mean_speed_m_per_s") or 0.0 if cem else g["laps_completed"]
     ax.plot([x_end], [y], "*", color="black", ms=14, zorder=6,
             label="greedy drive after learning")
     lo, hi = ax.get_ylim()
@@ -202,19 +342,15 @@ def _greedy_note(ax, records: dict, x_end: float, cem: bool) -> None:
     ax.set_title(curve_label(g) + (f", {y:.3f} m/s" if cem else ""), fontsize=9, loc="left")
 
 
-def _wall_axis(ax, run_dir: Path):
+def _wall_axis(ax, records: dict):
     """A top x axis in seconds of learning wall time, from the (steps, wall s) points a DQN run
-    keeps in records.json (``wall_curve``); None for runs without them."""
+    keeps in records.json (``wall_curve``); None for runs without them (or unusable ones)."""
     try:
-        records = json.loads((run_dir / "records.json").read_text())
-    except (OSError, ValueError):
-        return None
-    curve = records.get("wall_curve") if isinstance(records, dict) else None
-    try:
-        steps, wall = np.asarray(curve, dtype=float).reshape(-1, 2).T
+        steps, wall = np.asarray(records.get("wall_curve"), dtype=float).reshape(-1, 2).T
     except (TypeError, ValueError):
         return None
-    if len(steps) < 2 or (np.diff(steps) <= 0).any() or (np.diff(wall) < 0).any():
+    if len(steps) < 2 or not (np.abs([steps, wall]) <= MAX_VALUE).all() \
+            or (np.diff(steps) <= 0).any() or (np.diff(wall) < 0).any():
         return None
     sec = ax.secondary_xaxis("top", functions=(lambda s: np.interp(s, steps, wall),
                                                lambda w: np.interp(w, wall, steps)))
@@ -222,15 +358,15 @@ def _wall_axis(ax, run_dir: Path):
     return sec
 
 
-def plot_q_table(run_dir: Path, plt) -> Path | None:
-    from linefollow.learners.qtable import QTable
+def plot_q_table(run_dir: Path, plt, files: dict | None = None,
+                 staged: list | None = None) -> Path | None:
     from linefollow.world.actions import ACTION_NAMES, NUM_ACTIONS
     from linefollow.world.perception import STATE_NAMES
 
-    path = run_dir / "q_table.npy"
-    if not path.is_file():
+    table = (files or read_run(run_dir))["q_table"]
+    if table is None:
         return None
-    q = QTable.load(path).q
+    q = table.q
     fig, ax = plt.subplots(figsize=(8, 5))
     shown = np.sign(q) * np.log10(1 + np.abs(q))   # -1000 would drown the rest on a linear scale
     im = ax.imshow(shown, cmap="viridis", aspect="auto")
@@ -244,10 +380,7 @@ def plot_q_table(run_dir: Path, plt) -> Path | None:
     fig.colorbar(im, ax=ax, label="sign(Q) log10(1 + |Q|)")
     ax.set_title("Q-matrix (* = greedy action)")
     fig.tight_layout()
-    out = run_dir / "q_table.png"
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, run_dir / "q_table.png", plt, staged)
 
 
 def _draw_track(ax, track, plt, arrows: int = 12, every_start: bool = False) -> None:
@@ -281,19 +414,20 @@ def _draw_track(ax, track, plt, arrows: int = 12, every_start: bool = False) -> 
     ax.set_aspect("equal")
 
 
-def _run_track(run_dir: Path):
+def _run_track(run_dir: Path, files: dict):
+    """The track the run drove (drive_config.json), with the training's scale for a drawing;
+    one line naming the file when it cannot be loaded."""
     from linefollow.world.track import load_track
 
-    track_name, scale = "race_city", None
-    cfg_path = run_dir / "drive_config.json"
-    if cfg_path.is_file():
-        track_name = json.loads(cfg_path.read_text()).get("track", track_name)
-    train_cfg = run_dir / "config.json"
-    if train_cfg.is_file():
-        c = json.loads(train_cfg.read_text())
-        if c.get("track") and Path(str(c["track"])).name == track_name:
-            track_name, scale = c["track"], c.get("scale")
-    return load_track(track_name, scale)
+    track_name, scale = files["drive_config"].get("track") or "race_city", None
+    source = run_dir / "drive_config.json"
+    c = files["config"]
+    if c.get("track") and Path(c["track"]).name == track_name:
+        track_name, scale, source = c["track"], c.get("scale"), run_dir / "config.json"
+    try:
+        return load_track(track_name, scale)
+    except LinefollowError as exc:
+        raise LinefollowError(f"{source}: its track: {exc}") from None
 
 
 # Drivers whose path is coloured by speed (a racer is judged by its speed along the lap); the
@@ -309,19 +443,20 @@ def _speeds(tr: dict) -> np.ndarray:
     return np.where(d < RESET_JUMP_M, d / dt, 0.0)
 
 
-def plot_trajectory(run_dir: Path, plt) -> Path | None:
+def plot_trajectory(run_dir: Path, plt, files: dict | None = None,
+                    staged: list | None = None) -> Path | None:
     """The driven path under the line, coloured by its cross-track error (a racing driver's: by
     its speed); beside it the error (the racer's speed) over time, with the lap times."""
     from matplotlib.collections import LineCollection
 
     from linefollow.driving.drive import along_line
 
-    tr = _read_csv(run_dir / "trajectory.csv")
+    files = files or read_run(run_dir)
+    tr = files["trajectory"]
     if not tr:
         return None
-    _numbers(tr, run_dir / "trajectory.csv", ("t", "x", "y", "yaw", "state"))
-    track = _run_track(run_dir)
-    drive_cfg, report = _read_json(run_dir / "drive_config.json"), _read_json(run_dir / "drive.json")
+    track = files["track"]
+    drive_cfg, report = files["drive_config"], files["drive"]
     racing = drive_cfg.get("policy") in RACING_POLICIES
     rows = list(zip(tr["t"], tr["x"], tr["y"], tr["yaw"], tr["state"]))
     cross, laps = along_line(track, rows)
@@ -352,10 +487,7 @@ def plot_trajectory(run_dir: Path, plt) -> Path | None:
     else:
         _error_panel(side, tr, cross_mm, laps, report)
     fig.tight_layout()
-    out = run_dir / "trajectory.png"
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return out
+    return _save(fig, run_dir / "trajectory.png", plt, staged)
 
 
 def _lap_text(report: dict) -> str:
@@ -393,7 +525,8 @@ def _speed_panel(ax, tr: dict, laps: np.ndarray, report: dict) -> None:
     ax.set_xlabel("time [s] (dashed: a lap ends)")
     ax.set_ylabel("speed [m/s]")
     ax.set_ylim(bottom=0)
-    ax.set_title(f"Speed: mean {report.get('mean_speed_m_per_s', float(v.mean())):.2f} m/s, "
+    mean = report.get("mean_speed_m_per_s")
+    ax.set_title(f"Speed: mean {float(v.mean()) if mean is None else mean:.2f} m/s, "
                  f"max {v.max():.2f} m/s; {_lap_text(report)}", fontsize=9)
     ax.grid(alpha=0.3)
 
@@ -422,9 +555,7 @@ def plot_track(track, out: str | Path) -> Path:
     if note:
         fig.text(0.5, 0.01, note, ha="center", fontsize=8, color="dimgray")
     fig.tight_layout(rect=(0, 0.025 if note else 0, 1, 1))
-    fig.savefig(out, dpi=110)
-    plt.close(fig)
-    return Path(out)
+    return _save(fig, Path(out), plt)
 
 
 # What ``plot_run`` draws, in order, with the words of its progress line.
@@ -444,20 +575,26 @@ def plot_run(run_dir: str | Path, progress: bool = False) -> list[Path]:
     nothing = f"{run_dir}: nothing to plot (no {', '.join(RUN_FILES[:-1])} or {RUN_FILES[-1]})"
     if not any((run_dir / name).is_file() for name in RUN_FILES):
         raise LinefollowError(nothing)   # said before matplotlib's import and a progress line
+    files = read_run(run_dir)   # every file checked before matplotlib's import and any figure
     bar = Progress(len(RUN_PLOTS), f"plot {run_dir}", text="loading matplotlib") \
         if progress else None
-    written = []
+    written, staged = [], []
     try:
         plt = _pyplot()
         for k, (what, plot) in enumerate(RUN_PLOTS):
             if bar is not None:
                 bar.update(k, what)
-            written.append(plot(run_dir, plt))
+            written.append(plot(run_dir, plt, files, staged))
+        for tmp, path in staged:     # all the new plots or, when one failed, none of them
+            _rename(tmp, path)
         if bar is not None:
             bar.update(len(RUN_PLOTS), "done")
     finally:
         if bar is not None:
             bar.close()
+        for tmp, _ in staged:
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(tmp)
     written = [p for p in written if p is not None]
     if not written:
         raise LinefollowError(nothing)

@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 
 from linefollow import argtypes
+from linefollow.common.errors import LinefollowError
 from linefollow.config import MAX_DRIVE_TIME_S
 from linefollow.driving.hand import DEFAULT_SPEEDS
 from linefollow.options import (
@@ -90,6 +91,7 @@ def run(args) -> int:
     sim_cfg = trained_sim_config(args, trained)
     if args.track is None and trained.get("track"):
         args.track, args.scale = trained["track"], args.scale or trained.get("scale")
+    _check_memory(args, sim_cfg)
     track = load_track_from(args)
     policy = _policy(args, trained, sim_cfg)
     # the frames are kept only for a file or a video (without them a Q-table's drive is one
@@ -118,6 +120,15 @@ def run(args) -> int:
     else:
         print(rep.summary())
     return 0 if rep.laps_completed >= args.laps else 1
+
+
+def _check_memory(args, sim_cfg) -> None:
+    """The memory driver maps the lap from the wheel encoders: the core's kinematic robot
+    (--ideal) has none, and the drive ended in a traceback at its first frame."""
+    if args.policy == "memory" and args.engine == "core" and not sim_cfg.physics.dynamic:
+        raise LinefollowError("--policy memory maps the lap with the wheel encoders, which the "
+                              "kinematic robot (--ideal: every drivetrain effect off) has none "
+                              "of: drop --ideal")
 
 
 def _live_view(args, track, sim_cfg):

@@ -596,20 +596,26 @@ def test_a_dqn_whose_description_disagrees_with_its_weights_is_one_error_line(
     real parts after one torch warning."""
     import warnings
 
-    from linefollow import policies
-
-    torch = _torch()
-    torch.save(_dqn_model(), tmp_path / "good.pt")
-    assert policies.model_policy(tmp_path / "good.pt").name == "dqn"
-    model = _dqn_model()
-    change(model)
-    torch.save(model, tmp_path / "bad.pt")
+    _spoilt(tmp_path, _dqn_model, change, "dqn")
     for extra in (["drive"], ["compare", "--drivers", "pid,dqn"]):
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
             _main_one_error_line(capsys, [*extra, "--model", tmp_path / "bad.pt", "--laps", 1],
                                  str(tmp_path / "bad.pt"), *words)
         assert not [w for w in caught if "complex" in str(w.message)]   # refused, not warned
+
+
+def _spoilt(tmp_path, make, change, name: str) -> None:
+    """tmp_path/good.pt, a model ``make`` builds that drives as ``name``, and bad.pt, the same
+    model after ``change``."""
+    from linefollow import policies
+
+    torch = _torch()
+    torch.save(make(), tmp_path / "good.pt")
+    assert policies.model_policy(tmp_path / "good.pt").name == name
+    model = make()
+    change(model)
+    torch.save(model, tmp_path / "bad.pt")
 
 
 def _cem_model():
@@ -639,14 +645,7 @@ def test_a_racing_driver_of_wrong_weights_or_actions_is_one_error_line(tmp_path,
                                                                        words):
     """A racing driver's weights that are not one list of real numbers, an action mode that is
     not its wheel speeds, a string for a bool: each was a traceback or drove wrongly."""
-    from linefollow import policies
-
-    torch = _torch()
-    torch.save(_cem_model(), tmp_path / "good.pt")
-    assert policies.model_policy(tmp_path / "good.pt").name == "cem"
-    model = _cem_model()
-    change(model)
-    torch.save(model, tmp_path / "bad.pt")
+    _spoilt(tmp_path, _cem_model, change, "cem")
     _main_one_error_line(capsys, ["drive", "--model", tmp_path / "bad.pt", "--laps", 1],
                          str(tmp_path / "bad.pt"), "metadata is wrong", *words)
 

@@ -605,6 +605,24 @@ def test_a_dqn_whose_description_disagrees_with_its_weights_is_one_error_line(
         assert not [w for w in caught if "complex" in str(w.message)]   # refused, not warned
 
 
+def test_compare_refuses_a_bad_model_before_it_learns_its_q_table(tmp_path, capsys,
+                                                                  monkeypatch):
+    """compare's default drivers learn a Q-table (about a second): a bad --model was refused
+    only after it."""
+    from linefollow.learners import qlearning
+
+    def learning(*args, **kwargs):
+        raise AssertionError("the Q-table was learned before the model was read")
+
+    from linefollow.cli.app import main
+
+    monkeypatch.setattr(qlearning, "train_qlearning", learning)
+    _spoilt(tmp_path, _dqn_model, lambda m: m.update(k=2), "dqn")
+    assert main(["compare", "--model", str(tmp_path / "bad.pt")]) == 2
+    err = capsys.readouterr().err   # the progress line may come first
+    assert "Traceback" not in err and "n_inputs" in err.splitlines()[-1], err
+
+
 def _spoilt(tmp_path, make, change, name: str) -> None:
     """tmp_path/good.pt, a model ``make`` builds that drives as ``name``, and bad.pt, the same
     model after ``change``."""

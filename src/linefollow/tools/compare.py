@@ -176,6 +176,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
     from linefollow.driving.pid import PIDPolicy
     from linefollow.policies import QTablePolicy, model_policy, table_policy
 
+    # the model files first: a bad one is refused before the Q-table below is learned
+    models = [model] if isinstance(model, (str, Path)) else list(model or [])
+    loaded = [(path, model_policy(path, sim_cfg)) for path in models] if "dqn" in which else []
     drivers = {}
     if "hand" in which and hand_speeds == RECORDED_SETS:
         from linefollow.driving.hand import RECORDED
@@ -210,12 +213,9 @@ def make_drivers(sim_cfg: SimConfig, hand_speeds: str = DEFAULT_SPEEDS,
         # one instance serves every track: drive() resets a policy's memory before it starts
         drivers["q-speed" if table_driver.name == "q-speed" else "q-table"] = \
             (lambda p: lambda: p)(table_driver)
-    models = [model] if isinstance(model, (str, Path)) else list(model or [])
-    if models and "dqn" in which:
-        for path in models:
-            policy = model_policy(path, sim_cfg)
-            name = policy.name if len(models) == 1 else f"{policy.name} {Path(path).parent.name}"
-            drivers[name] = (lambda p: lambda: p)(policy)
+    for path, policy in loaded:
+        name = policy.name if len(loaded) == 1 else f"{policy.name} {Path(path).parent.name}"
+        drivers[name] = (lambda p: lambda: p)(policy)
     return drivers
 
 

@@ -83,10 +83,10 @@ def test_epsilon_greedy_acts_for_every_robot_from_one_batch():
     learner = dqn.QLearner(4, 7, DQNConfig(hidden="8"))
     x = np.random.default_rng(1).integers(0, 256, size=(50, 4)).astype(np.uint8)
     greedy, best_q = learner.act(x, 0.0, np.random.default_rng(0))
-    with torch.no_grad():
-        q = learner.q_net(torch.from_numpy(x).float() / 255)
+    with torch.no_grad():   # the learner's own inputs: x / 255 rounds otherwise than x * (1 / 255)
+        q = learner.q_net(dqn._inputs(x))
     assert greedy.tolist() == q.argmax(dim=1).tolist()
-    assert np.allclose(best_q, q.max(dim=1).values.numpy())
+    assert np.array_equal(best_q, q.max(dim=1).values.numpy())
     explored, _ = learner.act(x, 1.0, np.random.default_rng(0))
     assert (explored != greedy).sum() > 20 and set(explored.tolist()) <= set(range(7))
 

@@ -6,11 +6,11 @@ import contextlib
 import csv
 import json
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
+from linefollow.common.atomic import temp_beside
 from linefollow.common.errors import LinefollowError, not_a
 from linefollow.common.extras import install_hint
 from linefollow.world.track import LINE_BLACK
@@ -211,15 +211,11 @@ def _save(fig, path: Path, plt, staged: list | None = None) -> Path:
     return path
 
 
-def _png_beside(fig, path: Path) -> str:
+def _png_beside(fig, path: Path) -> Path:
     """A new temporary file beside ``path`` holding ``fig`` as a PNG (removed on failure)."""
     tmp = None
     try:
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".partial-{path.stem}-", suffix=".png")
-        os.close(fd)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)   # mkstemp's 0600 would become the PNG's mode
+        tmp = temp_beside(path)
         fig.savefig(tmp, dpi=110, format="png")
     except BaseException as exc:
         if tmp is not None:
@@ -231,7 +227,7 @@ def _png_beside(fig, path: Path) -> str:
     return tmp
 
 
-def _rename(tmp: str, path: Path) -> None:
+def _rename(tmp: Path, path: Path) -> None:
     try:
         os.replace(tmp, path)
     except OSError as exc:   # e.g. a folder of that name

@@ -9,12 +9,12 @@ trajectory: the camera row of a pose is what the simulator's camera sees there.
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from linefollow.common.atomic import written_beside
 from linefollow.common.errors import LinefollowError
 from linefollow.common.extras import install_hint
 from linefollow.driving.drive import along_line
@@ -162,14 +162,8 @@ def write_video(path: str | Path, images, fps: float) -> int:
     Written beside the target and renamed at the end: a failure leaves no half video.
     """
     path = Path(path)
-    partial = path.with_name(f".partial-{path.stem}{path.suffix}")
-    try:
-        n = (_write_mp4 if path.suffix.lower() == ".mp4" else _write_gif)(partial, images, fps)
-        os.replace(partial, path)
-    finally:
-        if partial.exists():
-            partial.unlink()
-    return n
+    with written_beside(path) as partial:
+        return (_write_mp4 if path.suffix.lower() == ".mp4" else _write_gif)(partial, images, fps)
 
 
 def _write_mp4(path: Path, images, fps: float) -> int:

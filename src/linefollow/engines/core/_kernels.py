@@ -986,8 +986,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 _HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_known", "_look_along", "_settled_until", "_wheel_substep", "_drive_dynamic",
             "_drive", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
-            "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather", "_state_of",
-            "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
+            "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather",
+            "_state_of", "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
             "_where", "_rejects", "_greedy")
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
 _THREADED = ("step_threads", "step_auto_threads")

@@ -69,7 +69,7 @@ class ChunkPool:
     def _work(self, t: int) -> None:
         while (claim := self._claim()) is not None:
             (fn, bounds, head, scratch, tail, res), k = claim
-            res[k] = fn(*bounds[k], *head, scratch[t], *tail)   # scratch row t: thread t's own
+            res[k] = fn(*bounds[k], *head, *scratch[t], *tail)   # scratch rows t: thread t's own
             self._finished()
 
     def _helper(self, t: int) -> None:
@@ -102,8 +102,8 @@ def pooled_dispatch(pool: ChunkPool, chunks: int):
     def dispatch(sim, name: str, head: tuple, tail: tuple):
         if name == "step_auto" and (head[0].view(np.uint64) >= len(head[2])).any():
             return False
-        fn = sim._bound(name, (0, sim.n, *head, sim._scratch[0], *tail))
-        res = pool.run(fn, sim.n, chunks, head, sim._scratch, tail)
+        fn = sim._bound(name, (0, sim.n, *head, sim._scratch[0], sim._lanes[0], *tail))
+        res = pool.run(fn, sim.n, chunks, head, list(zip(sim._scratch, sim._lanes)), tail)
         return all(res) if name == "step_auto" else None
     return dispatch
 
@@ -121,6 +121,7 @@ def make(mode: str, dispatch, chunks: int = 8) -> LineFollowVectorEnv:
         sim._use_threads = lambda: True
     if mode == "parts":
         sim._scratch = np.zeros((chunks, sim._scratch.shape[1]), np.int32)
+        sim._lanes = np.zeros((chunks, sim._lanes.shape[1]))
         call = sim._call
 
         def one_at_a_time(name, args):

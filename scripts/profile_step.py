@@ -42,6 +42,11 @@ def _drive_all(wheels, robots, drive):
 
 
 @numba.njit(cache=False, nogil=True, _nrt=False)
+def _drive_lanes(wheels, robots, drive, lanes):
+    K._drive_range(np.uint64(0), np.uint64(wheels.shape[0]), wheels, robots, drive, lanes)
+
+
+@numba.njit(cache=False, nogil=True, _nrt=False)
 def _project_all(robots, line):
     for i in range(robots.x.shape[0]):
         K._project(i, robots, line)
@@ -126,15 +131,19 @@ def _pieces(sim: Simulator, frames: int, rng) -> dict[str, float]:
     def timed(piece, before=lambda w: None):
         return _in_situ(rec, robots, before, piece, n)
 
+    lanes = sim._lanes[0]
+
     def driven(w):
-        _drive_all(w, robots, drive)
+        _drive_lanes(w, robots, drive, lanes)
 
     def moved(w):   # what a piece after the drivetrain starts from
-        _drive_all(w, robots, drive)
+        driven(w)
         _project_all(robots, line)
 
     res = {
-        "drivetrain (15 sub-steps, merged arcs)": timed(driven),
+        "drivetrain (the step's: LANES robots at a time where it can)": timed(driven),
+        "drivetrain, robot by robot (15 sub-steps, merged arcs)": timed(
+            lambda w: _drive_all(w, robots, drive)),
         "projection onto the line": timed(lambda w: _project_all(robots, line), driven),
     }
     if sim.analytic:   # the analytic renderer: its geometry (a K.Geom) in the floor's place
@@ -153,9 +162,9 @@ def _pieces(sim: Simulator, frames: int, rng) -> dict[str, float]:
         res["perception (line state)"] = timed(lambda w: _state_all(eye, out.image, out.state),
                                                seen)
     step = K.bind(sim.kernel("step"), 0, n, rec[0][1], *sim._kargs, True, out,
-                  scratch, sim.rewards, 3500)
+                  scratch, lanes, sim.rewards, 3500)
     res["compiled step, one thread"] = timed(
-        lambda w: step(0, n, w, *sim._kargs, True, out, scratch, sim.rewards, 3500))
+        lambda w: step(0, n, w, *sim._kargs, True, out, scratch, lanes, sim.rewards, 3500))
     return res
 
 

@@ -73,6 +73,8 @@ PHYSICS = {
     "friction-circle": PhysicsConfig(friction_circle=True, max_wheel_speed=16.5),
     # commands 2 frames and 9 sub-steps late (a queue of 3), a motor lag, the plugin at 25 Hz
     "latency": PhysicsConfig(latency=0.186, motor_time_constant=0.02, plugin_rate=25.0),
+    # a motor lag alone: the wheels still short of the applied command when a frame begins
+    "motor-lag": PhysicsConfig(motor_time_constant=0.02),
     # libm's sines and cosines (the others take trig's own, the default): their own kernels
     "libm": PhysicsConfig(trig="libm"),
     "libm-kinematic": dataclasses.replace(PhysicsConfig.ideal(), trig="libm"),
@@ -81,9 +83,12 @@ PHYSICS = {
 
 @needs_numba
 @pytest.mark.parametrize("physics", list(PHYSICS))
-def test_backends_agree_step_by_step_with_resets(race_city, physics):
+@pytest.mark.parametrize("n", [7, _kernels.LANES + 7])
+def test_backends_agree_step_by_step_with_resets(race_city, physics, n):
+    """N = 7 drives robot by robot; LANES + 7 drives a block of LANES and one of 7 in the
+    lanes (``_kernels._drive_range``), the frames they do not take robot by robot."""
     cfg = SimConfig(physics=PHYSICS[physics])
-    a, b, resets = _run_both(race_city, 7, 400, cfg, seed=1)
+    a, b, resets = _run_both(race_city, n, 400, cfg, seed=1)
     assert resets > 10                              # the loop did exercise resets
     assert np.abs(a.progress).max() > 0.5           # and robots did drive along the line
 

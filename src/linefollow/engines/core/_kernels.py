@@ -20,7 +20,8 @@ by ``Simulator._kernel_args`` and sharing the simulator's arrays:
 * ``Start``: the start pose of each robot and its projection onto the line (the vector env's
   autoreset, ``step_auto``)
 
-A scratch row of one int32 per pixel (one row per thread) is passed beside them.
+A scratch row of one int32 per pixel and a row of ``LANE_ROW`` doubles (one of each per thread,
+the lanes' drivetrain's: ``_drive_range``) are passed beside them.
 """
 
 from __future__ import annotations
@@ -54,6 +55,19 @@ PARALLEL_FROM = 64  # robots per thread at least: ``Simulator`` splits a step ov
 # numba's own default (its config.NUMBA_NUM_THREADS), worked out without importing it
 THREADS = (max(1, int(os.environ.get("NUMBA_NUM_THREADS") or len(os.sched_getaffinity(0))))
            if AVAILABLE else 1)
+
+# The calibrated drivetrain's usual frame, LANES robots at a time (``_drive_lanes``): the state
+# of a block of robots as one row of LANES doubles per field in a per-thread float64 array, at
+# offsets known when compiling (unsigned: no negative-index fix-up), so that the vectoriser
+# sees the rows apart.
+LANES = 64
+_LANE_FIELDS = "x y th odo s0 c0 w0 w1 a0 a1 r0 r1 t0 good fx fy fth fodo fs fc f0 f1".split()
+(_LX, _LY, _LTH, _LODO, _LS0, _LC0, _LW0, _LW1, _LA0, _LA1, _LR0, _LR1, _LT0, _LGOOD, _LFX, _LFY,
+ _LFTH, _LFODO, _LFS, _LFC, _LF0, _LF1) = (np.uint64(j * LANES) for j in range(len(_LANE_FIELDS)))
+# one row per thread, padded so that two threads' rows never share a cache line
+LANE_ROW = (len(_LANE_FIELDS) + 1) * LANES
+# Whether the kernels' sines are trig's own, which the lanes compute (``_family`` sets it)
+_PORTABLE = True
 
 # The kernels' arguments by name. Drive is a separate argument, not a field of Robots: numba's
 # parallel loop cannot take a tuple nested in a tuple.
@@ -291,6 +305,145 @@ def _wheel_substep(w0, w1, a0, a1, drive):
     if abs(v * omega) > lat:
         omega = math.copysign(lat / abs(v), omega)
     return n0, n1, v, omega
+
+
+def _drive_range(lo, hi, wheels, robots, drive, lanes):
+    """``_drive`` of robots lo..hi-1 at wheel speeds ``wheels[i]``: LANES at a time where
+    ``_lanes_ok`` (``_lane_load``, ``_lanes_frame``, ``_lane_store``), else one by one."""
+    if not _lanes_ok(lo, hi, drive):
+        for i in range(lo, hi):
+            _drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
+        return
+    for b in range(lo, hi, np.uint64(LANES)):
+        e = min(b + np.uint64(LANES), hi)
+        for i in range(b, e):
+            _lane_load(i, i - b, wheels[i, 0], wheels[i, 1], robots, drive, lanes)
+        _lanes_frame(e - b, lanes, drive)
+        for i in range(b, e):
+            _lane_store(i, i - b, wheels[i, 0], wheels[i, 1], robots, drive, lanes)
+
+
+def _drive_auto(lo, hi, actions, again, table, start, robots, drive, lanes):
+    """``_step_auto``'s drives: robots ``again`` reset at their start, the others driven at
+    ``table[actions[i]]``, as ``_drive_range`` drives them."""
+    if not _lanes_ok(lo, hi, drive):
+        for i in range(lo, hi):
+            if again[i]:
+                _restart(i, start, robots)
+            else:
+                a = actions[i]
+                _drive(i, table[a, 0], table[a, 1], robots, drive)
+        return
+    for b in range(lo, hi, np.uint64(LANES)):
+        e = min(b + np.uint64(LANES), hi)
+        for i in range(b, e):
+            if again[i]:   # its lane is computed from what it held, and not stored
+                _restart(i, start, robots)
+            else:
+                a = actions[i]
+                _lane_load(i, i - b, table[a, 0], table[a, 1], robots, drive, lanes)
+        _lanes_frame(e - b, lanes, drive)
+        for i in range(b, e):
+            if not again[i]:
+                a = actions[i]
+                _lane_store(i, i - b, table[a, 0], table[a, 1], robots, drive, lanes)
+
+
+def _lanes_ok(lo, hi, drive):
+    """Whether robots lo..hi-1 drive LANES at a time: the calibrated drivetrain without the
+    friction circle, the kernels' sines trig's own (the lanes' own), and a block's worth of
+    robots (below it, one by one costs less than the lanes' loads and stores)."""
+    return _PORTABLE and drive.dynamic != 0 and drive.circle == 0 and hi - lo >= LANES
+
+
+def _lane_load(i, lane, right, left, robots, drive, st):
+    """Robot i's command queued as ``_drive_dynamic`` queues it, and its state into lane
+    ``lane`` of ``st`` (``_lanes_frame``'s): the first plugin tick t0 of the frame when the
+    command it receives arrives at sub-step 0, else k (a frame the lanes do not take)."""
+    buf, k, cap = robots.buf, drive.k, drive.cap
+    m = robots.steps[i]
+    mb, ds, tick = _slots(m, drive.nbuf, drive.d, k, drive.p)
+    buf[i, mb, 0] = min(max(drive.gain_r * right, -cap), cap)
+    buf[i, mb, 1] = min(max(drive.gain_l * left, -cap), cap)
+    read = drive.rr if m >= drive.d else k
+    st[_LT0 + lane] = float(tick if read == 0 else k)
+    st[_LR0 + lane], st[_LR1 + lane] = buf[i, ds, 0], buf[i, ds, 1]
+    st[_LA0 + lane], st[_LA1 + lane] = robots.applied[i, 0], robots.applied[i, 1]
+    st[_LW0 + lane], st[_LW1 + lane] = robots.w[i, 0], robots.w[i, 1]
+    th = robots.yaw[i]
+    st[_LX + lane], st[_LY + lane], st[_LTH + lane] = robots.x[i], robots.y[i], th
+    st[_LODO + lane] = robots.odometer[i]
+    st[_LS0 + lane], st[_LC0 + lane] = _heading(i, th, robots)
+
+
+def _lanes_frame(count, st, drive):
+    """The frame of lanes 0..count-1 of ``st``, as ``_drive_dynamic`` drives it, for every lane
+    whose frame is the usual one (77 % at random actions): its wheels at the applied command
+    when the frame begins, the new command received at sub-step 0, the plugin's first tick t0
+    within the frame, and the wheels at the new command one sub-step after it (or the command
+    unchanged). Then the loop's arcs are known beforehand: the old wheels' (v, omega) for t0
+    sub-steps, then the new wheels' for the rest, one arc where the two are equal. Every lane
+    computes them with selects, so that the loop vectorises; ``good`` marks the lanes whose
+    frame was the usual one and whose headings stayed within the reduced sines' range and in
+    [-pi, pi) (``_wrap`` leaves them), the others' results are not used (``_lane_store``)."""
+    k, h = drive.k, drive.h
+    for lane in range(count):
+        r0, r1, t0 = st[_LR0 + lane], st[_LR1 + lane], st[_LT0 + lane]
+        a0, a1, w0, w1 = st[_LA0 + lane], st[_LA1 + lane], st[_LW0 + lane], st[_LW1 + lane]
+        x, y, th = st[_LX + lane], st[_LY + lane], st[_LTH + lane]
+        odo, s0, c0 = st[_LODO + lane], st[_LS0 + lane], st[_LC0 + lane]
+        first = t0 == 0.0   # the tick at sub-step 0: its sub-step is the first
+        n0, n1, v0, o0 = _wheel_substep(w0, w1, r0 if first else a0, r1 if first else a1, drive)
+        q0, q1, v1, o1 = _wheel_substep(n0, n1, r0, r1, drive)
+        same = (r0 == a0) & (r1 == a1)
+        one = first | same  # the first sub-step's wheels hold for the frame
+        at_new = ((n0 == r0) & (n1 == r1)) if first else (same | ((q0 == r0) & (q1 == r1)))
+        two = (not one) & ((v1 != v0) | (o1 != o0))
+        ax, ay, ath, a_s, a_c, aodo = _lane_arc(x, y, th, s0, c0, odo, v0, o0, t0 * h)
+        x, y, th = (ax, ay, ath) if two else (x, y, th)
+        s0, c0, odo = (a_s, a_c, aodo) if two else (s0, c0, odo)
+        bth = th
+        x, y, th, s0, c0, odo = _lane_arc(x, y, th, s0, c0, odo, v0 if one else v1,
+                                          o0 if one else o1, (k - t0) * h if two else k * h)
+        good = ((a0 == w0) & (a1 == w1) & (t0 < k) & at_new & (abs(bth) <= trig.LIMIT)
+                & (abs(th) <= trig.LIMIT) & (th >= -np.pi) & (th < np.pi))
+        st[_LGOOD + lane] = 1.0 if good else 0.0
+        st[_LFX + lane], st[_LFY + lane], st[_LFTH + lane], st[_LFODO + lane] = x, y, th, odo
+        st[_LFS + lane], st[_LFC + lane] = s0, c0
+        st[_LF0 + lane] = n0 if one else q0
+        st[_LF1 + lane] = n1 if one else q1
+
+
+def _lane_arc(x, y, th, s0, c0, odo, v, omega, dur):
+    """``_arc`` with selects for its branches and ``_sincos_reduced`` for its sine: the same
+    numbers where the new heading lies within ``trig.LIMIT`` (``_lanes_frame`` checks)."""
+    turn = omega * dur
+    th1 = th + turn
+    s1, c1 = _sincos_reduced(th1)
+    straight = abs(turn) < 1e-9
+    keep = straight & (th1 == th)
+    s1 = s0 if keep else s1
+    c1 = c0 if keep else c1
+    q = v / omega   # inf or NaN when straight, and not used then
+    nx = x + v * dur * c0 if straight else x + q * (s1 - s0)
+    ny = y + v * dur * s0 if straight else y - q * (c1 - c0)
+    return nx, ny, th1, s1, c1, odo + abs(v) * dur
+
+
+def _lane_store(i, lane, right, left, robots, drive, st):
+    """Robot i's frame from lane ``lane`` of ``st`` where it was the usual one (as
+    ``_drive_dynamic`` ends it, steps counted as ``_drive`` counts them), else ``_drive``."""
+    if st[_LGOOD + lane] == 0.0:
+        _drive(i, right, left, robots, drive)   # it queues the same command again
+        return
+    th = st[_LFTH + lane]
+    robots.x[i], robots.y[i], robots.yaw[i] = st[_LFX + lane], st[_LFY + lane], th
+    _known(i, th, st[_LFS + lane], st[_LFC + lane], robots)
+    robots.odometer[i] = st[_LFODO + lane]
+    robots.recv[i, 0], robots.recv[i, 1] = st[_LR0 + lane], st[_LR1 + lane]
+    robots.applied[i, 0], robots.applied[i, 1] = st[_LR0 + lane], st[_LR1 + lane]
+    robots.w[i, 0], robots.w[i, 1] = st[_LF0 + lane], st[_LF1 + lane]
+    robots.steps[i] += 1
 
 
 def _look_along(i, robots):
@@ -742,22 +895,22 @@ def _state_of(lft, rgt, eye):
     return eye.lost if (lft >= edge) | (rgt >= edge) else st
 
 
-def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
+def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, lanes, rewards,
           max_steps):
     """One frame for robots lo..hi-1: drive (when ``move``), render, perceive, and the frame's
     reward, lost and truncated flags into ``out`` (truncated: ``steps >= max_steps`` after a
     move, not lost).
 
-    ``scratch`` is this call's row of int32 per pixel: calls on disjoint ranges with their own
-    scratch run concurrently on several threads (the kernels release the GIL). Robots are
+    ``scratch`` is this call's row of int32 per pixel and ``lanes`` its row of ``LANE_ROW``
+    doubles: calls on disjoint ranges with their own rows run concurrently on several threads
+    (the kernels release the GIL). Robots are
     counted in uint64 here and in ``_step_auto``: every array read by a signed index gets
     numba's negative-index fix-up (the vector env 1.04 x without them, alternating).
     """
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
     if move:  # three loops (see _step_auto), and the look loop alone vectorises better
-        for i in range(np.uint64(lo), np.uint64(hi)):
-            _drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
+        _drive_range(np.uint64(lo), np.uint64(hi), wheels, robots, drive, lanes)
         for i in range(np.uint64(lo), np.uint64(hi)):
             _project(i, robots, line)
     for i in range(np.uint64(lo), np.uint64(hi)):
@@ -805,7 +958,7 @@ def _restart(i, start, robots):
 
 
 def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, line, out,
-               scratch, rewards, max_steps):
+               scratch, lanes, rewards, max_steps):
     """The vector env's step with its autoreset (NEXT_STEP) for robots lo..hi-1: robots
     ``again`` (their episode ended in the last step) are reset at their ``start``, the others drive
     at wheel speeds ``table[actions[i]]``; then all are rendered and perceived as ``_step``
@@ -823,12 +976,7 @@ def _step_auto(lo, hi, actions, again, table, start, robots, drive, eye, floor, 
         return False
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
-    for i in range(np.uint64(lo), np.uint64(hi)):
-        if again[i]:
-            _restart(i, start, robots)
-        else:
-            a = actions[i]
-            _drive(i, table[a, 0], table[a, 1], robots, drive)
+    _drive_auto(np.uint64(lo), np.uint64(hi), actions, again, table, start, robots, drive, lanes)
     # The projection in a loop of its own: after its robot's drive in one loop, it waited for
     # that drive's last arc; alone, the walks of neighbouring robots overlap (the vector env
     # 1.054 x and 1.061 x, scripts/ab_vector_env.py --rounds 15).
@@ -861,7 +1009,7 @@ def _outside(actions, lo, hi, rows):
 
 
 def _step_auto_threads(parts, actions, again, table, start, robots, drive, eye, floor, line, out,
-                       scratch, rewards, max_steps):
+                       scratch, lanes, rewards, max_steps):
     """``_step_auto`` over ``parts`` equal ranges of robots in parallel, as ``_step_threads``
     (all actions checked first: False, nothing changed, when one is not a row of ``table``)."""
     n = actions.shape[0]
@@ -869,18 +1017,18 @@ def _step_auto_threads(parts, actions, again, table, start, robots, drive, eye, 
         return False
     for k in numba.prange(parts):
         step_auto(n * k // parts, n * (k + 1) // parts, actions, again, table, start, robots,
-                  drive, eye, floor, line, out, scratch[k], rewards, max_steps)
+                  drive, eye, floor, line, out, scratch[k], lanes[k], rewards, max_steps)
     return True
 
 
-def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, rewards,
-                  max_steps):
+def _step_threads(parts, wheels, robots, drive, eye, floor, line, move, out, scratch, lanes,
+                  rewards, max_steps):
     """``_step`` over ``parts`` equal ranges of robots in parallel (numba's threads), range k
     with scratch row k."""
     n = wheels.shape[0]
     for k in numba.prange(parts):
         step(n * k // parts, n * (k + 1) // parts, wheels, robots, drive, eye, floor, line, move,
-             out, scratch[k], rewards, max_steps)
+             out, scratch[k], lanes[k], rewards, max_steps)
 
 
 def _step_one(a, table, robots, drive, eye, floor, line, image, scratch, rewards, max_steps):
@@ -985,7 +1133,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 # is called: see below), and the kernels that ``kernel`` hands out.
 _HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_known", "_look_along", "_settled_until", "_wheel_substep", "_drive_dynamic",
-            "_drive", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
+            "_drive", "_lanes_ok", "_lane_load", "_lane_arc", "_lane_store", "_drive_range",
+            "_drive_auto", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
             "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather",
             "_state_of", "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
             "_where", "_rejects", "_greedy")
@@ -1021,6 +1170,9 @@ def _wrap_in_njit(g: dict) -> None:
     # Called, not inlined: inlined at each of a kernel's sines it doubled the first
     # compilation of the default kernels (31 -> 62 s) for no speed beyond noise (0.98 x, 1.03 x).
     g["_sincos_portable"] = numba.njit(**opts)(_sincos_portable)
+    # Called: numpy's error model, so that its divisions have no zero test (a branch each, which
+    # the vectoriser cannot take), and inlined only into itself (the lanes' loop).
+    g["_lanes_frame"] = numba.njit(error_model="numpy", **opts)(_lanes_frame)
     g["_look"], g["_sincos"] = g["_look_texture"], g["_sincos_portable"]
     for name in _KERNELS:
         g[name] = numba.njit(**opts)(g["_" + name])
@@ -1057,6 +1209,7 @@ def _family(analytic: bool, portable: bool) -> dict:
         g[name] = copy(name, inline="always", **_opts)
     g["_look"] = g["_look_analytic" if analytic else "_look_texture"]
     g["_sincos"] = g["_sincos_portable" if portable else "_sincos_libm"]
+    g["_PORTABLE"] = portable
     fam = {name: copy("_" + name, **_opts) for name in _KERNELS}
     g.update(step=fam["step"], step_auto=fam["step_auto"])   # what the threaded ones call
     fam.update({name: copy("_" + name, **_threads) for name in _THREADED})

@@ -257,11 +257,13 @@ class Simulator(Engine):
         out = self._out()
         limit = self._limit()
         kargs, scratch, rewards = self._kargs, self._scratch[0], self.rewards
-        run = self._bound("step", (0, 1, rows[0], *kargs, True, out, scratch, rewards, limit))
+        lanes = self._lanes[0]
+        run = self._bound("step", (0, 1, rows[0], *kargs, True, out, scratch, lanes, rewards,
+                                   limit))
         state, lost, progress, cross = out.state, out.lost, out.progress, out.cross
 
         def step(a: int):
-            run(0, 1, rows[a], *kargs, True, out, scratch, rewards, limit)
+            run(0, 1, rows[a], *kargs, True, out, scratch, lanes, rewards, limit)
             return int(state[0]), bool(lost[0]), float(progress[0]), float(cross[0])
 
         return step
@@ -386,6 +388,7 @@ class Simulator(Engine):
             raise ValueError("a floor texture of 2^31 texels or more")   # track.MAX_FLOOR_TEXELS
         row = -(-(h * w) // 16) * 16 + 16
         self._scratch = np.empty((k.THREADS, row), np.int32)
+        self._lanes = np.zeros((k.THREADS, k.LANE_ROW))   # the lanes' drivetrain's, per thread
         self._pixels = h * w
         self._kernels: dict = {}                                   # bound kernels by name
         return robots, dtr.params(), eye, tex, ln
@@ -452,23 +455,23 @@ class Simulator(Engine):
         return self._frame_of(out)
 
     def _dispatch(self, name: str, head: tuple, tail: tuple):
-        """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, *tail); from
-        ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, *tail) over numba's
-        threads instead, when the last steps found that faster. Returns what the kernel
-        returns."""
+        """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, lanes, *tail);
+        from ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, laness, *tail) over
+        numba's threads instead, when the last steps found that faster. Returns what the
+        kernel returns."""
         n = self.n
         scratch = self._scratch
         parts = min(len(scratch), n // _kernels.PARALLEL_FROM) if self._threads_ok else 1
         if parts >= 2 and self._use_threads() and _PARALLEL.acquire(blocking=False):
             try:
                 t0 = time.perf_counter()
-                res = self._call(name + "_threads", (parts, *head, scratch, *tail))
+                res = self._call(name + "_threads", (parts, *head, scratch, self._lanes, *tail))
                 self._clock(1, time.perf_counter() - t0)
             finally:
                 _PARALLEL.release()
             return res
         t0 = time.perf_counter()
-        res = self._call(name, (0, n, *head, scratch[0], *tail))
+        res = self._call(name, (0, n, *head, scratch[0], self._lanes[0], *tail))
         if parts >= 2:
             self._clock(0, time.perf_counter() - t0)
         return res

@@ -75,6 +75,9 @@ PHYSICS = {
     "latency": PhysicsConfig(latency=0.186, motor_time_constant=0.02, plugin_rate=25.0),
     # a motor lag alone: the wheels still short of the applied command when a frame begins
     "motor-lag": PhysicsConfig(motor_time_constant=0.02),
+    # little grip: the lateral limit binds in the turns, where a change of steering at the same
+    # speed leaves (v, omega) as they were (one arc over it)
+    "slippery": PhysicsConfig(lateral_friction=0.005),
     # libm's sines and cosines (the others take trig's own, the default): their own kernels
     "libm": PhysicsConfig(trig="libm"),
     "libm-kinematic": dataclasses.replace(PhysicsConfig.ideal(), trig="libm"),
@@ -312,3 +315,40 @@ def test_the_faster_path_is_taken_and_the_other_re_tried_for_two_steps(race_city
     for dt in (0.5, 0.5, 0.5):              # a majority of faster ones does
         sim._clock(0, dt)
     assert sim._pace[0] == 0.5
+
+
+def _loop_arcs(one: bool, two: bool, t0: int, k: int, subs: list) -> list:
+    """The arcs ``_drive_dynamic``'s loop integrates for a frame of these sub-steps' (v, omega):
+    runs of equal ones (==), each at its last sub-step's numbers (its pending arc)."""
+    (v0, o0), (v1, o1), (v2, o2) = subs
+    if one:
+        seq = [(v0, o0)] * k
+    elif two:
+        seq = [(v0, o0)] * t0 + [(v1, o1)] + [(v2, o2)] * (k - t0 - 1)
+    else:
+        seq = [(v0, o0)] * t0 + [(v1, o1)] * (k - t0)
+    arcs = []
+    for vo in seq:
+        if arcs and arcs[-1][0] == vo:
+            arcs[-1] = (vo, arcs[-1][1] + 1)
+        else:
+            arcs.append((vo, 1))
+    return [(np.float64(v).tobytes(), np.float64(o).tobytes(), n) for (v, o), n in arcs]
+
+
+@pytest.mark.parametrize("one, two", [(True, False), (False, False), (False, True)])
+@pytest.mark.parametrize("same01, same12", [(a, b) for a in (True, False) for b in (True, False)])
+def test_the_lanes_runs_are_the_loops_arcs(one, two, same01, same12):
+    """``_kernels._lane_runs``: the arcs of a usual frame, merged where the loop merges them and
+    at the later sub-step's numbers (0.0 and -0.0 compare equal but are other bytes)."""
+    runs = getattr(_kernels._lane_runs, "py_func", _kernels._lane_runs)
+    t0, k = 4, 15
+    subs = [(0.0, 0.5), (-0.0, 0.5) if same01 else (1.0, 0.5),
+            ((-0.0 if same01 else 1.0), 0.5) if same12 else (2.0, -0.25)]
+    if same12 and not same01:
+        subs[2] = (1.0, 0.5)
+    (v0, o0), (v1, o1), (v2, o2) = [(np.float64(v), np.float64(o)) for v, o in subs]
+    ca, cb, cc, vc, oc = runs(one, two, float(t0), k, v0, o0, v1, o1, v2, o2)
+    got = [(np.float64(v).tobytes(), np.float64(o).tobytes(), int(n))
+           for v, o, n in ((v0, o0, ca), (v1, o1, cb), (vc, oc, cc)) if n > 0]
+    assert got == _loop_arcs(one, two, t0, k, subs)

@@ -378,14 +378,14 @@ def _lane_load(i, lane, right, left, robots, drive, st):
 
 def _lanes_frame(count, st, drive):
     """The frame of lanes 0..count-1 of ``st``, as ``_drive_dynamic`` drives it, for every lane
-    whose frame is the usual one (77 % at random actions): its wheels at the applied command
-    when the frame begins, the new command received at sub-step 0, the plugin's first tick t0
-    within the frame, and the wheels at the new command one sub-step after it (or the command
-    unchanged). Then the loop's arcs are known beforehand: the old wheels' (v, omega) for t0
-    sub-steps, then the new wheels' for the rest, one arc where the two are equal. Every lane
-    computes them with selects, so that the loop vectorises; ``good`` marks the lanes whose
-    frame was the usual one and whose headings stayed within the reduced sines' range and in
-    [-pi, pi) (``_wrap`` leaves them), the others' results are not used (``_lane_store``)."""
+    whose frame is a usual one (89 % at random actions): its wheels at the applied command when
+    the frame begins, the new command received at sub-step 0, the plugin's first tick t0 within
+    the frame, and the wheels at the new command within two sub-steps of it (within one when
+    t0 is 0), or the command unchanged. Then the loop's arcs are known beforehand
+    (``_lane_runs``). Every lane computes them with selects, so that the loop vectorises;
+    ``good`` marks the lanes whose frame was a usual one and whose headings stayed within the
+    reduced sines' range and in [-pi, pi) (``_wrap`` leaves them); the others' results are not
+    used (``_lane_store``)."""
     k, h = drive.k, drive.h
     for lane in range(count):
         r0, r1, t0 = st[_LR0 + lane], st[_LR1 + lane], st[_LT0 + lane]
@@ -395,23 +395,44 @@ def _lanes_frame(count, st, drive):
         first = t0 == 0.0   # the tick at sub-step 0: its sub-step is the first
         n0, n1, v0, o0 = _wheel_substep(w0, w1, r0 if first else a0, r1 if first else a1, drive)
         q0, q1, v1, o1 = _wheel_substep(n0, n1, r0, r1, drive)
+        u0, u1, v2, o2 = _wheel_substep(q0, q1, r0, r1, drive)
         same = (r0 == a0) & (r1 == a1)
+        at_n, at_q = (n0 == r0) & (n1 == r1), (q0 == r0) & (q1 == r1)
         one = first | same  # the first sub-step's wheels hold for the frame
-        at_new = ((n0 == r0) & (n1 == r1)) if first else (same | ((q0 == r0) & (q1 == r1)))
-        two = (not one) & ((v1 != v0) | (o1 != o0))
-        ax, ay, ath, a_s, a_c, aodo = _lane_arc(x, y, th, s0, c0, odo, v0, o0, t0 * h)
-        x, y, th = (ax, ay, ath) if two else (x, y, th)
-        s0, c0, odo = (a_s, a_c, aodo) if two else (s0, c0, odo)
-        bth = th
-        x, y, th, s0, c0, odo = _lane_arc(x, y, th, s0, c0, odo, v0 if one else v1,
-                                          o0 if one else o1, (k - t0) * h if two else k * h)
-        good = ((a0 == w0) & (a1 == w1) & (t0 < k) & at_new & (abs(bth) <= trig.LIMIT)
-                & (abs(th) <= trig.LIMIT) & (th >= -np.pi) & (th < np.pi))
-        st[_LGOOD + lane] = 1.0 if good else 0.0
+        two = (not one) & (not at_q)   # two sub-steps from the old wheels to the new command
+        usual = (a0 == w0) & (a1 == w1) & (t0 < k) & (at_n if first else (
+            same | at_q | ((u0 == r0) & (u1 == r1) & (t0 + 1.0 < k))))
+        ca, cb, cc, vc, oc = _lane_runs(one, two, t0, k, v0, o0, v1, o1, v2, o2)
+        ok = usual
+        for v, om, c in ((v0, o0, ca), (v1, o1, cb), (vc, oc, cc)):
+            nx, ny, nth, ns, nc, nodo = _lane_arc(x, y, th, s0, c0, odo, v, om, c * h)
+            run = c > 0.0
+            ok &= (not run) | (abs(nth) <= trig.LIMIT)
+            x, y, th = (nx, ny, nth) if run else (x, y, th)
+            s0, c0, odo = (ns, nc, nodo) if run else (s0, c0, odo)
+        st[_LGOOD + lane] = 1.0 if ok & (th >= -np.pi) & (th < np.pi) else 0.0
         st[_LFX + lane], st[_LFY + lane], st[_LFTH + lane], st[_LFODO + lane] = x, y, th, odo
         st[_LFS + lane], st[_LFC + lane] = s0, c0
-        st[_LF0 + lane] = n0 if one else q0
-        st[_LF1 + lane] = n1 if one else q1
+        st[_LF0 + lane] = n0 if one else (q0 if at_q else u0)
+        st[_LF1 + lane] = n1 if one else (q1 if at_q else u1)
+
+
+def _lane_runs(one, two, t0, k, v0, o0, v1, o1, v2, o2):
+    """A usual frame's sub-steps as the loop's arcs: runs A (the old wheels, (v0, o0), for t0
+    sub-steps), B (the first sub-step towards the new command, (v1, o1), when a second
+    follows) and C (the rest: (v0, o0) when ``one``, else the new wheels'), as (A's, B's and
+    C's sub-step counts, C's (v, omega)). Neighbouring runs with the same (v, omega) are one
+    arc at the later run's, the loop's pending arc; a count of 0 is no arc."""
+    ca = 0.0 if one else t0
+    cb = 1.0 if two else 0.0
+    cc = k - ca - cb
+    vc, oc = (v0, o0) if one else ((v2, o2) if two else (v1, o1))
+    b_into_c = two & (v2 == v1) & (o2 == o1)
+    cc, cb = (cc + cb, 0.0) if b_into_c else (cc, cb)
+    a_on = (not one) & (v1 == v0) & (o1 == o0)   # the sub-step after A is B's, or C's first
+    cb, cc = ((cb + ca, cc) if cb > 0.0 else (cb, cc + ca)) if a_on else (cb, cc)
+    ca = 0.0 if a_on else ca
+    return ca, cb, cc, vc, oc
 
 
 def _lane_arc(x, y, th, s0, c0, odo, v, omega, dur):
@@ -1133,7 +1154,8 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 # is called: see below), and the kernels that ``kernel`` hands out.
 _HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_known", "_look_along", "_settled_until", "_wheel_substep", "_drive_dynamic",
-            "_drive", "_lanes_ok", "_lane_load", "_lane_arc", "_lane_store", "_drive_range",
+            "_drive", "_lanes_ok", "_lane_load", "_lane_runs", "_lane_arc", "_lane_store",
+            "_drive_range",
             "_drive_auto", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
             "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather",
             "_state_of", "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",

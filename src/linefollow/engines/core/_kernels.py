@@ -309,44 +309,39 @@ def _wheel_substep(w0, w1, a0, a1, drive):
 
 def _drive_range(lo, hi, wheels, robots, drive, lanes):
     """``_drive`` of robots lo..hi-1 at wheel speeds ``wheels[i]``: LANES at a time where
-    ``_lanes_ok`` (``_lane_load``, ``_lanes_frame``, ``_lane_store``), else one by one."""
-    if not _lanes_ok(lo, hi, drive):
-        for i in range(lo, hi):
-            _drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
-        return
+    ``_lanes_ok`` (``_lane_load``, ``_lanes_frame``, ``_lane_stored``), the frames the lanes do
+    not take and every frame elsewhere one by one (one inlined drivetrain: a second in every
+    kernel that drives doubled their first compilation)."""
+    on = _lanes_ok(lo, hi, drive)
     for b in range(lo, hi, np.uint64(LANES)):
         e = min(b + np.uint64(LANES), hi)
+        if on:
+            for i in range(b, e):
+                _lane_load(i, i - b, wheels[i, 0], wheels[i, 1], robots, drive, lanes)
+            _lanes_frame(e - b, lanes, drive)
         for i in range(b, e):
-            _lane_load(i, i - b, wheels[i, 0], wheels[i, 1], robots, drive, lanes)
-        _lanes_frame(e - b, lanes, drive)
-        for i in range(b, e):
-            _lane_store(i, i - b, wheels[i, 0], wheels[i, 1], robots, drive, lanes)
+            if not (on and _lane_stored(i, i - b, robots, lanes)):
+                _drive(i, wheels[i, 0], wheels[i, 1], robots, drive)
 
 
 def _drive_auto(lo, hi, actions, again, table, start, robots, drive, lanes):
     """``_step_auto``'s drives: robots ``again`` reset at their start, the others driven at
     ``table[actions[i]]``, as ``_drive_range`` drives them."""
-    if not _lanes_ok(lo, hi, drive):
-        for i in range(lo, hi):
-            if again[i]:
-                _restart(i, start, robots)
-            else:
-                a = actions[i]
-                _drive(i, table[a, 0], table[a, 1], robots, drive)
-        return
+    on = _lanes_ok(lo, hi, drive)
     for b in range(lo, hi, np.uint64(LANES)):
         e = min(b + np.uint64(LANES), hi)
+        if on:
+            for i in range(b, e):
+                if not again[i]:   # else its lane is computed from what it held, not stored
+                    a = actions[i]
+                    _lane_load(i, i - b, table[a, 0], table[a, 1], robots, drive, lanes)
+            _lanes_frame(e - b, lanes, drive)
         for i in range(b, e):
-            if again[i]:   # its lane is computed from what it held, and not stored
+            if again[i]:
                 _restart(i, start, robots)
-            else:
+            elif not (on and _lane_stored(i, i - b, robots, lanes)):
                 a = actions[i]
-                _lane_load(i, i - b, table[a, 0], table[a, 1], robots, drive, lanes)
-        _lanes_frame(e - b, lanes, drive)
-        for i in range(b, e):
-            if not again[i]:
-                a = actions[i]
-                _lane_store(i, i - b, table[a, 0], table[a, 1], robots, drive, lanes)
+                _drive(i, table[a, 0], table[a, 1], robots, drive)
 
 
 def _lanes_ok(lo, hi, drive):
@@ -378,14 +373,14 @@ def _lane_load(i, lane, right, left, robots, drive, st):
 
 def _lanes_frame(count, st, drive):
     """The frame of lanes 0..count-1 of ``st``, as ``_drive_dynamic`` drives it, for every lane
-    whose frame is a usual one (89 % at random actions): its wheels at the applied command when
+    whose frame is a usual one (94 % at random actions): its wheels at the applied command when
     the frame begins, the new command received at sub-step 0, the plugin's first tick t0 within
     the frame, and the wheels at the new command within two sub-steps of it (within one when
     t0 is 0), or the command unchanged. Then the loop's arcs are known beforehand
     (``_lane_runs``). Every lane computes them with selects, so that the loop vectorises;
     ``good`` marks the lanes whose frame was a usual one and whose headings stayed within the
     reduced sines' range and in [-pi, pi) (``_wrap`` leaves them); the others' results are not
-    used (``_lane_store``)."""
+    used (``_lane_stored``)."""
     k, h = drive.k, drive.h
     for lane in range(count):
         r0, r1, t0 = st[_LR0 + lane], st[_LR1 + lane], st[_LT0 + lane]
@@ -451,12 +446,11 @@ def _lane_arc(x, y, th, s0, c0, odo, v, omega, dur):
     return nx, ny, th1, s1, c1, odo + abs(v) * dur
 
 
-def _lane_store(i, lane, right, left, robots, drive, st):
-    """Robot i's frame from lane ``lane`` of ``st`` where it was the usual one (as
-    ``_drive_dynamic`` ends it, steps counted as ``_drive`` counts them), else ``_drive``."""
+def _lane_stored(i, lane, robots, st):
+    """Whether lane ``lane`` of ``st`` holds robot i's frame (a usual one); if so, its end
+    written as ``_drive_dynamic`` ends it, steps counted as ``_drive`` counts them."""
     if st[_LGOOD + lane] == 0.0:
-        _drive(i, right, left, robots, drive)   # it queues the same command again
-        return
+        return False
     th = st[_LFTH + lane]
     robots.x[i], robots.y[i], robots.yaw[i] = st[_LFX + lane], st[_LFY + lane], th
     _known(i, th, st[_LFS + lane], st[_LFC + lane], robots)
@@ -465,6 +459,7 @@ def _lane_store(i, lane, right, left, robots, drive, st):
     robots.applied[i, 0], robots.applied[i, 1] = st[_LR0 + lane], st[_LR1 + lane]
     robots.w[i, 0], robots.w[i, 1] = st[_LF0 + lane], st[_LF1 + lane]
     robots.steps[i] += 1
+    return True
 
 
 def _look_along(i, robots):
@@ -1154,12 +1149,11 @@ def _qlearning_run(q, alpha, gamma, epsilon, explore_u, random_a, raw, reject_be
 # is called: see below), and the kernels that ``kernel`` hands out.
 _HELPERS = ("_sincos_libm", "_sincos_reduced", "_arc", "_grip", "_wrap", "_slots", "_heading",
             "_known", "_look_along", "_settled_until", "_wheel_substep", "_drive_dynamic",
-            "_drive", "_lanes_ok", "_lane_load", "_lane_runs", "_lane_arc", "_lane_store",
-            "_drive_range",
-            "_drive_auto", "_seg_d2", "_walk", "_project", "_along", "_far_from", "_edges", "_paint",
-            "_analytic_rows", "_robot_step", "_texel_index_tested", "_texel_index", "_gather",
-            "_state_of", "_line_state", "_look_texture", "_look_analytic", "_restart", "_outside",
-            "_where", "_rejects", "_greedy")
+            "_drive", "_lanes_ok", "_lane_load", "_lane_runs", "_lane_arc", "_lane_stored",
+            "_drive_range", "_drive_auto", "_seg_d2", "_walk", "_project", "_along", "_far_from",
+            "_edges", "_paint", "_analytic_rows", "_robot_step", "_texel_index_tested",
+            "_texel_index", "_gather", "_state_of", "_line_state", "_look_texture",
+            "_look_analytic", "_restart", "_outside", "_where", "_rejects", "_greedy")
 _KERNELS = ("step", "step_auto", "qlearning_run", "look_some", "step_one")
 _THREADED = ("step_threads", "step_auto_threads")
 

@@ -3,7 +3,8 @@ the compiler vectorises across robots, with the default's bytes.
 
     NUMBA_NUM_THREADS=1 .venv/bin/python scripts/drive_lockstep_try.py [--frames 200]
 
-The default drivetrain (``_kernels._drive_dynamic``) runs one robot at a time and skips the
+The robot-by-robot drivetrain (``_kernels._drive_dynamic``; the step's lanes, which came after
+this, hand it the frames they do not take) runs one robot at a time and skips the
 sub-steps in which its wheels already turn at the applied command; which ones those are
 changes from robot to robot, so its branches are hard to predict. Here blocks of LANES robots
 go through every sub-step together, each branch a select: the wheels, the pending arc, and

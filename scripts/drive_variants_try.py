@@ -2,7 +2,8 @@
 
     NUMBA_NUM_THREADS=1 .venv/bin/python scripts/drive_variants_try.py [--rounds 7]
 
-Each variant is the default ``_kernels._drive`` with one of its helpers replaced (compiled from
+Each variant is the robot-by-robot ``_kernels._drive`` (the default before the lanes, which
+hand it the frames they do not take) with one of its helpers replaced (compiled from
 the same code over a globals dict that holds the replacement). The script first checks that a
 variant gives the default's bytes (every robot array after each of 200 recorded frames), then
 times the drivetrain of 4096 robots over those frames (``profile_step._in_situ``: CPU time of

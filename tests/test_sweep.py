@@ -255,21 +255,23 @@ def _sweep(argv: list[str], env: dict, **kw) -> subprocess.Popen:
 @pytest.mark.slow
 def test_sweep_on_two_nodes_gives_the_bytes_of_train(cluster, tmp_path):
     out = tmp_path / "sweep"
-    # Trials of about a second each: the second node's worker takes seconds to start, and Tune
-    # hands shorter trials to the first node's worker as soon as it is free.
-    p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..1", "--tracks", "race_city,random:3",
+    # 16 trials: the second node's worker takes seconds to start, and Tune hands trials to the
+    # first node's worker while it is free. Each trial costs Tune about a second beside its
+    # work, so the first node alone takes some 20 s, in which the second must have started (8
+    # trials, 9.4 s on a loaded host, all ran on the first node).
+    p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..3", "--tracks", "race_city,random:3",
                 "--batch", "1", "--address", cluster["address"], "--out", str(out), *LONGER],
                cluster["env"])
     text, _ = p.communicate(timeout=600)
     assert p.returncode == 0, text
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["finished"] == summary["trials"] == 8
+    assert summary["finished"] == summary["trials"] == 16
     rows = [r for c in summary["configs"] for r in c["trials"]]
     assert len({r["node_id"] for r in rows}) == 2, "trials ran on one node only"
     assert summary["ray"]["nodes"] == 2 and summary["best"] is not None
-    assert (out / "summary.csv").read_text().count("\n") == 9 and (out / "summary.png").is_file()
+    assert (out / "summary.csv").read_text().count("\n") == 17 and (out / "summary.png").is_file()
     for c in summary["configs"]:
-        assert c["seeds"] == [0, 1] and c["tracks"] == ["race_city", "random:3"]
+        assert c["seeds"] == [0, 1, 2, 3] and c["tracks"] == ["race_city", "random:3"]
         for r in c["trials"]:
             trial = Path(r["dir"])
             assert json.loads((trial / "drive.json").read_text())["laps_completed"] == r["laps"]

@@ -255,29 +255,29 @@ def _sweep(argv: list[str], env: dict, **kw) -> subprocess.Popen:
 @pytest.mark.slow
 def test_sweep_on_two_nodes_gives_the_bytes_of_train(cluster, tmp_path):
     out = tmp_path / "sweep"
-    # 16 trials: the second node's worker takes seconds to start, and Tune hands trials to the
-    # first node's worker while it is free. Each trial costs Tune about a second beside its
-    # work, so the first node alone takes some 20 s, in which the second must have started (8
-    # trials, 9.4 s on a loaded host, all ran on the first node).
-    p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..3", "--tracks", "race_city,random:3",
-                "--batch", "1", "--address", cluster["address"], "--out", str(out), *LONGER],
+    # Trials of about 2 s (SLOW): Tune places the next trial while the first runs, so on the
+    # second node. LONGER's trials (0.3-0.6 s) ended before Tune placed the next one, which
+    # took the head node's free CPU: in two fresh clones' make test all of 8 and then of 16
+    # trials ran there (summary.json: wall time about the sum of the trials' times).
+    p = _sweep(["--grid", "alpha=0.5,0.8", "--seeds", "0..1", "--tracks", "race_city,random:3",
+                "--batch", "1", "--address", cluster["address"], "--out", str(out), *SLOW],
                cluster["env"])
     text, _ = p.communicate(timeout=600)
     assert p.returncode == 0, text
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["finished"] == summary["trials"] == 16
+    assert summary["finished"] == summary["trials"] == 8
     rows = [r for c in summary["configs"] for r in c["trials"]]
     assert len({r["node_id"] for r in rows}) == 2, "trials ran on one node only"
     assert summary["ray"]["nodes"] == 2 and summary["best"] is not None
-    assert (out / "summary.csv").read_text().count("\n") == 17 and (out / "summary.png").is_file()
+    assert (out / "summary.csv").read_text().count("\n") == 9 and (out / "summary.png").is_file()
     for c in summary["configs"]:
-        assert c["seeds"] == [0, 1, 2, 3] and c["tracks"] == ["race_city", "random:3"]
+        assert c["seeds"] == [0, 1] and c["tracks"] == ["race_city", "random:3"]
         for r in c["trials"]:
             trial = Path(r["dir"])
             assert json.loads((trial / "drive.json").read_text())["laps_completed"] == r["laps"]
             alone = tmp_path / "alone" / r["trial"]
             assert cli.main(["train", "--quiet", "--alpha", str(c["params"]["alpha"]), "--seed",
-                             str(r["seed"]), "--track", r["track"], "--out", str(alone), *LONGER]) == 0
+                             str(r["seed"]), "--track", r["track"], "--out", str(alone), *SLOW]) == 0
             assert (trial / "q_table.npy").read_bytes() == (alone / "q_table.npy").read_bytes()
             assert (trial / "episodes.csv").read_bytes() == (alone / "episodes.csv").read_bytes()
     assert not any(out.glob("trials/*/.partial-*"))

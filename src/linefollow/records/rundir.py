@@ -130,9 +130,11 @@ class RunFolder:
                 shutil.rmtree(target)
             os.replace(staged, target)
         shutil.rmtree(self.stage, ignore_errors=True)
-        kept = [] if self.replace_ours else ours(self.out)
         if self.replace_ours:
             _remove_ours(self.out, set(written))
+            kept = []
+        else:
+            kept = ours(self.out)
         _write_manifest(self.out, sorted(set(kept) | set(written)))
 
     def abort(self) -> None:

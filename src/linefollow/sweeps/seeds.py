@@ -113,8 +113,7 @@ def _done_line(seeds, results, interrupted: bool, wall: float, jobs: int) -> str
     notes = [f"{cut} saved part-way"] if cut else []
     if interrupted:
         notes.append(f"{len(seeds) - len(results)} not started")
-    note = f" (interrupted: {', '.join(notes)})" if interrupted else \
-        (f" ({', '.join(notes)})" if notes else "")
+    note = f" ({'interrupted: ' if interrupted else ''}{', '.join(notes)})" if notes else ""
     return f"trained {ok} of {len(seeds)} seeds in {wall:.2f} s ({jobs} processes){note}"
 
 

@@ -56,8 +56,9 @@ PARALLEL_FROM = 64  # robots per thread at least: ``Simulator`` splits a step ov
 THREADS = (max(1, int(os.environ.get("NUMBA_NUM_THREADS") or len(os.sched_getaffinity(0))))
            if AVAILABLE else 1)
 
-# The calibrated drivetrain's usual frame, LANES robots at a time (``_drive_lanes``): the state
-# of a block of robots as one row of LANES doubles per field in a per-thread float64 array, at
+# The calibrated drivetrain's usual frame, LANES robots at a time (``_drive_range``,
+# ``_lanes_frame``): the state of a block of robots as one row of LANES doubles per field in a
+# per-thread float64 array, at
 # offsets known when compiling (unsigned: no negative-index fix-up), so that the vectoriser
 # sees the rows apart.
 LANES = 64
@@ -919,9 +920,9 @@ def _step(lo, hi, wheels, robots, drive, eye, floor, line, move, out, scratch, l
 
     ``scratch`` is this call's row of int32 per pixel and ``lanes`` its row of ``LANE_ROW``
     doubles: calls on disjoint ranges with their own rows run concurrently on several threads
-    (the kernels release the GIL). Robots are
-    counted in uint64 here and in ``_step_auto``: every array read by a signed index gets
-    numba's negative-index fix-up (the vector env 1.04 x without them, alternating).
+    (the kernels release the GIL). Robots are counted in uint64 here and in ``_step_auto``:
+    every array read by a signed index gets numba's negative-index fix-up (the vector env
+    1.04 x without them, alternating).
     """
     steps = robots.steps
     image, state, reward, lost, truncated = out.image, out.state, out.reward, out.lost, out.truncated
@@ -1186,8 +1187,8 @@ def _wrap_in_njit(g: dict) -> None:
     # Called, not inlined: inlined at each of a kernel's sines it doubled the first
     # compilation of the default kernels (31 -> 62 s) for no speed beyond noise (0.98 x, 1.03 x).
     g["_sincos_portable"] = numba.njit(**opts)(_sincos_portable)
-    # Called: numpy's error model, so that its divisions have no zero test (a branch each, which
-    # the vectoriser cannot take), and inlined only into itself (the lanes' loop).
+    # Called, with numpy's error model: its divisions get no zero test (a branch each, which
+    # the vectoriser cannot take); the helpers it calls are inlined into its loop.
     g["_lanes_frame"] = numba.njit(error_model="numpy", **opts)(_lanes_frame)
     g["_look"], g["_sincos"] = g["_look_texture"], g["_sincos_portable"]
     for name in _KERNELS:

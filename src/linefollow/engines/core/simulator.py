@@ -456,7 +456,7 @@ class Simulator(Engine):
 
     def _dispatch(self, name: str, head: tuple, tail: tuple):
         """Kernel ``name`` over all robots, called as name(0, n, *head, scratch, lanes, *tail);
-        from ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, laness, *tail) over
+        from ``PARALLEL_FROM`` robots name_threads(parts, *head, scratches, lane rows, *tail) over
         numba's threads instead, when the last steps found that faster. Returns what the
         kernel returns."""
         n = self.n

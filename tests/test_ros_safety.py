@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 import xmlrpc.client
+from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -148,6 +149,50 @@ def test_signals_stop_the_robot_and_save_what_was_learned(ros, tmp_path, sig, co
     assert rec["interrupted"] and rec["episodes"] >= 20 and np.load(out / "q_table.npy").any()
     tw = _twists(tmp_path)
     assert len(tw) > 10 and any(t != [0.0] * 6 for t in tw) and tw[-1] == [0.0] * 6, tw[-5:]
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.parametrize("call", ["registerService", "registerSubscriber"])
+def test_a_signal_inside_a_master_call_still_unregisters_the_node(ros, call):
+    """A stop signal that lands while the simulator's set-up waits for the master's answer
+    (tests/ros_faults raises it there, once: in rospy.init_node at its first service, in
+    SimNode at its subscription): the node still leaves the master's lists. Before the fix
+    its topics stayed listed, rospy's cleanup call failing on the unread answer."""
+    faults = str(Path(__file__).parent / "ros_faults")
+    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
+               LINEFOLLOW_TEST_INTERRUPT_AT=call)
+    sim = ros.spawn(["ros", "sim", "--node-name", "interrupted_sim"], "sim-interrupted", env=env)
+    assert _wait(sim, 60, ros, "ros sim") == 130, ros.output(sim)[-3000:]
+    state = xmlrpc.client.ServerProxy(ros.uri).getSystemState("/test")[2]
+    left = [name for kind in state for name, nodes in kind if "/interrupted_sim" in nodes]
+    assert not left, (left, ros.output(sim)[-3000:])
+
+
+@needs_ros
+@pytest.mark.ros
+@pytest.mark.parametrize("node", ["sim", "drive"])
+def test_a_ctrl_c_whose_interrupt_was_lost_still_stops_the_node(ros, tmp_path, node):
+    """The first Ctrl-C's KeyboardInterrupt is lost (tests/ros_faults; CPython ignores one
+    raised in a finalizer): the node still stops on it. Before the fix it ran on, and
+    roslaunch's SIGTERM, a second signal, was only recorded: it ended by SIGKILL."""
+    from linefollow.ros.latency import distinct_table
+
+    faults = str(Path(__file__).parent / "ros_faults")
+    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
+               LINEFOLLOW_TEST_LOSE_INTERRUPT="1")
+    table = tmp_path / "q.npy"
+    distinct_table().save(table)
+    args = ["sim"] if node == "sim" else ["drive", "--q-table", str(table), "--reset", "none"]
+    proc = ros.spawn(["ros", *args], f"{node}-lost", env=env)
+    try:
+        _wait_for(lambda: f"linefollow {node}:" in ros.output(proc) or proc.poll() is not None,
+                  60, f"{node} running")
+        os.kill(proc.pid, signal.SIGINT)
+        rc = _wait(proc, 30, ros, f"ros {node} after one Ctrl-C")
+    finally:
+        ros.stop(proc)
+    assert rc == 130, ros.output(proc)[-3000:]
 
 
 @needs_ros
@@ -414,7 +459,7 @@ def test_lock_step_waits_for_a_slow_agent_that_is_still_connected():
         fake = SimpleNamespace(opts=SimpleNamespace(lockstep_timeout=0.05), cmd_count=0,
                                cond=threading.Condition(), rospy=SimpleNamespace(is_shutdown=lambda: False),
                                counts={"lockstep_timeouts": 0, "lockstep_late": 0},
-                               _agent_connected=lambda: connected)
+                               _agent_connected=lambda: connected, _go_on=lambda: True)
 
         def answer():
             with fake.cond:

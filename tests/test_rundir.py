@@ -248,7 +248,9 @@ def test_seeds_into_a_folder_being_written_are_refused(tmp_path, capsys):
 
 def test_ctrl_c_twice_while_saving_still_saves(tmp_path):
     out = tmp_path / "run"
-    proc = _endless_train(out, "train [")   # learning has started
+    # learning has started: a line of an episode ("train [" shows while kernels still compile,
+    # and a Ctrl-C before the first episode leaves nothing to save)
+    proc = _endless_train(out, "eps ")
     proc.send_signal(signal.SIGINT)
     time.sleep(0.3)
     proc.send_signal(signal.SIGINT)        # whenever it lands, the save goes on
@@ -280,6 +282,7 @@ def test_a_second_ctrl_c_does_not_interrupt_the_save(capsys):
     finally:
         for sig, handler in saved.items():
             signal.signal(sig, handler)
+        signals.RECEIVED.clear()
 
 
 def test_replace_ours_removes_only_listed_entries_of_the_folder_itself(tmp_path):

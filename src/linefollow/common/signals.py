@@ -41,6 +41,13 @@ def _interrupt(signum, frame):
               "it)", file=sys.stderr, flush=True)
 
 
+def stop_requested() -> bool:
+    """Whether a stop signal came since ``stop_like_ctrl_c``. Its KeyboardInterrupt can be
+    lost (CPython ignores an exception raised in a finalizer, and some libraries catch
+    everything), so a loop that a signal must end checks this too."""
+    return bool(RECEIVED)
+
+
 def exit_code(interrupted: bool) -> int:
     """128 + the signal that interrupted (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), as a shell
     reports a process that a signal ended; 0 when nothing did."""

@@ -277,7 +277,7 @@ def _run_learn(args) -> int:
 
     # checked, staged and locked before any learning (rundir.py's policy); its config at the end
     run = TrainingRun(out, {}, tensorboard=False)
-    from linefollow.ros.rosutil import forget_private_params, init_node
+    from linefollow.ros.rosutil import init_node, shut_down
 
     rospy = init_node(args.node_name or "linefollow_learner", use_sim_time=args.use_sim_time)
     after: list = []   # what is done once the node is down
@@ -288,8 +288,7 @@ def _run_learn(args) -> int:
         return signals.exit_code(True)
     finally:
         run.abort()   # when nothing was saved; after a commit there is nothing left to abort
-        forget_private_params(rospy)
-        rospy.signal_shutdown("done")
+        shut_down(rospy)
         for job in after:
             job()
 
@@ -396,7 +395,7 @@ def _drive_brain(args):
 def _run_drive(args) -> int:
     _ros_argv(args)
     from linefollow.options import load_track_from
-    from linefollow.ros.rosutil import forget_private_params, import_rospy, init_node
+    from linefollow.ros.rosutil import import_rospy, init_node, shut_down
 
     import_rospy()
     brain, sim_cfg = _drive_brain(args)
@@ -415,8 +414,7 @@ def _run_drive(args) -> int:
     except KeyboardInterrupt:   # before the node ran: it has published nothing
         return signals.exit_code(True)
     finally:
-        forget_private_params(rospy)
-        rospy.signal_shutdown("done")
+        shut_down(rospy)
     print(f"drove {node.counts['frames']} frames, line lost {node.counts['episodes_ended']}x, "
           f"{node.counts['malformed']} malformed images skipped")
     return signals.exit_code(interrupted)
@@ -450,7 +448,7 @@ def _sim_options(rospy, args, sim_cfg):
 def _run_sim(args) -> int:
     _ros_argv(args)
     from linefollow.options import load_track_from, sim_config_from_options
-    from linefollow.ros.rosutil import forget_private_params, init_node
+    from linefollow.ros.rosutil import init_node, shut_down
 
     sim_cfg = sim_config_from_options(args)
     track = load_track_from(args)
@@ -467,8 +465,7 @@ def _run_sim(args) -> int:
     except KeyboardInterrupt:
         interrupted = True
     finally:
-        forget_private_params(rospy)
-        rospy.signal_shutdown("done")
+        shut_down(rospy)
     return signals.exit_code(interrupted)
 
 

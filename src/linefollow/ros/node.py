@@ -39,6 +39,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linefollow.common import signals
 from linefollow.ros.convert import (
     MalformedImage,
     MalformedJointState,
@@ -572,6 +573,8 @@ class AgentNode:
         try:
             while not rospy.is_shutdown() and not self.done.is_set():
                 self.done.wait(max(wait, 0.001))
+                if signals.stop_requested():    # its KeyboardInterrupt was lost
+                    raise KeyboardInterrupt
                 self._watchdog()
                 watch.check()
         except KeyboardInterrupt:

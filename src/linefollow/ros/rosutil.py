@@ -39,7 +39,11 @@ def init_node(name: str, use_sim_time: bool = False, anonymous: bool = False):
         master = rosgraph.masterapi.Master("/linefollow_setup")
         if not master.hasParam("/use_sim_time"):
             master.setParam("/use_sim_time", True)
-    rospy.init_node(name, anonymous=anonymous, disable_signals=True)
+    try:
+        rospy.init_node(name, anonymous=anonymous, disable_signals=True)
+    except BaseException:   # a signal in the middle of it: what it registered goes again
+        shut_down(rospy)
+        raise
     # rospy runs callbacks in its own threads: a thread that waits for the GIL waits up to the
     # switch interval (5 ms by default), which would dominate a frame's latency.
     import sys
@@ -55,6 +59,22 @@ def frame_prefix(rospy) -> str:
     """``robot1/`` for a node in namespace /robot1 (TF frames of several robots in one tree)."""
     ns = rospy.get_namespace().strip("/")
     return ns + "/" if ns else ""
+
+
+def shut_down(rospy) -> None:
+    """End the node: its private parameters deleted, its topics and services unregistered.
+
+    A stop signal raises KeyboardInterrupt wherever the main thread is, also inside a call to
+    the master; that leaves rospy's shared connection to the master holding an unread answer
+    (xmlrpc.client closes it on an Exception only), and rospy's clean-up call on that
+    connection then fails: the master would list the dead node's topics. So the connections
+    are closed first, and the calls below open new ones."""
+    import rospy.core
+
+    for proxy in list(getattr(rospy.core, "_xmlrpc_cache", {}).values()):
+        proxy("close")()
+    forget_private_params(rospy)
+    rospy.signal_shutdown("done")
 
 
 def forget_private_params(rospy, argv=None) -> None:

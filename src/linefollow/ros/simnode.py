@@ -42,6 +42,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from linefollow.common import signals
 from linefollow.config import MujocoConfig
 from linefollow.engines import simulator
 from linefollow.engines.core import robot
@@ -230,7 +231,7 @@ class SimNode:
         try:
             if o.lockstep:
                 self._wait_for_agent()
-            while not rospy.is_shutdown():
+            while self._go_on():
                 watch.check()   # a restarted master learns of our topics and services again
                 if o.sim_time:
                     stamp = rospy.Time.from_sec(t)
@@ -278,13 +279,18 @@ class SimNode:
             if self.cond.wait_for(answered, timeout=o.lockstep_timeout):
                 return
         deadline = time.monotonic() + LOCKSTEP_PATIENCE_S
-        while self._agent_connected() and time.monotonic() < deadline \
-                and not self.rospy.is_shutdown():
+        while self._agent_connected() and time.monotonic() < deadline and self._go_on():
             with self.cond:
                 if self.cond.wait_for(answered, timeout=0.05):
                     self.counts["lockstep_late"] += 1
                     return
         self.counts["lockstep_timeouts"] += 1
+
+    def _go_on(self) -> bool:
+        """Not shut down. A stop signal whose KeyboardInterrupt was lost raises it here."""
+        if signals.stop_requested():
+            raise KeyboardInterrupt
+        return not self.rospy.is_shutdown()
 
     def _agent_connected(self) -> bool:
         return self.image_pub.get_num_connections() >= 1 and self.cmd_sub.get_num_connections() >= 1
@@ -294,8 +300,8 @@ class SimNode:
         a frame sent before that is lost, and lock-step would wait a timeout for its answer."""
         rospy, o = self.rospy, self.opts
         logged = False
-        while not rospy.is_shutdown() and (self.image_pub.get_num_connections() < 1
-                                           or self.cmd_sub.get_num_connections() < 1):
+        while self._go_on() and (self.image_pub.get_num_connections() < 1
+                                 or self.cmd_sub.get_num_connections() < 1):
             if not logged:
                 rospy.loginfo(f"lock-step: waiting for an agent on {o.image_topic} and {o.cmd_topic}")
                 logged = True

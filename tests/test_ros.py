@@ -774,15 +774,23 @@ def test_closing_a_master_leaves_no_process_of_its_ros_home():
 
 
 @needs_ros
-@pytest.mark.parametrize("signals", [("SIGTERM",), ("SIGTERM", "SIGHUP")])
-def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path, signals):
+@pytest.mark.parametrize("signals,lost", [(("SIGTERM",), False), (("SIGTERM", "SIGHUP"), False),
+                                          (("SIGINT",), True)])
+def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path, signals, lost):
     """SIGTERM (or Ctrl-C) to `ros record` hands rosbag a SIGINT, and rosbag closes the bag;
     killed (subprocess.call's way) it left only an unindexed .bag.active. A second signal
-    right after the first (a supervisor's, a closing terminal's) does not cut the closing short."""
+    right after the first (a supervisor's, a closing terminal's) does not cut the closing short.
+    ``lost``: the Ctrl-C's KeyboardInterrupt is lost (tests/ros_faults), the bag closed all the
+    same."""
     import signal
 
     bag = tmp_path / "stopped.bag"
-    rec = ros.spawn(["ros", "record", "--out", str(bag)], "record")
+    env = ros.env
+    if lost:
+        faults = str(Path(__file__).parent / "ros_faults")
+        env = dict(ros.env, LINEFOLLOW_TEST_LOSE_INTERRUPT="1", PYTHONPATH=os.pathsep.join(
+            filter(None, [faults, ros.env.get("PYTHONPATH")])))
+    rec = ros.spawn(["ros", "record", "--out", str(bag)], "record", env=env)
     active = Path(str(bag) + ".active")
     deadline = time.monotonic() + 120
     while not active.exists() and rec.poll() is None and time.monotonic() < deadline:

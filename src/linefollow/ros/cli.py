@@ -503,11 +503,12 @@ def _run_record(args) -> int:
     signals.stop_like_ctrl_c()
     proc = subprocess.Popen(cmd + topics)
     try:
-        while True:
+        while not signals.stop_requested():     # (a lost KeyboardInterrupt ends it too)
             try:
                 return proc.wait(RECORD_POLL_S)
             except subprocess.TimeoutExpired:
                 pass
+        return _close_recording(proc, args.out)
     except KeyboardInterrupt:
         return _close_recording(proc, args.out)
 

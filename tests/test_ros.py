@@ -226,6 +226,14 @@ def ros(node_kernels):
     m.cleanup()
 
 
+def with_faults(env: dict, **faults: str) -> dict:
+    """``env`` with tests/ros_faults on PYTHONPATH and its faults set: ``lose_interrupt="1"``
+    sets LINEFOLLOW_TEST_LOSE_INTERRUPT=1 (the faults are described in that folder)."""
+    path = os.pathsep.join(filter(None, [str(Path(__file__).parent / "ros_faults"),
+                                         env.get("PYTHONPATH")]))
+    return dict(env, PYTHONPATH=path, **{f"LINEFOLLOW_TEST_{k.upper()}": v for k, v in faults.items()})
+
+
 def _wait(proc, timeout, m, what):
     try:
         return proc.wait(timeout)
@@ -673,9 +681,7 @@ def test_a_learner_whose_command_link_comes_late_still_learns(ros, tmp_path):
     """The race above, made wide with real nodes: the learner's publisher counts the simulator's
     connection 1 s late (tests/ros_faults). Before the fix the lock-step simulator waited its
     120 s patience for the lost answer to frame 0."""
-    faults = str(Path(__file__).parent / "ros_faults")
-    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
-               LINEFOLLOW_TEST_PUB_LINK_DELAY="1.0")
+    env = with_faults(ros.env, pub_link_delay="1.0")
     sim = ros.spawn(["ros", "sim", "--use-sim-time"], "sim-late")
     out = tmp_path / "run"
     learner = ros.spawn(["ros", "learn", "--use-sim-time", "--episodes", "20", "--out", str(out)],
@@ -785,11 +791,7 @@ def test_a_sigterm_to_ros_record_closes_the_bag(ros, tmp_path, signals, lost):
     import signal
 
     bag = tmp_path / "stopped.bag"
-    env = ros.env
-    if lost:
-        faults = str(Path(__file__).parent / "ros_faults")
-        env = dict(ros.env, LINEFOLLOW_TEST_LOSE_INTERRUPT="1", PYTHONPATH=os.pathsep.join(
-            filter(None, [faults, ros.env.get("PYTHONPATH")])))
+    env = with_faults(ros.env, lose_interrupt="1") if lost else ros.env
     rec = ros.spawn(["ros", "record", "--out", str(bag)], "record", env=env)
     active = Path(str(bag) + ".active")
     deadline = time.monotonic() + 120

@@ -10,7 +10,6 @@ import subprocess
 import sys
 import time
 import xmlrpc.client
-from pathlib import Path
 from types import SimpleNamespace
 
 import numpy as np
@@ -18,7 +17,7 @@ import pytest
 
 from linefollow.ros.harness import RosMaster, default_sigint, ros_available
 
-from .test_ros import _ECHO, _wait, needs_ros, ros  # noqa: F401 (the ros fixture)
+from .test_ros import _ECHO, _wait, needs_ros, ros, with_faults  # noqa: F401 (the ros fixture)
 from .test_ros_conventions import _wait_for
 
 ROS_WHY = ros_available()
@@ -159,9 +158,7 @@ def test_a_signal_inside_a_master_call_still_unregisters_the_node(ros, call):
     (tests/ros_faults raises it there, once: in rospy.init_node at its first service, in
     SimNode at its subscription): the node still leaves the master's lists. Before the fix
     its topics stayed listed, rospy's cleanup call failing on the unread answer."""
-    faults = str(Path(__file__).parent / "ros_faults")
-    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
-               LINEFOLLOW_TEST_INTERRUPT_AT=call)
+    env = with_faults(ros.env, interrupt_at=call)
     sim = ros.spawn(["ros", "sim", "--node-name", "interrupted_sim"], "sim-interrupted", env=env)
     assert _wait(sim, 60, ros, "ros sim") == 130, ros.output(sim)[-3000:]
     state = xmlrpc.client.ServerProxy(ros.uri).getSystemState("/test")[2]
@@ -178,9 +175,7 @@ def test_a_ctrl_c_whose_interrupt_was_lost_still_stops_the_node(ros, tmp_path, n
     roslaunch's SIGTERM, a second signal, was only recorded: it ended by SIGKILL."""
     from linefollow.ros.latency import distinct_table
 
-    faults = str(Path(__file__).parent / "ros_faults")
-    env = dict(ros.env, PYTHONPATH=os.pathsep.join(filter(None, [faults, ros.env.get("PYTHONPATH")])),
-               LINEFOLLOW_TEST_LOSE_INTERRUPT="1")
+    env = with_faults(ros.env, lose_interrupt="1")
     table = tmp_path / "q.npy"
     distinct_table().save(table)
     args = ["sim"] if node == "sim" else ["drive", "--q-table", str(table), "--reset", "none"]

@@ -41,7 +41,7 @@ def init_node(name: str, use_sim_time: bool = False, anonymous: bool = False):
             master.setParam("/use_sim_time", True)
     try:
         rospy.init_node(name, anonymous=anonymous, disable_signals=True)
-    except BaseException:   # a signal in the middle of it: what it registered goes again
+    except BaseException:   # a signal in the middle of it: unregister what it registered
         shut_down(rospy)
         raise
     # rospy runs callbacks in its own threads: a thread that waits for the GIL waits up to the
@@ -69,9 +69,8 @@ def shut_down(rospy) -> None:
     (xmlrpc.client closes it on an Exception only), and rospy's clean-up call on that
     connection then fails: the master would list the dead node's topics. So the connections
     are closed first, and the calls below open new ones."""
-    import rospy.core
-
-    for proxy in list(getattr(rospy.core, "_xmlrpc_cache", {}).values()):
+    cache = getattr(getattr(rospy, "core", None), "_xmlrpc_cache", {})   # rospy's, by URI
+    for proxy in list(cache.values()):
         proxy("close")()
     forget_private_params(rospy)
     rospy.signal_shutdown("done")

@@ -345,8 +345,6 @@ def test_the_lanes_runs_are_the_loops_arcs(one, two, same01, same12):
     t0, k = 4, 15
     subs = [(0.0, 0.5), (-0.0, 0.5) if same01 else (1.0, 0.5),
             ((-0.0 if same01 else 1.0), 0.5) if same12 else (2.0, -0.25)]
-    if same12 and not same01:
-        subs[2] = (1.0, 0.5)
     (v0, o0), (v1, o1), (v2, o2) = [(np.float64(v), np.float64(o)) for v, o in subs]
     ca, cb, cc, vc, oc = runs(one, two, float(t0), k, v0, o0, v1, o1, v2, o2)
     got = [(np.float64(v).tobytes(), np.float64(o).tobytes(), int(n))

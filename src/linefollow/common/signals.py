@@ -48,6 +48,12 @@ def stop_requested() -> bool:
     return bool(RECEIVED)
 
 
+def raise_if_stopped() -> None:
+    """KeyboardInterrupt if a stop signal came: for a loop to stop where its own was lost."""
+    if RECEIVED:
+        raise KeyboardInterrupt
+
+
 def exit_code(interrupted: bool) -> int:
     """128 + the signal that interrupted (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), as a shell
     reports a process that a signal ended; 0 when nothing did."""

@@ -573,8 +573,7 @@ class AgentNode:
         try:
             while not rospy.is_shutdown() and not self.done.is_set():
                 self.done.wait(max(wait, 0.001))
-                if signals.stop_requested():    # its KeyboardInterrupt was lost
-                    raise KeyboardInterrupt
+                signals.raise_if_stopped()    # a signal whose KeyboardInterrupt was lost
                 self._watchdog()
                 watch.check()
         except KeyboardInterrupt:

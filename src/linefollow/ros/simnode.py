@@ -288,8 +288,7 @@ class SimNode:
 
     def _go_on(self) -> bool:
         """Not shut down. A stop signal whose KeyboardInterrupt was lost raises it here."""
-        if signals.stop_requested():
-            raise KeyboardInterrupt
+        signals.raise_if_stopped()
         return not self.rospy.is_shutdown()
 
     def _agent_connected(self) -> bool:

@@ -58,9 +58,8 @@ THREADS = (max(1, int(os.environ.get("NUMBA_NUM_THREADS") or len(os.sched_getaff
 
 # The calibrated drivetrain's usual frame, LANES robots at a time (``_drive_range``,
 # ``_lanes_frame``): the state of a block of robots as one row of LANES doubles per field in a
-# per-thread float64 array, at
-# offsets known when compiling (unsigned: no negative-index fix-up), so that the vectoriser
-# sees the rows apart.
+# per-thread float64 array, at offsets known when compiling (unsigned: no negative-index
+# fix-up), so that the vectoriser sees the rows apart.
 LANES = 64
 _LANE_FIELDS = "x y th odo s0 c0 w0 w1 a0 a1 r0 r1 t0 good fx fy fth fodo fs fc f0 f1".split()
 (_LX, _LY, _LTH, _LODO, _LS0, _LC0, _LW0, _LW1, _LA0, _LA1, _LR0, _LR1, _LT0, _LGOOD, _LFX, _LFY,

@@ -257,7 +257,7 @@ def _drive_dynamic(i, right, left, robots, drive):
             cnt += nxt - j
             j = nxt
             continue
-        w0, w1, v, omega = _wheel_substep(w0, w1, a0, a1, drive)
+        w0, w1, v, omega = _wheel_substep(w0, w1, a0, a1, drive, drive.circle != 0)
         if j > 0 and (v != pv or omega != pw):
             xi, yi, th, s0, c0, odo = _arc(xi, yi, th, s0, c0, odo, pv, pw, cnt * h)
             cnt = 0
@@ -291,14 +291,18 @@ def _settled_until(j, tick, read, k, r0, r1, a0, a1):
     return nxt, a0, a1
 
 
-def _wheel_substep(w0, w1, a0, a1, drive):
+def _wheel_substep(w0, w1, a0, a1, drive, circle):
     """One sub-step of the wheels (w0, w1) towards the applied command (a0, a1), torque-limited
-    (and within the friction circle), as robot.py: the new wheels and the body's (v, omega)."""
+    (and within the friction circle where ``circle``: ``drive.circle != 0``), as robot.py: the
+    new wheels and the body's (v, omega). The lanes pass a constant False (they drive only
+    without the circle): their vectorised loop made the branch a select, and every lane
+    computed the circle's square root and divisions (the lanes' drivetrain 1.09 x and 1.11 x
+    faster without, AVX-512 and AVX2, ``scripts/lanes_variants_try.py``)."""
     alpha, max_dw, ground, lat = drive.alpha, drive.max_dw, drive.ground, drive.lat
     wheel_radius, wheel_separation = drive.wheel_radius, drive.wheel_separation
     n0 = w0 + min(max((a0 - w0) * alpha, -max_dw), max_dw)
     n1 = w1 + min(max((a1 - w1) * alpha, -max_dw), max_dw)
-    if drive.circle != 0:
+    if circle:
         n0, n1 = _grip(w0, w1, n0, n1, ground, wheel_radius, wheel_separation, lat, drive.h)
     v = ground * (wheel_radius * (n0 + n1) / 2.0)
     omega = ground * (wheel_radius * (n0 - n1) / wheel_separation)
@@ -388,9 +392,10 @@ def _lanes_frame(count, st, drive):
         x, y, th = st[_LX + lane], st[_LY + lane], st[_LTH + lane]
         odo, s0, c0 = st[_LODO + lane], st[_LS0 + lane], st[_LC0 + lane]
         first = t0 == 0.0   # the tick at sub-step 0: its sub-step is the first
-        n0, n1, v0, o0 = _wheel_substep(w0, w1, r0 if first else a0, r1 if first else a1, drive)
-        q0, q1, v1, o1 = _wheel_substep(n0, n1, r0, r1, drive)
-        u0, u1, v2, o2 = _wheel_substep(q0, q1, r0, r1, drive)
+        n0, n1, v0, o0 = _wheel_substep(w0, w1, r0 if first else a0, r1 if first else a1, drive,
+                                        False)
+        q0, q1, v1, o1 = _wheel_substep(n0, n1, r0, r1, drive, False)
+        u0, u1, v2, o2 = _wheel_substep(q0, q1, r0, r1, drive, False)
         same = (r0 == a0) & (r1 == a1)
         at_n, at_q = (n0 == r0) & (n1 == r1), (q0 == r0) & (q1 == r1)
         one = first | same  # the first sub-step's wheels hold for the frame

@@ -35,13 +35,45 @@ import profile_step as P  # noqa: E402
 
 from linefollow.config import SimConfig  # noqa: E402
 from linefollow.engines.core import _kernels as K  # noqa: E402
+
+# What the variants read (compiled over a copy of _kernels' globals: ``variant``).
+from linefollow.engines.core._kernels import (  # noqa: E402
+    _LA0,
+    _LA1,
+    _LC0,
+    _LF0,
+    _LF1,
+    _LFC,
+    _LFODO,
+    _LFS,
+    _LFTH,
+    _LFX,
+    _LFY,
+    _LGOOD,
+    _LODO,
+    _LR0,
+    _LR1,
+    _LS0,
+    _LT0,
+    _LTH,
+    _LW0,
+    _LW1,
+    _LX,
+    _LY,
+    _lane_arc,
+    _lane_runs,
+    _wheel_substep,
+)
 from linefollow.engines.core.simulator import Simulator  # noqa: E402
 from linefollow.world import trig  # noqa: E402
 from linefollow.world.track import race_city  # noqa: E402
 
 N = 4096
 _JIT = dict(cache=False, nogil=True, _nrt=False)
-_EXTRA = "v0 o0 ca v1 o1 cb vc oc cc".split()   # the runs, between the variants' loops
+# The runs between the variants' loops, in rows after _kernels' own
+_EXTRA = "v0 o0 ca v1 o1 cb vc oc cc".split()
+(_Xv0, _Xo0, _Xca, _Xv1, _Xo1, _Xcb, _Xvc, _Xoc, _Xcc) = (
+    np.uint64(K.LANE_ROW + j * K.LANES) for j in range(len(_EXTRA)))
 
 
 def _runs_pass(count, st, drive):
@@ -192,8 +224,7 @@ def variant(frame=None, sincos=None):
     if sincos is not None:
         g["_sincos_reduced"] = _over(g, sincos, inline="always", **_JIT)
         g["_lane_arc"] = _over(g, K._lane_arc.py_func, inline="always", **_JIT)
-    for j, name in enumerate(_EXTRA):
-        g["_X" + name] = np.uint64(K.LANE_ROW + j * K.LANES)
+    g.update({"_X" + name: globals()["_X" + name] for name in _EXTRA})
     g["_runs_pass"] = _over(g, _runs_pass, inline="always", **_JIT)
     g["_arc_pass"] = _over(g, _arc_pass, inline="always", **_JIT)
     g["_lanes_frame"] = _over(g, frame or K._lanes_frame.py_func, error_model="numpy", **_JIT)

@@ -19,21 +19,16 @@ the portable sine inlined into the drivetrain where the kernels call it.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import types
 from pathlib import Path
 
 import numba
-import numpy as np
 
 sys.path.insert(0, str(Path(__file__).parent))
 import profile_step as P  # noqa: E402
 
-from linefollow.config import SimConfig  # noqa: E402
 from linefollow.engines.core import _kernels as K  # noqa: E402
-from linefollow.engines.core.simulator import Simulator  # noqa: E402
-from linefollow.world.track import race_city  # noqa: E402
 
 N = 4096
 _JIT = dict(cache=False, nogil=True, _nrt=False)
@@ -69,20 +64,10 @@ def variant(inline_sines: bool = False, **helpers):
     drive = g["_drive"]
 
     @numba.njit(**_JIT)
-    def drive_all(wheels, robots, params):
+    def drive_all(wheels, robots, params, lanes):
         for i in range(wheels.shape[0]):
             drive(i, wheels[i, 0], wheels[i, 1], robots, params)
     return drive_all
-
-
-def after_each(fn, rec, robots, params) -> list[bytes]:
-    out = []
-    for state, wheels in rec:
-        for a, b in zip(robots, state, strict=True):
-            a[...] = b
-        fn(wheels, robots, params)
-        out.append(b"".join(np.ascontiguousarray(a).tobytes() for a in robots))
-    return out
 
 
 def main() -> None:
@@ -91,31 +76,9 @@ def main() -> None:
     a = ap.parse_args()
     K._jit()
     K._sincos = K._sincos_portable
-    variants = {"default": P._drive_all, "copy": variant(), "magic": variant(_slots=slots_magic),
-                "inline": variant(inline_sines=True)}
-    rng = np.random.default_rng(0)
-    sim = Simulator(race_city(), N, SimConfig())
-    sim._threads_ok = False
-    sim.reset()
-    for _ in range(20):
-        sim.step(rng.integers(0, 7, size=N))
-    rec = P._recorded(sim, 200, rng)
-    robots, params = sim._kargs[0], sim._kargs[1]
-    want = after_each(P._drive_all, rec, robots, params)
-    for name, fn in variants.items():
-        if after_each(fn, rec, robots, params) != want:
-            raise SystemExit(f"{name} does not give the default's bytes")
-    print(f"every variant gives the default's bytes over {len(rec)} frames")
-    times: dict = {name: [] for name in variants}
-    order = list(variants)
-    for r in range(a.rounds):
-        for name in order if r % 2 == 0 else order[::-1]:
-            fn = variants[name]
-            times[name].append(P._in_situ(rec, robots, lambda w: None,
-                                          lambda w, fn=fn: fn(w, robots, params), N))
-    for name, t in times.items():
-        speed = statistics.median(d / x for d, x in zip(times["default"], t))
-        print(f"{name}: {statistics.median(t):.1f} ns per robot, {speed:.3f} x the default")
+    P.variants_in_situ({"default": lambda w, r, d, lanes: P._drive_all(w, r, d),
+                        "copy": variant(), "magic": variant(_slots=slots_magic),
+                        "inline": variant(inline_sines=True)}, a.rounds, N)
 
 
 if __name__ == "__main__":

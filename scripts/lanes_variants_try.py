@@ -22,7 +22,6 @@ off, ``LINEFOLLOW_AOT=0`` and an empty ``NUMBA_CACHE_DIR``.
 from __future__ import annotations
 
 import argparse
-import statistics
 import sys
 import types
 from pathlib import Path
@@ -33,7 +32,6 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 import profile_step as P  # noqa: E402
 
-from linefollow.config import SimConfig  # noqa: E402
 from linefollow.engines.core import _kernels as K  # noqa: E402
 
 # What the variants read (compiled over a copy of _kernels' globals: ``variant``).
@@ -64,9 +62,7 @@ from linefollow.engines.core._kernels import (  # noqa: E402
     _lane_runs,
     _wheel_substep,
 )
-from linefollow.engines.core.simulator import Simulator  # noqa: E402
 from linefollow.world import trig  # noqa: E402
-from linefollow.world.track import race_city  # noqa: E402
 
 N = 4096
 _JIT = dict(cache=False, nogil=True, _nrt=False)
@@ -102,24 +98,38 @@ def _runs_pass(count, st, drive):
         st[_LF1 + lane] = n1 if one else (q1 if at_q else u1)
 
 
+def _lane_start(st, lane):
+    """Lane ``lane``'s pose, odometer, sine and cosine, and whether its frame is a usual one."""
+    return (st[_LX + lane], st[_LY + lane], st[_LTH + lane], st[_LS0 + lane], st[_LC0 + lane],
+            st[_LODO + lane], st[_LGOOD + lane] != 0.0)
+
+
+def _lane_arcs(x, y, th, s0, c0, odo, ok, runs, h):
+    """The arcs of ``runs`` ((v, omega, sub-steps) each) in turn, as ``_lanes_frame``'s loop."""
+    for v, om, c in runs:
+        nx, ny, nth, ns, nc, nodo = _lane_arc(x, y, th, s0, c0, odo, v, om, c * h)
+        run = c > 0.0
+        ok &= (not run) | (abs(nth) <= trig.LIMIT)
+        x, y, th = (nx, ny, nth) if run else (x, y, th)
+        s0, c0, odo = (ns, nc, nodo) if run else (s0, c0, odo)
+    return x, y, th, s0, c0, odo, ok
+
+
+def _lane_end(st, lane, x, y, th, s0, c0, odo, ok):
+    st[_LGOOD + lane] = 1.0 if ok else 0.0
+    st[_LFX + lane], st[_LFY + lane], st[_LFTH + lane], st[_LFODO + lane] = x, y, th, odo
+    st[_LFS + lane], st[_LFC + lane] = s0, c0
+
+
 def _lanes_split(count, st, drive):
     _runs_pass(count, st, drive)
-    h = drive.h
     for lane in range(count):
-        x, y, th = st[_LX + lane], st[_LY + lane], st[_LTH + lane]
-        odo, s0, c0 = st[_LODO + lane], st[_LS0 + lane], st[_LC0 + lane]
-        ok = st[_LGOOD + lane] != 0.0
-        for v, om, c in ((st[_Xv0 + lane], st[_Xo0 + lane], st[_Xca + lane]),
-                         (st[_Xv1 + lane], st[_Xo1 + lane], st[_Xcb + lane]),
-                         (st[_Xvc + lane], st[_Xoc + lane], st[_Xcc + lane])):
-            nx, ny, nth, ns, nc, nodo = _lane_arc(x, y, th, s0, c0, odo, v, om, c * h)
-            run = c > 0.0
-            ok &= (not run) | (abs(nth) <= trig.LIMIT)
-            x, y, th = (nx, ny, nth) if run else (x, y, th)
-            s0, c0, odo = (ns, nc, nodo) if run else (s0, c0, odo)
-        st[_LGOOD + lane] = 1.0 if ok & (th >= -np.pi) & (th < np.pi) else 0.0
-        st[_LFX + lane], st[_LFY + lane], st[_LFTH + lane], st[_LFODO + lane] = x, y, th, odo
-        st[_LFS + lane], st[_LFC + lane] = s0, c0
+        runs = ((st[_Xv0 + lane], st[_Xo0 + lane], st[_Xca + lane]),
+                (st[_Xv1 + lane], st[_Xo1 + lane], st[_Xcb + lane]),
+                (st[_Xvc + lane], st[_Xoc + lane], st[_Xcc + lane]))
+        x, y, th, s0, c0, odo, ok = _lane_start(st, lane)
+        x, y, th, s0, c0, odo, ok = _lane_arcs(x, y, th, s0, c0, odo, ok, runs, drive.h)
+        _lane_end(st, lane, x, y, th, s0, c0, odo, ok & (th >= -np.pi) & (th < np.pi))
 
 
 def _arc_pass(count, st, h, fv, fo, fc, src_x, src_y, src_th, src_odo, src_s, src_c):
@@ -156,9 +166,6 @@ def _lanes_two(count, st, drive):
     _runs_pass(count, st, drive)
     h = drive.h
     for lane in range(count):
-        x, y, th = st[_LX + lane], st[_LY + lane], st[_LTH + lane]
-        odo, s0, c0 = st[_LODO + lane], st[_LS0 + lane], st[_LC0 + lane]
-        ok = st[_LGOOD + lane] != 0.0
         va, oa, ca = st[_Xv0 + lane], st[_Xo0 + lane], st[_Xca + lane]
         vb, ob, cb = st[_Xv1 + lane], st[_Xo1 + lane], st[_Xcb + lane]
         vc, oc, cc = st[_Xvc + lane], st[_Xoc + lane], st[_Xcc + lane]
@@ -166,16 +173,11 @@ def _lanes_two(count, st, drive):
         v1, o1, c1 = (va, oa, ca) if has_a else ((vb, ob, cb) if has_b else (vc, oc, cc))
         v2, o2, c2 = ((vb, ob, cb) if has_b else (vc, oc, cc)) if has_a else (
             (vc, oc, cc) if has_b else (0.0, 0.0, 0.0))
-        for v, om, c in ((v1, o1, c1), (v2, o2, c2)):
-            nx, ny, nth, ns, nc, nodo = _lane_arc(x, y, th, s0, c0, odo, v, om, c * h)
-            run = c > 0.0
-            ok &= (not run) | (abs(nth) <= trig.LIMIT)
-            x, y, th = (nx, ny, nth) if run else (x, y, th)
-            s0, c0, odo = (ns, nc, nodo) if run else (s0, c0, odo)
+        x, y, th, s0, c0, odo, ok = _lane_start(st, lane)
+        x, y, th, s0, c0, odo, ok = _lane_arcs(x, y, th, s0, c0, odo, ok,
+                                               ((v1, o1, c1), (v2, o2, c2)), h)
         st[_Xca + lane] = 1.0 if has_a & has_b else 0.0   # C still to come
-        st[_LGOOD + lane] = 1.0 if ok else 0.0
-        st[_LFX + lane], st[_LFY + lane], st[_LFTH + lane], st[_LFODO + lane] = x, y, th, odo
-        st[_LFS + lane], st[_LFC + lane] = s0, c0
+        _lane_end(st, lane, x, y, th, s0, c0, odo, ok)
     for lane in range(count):
         if st[_Xca + lane] != 0.0 and st[_LGOOD + lane] != 0.0:
             c = st[_Xcc + lane]
@@ -226,7 +228,8 @@ def variant(frame=None, sincos=None):
         g["_lane_arc"] = _over(g, K._lane_arc.py_func, inline="always", **_JIT)
     g.update({"_X" + name: globals()["_X" + name] for name in _EXTRA})
     g["_runs_pass"] = _over(g, _runs_pass, inline="always", **_JIT)
-    g["_arc_pass"] = _over(g, _arc_pass, inline="always", **_JIT)
+    for helper in (_arc_pass, _lane_start, _lane_arcs, _lane_end):
+        g[helper.__name__] = _over(g, helper, inline="always", **_JIT)
     g["_lanes_frame"] = _over(g, frame or K._lanes_frame.py_func, error_model="numpy", **_JIT)
     drive_range = _over(g, K._drive_range.py_func, inline="always", **_JIT)
 
@@ -236,49 +239,15 @@ def variant(frame=None, sincos=None):
     return drive_all
 
 
-def after_each(fn, rec, robots, params, lanes) -> list[bytes]:
-    out = []
-    for state, wheels in rec:
-        for a, b in zip(robots, state, strict=True):
-            a[...] = b
-        fn(wheels, robots, params, lanes)
-        out.append(b"".join(np.ascontiguousarray(a).tobytes() for a in robots))
-    return out
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--rounds", type=int, default=9)
     a = ap.parse_args()
     K._jit()
-    variants = {"default": P._drive_lanes, "copy": variant(),
-                "split": variant(_lanes_split), "arcs": variant(_lanes_arcs),
-                "quadrant": variant(sincos=_sincos_float_quadrant),
-                "two": variant(_lanes_two)}
-    rng = np.random.default_rng(0)
-    sim = Simulator(race_city(), N, SimConfig())
-    sim._threads_ok = False
-    sim.reset()
-    for _ in range(20):
-        sim.step(rng.integers(0, 7, size=N))
-    rec = P._recorded(sim, 200, rng)
-    robots, params = sim._kargs[0], sim._kargs[1]
-    lanes = np.zeros(K.LANE_ROW + len(_EXTRA) * K.LANES)
-    want = after_each(P._drive_lanes, rec, robots, params, lanes)
-    for name, fn in variants.items():
-        if after_each(fn, rec, robots, params, lanes) != want:
-            raise SystemExit(f"{name} does not give the default's bytes")
-    print(f"every variant gives the default's bytes over {len(rec)} frames")
-    times: dict = {name: [] for name in variants}
-    order = list(variants)
-    for r in range(a.rounds):
-        for name in order if r % 2 == 0 else order[::-1]:
-            fn = variants[name]
-            times[name].append(P._in_situ(rec, robots, lambda w: None,
-                                          lambda w, fn=fn: fn(w, robots, params, lanes), N))
-    for name, t in times.items():
-        speed = statistics.median(d / x for d, x in zip(times["default"], t))
-        print(f"{name}: {statistics.median(t):.1f} ns per robot, {speed:.3f} x the default")
+    P.variants_in_situ({"default": P._drive_lanes, "copy": variant(),
+                        "split": variant(_lanes_split), "arcs": variant(_lanes_arcs),
+                        "quadrant": variant(sincos=_sincos_float_quadrant),
+                        "two": variant(_lanes_two)}, a.rounds, N)
 
 
 if __name__ == "__main__":

@@ -121,6 +121,49 @@ def _in_situ(rec, robots, before, piece, n: int) -> float:
     return statistics.median(times[1:])   # the first pass compiles and warms the caches
 
 
+def variants_in_situ(variants: dict, rounds: int, n: int = 4096) -> None:
+    """Pieces of a drivetrain against each other (``drive_variants_try.py``,
+    ``lanes_variants_try.py``): each ``variants[name](wheels, robots, drive, lanes)`` must give
+    the first one's bytes (every robot array after each of 200 recorded frames of race_city at
+    random actions); then all are timed ``_in_situ`` in alternating order, ``rounds`` times,
+    and each one's median ns per robot and the median of its rounds' speed against the first
+    (above 1: faster) printed."""
+    rng = np.random.default_rng(0)
+    sim = Simulator(race_city(), n, SimConfig())
+    sim._threads_ok = False
+    sim.reset()
+    for _ in range(20):
+        sim.step(rng.integers(0, 7, size=n))
+    rec = _recorded(sim, 200, rng)
+    robots, drive = sim._kargs[0], sim._kargs[1]
+    lanes = np.zeros(2 * K.LANE_ROW)   # room for a variant's rows after the lanes' own
+
+    def after_each(fn) -> list[bytes]:
+        out = []
+        for state, wheels in rec:
+            for a, b in zip(robots, state, strict=True):
+                a[...] = b
+            fn(wheels, robots, drive, lanes)
+            out.append(b"".join(np.ascontiguousarray(a).tobytes() for a in robots))
+        return out
+
+    names = list(variants)
+    want = after_each(variants[names[0]])
+    for name in names[1:]:
+        if after_each(variants[name]) != want:
+            raise SystemExit(f"{name} does not give {names[0]}'s bytes")
+    print(f"every variant gives {names[0]}'s bytes over {len(rec)} frames")
+    times: dict = {name: [] for name in names}
+    for r in range(rounds):
+        for name in names if r % 2 == 0 else names[::-1]:
+            fn = variants[name]
+            times[name].append(_in_situ(rec, robots, lambda w: None,
+                                        lambda w, fn=fn: fn(w, robots, drive, lanes), n))
+    for name, t in times.items():
+        speed = statistics.median(d / x for d, x in zip(times[names[0]], t))
+        print(f"{name}: {statistics.median(t):.1f} ns per robot, {speed:.3f} x {names[0]}")
+
+
 def _pieces(sim: Simulator, frames: int, rng) -> dict[str, float]:
     robots, drive, eye, floor, line = sim._kargs
     n = sim.n

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import types
 from pathlib import Path
 
 import numba
@@ -58,8 +57,7 @@ def variant(inline_sines: bool = False, **helpers):
     for name in _COPIED:
         fn = helpers.get(name) or getattr(K, name).py_func
         inline = "never" if name == "_sincos_portable" and not inline_sines else "always"
-        g[name] = numba.njit(inline=inline, **_JIT)(
-            types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__, fn.__closure__))
+        g[name] = P.jit_over(g, fn, inline=inline, **_JIT)
     g["_sincos"] = g["_sincos_portable"]
     drive = g["_drive"]
 

@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import argparse
 import sys
-import types
 from pathlib import Path
 
 import numba
@@ -194,11 +193,6 @@ def _lanes_two(count, st, drive):
             st[_LGOOD + lane] = 0.0
 
 
-def _over(g: dict, fn, **jit):
-    return numba.njit(**jit)(types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__,
-                                                fn.__closure__))
-
-
 def _sincos_float_quadrant(x):
     """``_kernels._sincos_reduced`` with the quadrant k mod 4 in doubles: k is a whole number
     of at most a few hundred, so k - 4 floor(k / 4) is exact, and AVX2 has no vector
@@ -224,14 +218,14 @@ def variant(frame=None, sincos=None):
     ``sincos`` as the lanes' ``_sincos_reduced``)."""
     g = dict(vars(K))
     if sincos is not None:
-        g["_sincos_reduced"] = _over(g, sincos, inline="always", **_JIT)
-        g["_lane_arc"] = _over(g, K._lane_arc.py_func, inline="always", **_JIT)
+        g["_sincos_reduced"] = P.jit_over(g, sincos, inline="always", **_JIT)
+        g["_lane_arc"] = P.jit_over(g, K._lane_arc.py_func, inline="always", **_JIT)
     g.update({"_X" + name: globals()["_X" + name] for name in _EXTRA})
-    g["_runs_pass"] = _over(g, _runs_pass, inline="always", **_JIT)
+    g["_runs_pass"] = P.jit_over(g, _runs_pass, inline="always", **_JIT)
     for helper in (_arc_pass, _lane_start, _lane_arcs, _lane_end):
-        g[helper.__name__] = _over(g, helper, inline="always", **_JIT)
-    g["_lanes_frame"] = _over(g, frame or K._lanes_frame.py_func, error_model="numpy", **_JIT)
-    drive_range = _over(g, K._drive_range.py_func, inline="always", **_JIT)
+        g[helper.__name__] = P.jit_over(g, helper, inline="always", **_JIT)
+    g["_lanes_frame"] = P.jit_over(g, frame or K._lanes_frame.py_func, error_model="numpy", **_JIT)
+    drive_range = P.jit_over(g, K._drive_range.py_func, inline="always", **_JIT)
 
     @numba.njit(**_JIT)
     def drive_all(wheels, robots, params, lanes):

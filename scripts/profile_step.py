@@ -24,6 +24,7 @@ import argparse
 import os
 import statistics
 import time
+import types
 
 import numba
 import numpy as np
@@ -119,6 +120,13 @@ def _in_situ(rec, robots, before, piece, n: int) -> float:
             total += time.thread_time() - t0
         times.append(total / len(rec) / n * 1e9)
     return statistics.median(times[1:])   # the first pass compiles and warms the caches
+
+
+def jit_over(g: dict, fn, **jit):
+    """``fn`` compiled by numba over the globals ``g`` (``_kernels``' own, with a variant's
+    replacements): the helpers it calls are then the variant's. For the variant scripts."""
+    return numba.njit(**jit)(types.FunctionType(fn.__code__, g, fn.__name__, fn.__defaults__,
+                                                fn.__closure__))
 
 
 def variants_in_situ(variants: dict, rounds: int, n: int = 4096) -> None:
